@@ -1,0 +1,162 @@
+"""A procedural, seeded route of any length, and a query drive of it under appearance change."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vprbench.dataset import Dataset
+from vprbench.errors import UserError
+from vprbench.groundtruth import GroundTruth
+from vprbench.registry import register_dataset
+from vprbench.traverse import Traverse
+
+#: low-resolution world columns per metre of route; a frame sees ``VIEW`` columns
+COLS_PER_M = 4
+VIEW = 40
+WORLD_ROWS = 20
+
+
+@register_dataset
+class Synthetic(Dataset):
+    """A synthetic route: ``n`` reference places one metre apart, and a query drive of the same route.
+
+    The world is a seeded low-resolution strip (smooth value noise plus blocky "buildings" and
+    vertical "poles"); a frame is a crop of it centred on the camera's position, upsampled to
+    ``width`` x ``height``. The query drives the route at a speed that varies smoothly within
+    ``1 +- speed_jitter`` (so it has ``n`` frames but not one per metre), is shifted sideways by up
+    to ``shift`` world columns, and sees the world changed: darker, lower contrast, a gamma curve,
+    slowly varying illumination, blur and pixel noise, all scaled by ``change``.
+
+    Positions are metres along the route, so the ground truth is a distance tolerance (default
+    2 m). Frames are rendered on demand: ``--set n=20000`` costs no memory until a method decodes.
+    """
+
+    name = "synthetic"
+    summary = "procedural seeded route of any length with an appearance-changed query"
+    traverses = ("reference", "query")
+    default_reference = "reference"
+    default_query = "query"
+    default_tolerance = 2.0
+    tolerance_unit = "metres"
+    default_config = {"n": 200, "seed": 0, "width": 128, "height": 64, "speed_jitter": 0.2,
+                      "shift": 2.0, "change": 1.0, "noise": 10.0}
+
+    def check_config(self) -> None:
+        c = self.config
+        if c["n"] < 2:
+            raise UserError(f"synthetic: n must be >= 2 places, got {c['n']}")
+        if not 0 <= c["speed_jitter"] < 1:
+            raise UserError(f"synthetic: speed_jitter must be in [0, 1), got {c['speed_jitter']}")
+        if c["width"] < 8 or c["height"] < 8:
+            raise UserError(f"synthetic: width and height must be >= 8, got {c['width']}x{c['height']}")
+        self._world: np.ndarray | None = None
+
+    @property
+    def world(self) -> np.ndarray:
+        if self._world is None:
+            self._world = make_world(self.config["n"], self.config["seed"])
+        return self._world
+
+    def positions(self, name: str) -> np.ndarray:
+        """Camera positions along the route in metres (x) with the lateral shift (y, world columns)."""
+        n, seed = self.config["n"], self.config["seed"]
+        if name == "reference":
+            return np.stack([np.arange(n, dtype=np.float64), np.zeros(n)], axis=1)
+        rng = np.random.default_rng([seed, 1])
+        speed = 1.0 + self.config["speed_jitter"] * smooth_noise(rng, n, period=25)
+        along = np.concatenate([[0.0], np.cumsum(speed[:-1])])
+        along *= (n - 1) / along[-1]  # same start and end as the reference
+        lateral = self.config["shift"] * smooth_noise(rng, n, period=40)
+        return np.stack([along, lateral], axis=1)
+
+    def traverse(self, name: str) -> Traverse:
+        self.check_traverse_name(name)
+        pos = self.positions(name)
+        c = self.config
+        key = f"{self.label}/{name}"
+        if name == "reference":
+            loader = lambda i: render(self.world, pos[i, 0], pos[i, 1], c["width"], c["height"])  # noqa: E731
+        else:
+            rng = np.random.default_rng([c["seed"], 2])
+            light = 1.0 + 0.25 * c["change"] * smooth_noise(rng, c["n"], period=60)
+
+            def loader(i: int) -> np.ndarray:
+                frame = render(self.world, pos[i, 0], pos[i, 1], c["width"], c["height"])
+                return change_appearance(frame, light[i], c["change"], c["noise"], seed=(c["seed"], 3, i))
+        frames = [f"{key}/{i}" for i in range(c["n"])]
+        return Traverse(name=name, frames=frames, loader=loader,
+                        positions=np.stack([pos[:, 0], np.zeros(len(pos))], axis=1), source_key=key)
+
+    def ground_truth(self, reference: Traverse, query: Traverse, tolerance: float) -> GroundTruth:
+        return GroundTruth.distance_tolerance(query.positions, reference.positions, tolerance)
+
+
+def smooth_noise(rng: np.random.Generator, n: int, period: int) -> np.ndarray:
+    """Noise in [-1, 1] that varies smoothly over about ``period`` samples."""
+    knots = rng.uniform(-1, 1, size=n // period + 3)
+    x = np.arange(n) / period
+    return np.interp(x, np.arange(knots.size), knots)
+
+
+def make_world(n_places: int, seed: int) -> np.ndarray:
+    """The low-resolution world strip (WORLD_ROWS x columns), uint8."""
+    rng = np.random.default_rng([seed, 0])
+    cols = n_places * COLS_PER_M + VIEW + 8
+    world = np.zeros((WORLD_ROWS, cols), dtype=np.float32)
+    # smooth value noise at two scales
+    for scale, amp in ((16, 70.0), (4, 35.0)):
+        coarse = rng.uniform(-1, 1, size=(WORLD_ROWS // 4 + 2, cols // scale + 2)).astype(np.float32)
+        along = np.stack([np.interp(np.arange(cols) / scale, np.arange(coarse.shape[1]), r) for r in coarse])
+        world += amp * _upsample_rows(along, np.arange(WORLD_ROWS) / 4.0)
+    # buildings: blocks of constant brightness standing on the ground line
+    n_blocks = max(1, cols // 12)
+    starts = rng.integers(0, cols, n_blocks)
+    widths = rng.integers(3, 14, n_blocks)
+    tops = rng.integers(2, WORLD_ROWS // 2 + 3, n_blocks)
+    levels = rng.uniform(-90, 90, n_blocks)
+    for s, w, t, v in zip(starts, widths, tops, levels):
+        world[t:WORLD_ROWS - 4, s:s + w] += v
+    # poles
+    for s in rng.integers(0, cols, max(1, cols // 30)):
+        world[1:WORLD_ROWS - 3, s] -= 100
+    world[WORLD_ROWS - 4:, :] = world[WORLD_ROWS - 4:, :] * 0.3 + 60  # road
+    world += 128
+    return np.clip(world, 0, 255).astype(np.uint8)
+
+
+def _upsample_rows(grid: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    out = np.empty((rows.size, grid.shape[1]), dtype=np.float32)
+    for j, y in enumerate(rows):
+        lo = int(np.floor(y))
+        hi = min(lo + 1, grid.shape[0] - 1)
+        out[j] = grid[lo] * (1 - (y - lo)) + grid[hi] * (y - lo)
+    return out
+
+
+def render(world: np.ndarray, along_m: float, lateral: float, width: int, height: int) -> np.ndarray:
+    """The frame seen at ``along_m`` metres with a sideways offset, upsampled to width x height."""
+    import cv2
+
+    x0 = along_m * COLS_PER_M + 4 + lateral
+    # sub-pixel crop of the view window, then upsample
+    matrix = np.array([[1.0, 0.0, -x0], [0.0, 1.0, 0.0]], dtype=np.float32)
+    crop = cv2.warpAffine(world, matrix, (VIEW, WORLD_ROWS), flags=cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_REFLECT)
+    return cv2.resize(crop, (width, height), interpolation=cv2.INTER_CUBIC)
+
+
+def change_appearance(frame: np.ndarray, light: float, change: float, noise: float,
+                      seed: tuple) -> np.ndarray:
+    """Night-like change: darker, less contrast, gamma, blur and noise (0 = no change)."""
+    import cv2
+
+    img = frame.astype(np.float32) / 255.0
+    gamma = 1.0 + 0.8 * change
+    img = img ** gamma
+    img = 0.5 + (img - 0.5) * (1.0 - 0.35 * change)
+    img = img * light * (1.0 - 0.3 * change)
+    if change > 0:
+        img = cv2.GaussianBlur(img, (0, 0), sigmaX=0.5 + 1.0 * change)
+    rng = np.random.default_rng(list(seed))
+    img = img * 255.0 + rng.normal(0, noise, size=img.shape)
+    return np.clip(img, 0, 255).astype(np.uint8)

@@ -1,0 +1,1 @@
+"""Built-in methods, one family per file; each module registers itself when its entry point loads."""

@@ -1,0 +1,393 @@
+"""The command line: ``vprbench list | info | run | compare | report``."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import functools
+import json
+import re
+import sys
+import warnings
+from pathlib import Path
+from typing import Any, Callable
+
+import click
+
+from .errors import UserError
+
+DEFAULT_DATASET = "nordland-100"
+
+
+def _console(stderr: bool = False):
+    from rich.console import Console
+
+    stream = sys.stderr if stderr else sys.stdout
+    width = None if stream.isatty() else 132  # pipes and CI logs get full tables
+    return Console(stderr=stderr, highlight=False, width=width)
+
+
+def _progress_factory() -> tuple[Any, Callable[[str, int], Callable[[int], None]] | None]:
+    """A rich progress display on stderr when it is a terminal; nothing otherwise."""
+    if not sys.stderr.isatty():
+        return None, None
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                        TimeElapsedColumn(), console=_console(stderr=True), transient=True)
+
+    def factory(description: str, total: int) -> Callable[[int], None]:
+        task = progress.add_task(description, total=total)
+        return lambda n=1: progress.advance(task, n)
+
+    return progress, factory
+
+
+def dataset_options(func: Callable) -> Callable:
+    """Options shared by ``run`` and ``compare`` that choose the pair and the run settings."""
+    options = [
+        click.option("--dataset", "dataset_name", help="Named dataset (see `vprbench list datasets`)."),
+        click.option("--root", type=click.Path(file_okay=False), help="Folder of a dataset's files."),
+        click.option("--reference", help="Traverse name of --dataset, or a folder of images."),
+        click.option("--query", help="Traverse name of --dataset, or a folder of images."),
+        click.option("--tolerance", type=float,
+                     help="Correct within K frames (index-aligned) or metres (positioned datasets)."),
+        click.option("--ground-truth", "ground_truth", type=click.Path(),
+                     help="Ground-truth file: VPR-Bench .npy, boolean .npy/.npz matrix, or CSV."),
+        click.option("--clip-ground-truth", is_flag=True,
+                     help="Drop ground-truth indices past the ends of the traverse instead of failing."),
+        click.option("--set", "set_options", multiple=True, metavar="KEY=VALUE",
+                     help="Method or dataset option, e.g. --set method.ds=20 --set dataset.n=500."),
+        click.option("--seed", type=int, default=0, show_default=True, help="Seed for every random choice."),
+        click.option("--device", default=None, help="cpu (default) or cuda, for methods that use torch."),
+        click.option("--repeats", type=click.IntRange(min=1), default=1, show_default=True,
+                     help="Timed runs; timings are medians over them."),
+        click.option("--warmup", type=click.IntRange(min=0), default=1, show_default=True,
+                     help="Untimed runs before the timed ones."),
+        click.option("--no-cache", is_flag=True, help="Decode images again instead of using the cache."),
+        click.option("--output", type=click.Path(), help="Folder for the results (default: runs/...)."),
+        click.option("--force", is_flag=True, help="Replace an existing result folder."),
+    ]
+    for option in reversed(options):
+        func = option(func)
+    return func
+
+
+def _resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth, clip, dataset_overrides):
+    from .dataset import folder_pair
+    from .groundtruth import load_ground_truth
+    from .registry import get_dataset
+    from .traverse import DatasetPair
+
+    if dataset_name is None and (reference or query):
+        if not (reference and query):
+            raise UserError("give both --reference DIR and --query DIR (or name a --dataset)")
+        if dataset_overrides:
+            raise UserError(f"dataset options {sorted(dataset_overrides)} need a named --dataset")
+        if ground_truth is None and tolerance is None:
+            raise UserError("folders given without ground truth: add --tolerance K (index-aligned) "
+                            "or --ground-truth FILE")
+        return folder_pair(reference, query, None if tolerance is None else int(tolerance),
+                           ground_truth, clip)
+    dataset = get_dataset(dataset_name or DEFAULT_DATASET, root=root, **dataset_overrides)
+    pair = dataset.pair(reference, query, tolerance)
+    if ground_truth is not None:
+        gt = load_ground_truth(ground_truth, len(pair.query), len(pair.reference),
+                               out_of_range="drop" if clip else "error")
+        pair = DatasetPair(pair.dataset, pair.reference, pair.query, gt,
+                           config=pair.config | {"ground_truth": gt.description,
+                                                 "ground_truth_file": str(ground_truth)})
+    return pair
+
+
+def _dataset_defaults(dataset_name, reference, query) -> dict:
+    from .registry import dataset_class
+
+    if dataset_name is None and (reference or query):
+        return {}
+    return dict(dataset_class(dataset_name or DEFAULT_DATASET).default_config)
+
+
+def _method_config(method_name: str, overrides: dict, device: str | None) -> dict:
+    from .registry import method_class
+
+    defaults = method_class(method_name).default_config
+    config = {k: v for k, v in overrides.items() if k in defaults}
+    if device is not None:
+        if "device" not in defaults:
+            if device != "cpu":
+                raise UserError(f"method {method_name!r} runs on the CPU only; drop --device {device}")
+        else:
+            config["device"] = device
+    return config
+
+
+def _default_output(stem: str) -> Path:
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = Path("runs") / f"{stamp}-{_safe(stem)}"
+    path, n = base, 1
+    while path.exists():
+        n += 1
+        path = base.with_name(f"{base.name}-{n}")
+    return path
+
+
+def _safe(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._+=,-]+", "_", text).strip("_")[:120] or "run"
+
+
+def _metrics_table(rows: list[dict], title: str):
+    from rich.table import Table
+
+    table = Table(title=title, title_style="bold", show_lines=False)
+    cols = [("method", "method"), ("auc_pr", "AUC-PR"), ("average_precision", "AP"),
+            ("recall_at_1", "R@1"), ("recall_at_5", "R@5"), ("recall_at_10", "R@10"),
+            ("recall_at_100_precision", "R@100%P"), ("max_f1", "maxF1"),
+            ("extract_s", "extract s"), ("match_s", "match s"), ("per_query_s", "s/query")]
+    for key, head in cols:
+        table.add_column(head, justify="left" if key == "method" else "right")
+    for row in rows:
+        table.add_row(*[_cell(row.get(key)) for key, _ in cols])
+    return table
+
+
+def _cell(value) -> str:
+    if value is None:
+        return "–"
+    if isinstance(value, float):
+        return f"{value:.3f}" if abs(value) >= 0.001 or value == 0 else f"{value:.1e}"
+    return str(value)
+
+
+def _row(run) -> dict:
+    return {"method": run.method.label, **run.metrics,
+            **{k: run.timing[k] for k in ("extract_s", "match_s", "per_query_s")}}
+
+
+def handle_errors(func: Callable) -> Callable:
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        try:
+            return func(*args, **kwargs)
+        except UserError as exc:
+            raise click.ClickException(str(exc)) from None
+    return wrapper
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="vprbench")
+def cli() -> None:
+    """Benchmark visual place recognition methods on reference-query traverse pairs."""
+
+
+@cli.command("list")
+@click.argument("kind", type=click.Choice(["methods", "datasets", "all"]), default="all")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+@handle_errors
+def list_cmd(kind: str, as_json: bool) -> None:
+    """List registered methods and/or datasets."""
+    from .registry import dataset_class, list_datasets, list_methods, method_class
+
+    data: dict[str, list] = {}
+    if kind in ("methods", "all"):
+        data["methods"] = [method_class(n).describe() for n in list_methods()]
+    if kind in ("datasets", "all"):
+        data["datasets"] = [dataset_class(n).describe() for n in list_datasets()]
+    if as_json:
+        for items in data.values():
+            for item in items:
+                item.pop("doc", None)
+        click.echo(json.dumps(data, indent=2))
+        return
+    from rich.table import Table
+
+    console = _console()
+    if "methods" in data:
+        table = Table(title="methods", title_style="bold")
+        for col in ("name", "summary", "stages"):
+            table.add_column(col)
+        for m in data["methods"]:
+            table.add_row(m["name"], m["summary"], ", ".join(m["stages"]))
+        console.print(table)
+    if "datasets" in data:
+        table = Table(title="datasets", title_style="bold")
+        for col in ("name", "traverses", "default pair", "tolerance", "needs / looks in"):
+            table.add_column(col)
+        for d in data["datasets"]:
+            table.add_row(d["name"], ", ".join(d["traverses"]), " -> ".join(d["default_pair"]),
+                          f"{d['tolerance']:g} {d['tolerance_unit']}", f"{d['needs']} ({d['looks_in']})")
+        console.print(table)
+
+
+@cli.command("info")
+@click.argument("name")
+@click.option("--n-ref", type=int, default=1000, show_default=True,
+              help="Number of reference places for the model size.")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+@handle_errors
+def info_cmd(name: str, n_ref: int, as_json: bool) -> None:
+    """Defaults, stages and model size of a method (or the description of a dataset)."""
+    from .registry import dataset_class, list_datasets, list_methods, method_class
+
+    if name in list_methods():
+        cls = method_class(name)
+        data = cls.describe()
+        data["model"] = {"n_ref": n_ref, **cls().model_size(n_ref)}
+    elif name in list_datasets():
+        data = dataset_class(name).describe()
+    else:
+        raise UserError(f"no method or dataset {name!r}; methods: {', '.join(list_methods())}; "
+                        f"datasets: {', '.join(list_datasets())}")
+    if as_json:
+        click.echo(json.dumps(data, indent=2))
+        return
+    click.echo(f"{data['name']}: {data['summary']}")
+    for key, value in data.items():
+        if key in ("name", "summary", "doc"):
+            continue
+        click.echo(f"  {key}: {json.dumps(value) if isinstance(value, (dict, list)) else value}")
+    if data.get("doc"):
+        click.echo("\n" + data["doc"])
+
+
+@cli.command("run")
+@click.option("--method", "method_name", default="sad", show_default=True, help="Method name.")
+@dataset_options
+@handle_errors
+def run_cmd(method_name, dataset_name, root, reference, query, tolerance, ground_truth,
+            clip_ground_truth, set_options, seed, device, repeats, warmup, no_cache, output, force):
+    """Run one method on one pair and write its run folder."""
+    from .config import parse_set_options, split_set_options
+    from .output import check_output, write_run
+    from .registry import method_class
+    from .runner import run_method
+
+    parsed = parse_set_options(set_options)
+    method_over, dataset_over = split_set_options(
+        parsed, method_class(method_name).default_config, _dataset_defaults(dataset_name, reference, query))
+    config = _method_config(method_name, method_over, device)
+    out = Path(output) if output else _default_output(method_name)
+    check_output(out, force)
+    pair = _resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth,
+                         clip_ground_truth, dataset_over)
+    progress, factory = _progress_factory()
+    with (progress or _null()):
+        run = run_method(method_name, config, pair, seed=seed, repeats=repeats, warmup=warmup,
+                         use_cache=not no_cache, progress=factory)
+    write_run(run, out, force=force)
+    console = _console()
+    console.print(_metrics_table([_row(run)], f"{pair.label}  ({run.metrics['n_queries']} queries, "
+                                             f"{pair.ground_truth.description})"))
+    console.print(f"wrote {out}/")
+
+
+@cli.command("compare")
+@click.option("--method", "method_names", multiple=True,
+              help="Method to compare (repeatable; default: every built-in method).")
+@dataset_options
+@handle_errors
+def compare_cmd(method_names, dataset_name, root, reference, query, tolerance, ground_truth,
+                clip_ground_truth, set_options, seed, device, repeats, warmup, no_cache, output, force):
+    """Run several methods on one pair: a run folder each, summary.csv and report.md."""
+    from .config import parse_set_options, split_set_options
+    from .output import atomic_folder, check_output, write_run_files
+    from .plots import plot_pr_curves
+    from .registry import list_methods, method_class
+    from .report import markdown_table, tidy_table, wide_table
+    from .runner import run_method
+
+    names = list(method_names) or [n for n in list_methods() if method_class(n).in_default_compare]
+    union: dict[str, Any] = {}
+    for name in names:
+        union.update(method_class(name).default_config)
+    parsed = parse_set_options(set_options)
+    method_over, dataset_over = split_set_options(parsed, union, _dataset_defaults(dataset_name, reference, query))
+    configs = {name: _method_config(name, method_over, device) for name in names}
+    out = Path(output) if output else _default_output("compare")
+    check_output(out, force)
+    pair = _resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth,
+                         clip_ground_truth, dataset_over)
+    progress, factory = _progress_factory()
+    runs = []
+    with atomic_folder(out, force) as tmp:
+        with (progress or _null()):
+            for name in names:
+                run = run_method(name, configs[name], pair, seed=seed, repeats=repeats, warmup=warmup,
+                                 use_cache=not no_cache, progress=factory)
+                folder = tmp / _safe(run.method.label)
+                folder.mkdir()
+                write_run_files(run, folder)
+                runs.append((run, folder))
+        wide = wide_table([folder for _, folder in runs])
+        wide["run"] = [folder.name for _, folder in runs]
+        tidy_table(wide).to_csv(tmp / "summary.csv", index=False)
+        plot_pr_curves({r.method.label: r.curve for r, _ in runs}, tmp / "pr_curves.png", title=pair.label)
+        (tmp / "report.md").write_text(
+            f"# vprbench compare: {pair.label}\n\n"
+            f"{len(pair.query)} queries against {len(pair.reference)} references; ground truth: "
+            f"{pair.ground_truth.description}; seed {seed}, {repeats} timed repeat(s) after {warmup} warm-up.\n\n"
+            + markdown_table(wide) + "\n![PR curves](pr_curves.png)\n")
+    _console().print(_metrics_table([_row(r) for r, _ in runs], f"{pair.label}  ({pair.ground_truth.description})"))
+    _console().print(f"wrote {out}/ (report.md, summary.csv, one folder per method)")
+
+
+@cli.command("report")
+@click.argument("run_dirs", nargs=-1, required=True, type=click.Path())
+@click.option("--format", "fmt", type=click.Choice(["markdown", "csv", "json"]), default="markdown",
+              show_default=True)
+@click.option("--output", type=click.Path(dir_okay=False), help="Write to this file instead of stdout.")
+@click.option("--force", is_flag=True, help="Replace an existing --output file.")
+@handle_errors
+def report_cmd(run_dirs, fmt, output, force) -> None:
+    """Tabulate run folders (a compare folder stands for the runs inside it)."""
+    from .report import render
+
+    folders: list[Path] = []
+    for d in map(Path, run_dirs):
+        if not (d / "metrics.json").is_file() and d.is_dir():
+            inner = sorted(p for p in d.iterdir() if (p / "metrics.json").is_file())
+            folders.extend(inner or [d])
+        else:
+            folders.append(d)
+    text = render(folders, fmt)
+    if output:
+        path = Path(output)
+        if path.exists() and not force:
+            raise UserError(f"{output!r} exists; choose another --output or pass --force")
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_text(text)
+        tmp.replace(path)
+        click.echo(f"wrote {output}")
+    else:
+        click.echo(text, nl=False)
+
+
+class _null:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    click.echo(f"warning: {message}", err=True)
+
+
+def main() -> None:
+    """Console entry point: user errors are one line and exit code 2."""
+    warnings.showwarning = _show_warning
+    try:
+        code = cli.main(standalone_mode=False)
+    except click.ClickException as exc:
+        click.echo(f"error: {exc.format_message()}", err=True)
+        sys.exit(2)
+    except click.exceptions.Abort:
+        click.echo("aborted", err=True)
+        sys.exit(130)
+    except KeyboardInterrupt:
+        click.echo("interrupted; no result was written", err=True)
+        sys.exit(130)
+    except UserError as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(2)
+    sys.exit(code if isinstance(code, int) else 0)

@@ -1,0 +1,136 @@
+"""The dataset interface: named traverses of one route and the ground truth between them."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .config import config_name, merge_config
+from .errors import UserError
+from .groundtruth import GroundTruth
+from .traverse import DatasetPair, Traverse
+
+
+class Dataset:
+    """Base class of every dataset plugin.
+
+    Subclasses set ``name``, ``summary``, ``traverses`` (names), ``default_reference`` and
+    ``default_query``, ``default_tolerance`` (frames, or metres where ``tolerance_unit`` says so)
+    and implement :meth:`traverse`. Index-aligned datasets need nothing else; others override
+    :meth:`ground_truth`. ``needs`` says in words what must be on disk, ``root_folder`` the folder
+    name looked for under ``$VPRBENCH_DATA`` when no ``--root`` is given.
+    """
+
+    name: ClassVar[str] = ""
+    summary: ClassVar[str] = ""
+    traverses: ClassVar[tuple[str, ...]] = ()
+    default_reference: ClassVar[str] = ""
+    default_query: ClassVar[str] = ""
+    default_tolerance: ClassVar[float] = 0
+    tolerance_unit: ClassVar[str] = "frames"
+    default_config: ClassVar[dict[str, Any]] = {}
+    needs: ClassVar[str] = "nothing (built in)"
+    root_folder: ClassVar[str | None] = None
+
+    def __init__(self, root: str | Path | None = None, **config: Any) -> None:
+        self.config = merge_config(f"dataset {self.name!r}", self.default_config, config)
+        self._root = Path(root) if root is not None else None
+        self.check_config()
+
+    def check_config(self) -> None:
+        """Raise :class:`UserError` for invalid option values."""
+
+    @property
+    def label(self) -> str:
+        return config_name(self.name, self.config, self.default_config)
+
+    @property
+    def root(self) -> Path:
+        """``--root``, else ``$VPRBENCH_DATA/<root_folder>``; a missing one says what to put where."""
+        root = self._root
+        if root is None and self.root_folder and os.environ.get("VPRBENCH_DATA"):
+            root = Path(os.environ["VPRBENCH_DATA"]) / self.root_folder
+        if root is None:
+            raise UserError(
+                f"dataset {self.name!r} needs its files: {self.needs}; pass --root DIR "
+                f"or set VPRBENCH_DATA to a folder that holds {self.root_folder or 'it'}/"
+            )
+        if not root.is_dir():
+            raise UserError(f"dataset {self.name!r}: root {str(root)!r} is not a folder; {self.needs}")
+        return root
+
+    def check_traverse_name(self, name: str) -> None:
+        if name not in self.traverses:
+            raise UserError(
+                f"dataset {self.name!r} has no traverse {name!r}; choose one of: {', '.join(self.traverses)}"
+            )
+
+    def traverse(self, name: str) -> Traverse:
+        """The named traverse."""
+        raise NotImplementedError
+
+    def ground_truth(self, reference: Traverse, query: Traverse, tolerance: float) -> GroundTruth:
+        """Default: the traverses are aligned by index (through their original frame indices)."""
+        ref_index = {int(o): i for i, o in enumerate(reference.original_index)}
+        if len(ref_index) != len(reference):
+            raise UserError("a frame tolerance needs a reference without repeated frames")
+        if len(reference) == len(query) and (reference.original_index == query.original_index).all():
+            return GroundTruth.frame_tolerance(len(query), len(reference), int(tolerance))
+        # resampled or cut traverses: tolerance on original indices, mapped back to positions
+        order = np.argsort(reference.original_index, kind="stable")
+        ref_sorted = reference.original_index[order]
+        lo = np.searchsorted(ref_sorted, query.original_index - tolerance, side="left")
+        hi = np.searchsorted(ref_sorted, query.original_index + tolerance, side="right")
+        sets = [order[a:b] for a, b in zip(lo, hi)]
+        return GroundTruth.from_sets(sets, len(reference), f"frame tolerance {int(tolerance)}")
+
+    def pair(self, reference: str | None = None, query: str | None = None,
+             tolerance: float | None = None) -> DatasetPair:
+        """The reference-query pair (defaults: the dataset's default pair and tolerance)."""
+        reference = reference or self.default_reference
+        query = query or self.default_query
+        for name in (reference, query):
+            self.check_traverse_name(name)
+        tol = self.default_tolerance if tolerance is None else tolerance
+        if tol < 0:
+            raise UserError(f"--tolerance must be >= 0, got {tol:g}")
+        ref, qry = self.traverse(reference), self.traverse(query)
+        gt = self.ground_truth(ref, qry, tol)
+        return DatasetPair(self.label, ref, qry, gt, config={
+            "dataset": self.name, "options": dict(self.config), "reference": reference, "query": query,
+            "tolerance": tol, "tolerance_unit": self.tolerance_unit, "ground_truth": gt.description,
+        })
+
+    @classmethod
+    def describe(cls) -> dict[str, Any]:
+        doc = (cls.__doc__ or "").strip()
+        return {"name": cls.name, "summary": cls.summary or doc.split("\n")[0],
+                "traverses": list(cls.traverses), "default_pair": [cls.default_reference, cls.default_query],
+                "tolerance": cls.default_tolerance, "tolerance_unit": cls.tolerance_unit,
+                "defaults": dict(cls.default_config), "needs": cls.needs,
+                "looks_in": (f"--root DIR, then $VPRBENCH_DATA/{cls.root_folder}" if cls.root_folder
+                             else "built in"),
+                "doc": doc}
+
+
+def folder_pair(reference: str | Path, query: str | Path, tolerance: int | None = None,
+                ground_truth: str | Path | None = None, clip_ground_truth: bool = False) -> DatasetPair:
+    """A pair from two image folders, with an index-aligned frame tolerance or a ground-truth file."""
+    ref = Traverse.from_folder(reference, role="reference")
+    qry = Traverse.from_folder(query, role="query")
+    if ground_truth is not None:
+        from .groundtruth import load_ground_truth
+
+        gt = load_ground_truth(ground_truth, len(qry), len(ref),
+                               out_of_range="drop" if clip_ground_truth else "error")
+    else:
+        gt = GroundTruth.frame_tolerance(len(qry), len(ref), 0 if tolerance is None else int(tolerance))
+    return DatasetPair("folders", ref, qry, gt, config={
+        "dataset": "folders", "reference": str(reference), "query": str(query),
+        "tolerance": tolerance, "tolerance_unit": "frames",
+        "ground_truth_file": None if ground_truth is None else str(ground_truth),
+        "ground_truth": gt.description,
+    })

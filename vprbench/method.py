@@ -1,0 +1,162 @@
+"""The method interface: a front end turns frames into features, a matcher turns features into S.
+
+A method is a small class in ``methods/`` registered with ``@register_method``. The harness calls,
+per repeat, ``extract(reference)``, ``fit(reference features)``, ``extract(query)`` (the *extract*
+stage, training included) and ``match(...)`` (the *match* stage), and evaluates the
+:class:`MatchResult`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .config import config_name, merge_config
+from .errors import UserError
+from .images import Preprocess
+from .timing import StageTimer
+from .traverse import Traverse
+
+TOP_K = 10
+
+
+@dataclass
+class MatchResult:
+    """Per query: best reference (-1 = no match), confidence (-inf = no match, higher = surer),
+    the ``TOP_K`` best references in order (-1 padded), and optionally S (n_query, n_ref)."""
+
+    best: np.ndarray
+    confidence: np.ndarray
+    topk: np.ndarray | None = None
+    scores: np.ndarray | None = None
+
+    @classmethod
+    def from_scores(cls, scores: np.ndarray, confidence: np.ndarray | None = None,
+                    valid: np.ndarray | None = None, keep_scores: bool = True,
+                    k: int = TOP_K) -> "MatchResult":
+        """Best match = row argmax of S; confidence = row max unless given; ``valid`` masks queries."""
+        scores = np.asarray(scores)
+        n_query, n_ref = scores.shape
+        best = scores.argmax(axis=1) if n_ref else np.full(n_query, -1)
+        conf = scores[np.arange(n_query), best].astype(np.float64) if confidence is None \
+            else np.asarray(confidence, dtype=np.float64).copy()
+        topk = top_k(scores, k)
+        if valid is not None:
+            valid = np.asarray(valid, dtype=bool)
+            best = np.where(valid, best, -1)
+            conf[~valid] = -np.inf
+            topk[~valid] = -1
+        return cls(best=best.astype(np.int64), confidence=conf, topk=topk,
+                   scores=scores.astype(np.float32, copy=False) if keep_scores else None)
+
+    def validate(self, n_query: int, n_ref: int, who: str) -> None:
+        """Raise if the result breaks the contract (shapes, ranges, finite scores)."""
+        problems = []
+        if self.best.shape != (n_query,):
+            problems.append(f"best has shape {self.best.shape}, expected ({n_query},)")
+        elif ((self.best < -1) | (self.best >= n_ref)).any():
+            problems.append("best holds indices outside -1..n_ref-1")
+        if self.confidence.shape != (n_query,):
+            problems.append(f"confidence has shape {self.confidence.shape}, expected ({n_query},)")
+        elif np.isnan(self.confidence).any() or np.isposinf(self.confidence).any():
+            problems.append("confidence holds NaN or +inf")
+        if self.scores is not None:
+            if self.scores.shape != (n_query, n_ref):
+                problems.append(f"S has shape {self.scores.shape}, expected ({n_query}, {n_ref})")
+            elif not np.isfinite(self.scores).all():
+                problems.append("S holds non-finite values")
+        if self.topk is not None and (self.topk.ndim != 2 or self.topk.shape[0] != n_query):
+            problems.append(f"topk has shape {self.topk.shape}, expected ({n_query}, k)")
+        if problems:
+            raise RuntimeError(f"method {who} returned an invalid result: " + "; ".join(problems))
+
+
+def top_k(scores: np.ndarray, k: int = TOP_K) -> np.ndarray:
+    """Indices of the k highest scores per row, highest first (-1 padded when n_ref < k)."""
+    n_query, n_ref = scores.shape
+    kk = min(k, n_ref)
+    out = np.full((n_query, k), -1, dtype=np.int64)
+    if kk == 0:
+        return out
+    part = np.argpartition(-scores, kk - 1, axis=1)[:, :kk] if kk < n_ref else \
+        np.broadcast_to(np.arange(n_ref), (n_query, n_ref)).copy()
+    order = np.argsort(-np.take_along_axis(scores, part, axis=1), axis=1, kind="stable")
+    out[:, :kk] = np.take_along_axis(part, order, axis=1)
+    return out
+
+
+class Method:
+    """Base class of every VPR method.
+
+    Subclasses set ``name``, ``summary``, ``default_config`` (flat dict; every key settable with
+    ``--set``) and implement :meth:`extract` and :meth:`match`. ``seed`` makes runs repeatable.
+    """
+
+    name: ClassVar[str] = ""
+    summary: ClassVar[str] = ""
+    default_config: ClassVar[dict[str, Any]] = {}
+    stages: ClassVar[tuple[str, ...]] = ("extract", "match")
+    #: True for methods that filter over the sequence of queries (for robustness reports)
+    sequential: ClassVar[bool] = False
+    #: False for methods that need user files (descriptors, weights): not run by a bare `compare`
+    in_default_compare: ClassVar[bool] = True
+
+    def __init__(self, seed: int = 0, **config: Any) -> None:
+        self.config = merge_config(f"method {self.name!r}", self.default_config, config)
+        self.seed = int(seed)
+        self.timer = StageTimer()
+        self.check_config()
+
+    # ---- to override --------------------------------------------------------------------------
+
+    def check_config(self) -> None:
+        """Raise :class:`UserError` for invalid option values (called from ``__init__``)."""
+
+    def preprocess(self) -> Preprocess | None:
+        """How frames are decoded for this method; None if it reads no images."""
+        return Preprocess()
+
+    def extract(self, images: np.ndarray | None, traverse: Traverse, role: str) -> Any:
+        """Features of one traverse (``role`` is 'reference' or 'query')."""
+        raise NotImplementedError
+
+    def fit(self, reference_features: Any) -> None:
+        """Train on the reference features (timed as part of extraction). Default: nothing."""
+
+    def match(self, reference_features: Any, query_features: Any) -> MatchResult:
+        """Match every query against the reference."""
+        raise NotImplementedError
+
+    def model_size(self, n_ref: int) -> dict[str, int]:
+        """Trainable parameters, layers and neurons as in the FlyNet paper's Table I (0 = none)."""
+        return {"params": 0, "layers": 0, "neurons": 0}
+
+    def min_length(self) -> int:
+        """The shortest traverse the method can work on."""
+        return 1
+
+    # ---- shared -------------------------------------------------------------------------------
+
+    @property
+    def label(self) -> str:
+        """``name[key=value,...]`` over options that differ from the defaults: the report key."""
+        return config_name(self.name, self.config, self.default_config)
+
+    def check_pair_lengths(self, n_ref: int, n_query: int) -> None:
+        need = self.min_length()
+        for role, n in (("reference", n_ref), ("query", n_query)):
+            if n < need:
+                raise UserError(
+                    f"method {self.label} needs traverses of at least {need} frames, but the {role} "
+                    f"has {n}; use a longer traverse or a shorter sequence length"
+                )
+
+    @classmethod
+    def describe(cls) -> dict[str, Any]:
+        """What ``vprbench info`` shows."""
+        doc = (cls.__doc__ or "").strip()
+        return {"name": cls.name, "summary": cls.summary or doc.split("\n")[0],
+                "defaults": dict(cls.default_config), "stages": list(cls.stages),
+                "sequential": cls.sequential, "doc": doc}

@@ -1,0 +1,105 @@
+"""The registry: a dict per kind, a decorator, a wildcard lister, and entry-point discovery.
+
+Built-in methods and datasets are found exactly like third-party ones: each plugin module is
+named in the entry-point group ``vprbench.methods`` or ``vprbench.datasets`` and registers its
+classes with :func:`register_method` / :func:`register_dataset` when imported. The core never
+imports a plugin by name.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import warnings
+from importlib.metadata import entry_points
+from typing import Any, TypeVar
+
+from .errors import UserError
+
+T = TypeVar("T")
+
+GROUPS = {"method": "vprbench.methods", "dataset": "vprbench.datasets"}
+
+
+class Registry:
+    """Name -> class for one kind of plugin, filled lazily from its entry-point group."""
+
+    def __init__(self, kind: str, group: str) -> None:
+        self.kind = kind
+        self.group = group
+        self._entries: dict[str, type] = {}
+        self._loaded = False
+
+    def register(self, cls: type) -> type:
+        name = getattr(cls, "name", None)
+        if not name:
+            raise TypeError(f"{cls.__qualname__} must set a class attribute 'name' to register")
+        old = self._entries.get(name)
+        if old is not None and old is not cls:
+            warnings.warn(f"{self.kind} {name!r} registered twice; the later one wins")
+        self._entries[name] = cls
+        return cls
+
+    def load_plugins(self) -> None:
+        if self._loaded:
+            return
+        self._loaded = True
+        for ep in sorted(entry_points(group=self.group), key=lambda e: e.name):
+            try:
+                ep.load()
+            except Exception as exc:  # a broken third-party plugin must not break the tool
+                warnings.warn(f"could not load {self.kind} plugin {ep.name!r} ({ep.value}): {exc}")
+
+    def names(self, pattern: str = "*") -> list[str]:
+        self.load_plugins()
+        return sorted(n for n in self._entries if fnmatch.fnmatch(n, pattern))
+
+    def get(self, name: str) -> type:
+        self.load_plugins()
+        try:
+            return self._entries[name]
+        except KeyError:
+            choices = ", ".join(self.names()) or "(none registered)"
+            raise UserError(f"unknown {self.kind} {name!r}; choose one of: {choices}") from None
+
+
+METHODS = Registry("method", GROUPS["method"])
+DATASETS = Registry("dataset", GROUPS["dataset"])
+
+
+def register_method(cls: type[T]) -> type[T]:
+    """Class decorator: make a :class:`~vprbench.method.Method` subclass available by its name."""
+    return METHODS.register(cls)
+
+
+def register_dataset(cls: type[T]) -> type[T]:
+    """Class decorator: make a :class:`~vprbench.dataset.Dataset` subclass available by its name."""
+    return DATASETS.register(cls)
+
+
+def list_methods(pattern: str = "*") -> list[str]:
+    """Registered method names matching a shell-style wildcard."""
+    return METHODS.names(pattern)
+
+
+def list_datasets(pattern: str = "*") -> list[str]:
+    """Registered dataset names matching a shell-style wildcard."""
+    return DATASETS.names(pattern)
+
+
+def get_method(name: str, **config: Any):
+    """An instance of the named method with ``config`` over its defaults."""
+    return METHODS.get(name)(**config)
+
+
+def get_dataset(name: str, **config: Any):
+    """An instance of the named dataset with ``config`` over its defaults."""
+    return DATASETS.get(name)(**config)
+
+
+def method_class(name: str) -> type:
+    return METHODS.get(name)
+
+
+def dataset_class(name: str) -> type:
+    return DATASETS.get(name)
+

@@ -1,0 +1,109 @@
+"""Running one method on one pair: decode, warm up, time the repeats, evaluate."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from .evaluate import PRCurve, evaluate
+from .images import load_traverse
+from .method import MatchResult, Method
+from .registry import method_class
+from .timing import StageTimer, peak_rss_mb, summarise
+from .traverse import DatasetPair
+
+ProgressFactory = Callable[[str, int], Callable[[int], None]]
+
+
+@dataclass
+class RunResult:
+    """Everything a run folder is written from."""
+
+    method: Method
+    pair: DatasetPair
+    result: MatchResult
+    metrics: dict[str, Any]
+    curve: PRCurve
+    correct: np.ndarray
+    timing: dict[str, Any]
+    model: dict[str, int]
+    settings: dict[str, Any] = field(default_factory=dict)
+
+
+def _load_images(method: Method, pair: DatasetPair, use_cache: bool,
+                 progress: ProgressFactory | None) -> tuple[Any, Any, float]:
+    prep = method.preprocess()
+    if prep is None:
+        return None, None, 0.0
+    start = time.perf_counter()
+    images = []
+    for role, trav in (("reference", pair.reference), ("query", pair.query)):
+        tick = progress(f"decoding {role} ({trav.name})", len(trav)) if progress else None
+        images.append(load_traverse(trav, prep, use_cache=use_cache, progress=tick))
+    return images[0], images[1], time.perf_counter() - start
+
+
+def run_method(method_name: str, config: dict[str, Any], pair: DatasetPair, seed: int = 0,
+               repeats: int = 1, warmup: int = 1, use_cache: bool = True,
+               progress: ProgressFactory | None = None) -> RunResult:
+    """Run ``method_name`` with ``config`` on ``pair``: ``warmup`` untimed and ``repeats`` timed runs.
+
+    Each repeat builds a fresh method instance from the same seed, so training is timed every time
+    and the results are identical; the metrics come from the last repeat.
+    """
+    cls = method_class(method_name)
+    probe = cls(seed=seed, **config)
+    probe.check_pair_lengths(len(pair.reference), len(pair.query))
+    ref_images, query_images, decode_s = _load_images(probe, pair, use_cache, progress)
+    samples: dict[str, list[float]] = {}
+    result = None
+    method = probe
+    total = warmup + repeats
+    tick = progress(f"running {probe.label}", total) if progress else None
+    for i in range(total):
+        method = probe if i == 0 else cls(seed=seed, **config)
+        timer = StageTimer(sync=_sync_for(method))
+        method.timer = timer
+        with timer("extract"):
+            ref_feats = method.extract(ref_images, pair.reference, "reference")
+            method.fit(ref_feats)
+            query_feats = method.extract(query_images, pair.query, "query")
+        with timer("match"):
+            result = method.match(ref_feats, query_feats)
+        if i >= warmup:
+            for stage, seconds in timer.times.items():
+                samples.setdefault(stage, []).append(seconds)
+        if tick:
+            tick(1)
+    assert result is not None
+    result.validate(len(pair.query), len(pair.reference), method.label)
+    metrics, curve, correct = evaluate(result, pair.ground_truth)
+    stages = {stage: summarise(values) for stage, values in samples.items()}
+    extract_s, match_s = stages["extract"]["median"], stages["match"]["median"]
+    timing = {
+        "extract_s": extract_s,
+        "match_s": match_s,
+        "per_query_s": (extract_s + match_s) / max(len(pair.query), 1),
+        "decode_s": decode_s,
+        "peak_rss_mb": peak_rss_mb(),
+        "repeats": repeats,
+        "warmup": warmup,
+        "spread": {k: {s: v for s, v in stages[k].items() if s != "median"} for k in ("extract", "match")},
+        "stages": stages,
+    }
+    return RunResult(method=method, pair=pair, result=result, metrics=metrics, curve=curve,
+                     correct=correct, timing=timing, model=method.model_size(len(pair.reference)),
+                     settings={"seed": seed, "repeats": repeats, "warmup": warmup, "cache": use_cache})
+
+
+def _sync_for(method: Method) -> Callable[[], None] | None:
+    """``torch.cuda.synchronize`` for methods running on a GPU, so the clock sees finished work."""
+    device = str(method.config.get("device", "cpu"))
+    if device.startswith("cuda"):
+        import torch
+
+        return torch.cuda.synchronize
+    return None

@@ -1,0 +1,54 @@
+"""The timing harness: named stages timed with ``perf_counter``, medians and spread over repeats."""
+
+from __future__ import annotations
+
+import resource
+import sys
+import time
+from contextlib import contextmanager
+from typing import Callable, Iterator
+
+import numpy as np
+
+
+class StageTimer:
+    """Accumulates wall time per named stage; nested stages are named ``outer/inner``.
+
+    Methods time their own sub-stages with ``with self.timer("difference"): ...``; the harness
+    opens the top-level ``extract`` and ``match`` stages. A ``sync`` callable (e.g.
+    ``torch.cuda.synchronize``) runs before every clock reading.
+    """
+
+    def __init__(self, sync: Callable[[], None] | None = None) -> None:
+        self.times: dict[str, float] = {}
+        self._stack: list[str] = []
+        self.sync = sync
+
+    @contextmanager
+    def __call__(self, name: str) -> Iterator[None]:
+        full = "/".join(self._stack + [name])
+        self._stack.append(name)
+        if self.sync:
+            self.sync()
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            if self.sync:
+                self.sync()
+            self.times[full] = self.times.get(full, 0.0) + time.perf_counter() - start
+            self._stack.pop()
+
+
+def summarise(samples: list[float]) -> dict[str, float]:
+    """Median and spread (min, quartiles, max) of repeated timings, in seconds."""
+    arr = np.asarray(samples, dtype=np.float64)
+    q25, med, q75 = np.percentile(arr, [25, 50, 75])
+    return {"median": float(med), "min": float(arr.min()), "q25": float(q25), "q75": float(q75),
+            "max": float(arr.max()), "n": int(arr.size)}
+
+
+def peak_rss_mb() -> float:
+    """Peak resident set size of this process so far, in MiB."""
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / (1024.0 * 1024.0) if sys.platform == "darwin" else peak / 1024.0
