@@ -105,6 +105,13 @@ class Dataset:
         })
 
     @classmethod
+    def example(cls, workdir: Path) -> dict[str, Any] | None:
+        """Keyword arguments (``root`` and options) for a tiny instance the conformance tests build
+        under ``workdir`` (e.g. a few images in the dataset's layout); None for datasets that need
+        nothing. Datasets that read files override this."""
+        return None
+
+    @classmethod
     def describe(cls) -> dict[str, Any]:
         doc = (cls.__doc__ or "").strip()
         return {"name": cls.name, "summary": cls.summary or doc.split("\n")[0],

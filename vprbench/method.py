@@ -9,6 +9,7 @@ stage, training included) and ``match(...)`` (the *match* stage), and evaluates 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
@@ -136,6 +137,16 @@ class Method:
     def min_length(self) -> int:
         """The shortest traverse the method can work on."""
         return 1
+
+    def max_unmatched(self, n_query: int) -> int:
+        """How many queries the method may leave unmatched by design (e.g. sequence ends)."""
+        return 0
+
+    @classmethod
+    def conformance_config(cls, workdir: Path, pair: Any) -> dict[str, Any]:
+        """Options for the shared conformance test on the small ``pair`` (a DatasetPair): e.g. files
+        the method needs, written under ``workdir``, or fewer epochs. Default: none."""
+        return {}
 
     # ---- shared -------------------------------------------------------------------------------
 
