@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import numpy as np
+
 from vprbench.dataset import Dataset
 from vprbench.registry import register_dataset
 from vprbench.traverse import Traverse
@@ -25,6 +29,20 @@ class GardensPoint(Dataset):
     default_tolerance = 2
     needs = "a folder with day_left/, day_right/, night_right/ of ImageNNN.jpg frames"
     root_folder = "gardens_point_walking"
+
+    @classmethod
+    def example(cls, workdir: Path) -> dict:
+        """Three folders of six tiny frames in the Gardens Point layout (for conformance tests)."""
+        import cv2
+
+        rng = np.random.default_rng(0)
+        base = [rng.integers(0, 256, (27, 48, 3), dtype=np.uint8) for _ in range(6)]
+        for name in cls.traverses:
+            folder = workdir / name
+            folder.mkdir(parents=True, exist_ok=True)
+            for i, image in enumerate(base):
+                cv2.imwrite(str(folder / f"Image{i:03d}.jpg"), image)
+        return {"root": workdir}
 
     def traverse(self, name: str) -> Traverse:
         self.check_traverse_name(name)

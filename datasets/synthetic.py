@@ -51,6 +51,10 @@ class Synthetic(Dataset):
             raise UserError(f"synthetic: width and height must be >= 8, got {c['width']}x{c['height']}")
         self._world: np.ndarray | None = None
 
+    @classmethod
+    def example(cls, workdir) -> dict:
+        return {"n": 40}
+
     @property
     def world(self) -> np.ndarray:
         if self._world is None:

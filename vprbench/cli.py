@@ -295,7 +295,7 @@ def compare_cmd(method_names, dataset_name, root, reference, query, tolerance, g
     from .report import markdown_table, tidy_table, wide_table
     from .runner import run_method
 
-    names = list(method_names) or [n for n in list_methods() if method_class(n).in_default_compare]
+    names = list(dict.fromkeys(method_names)) or [n for n in list_methods() if method_class(n).in_default_compare]
     union: dict[str, Any] = {}
     for name in names:
         union.update(method_class(name).default_config)

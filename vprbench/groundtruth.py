@@ -173,14 +173,25 @@ class _RestrictedUnpickler(pickle.Unpickler):
         raise pickle.UnpicklingError(f"refused global {module}.{name}")
 
 
-def _load_object_npy(path: Path) -> np.ndarray:
-    with open(path, "rb") as fh:
+def _read_npy_header(fh, path: Path) -> tuple[tuple, np.dtype]:
+    try:
         version = np.lib.format.read_magic(fh)
         reader = np.lib.format.read_array_header_1_0 if version == (1, 0) else \
             np.lib.format.read_array_header_2_0
-        shape, fortran, dtype = reader(fh)
-        if not dtype.hasobject:
-            raise UserError(f"{path}: not an object array")
+        shape, _fortran, dtype = reader(fh)
+    except (ValueError, OSError) as exc:
+        raise UserError(f"ground-truth file {str(path)!r} is not a valid .npy file ({exc})") from None
+    return shape, dtype
+
+
+def _npy_dtype(path: Path) -> np.dtype:
+    with open(path, "rb") as fh:
+        return _read_npy_header(fh, path)[1]
+
+
+def _load_object_npy(path: Path) -> np.ndarray:
+    with open(path, "rb") as fh:
+        shape, _dtype = _read_npy_header(fh, path)
         try:
             arr = _RestrictedUnpickler(io.BytesIO(fh.read())).load()
         except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError) as exc:
@@ -230,12 +241,12 @@ def load_ground_truth(path: str | Path, n_query: int, n_ref: int,
     suffix = path.suffix.lower()
     label = f"file {path.name}"
     if suffix == ".npy":
-        try:
-            arr = np.load(path, allow_pickle=False)
-        except ValueError:  # object array: parse it without executing anything
+        if _npy_dtype(path).hasobject:  # VPR-Bench rows: parse without executing anything
             rows = _load_object_npy(path)
             sets = _sets_from_rows(rows, n_query, path)
             return GroundTruth.from_sets(sets, n_ref, label, out_of_range=out_of_range)
+        try:
+            arr = np.load(path, allow_pickle=False)
         except Exception as exc:
             raise UserError(f"could not read ground-truth file {str(path)!r}: {exc}") from None
         if arr.ndim == 2 and (arr.dtype == bool or arr.shape in ((n_ref, n_query), (n_query, n_ref))):

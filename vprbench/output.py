@@ -120,7 +120,7 @@ def write_run_files(run: RunResult, folder: Path) -> None:
         fh.write("threshold,precision,recall\n")
         c = run.curve
         for t, p, r in zip(c.threshold, c.precision, c.recall):
-            fh.write(f"{_num(t)},{p!r},{r!r}\n")
+            fh.write(f"{_num(t)},{_num(p)},{_num(r)}\n")
     plot_pr_curves({run.method.label: run.curve}, folder / "pr_curve.png",
                    title=f"{run.pair.label}  (auc_pr {run.metrics['auc_pr']:.3f})")
 
