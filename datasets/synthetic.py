@@ -14,6 +14,8 @@ from vprbench.traverse import Traverse
 COLS_PER_M = 4
 VIEW = 40
 WORLD_ROWS = 20
+#: part of the cache key: bump when rendering changes, so cached frames of older renders are not reused
+RENDER_VERSION = 2
 
 
 @register_dataset
@@ -24,8 +26,10 @@ class Synthetic(Dataset):
     vertical "poles"); a frame is a crop of it centred on the camera's position, upsampled to
     ``width`` x ``height``. The query drives the route at a speed that varies smoothly within
     ``1 +- speed_jitter`` (so it has ``n`` frames but not one per metre), is shifted sideways by up
-    to ``shift`` world columns, and sees the world changed: darker, lower contrast, a gamma curve,
-    slowly varying illumination, blur and pixel noise, all scaled by ``change``.
+    to ``shift`` world columns, and sees a changed world (a second texture over everything,
+    re-painted buildings, parked cars) through a changed camera (darker, lower contrast, a gamma
+    curve, slowly varying illumination, blur and pixel noise), all scaled by ``change`` (0 = none;
+    the default 1.6 leaves single-frame ``sad`` at recall@1 of about 0.54 on 500 places).
 
     Positions are metres along the route, so the ground truth is a distance tolerance (default
     2 m). Frames are rendered on demand: ``--set n=20000`` costs no memory until a method decodes.
@@ -39,7 +43,7 @@ class Synthetic(Dataset):
     default_tolerance = 2.0
     tolerance_unit = "metres"
     default_config = {"n": 200, "seed": 0, "width": 128, "height": 64, "speed_jitter": 0.2,
-                      "shift": 2.0, "change": 1.0, "noise": 10.0}
+                      "shift": 2.0, "change": 1.6, "noise": 10.0}
 
     def check_config(self) -> None:
         c = self.config
@@ -50,6 +54,7 @@ class Synthetic(Dataset):
         if c["width"] < 8 or c["height"] < 8:
             raise UserError(f"synthetic: width and height must be >= 8, got {c['width']}x{c['height']}")
         self._world: np.ndarray | None = None
+        self._query_world: np.ndarray | None = None
 
     @classmethod
     def example(cls, workdir) -> dict:
@@ -60,6 +65,12 @@ class Synthetic(Dataset):
         if self._world is None:
             self._world = make_world(self.config["n"], self.config["seed"])
         return self._world
+
+    @property
+    def query_world(self) -> np.ndarray:
+        if self._query_world is None:
+            self._query_world = change_world(self.world, self.config["seed"], self.config["change"])
+        return self._query_world
 
     def positions(self, name: str) -> np.ndarray:
         """Camera positions along the route in metres (x) with the lateral shift (y, world columns)."""
@@ -77,7 +88,7 @@ class Synthetic(Dataset):
         self.check_traverse_name(name)
         pos = self.positions(name)
         c = self.config
-        key = f"{self.label}/{name}"
+        key = f"{self.label}/render-v{RENDER_VERSION}/{name}"
         if name == "reference":
             loader = lambda i: render(self.world, pos[i, 0], pos[i, 1], c["width"], c["height"])  # noqa: E731
         else:
@@ -85,7 +96,7 @@ class Synthetic(Dataset):
             light = 1.0 + 0.25 * c["change"] * smooth_noise(rng, c["n"], period=60)
 
             def loader(i: int) -> np.ndarray:
-                frame = render(self.world, pos[i, 0], pos[i, 1], c["width"], c["height"])
+                frame = render(self.query_world, pos[i, 0], pos[i, 1], c["width"], c["height"])
                 return change_appearance(frame, light[i], c["change"], c["noise"], seed=(c["seed"], 3, i))
         frames = [f"{key}/{i}" for i in range(c["n"])]
         return Traverse(name=name, frames=frames, loader=loader,
@@ -126,6 +137,28 @@ def make_world(n_places: int, seed: int) -> np.ndarray:
     world[WORLD_ROWS - 4:, :] = world[WORLD_ROWS - 4:, :] * 0.3 + 60  # road
     world += 128
     return np.clip(world, 0, 255).astype(np.uint8)
+
+
+def change_world(world: np.ndarray, seed: int, change: float) -> np.ndarray:
+    """The world as the query sees it: a "season" later, scaled by ``change``.
+
+    Local changes that patch normalisation cannot undo: a second noise field over everything
+    (foliage, snow), a third of the buildings re-painted, and parked "cars" by the road.
+    """
+    rng = np.random.default_rng([seed, 4])
+    rows, cols = world.shape
+    out = world.astype(np.float32)
+    coarse = rng.uniform(-1, 1, size=(rows // 4 + 2, cols // 6 + 2)).astype(np.float32)
+    along = np.stack([np.interp(np.arange(cols) / 6, np.arange(coarse.shape[1]), r) for r in coarse])
+    out += change * 55.0 * _upsample_rows(along, np.arange(rows) / 4.0)
+    n_blocks = max(1, cols // 30)
+    for s, w, t, v in zip(rng.integers(0, cols, n_blocks), rng.integers(4, 16, n_blocks),
+                          rng.integers(2, rows // 2 + 3, n_blocks), rng.uniform(-80, 80, n_blocks)):
+        out[t:rows - 4, s:s + w] += change * v
+    n_cars = max(1, cols // 40)
+    for s, w, v in zip(rng.integers(0, cols, n_cars), rng.integers(4, 9, n_cars), rng.uniform(-90, 90, n_cars)):
+        out[rows - 7:rows - 3, s:s + w] = 128 + change * v
+    return np.clip(out, 0, 255).astype(np.uint8)
 
 
 def _upsample_rows(grid: np.ndarray, rows: np.ndarray) -> np.ndarray:
