@@ -73,22 +73,32 @@ def dataset_options(func: Callable) -> Callable:
 
 
 def _resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth, clip, dataset_overrides):
+    """The pair the options name, with the query resampled last (so a --ground-truth file is
+    resampled with it)."""
     from .dataset import folder_pair
     from .groundtruth import load_ground_truth
     from .registry import get_dataset
+    from .resample import RESAMPLE_DEFAULTS, resample_pair
     from .traverse import DatasetPair
 
+    resampling = {k: v for k, v in dataset_overrides.items() if k in RESAMPLE_DEFAULTS}
+    own = {k: v for k, v in dataset_overrides.items() if k not in RESAMPLE_DEFAULTS}
+    if resampling:
+        from .config import merge_config
+
+        resampling = merge_config("resampling", RESAMPLE_DEFAULTS, resampling)
     if dataset_name is None and (reference or query):
         if not (reference and query):
             raise UserError("give both --reference DIR and --query DIR (or name a --dataset)")
-        if dataset_overrides:
-            raise UserError(f"dataset options {sorted(dataset_overrides)} need a named --dataset")
+        if own:
+            raise UserError(f"dataset options {sorted(own)} need a named --dataset")
         if ground_truth is None and tolerance is None:
             raise UserError("folders given without ground truth: add --tolerance K (index-aligned) "
                             "or --ground-truth FILE")
-        return folder_pair(reference, query, None if tolerance is None else int(tolerance),
+        pair = folder_pair(reference, query, None if tolerance is None else int(tolerance),
                            ground_truth, clip)
-    dataset = get_dataset(dataset_name or DEFAULT_DATASET, root=root, **dataset_overrides)
+        return resample_pair(pair, resampling)
+    dataset = get_dataset(dataset_name or DEFAULT_DATASET, root=root, **own)
     pair = dataset.pair(reference, query, tolerance)
     if ground_truth is not None:
         gt = load_ground_truth(ground_truth, len(pair.query), len(pair.reference),
@@ -96,15 +106,17 @@ def _resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth,
         pair = DatasetPair(pair.dataset, pair.reference, pair.query, gt,
                            config=pair.config | {"ground_truth": gt.description,
                                                  "ground_truth_file": str(ground_truth)})
-    return pair
+    return resample_pair(pair, resampling)
 
 
 def _dataset_defaults(dataset_name, reference, query) -> dict:
+    """Options a bare ``--set`` key may name on the dataset side (its own plus resampling)."""
     from .registry import dataset_class
+    from .resample import RESAMPLE_DEFAULTS
 
     if dataset_name is None and (reference or query):
-        return {}
-    return dict(dataset_class(dataset_name or DEFAULT_DATASET).default_config)
+        return dict(RESAMPLE_DEFAULTS)
+    return {**dataset_class(dataset_name or DEFAULT_DATASET).default_config, **RESAMPLE_DEFAULTS}
 
 
 def _method_config(method_name: str, overrides: dict, device: str | None) -> dict:
@@ -136,9 +148,10 @@ def _safe(text: str) -> str:
 
 
 def _metrics_table(rows: list[dict], title: str):
+    from rich.markup import escape
     from rich.table import Table
 
-    table = Table(title=title, title_style="bold", show_lines=False)
+    table = Table(title=escape(title), title_style="bold", show_lines=False)
     cols = [("method", "method"), ("auc_pr", "AUC-PR"), ("average_precision", "AP"),
             ("recall_at_1", "R@1"), ("recall_at_5", "R@5"), ("recall_at_10", "R@10"),
             ("recall_at_100_precision", "R@100%P"), ("max_f1", "maxF1"),
@@ -146,7 +159,7 @@ def _metrics_table(rows: list[dict], title: str):
     for key, head in cols:
         table.add_column(head, justify="left" if key == "method" else "right")
     for row in rows:
-        table.add_row(*[_cell(row.get(key)) for key, _ in cols])
+        table.add_row(*[escape(_cell(row.get(key))) for key, _ in cols])
     return table
 
 
@@ -198,6 +211,7 @@ def list_cmd(kind: str, as_json: bool) -> None:
                 item.pop("doc", None)
         click.echo(json.dumps(data, indent=2))
         return
+    from rich.markup import escape
     from rich.table import Table
 
     console = _console()
@@ -206,15 +220,16 @@ def list_cmd(kind: str, as_json: bool) -> None:
         for col in ("name", "summary", "stages"):
             table.add_column(col)
         for m in data["methods"]:
-            table.add_row(m["name"], m["summary"], ", ".join(m["stages"]))
+            table.add_row(*map(escape, (m["name"], m["summary"], ", ".join(m["stages"]))))
         console.print(table)
     if "datasets" in data:
         table = Table(title="datasets", title_style="bold")
         for col in ("name", "traverses", "default pair", "tolerance", "needs / looks in"):
             table.add_column(col)
         for d in data["datasets"]:
-            table.add_row(d["name"], ", ".join(d["traverses"]), " -> ".join(d["default_pair"]),
-                          f"{d['tolerance']:g} {d['tolerance_unit']}", f"{d['needs']} ({d['looks_in']})")
+            table.add_row(*map(escape, (d["name"], ", ".join(d["traverses"]), " -> ".join(d["default_pair"]),
+                                        f"{d['tolerance']:g} {d['tolerance_unit']}",
+                                        f"{d['needs']} ({d['looks_in']})")))
         console.print(table)
 
 
@@ -274,10 +289,12 @@ def run_cmd(method_name, dataset_name, root, reference, query, tolerance, ground
         run = run_method(method_name, config, pair, seed=seed, repeats=repeats, warmup=warmup,
                          use_cache=not no_cache, progress=factory)
     write_run(run, out, force=force)
+    from rich.markup import escape
+
     console = _console()
     console.print(_metrics_table([_row(run)], f"{pair.label}  ({run.metrics['n_queries']} queries, "
                                              f"{pair.ground_truth.description})"))
-    console.print(f"wrote {out}/")
+    console.print(escape(f"wrote {out}/"))
 
 
 @cli.command("compare")
@@ -326,8 +343,10 @@ def compare_cmd(method_names, dataset_name, root, reference, query, tolerance, g
             f"{len(pair.query)} queries against {len(pair.reference)} references; ground truth: "
             f"{pair.ground_truth.description}; seed {seed}, {repeats} timed repeat(s) after {warmup} warm-up.\n\n"
             + markdown_table(wide) + "\n![PR curves](pr_curves.png)\n")
+    from rich.markup import escape
+
     _console().print(_metrics_table([_row(r) for r, _ in runs], f"{pair.label}  ({pair.ground_truth.description})"))
-    _console().print(f"wrote {out}/ (report.md, summary.csv, one folder per method)")
+    _console().print(escape(f"wrote {out}/ (report.md, summary.csv, one folder per method)"))
 
 
 @cli.command("report")

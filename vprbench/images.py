@@ -93,6 +93,9 @@ def load_traverse(
     workers: int | None = None,
 ) -> np.ndarray:
     """All frames of ``traverse`` preprocessed: uint8 (N, H, W) grey or (N, H, W, 3) BGR."""
+    if traverse.decode_parent is not None:
+        parent, index = traverse.decode_parent
+        return load_traverse(parent, prep, use_cache, progress, workers)[index]
     key = traverse_cache_key(traverse, prep) if use_cache else None
     path = cache_dir() / f"{key}.npy" if key else None
     if path is not None and path.is_file():

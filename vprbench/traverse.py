@@ -90,6 +90,8 @@ class Traverse:
     timestamps: np.ndarray | None = None
     source_key: str | None = None
     original_index: np.ndarray | None = field(default=None, repr=False)
+    #: (parent traverse, indices) when frames are best decoded as the parent's, then picked
+    decode_parent: tuple["Traverse", np.ndarray] | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if self.positions is not None:
@@ -118,8 +120,13 @@ class Traverse:
     def is_files(self) -> bool:
         return self.loader is None
 
-    def subset(self, indices: Sequence[int], name: str | None = None) -> "Traverse":
-        """A traverse of the given frames in the given order (repeats allowed)."""
+    def subset(self, indices: Sequence[int], name: str | None = None,
+               share_decode: bool = False) -> "Traverse":
+        """A traverse of the given frames in the given order (repeats allowed).
+
+        ``share_decode`` decodes the whole parent (once, cached) and picks frames from it: right for
+        resamplings that show most frames of the parent, wrong for a short section of a long one.
+        """
         idx = np.asarray(indices, dtype=np.int64)
         if idx.size and (idx.min() < 0 or idx.max() >= len(self)):
             raise UserError(f"traverse {self.name!r} has {len(self)} frames; index out of range")
@@ -134,6 +141,7 @@ class Traverse:
             timestamps=None if self.timestamps is None else self.timestamps[idx],
             source_key=None if self.source_key is None else f"{self.source_key}|{_digest(idx)}",
             original_index=self.original_index[idx],
+            decode_parent=(self, idx) if share_decode else None,
         )
 
     @classmethod
