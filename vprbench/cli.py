@@ -300,9 +300,12 @@ def run_cmd(method_name, dataset_name, root, reference, query, tolerance, ground
 @cli.command("compare")
 @click.option("--method", "method_names", multiple=True,
               help="Method to compare (repeatable; default: every built-in method).")
+@click.option("--robustness", is_flag=True,
+              help="Also run every method under the standard query resamplings (speeds, offset, "
+                   "pauses, reverse), with front ends and the prior control added.")
 @dataset_options
 @handle_errors
-def compare_cmd(method_names, dataset_name, root, reference, query, tolerance, ground_truth,
+def compare_cmd(method_names, robustness, dataset_name, root, reference, query, tolerance, ground_truth,
                 clip_ground_truth, set_options, seed, device, repeats, warmup, no_cache, output, force):
     """Run several methods on one pair: a run folder each, summary.csv and report.md."""
     from .config import parse_set_options, split_set_options
@@ -313,6 +316,10 @@ def compare_cmd(method_names, dataset_name, root, reference, query, tolerance, g
     from .runner import run_method
 
     names = list(dict.fromkeys(method_names)) or [n for n in list_methods() if method_class(n).in_default_compare]
+    if robustness:
+        from .robustness import method_set
+
+        names = method_set(names)
     union: dict[str, Any] = {}
     for name in names:
         union.update(method_class(name).default_config)
@@ -323,6 +330,8 @@ def compare_cmd(method_names, dataset_name, root, reference, query, tolerance, g
     check_output(out, force)
     pair = _resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth,
                          clip_ground_truth, dataset_over)
+    if robustness:
+        return _robustness(names, configs, pair, seed, repeats, warmup, no_cache, out, force)
     progress, factory = _progress_factory()
     runs = []
     with atomic_folder(out, force) as tmp:
@@ -347,6 +356,40 @@ def compare_cmd(method_names, dataset_name, root, reference, query, tolerance, g
 
     _console().print(_metrics_table([_row(r) for r, _ in runs], f"{pair.label}  ({pair.ground_truth.description})"))
     _console().print(escape(f"wrote {out}/ (report.md, summary.csv, one folder per method)"))
+
+
+def _robustness(names, configs, pair, seed, repeats, warmup, no_cache, out, force) -> None:
+    from rich.markup import escape
+    from rich.table import Table
+
+    from .output import atomic_folder, write_run_files
+    from .robustness import derived, markdown, pivot, plot, run_robustness
+
+    progress, factory = _progress_factory()
+    with atomic_folder(out, force) as tmp:
+        def keep(condition: str, run) -> None:
+            folder = tmp / "runs" / _safe(condition) / _safe(run.method.label)
+            folder.mkdir(parents=True)
+            write_run_files(run, folder)
+
+        with (progress or _null()):
+            result = run_robustness(names, configs, pair, seed, repeats, warmup, not no_cache,
+                                    progress=factory, on_run=keep)
+        full = result.table
+        import pandas as pd
+
+        pd.concat([full, derived(full)], ignore_index=True).to_csv(tmp / "robustness.csv", index=False)
+        (tmp / "robustness.md").write_text(markdown(full, pair.label) + "\n![auc_pr](robustness.png)\n")
+        plot(full, tmp / "robustness.png", pair.label)
+    table = Table(title=escape(f"auc_pr under query resampling: {pair.label}"), title_style="bold")
+    p = pivot(full, "auc_pr")
+    table.add_column("method")
+    for col in p.columns:
+        table.add_column(escape(str(col)), justify="right")
+    for method, row in p.iterrows():
+        table.add_row(escape(str(method)), *[f"{v:.3f}" for v in row])
+    _console().print(table)
+    _console().print(escape(f"wrote {out}/ (robustness.md, robustness.csv, robustness.png, runs/)"))
 
 
 @cli.command("report")

@@ -101,6 +101,8 @@ class Method:
     stages: ClassVar[tuple[str, ...]] = ("extract", "match")
     #: True for methods that filter over the sequence of queries (for robustness reports)
     sequential: ClassVar[bool] = False
+    #: for a sequence method, the registered single-frame method it builds on (e.g. seqslam: sad)
+    front_end: ClassVar[str | None] = None
     #: False for methods that need user files (descriptors, weights): not run by a bare `compare`
     in_default_compare: ClassVar[bool] = True
 
@@ -170,4 +172,4 @@ class Method:
         doc = (cls.__doc__ or "").strip()
         return {"name": cls.name, "summary": cls.summary or doc.split("\n")[0],
                 "defaults": dict(cls.default_config), "stages": list(cls.stages),
-                "sequential": cls.sequential, "doc": doc}
+                "sequential": cls.sequential, "front_end": cls.front_end, "doc": doc}
