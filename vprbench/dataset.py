@@ -77,7 +77,8 @@ class Dataset:
         ref_index = {int(o): i for i, o in enumerate(reference.original_index)}
         if len(ref_index) != len(reference):
             raise UserError("a frame tolerance needs a reference without repeated frames")
-        if len(reference) == len(query) and (reference.original_index == query.original_index).all():
+        if len(reference) == len(query) and (reference.original_index == query.original_index).all() \
+                and (reference.original_index == np.arange(len(reference))).all():
             return GroundTruth.frame_tolerance(len(query), len(reference), int(tolerance))
         # resampled or cut traverses: tolerance on original indices, mapped back to positions
         order = np.argsort(reference.original_index, kind="stable")

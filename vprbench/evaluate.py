@@ -5,6 +5,9 @@ match counts as a wrong match with confidence -inf. Thresholds are the distinct 
 descending; at threshold t the accepted queries are those with confidence >= t (ties together).
 P = TP / (TP + FP) and R = TP / n_pos: recall is divided by the number of queries, not by the
 number of correct matches, so a method that is right for 10% of queries reaches at most R = 0.1.
+Where the ground truth carries an ``ignore`` set (VPR_Tutorial's soft-only matches, behind an
+option), a query whose best match lies only in it is left out of precision (neither TP nor FP) and
+still counts in the recall denominator; recall@K is unchanged.
 """
 
 from __future__ import annotations
@@ -96,7 +99,11 @@ def evaluate(result: MatchResult, gt: GroundTruth) -> tuple[dict, PRCurve, np.nd
     counted = gt.has_positive
     n_pos = int(counted.sum())
     confidence = np.where(result.best >= 0, result.confidence, -np.inf)
-    curve = pr_curve(correct[counted], confidence[counted], n_pos)
+    in_curve = counted
+    if gt.ignore is not None:  # best match only in the ignore set: neither TP nor FP (recall: a miss)
+        ignored = counted & ~correct & gt.ignore.contains(np.arange(gt.n_query), result.best)
+        in_curve = counted & ~ignored
+    curve = pr_curve(correct[in_curve], confidence[in_curve], n_pos)
     metrics = {
         "auc_pr": auc_pr(curve),
         "average_precision": average_precision(curve),
@@ -109,6 +116,8 @@ def evaluate(result: MatchResult, gt: GroundTruth) -> tuple[dict, PRCurve, np.nd
         "n_queries_total": int(gt.n_query),
         "n_unmatched": int((result.best < 0).sum()),
     }
+    if gt.ignore is not None:
+        metrics["n_ignored"] = int((counted & ~in_curve).sum())
     topk = result.topk
     if topk is None and result.scores is not None:
         from .method import top_k

@@ -18,13 +18,22 @@ from .errors import UserError
 
 
 class GroundTruth:
-    """Per-query sets of correct reference indices (CSR: ``indices[indptr[q]:indptr[q+1]]``)."""
+    """Per-query sets of correct reference indices (CSR: ``indices[indptr[q]:indptr[q+1]]``).
 
-    def __init__(self, indptr: np.ndarray, indices: np.ndarray, n_ref: int, description: str) -> None:
+    ``ignore`` (optional, same shape) holds references that are neither right nor wrong, e.g.
+    VPR_Tutorial's GTsoft: a best match in it but not in the correct set leaves precision alone.
+    """
+
+    def __init__(self, indptr: np.ndarray, indices: np.ndarray, n_ref: int, description: str,
+                 ignore: "GroundTruth | None" = None) -> None:
         self.indptr = np.asarray(indptr, dtype=np.int64)
         self.indices = np.asarray(indices, dtype=np.int64)
         self.n_ref = int(n_ref)
         self.description = description
+        if ignore is not None and (ignore.n_query != self.n_query or ignore.n_ref != self.n_ref):
+            raise UserError(f"ignore set is {ignore.n_query} x {ignore.n_ref}, ground truth "
+                            f"{self.n_query} x {self.n_ref}; give both for the same pair")
+        self.ignore = ignore
 
     @property
     def n_query(self) -> int:

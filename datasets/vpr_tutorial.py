@@ -1,0 +1,147 @@
+"""VPR_Tutorial's layout: a reference and a query image folder with GThard/GTsoft boolean matrices."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vprbench.dataset import Dataset
+from vprbench.errors import UserError
+from vprbench.groundtruth import GroundTruth
+from vprbench.registry import register_dataset
+from vprbench.traverse import Traverse
+
+SOFT_MODES = ("off", "ignore", "correct")
+
+
+@register_dataset
+class VPRTutorialFormat(Dataset):
+    """Two image folders under ROOT and boolean ground-truth matrices, as in VPR_Tutorial.
+
+    Layout: ``ROOT/<reference>/``, ``ROOT/<query>/`` (default names ``reference`` and ``query``;
+    any subfolder can be named with ``--reference``/``--query``, e.g. StLucia's ``100909_0845`` and
+    ``180809_1545``) and ``ROOT/GT.npz`` holding ``GThard`` and ``GTsoft``, or ``ROOT/GThard.npy``
+    and ``ROOT/GTsoft.npy``. The matrices are [references x queries], VPR_Tutorial's orientation
+    (a [queries x references] matrix is accepted where the shape tells them apart; a square one
+    is read as [references x queries]). ``gt_file`` names another ``.npz`` in ROOT.
+
+    How the soft ground truth enters the metrics (``soft``):
+
+    - ``off`` (default, metric spec v1): a best match is correct when it is in GThard; GTsoft is
+      not read.
+    - ``ignore``: as VPR_Tutorial does, a best match that is in GTsoft but not in GThard is
+      excluded from precision (neither a true nor a false positive); the query still counts in
+      the recall denominator and recall@K is unchanged. ``metrics.json`` reports ``n_ignored``.
+    - ``correct``: GTsoft is the ground truth (every soft match counts as correct).
+
+    The tolerance is in the matrices, so ``--tolerance`` has no effect. ``strict=true`` refuses
+    non-image files in the image folders instead of skipping them with a warning.
+    """
+
+    name = "vpr-tutorial-format"
+    summary = "VPR_Tutorial layout: two image folders + GThard/GTsoft matrices"
+    traverses = ("reference", "query")
+    default_reference = "reference"
+    default_query = "query"
+    default_tolerance = 0
+    default_config: dict[str, Any] = {"gt_file": "GT.npz", "soft": "off", "strict": False}
+    needs = ("two image folders (reference/ and query/ unless named) and GT.npz with GThard and "
+             "GTsoft [references x queries], or GThard.npy (+ GTsoft.npy)")
+    root_folder = "vpr_tutorial"
+
+    def check_config(self) -> None:
+        if self.config["soft"] not in SOFT_MODES:
+            raise UserError(f"vpr-tutorial-format: soft must be one of {', '.join(SOFT_MODES)}, "
+                            f"got {self.config['soft']!r}")
+
+    def check_traverse_name(self, name: str) -> None:
+        if name in self.traverses:
+            return
+        root = self.root  # any subfolder of ROOT is a traverse
+        if name and "/" not in name and name not in (".", "..") and (root / name).is_dir():
+            return
+        folders = sorted(p.name for p in root.iterdir() if p.is_dir())
+        raise UserError(f"dataset {self.name!r} has no traverse {name!r}; choose a folder of {root}: "
+                        f"{', '.join(folders) or '(none)'}")
+
+    def traverse(self, name: str) -> Traverse:
+        self.check_traverse_name(name)
+        return Traverse.from_folder(self.root / name, name=name, role=f"vpr-tutorial-format {name}",
+                                    strict=self.config["strict"])
+
+    def matrices(self) -> tuple[np.ndarray, np.ndarray | None, str]:
+        """(GThard, GTsoft or None, where from), as stored."""
+        need_soft = self.config["soft"] != "off"
+        npz = self.root / self.config["gt_file"]
+        if npz.is_file():
+            try:
+                with np.load(npz, allow_pickle=False) as data:
+                    keys = list(data.keys())
+                    if "GThard" not in keys:
+                        raise UserError(f"{npz} holds {keys}; expected arrays GThard and GTsoft")
+                    if need_soft and "GTsoft" not in keys:
+                        raise UserError(f"{npz} has no GTsoft, which soft={self.config['soft']} needs; "
+                                        "add it or use soft=off")
+                    return data["GThard"], data["GTsoft"] if need_soft else None, npz.name
+            except UserError:
+                raise
+            except Exception as exc:
+                raise UserError(f"could not read ground-truth file {str(npz)!r}: {exc}") from None
+        hard, soft = self.root / "GThard.npy", self.root / "GTsoft.npy"
+        if not hard.is_file():
+            raise UserError(f"vpr-tutorial-format: neither {npz.name} nor GThard.npy in {self.root}; "
+                            f"{self.needs}")
+        if need_soft and not soft.is_file():
+            raise UserError(f"vpr-tutorial-format: soft={self.config['soft']} needs GTsoft.npy beside "
+                            f"{hard.name} in {self.root}; add it or use soft=off")
+        return _load_bool(hard), _load_bool(soft) if need_soft else None, "GThard.npy"
+
+    def ground_truth(self, reference: Traverse, query: Traverse, tolerance: float) -> GroundTruth:
+        if tolerance:
+            warnings.warn(f"{self.name}: --tolerance {tolerance:g} is ignored; the tolerance is in the "
+                          "ground-truth file")
+        hard, soft, source = self.matrices()
+        n_q, n_r = len(query), len(reference)
+        mode = self.config["soft"]
+        if mode == "correct":
+            hard, soft = _as_bool(hard, "GThard"), _as_bool(soft, "GTsoft")
+            if hard.shape != soft.shape:
+                raise UserError(f"{source}: GThard is {hard.shape} but GTsoft {soft.shape}; "
+                                "they must have the same shape")
+            return GroundTruth.from_matrix(hard | soft, n_q, n_r, f"{source}: GTsoft as correct")
+        gt = GroundTruth.from_matrix(hard, n_q, n_r, f"{source}: GThard")
+        if mode == "ignore":
+            ignore = GroundTruth.from_matrix(soft, n_q, n_r, "GTsoft")
+            gt = GroundTruth(gt.indptr, gt.indices, gt.n_ref, f"{source}: GThard, soft-only ignored",
+                             ignore=ignore)
+        return gt
+
+    @classmethod
+    def example(cls, workdir: Path) -> dict[str, Any]:
+        """Eight tiny frames per folder, GThard = identity, GTsoft = band of +-2 (as [db x q])."""
+        from vprbench.datasets._common import write_images
+
+        root = workdir / "vpr_tutorial"
+        write_images(root / "reference", [f"{i:03d}.jpg" for i in range(8)])
+        write_images(root / "query", [f"{i:03d}.jpg" for i in range(8)], variant=1)
+        idx = np.arange(8)
+        np.savez(root / "GT.npz", GThard=np.eye(8, dtype=bool),
+                 GTsoft=np.abs(idx[:, None] - idx[None, :]) <= 2)
+        return {"root": root}
+
+
+def _as_bool(matrix: np.ndarray, source: str) -> np.ndarray:
+    m = np.asarray(matrix)
+    if m.dtype != bool and not np.isin(m, (0, 1)).all():
+        raise UserError(f"{source}: ground-truth matrix must be boolean (0/1), got values of {m.dtype}")
+    return m.astype(bool)
+
+
+def _load_bool(path: Path) -> np.ndarray:
+    try:
+        return np.load(path, allow_pickle=False)
+    except Exception as exc:
+        raise UserError(f"could not read ground-truth file {str(path)!r} as a boolean matrix: {exc}") from None
