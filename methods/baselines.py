@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 
 from vprbench.errors import UserError
-from vprbench.images import Preprocess, patch_normalise
+from vprbench.frontends import PATCH_NORMALISED_DEFAULTS, PatchNormalised
 from vprbench.kernels import sad_matrix
 from vprbench.method import MatchResult, Method
 from vprbench.registry import register_method
 
 
 @register_method
-class SAD(Method):
+class SAD(PatchNormalised, Method):
     """Sum of absolute differences between patch-normalised thumbnails, nearest neighbour.
 
     Frames are converted to grey, resized to ``width`` x ``height`` (64 x 32, OpenSeqSLAM's size)
@@ -27,21 +27,13 @@ class SAD(Method):
 
     name = "sad"
     summary = "patch-normalised 64x32 SAD, nearest neighbour (single frame)"
-    default_config = {"width": 64, "height": 32, "patch": 8, "interpolation": "area",
-                      "confidence": "distance", "rwindow": 10}
+    default_config = {**PATCH_NORMALISED_DEFAULTS, "confidence": "distance", "rwindow": 10}
 
     def check_config(self) -> None:
         if self.config["confidence"] not in ("distance", "ratio"):
             raise UserError(f"sad: confidence must be 'distance' or 'ratio', got {self.config['confidence']!r}")
         if self.config["patch"] < 2:
             raise UserError(f"sad: patch must be >= 2 pixels, got {self.config['patch']}")
-
-    def preprocess(self) -> Preprocess:
-        c = self.config
-        return Preprocess(width=c["width"], height=c["height"], grey=True, interpolation=c["interpolation"])
-
-    def extract(self, images, traverse, role):
-        return patch_normalise(images, self.config["patch"])
 
     def match(self, reference_features, query_features) -> MatchResult:
         with self.timer("difference"):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from vprbench.errors import UserError
-from vprbench.images import Preprocess, patch_normalise
+from vprbench.frontends import PATCH_NORMALISED_DEFAULTS, PatchNormalised
 from vprbench.kernels import sad_matrix
 from vprbench.method import TOP_K, MatchResult, Method
 from vprbench.registry import register_method
@@ -15,7 +15,7 @@ KEEP_SCORES_LIMIT = 25_000_000
 
 
 @register_method
-class Prior(Method):
+class Prior(PatchNormalised, Method):
     """Appearance for the first ``k`` queries only, then dead reckoning at a fixed ``velocity``.
 
     The first ``k`` queries are compared with every reference by the ``sad`` front end (grey
@@ -36,7 +36,7 @@ class Prior(Method):
 
     name = "prior"
     summary = "control: sad for the first k queries, then a fixed speed, appearance ignored"
-    default_config = {"k": 10, "velocity": 1.0, "width": 64, "height": 32, "patch": 8, "interpolation": "area"}
+    default_config = {"k": 10, "velocity": 1.0, **PATCH_NORMALISED_DEFAULTS}
     sequential = True
 
     def check_config(self) -> None:
@@ -44,13 +44,6 @@ class Prior(Method):
             raise UserError(f"prior: k must be >= 1 query, got {self.config['k']}")
         if self.config["velocity"] <= 0:
             raise UserError(f"prior: velocity must be > 0 places per frame, got {self.config['velocity']}")
-
-    def preprocess(self) -> Preprocess:
-        c = self.config
-        return Preprocess(width=c["width"], height=c["height"], grey=True, interpolation=c["interpolation"])
-
-    def extract(self, images, traverse, role):
-        return patch_normalise(images, self.config["patch"])
 
     def match(self, reference_features, query_features) -> MatchResult:
         n_ref, n_query = len(reference_features), len(query_features)
