@@ -47,6 +47,7 @@ class VPRTutorialFormat(Dataset):
     default_reference = "reference"
     default_query = "query"
     default_tolerance = 0
+    tolerance_unit = "file"
     default_config: dict[str, Any] = {"gt_file": "GT.npz", "soft": "off", "strict": False}
     needs = ("two image folders (reference/ and query/ unless named) and GT.npz with GThard and "
              "GTsoft [references x queries], or GThard.npy (+ GTsoft.npy)")

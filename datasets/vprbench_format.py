@@ -39,6 +39,7 @@ class VPRBenchFormat(Dataset):
     default_reference = "ref"
     default_query = "query"
     default_tolerance = 0
+    tolerance_unit = "file"
     default_config: dict[str, Any] = {"gt_file": GT_FILE, "strict": False}
     needs = f"a VPR-Bench dataset folder: ref/ and query/ of images and {GT_FILE}"
     root_folder = "vprbench"

@@ -116,7 +116,7 @@ def test_dataset_declares_itself(name):
     info = cls.describe()
     assert info["summary"] and info["needs"] and info["looks_in"]
     assert cls.default_reference in cls.traverses and cls.default_query in cls.traverses
-    assert cls.tolerance_unit in ("frames", "metres")
+    assert cls.tolerance_unit in ("frames", "metres", "file")
 
 
 @pytest.mark.parametrize("name", DATASETS)

@@ -228,8 +228,9 @@ def list_cmd(kind: str, as_json: bool) -> None:
             table.add_column(col)
         for d in data["datasets"]:
             table.add_row(*map(escape, (d["name"], ", ".join(d["traverses"]), " -> ".join(d["default_pair"]),
-                                        f"{d['tolerance']:g} {d['tolerance_unit']}",
-                                        f"{d['needs']} ({d['looks_in']})")))
+                                        "in file" if d["tolerance_unit"] == "file" else f"{d['tolerance']:g} {d['tolerance_unit']}",
+                                        d["needs"] if d["looks_in"] == "built in"
+                                        else f"{d['needs']} (looks in {d['looks_in']})")))
         console.print(table)
 
 

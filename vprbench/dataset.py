@@ -19,7 +19,8 @@ class Dataset:
 
     Subclasses set ``name``, ``summary``, ``traverses`` (names), ``default_reference`` and
     ``default_query``, ``default_tolerance`` (frames, or metres where ``tolerance_unit`` says so)
-    and implement :meth:`traverse`. Index-aligned datasets need nothing else; others override
+    and implement :meth:`traverse`. ``tolerance_unit`` is "frames", "metres", or "file" for datasets
+    whose ground-truth file fixes the correct references. Index-aligned datasets need nothing else; others override
     :meth:`ground_truth`. ``needs`` says in words what must be on disk, ``root_folder`` the folder
     name looked for under ``$VPRBENCH_DATA`` when no ``--root`` is given.
     """
