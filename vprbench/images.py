@@ -22,6 +22,7 @@ from .errors import UserError
 from .traverse import Traverse
 
 INTERPOLATIONS = ("area", "lanczos", "linear", "cubic", "nearest")
+_PATCH_BLOCK = 2048
 
 
 @dataclass(frozen=True)
@@ -146,10 +147,15 @@ def patch_normalise(images: np.ndarray, patch: int = 8, round_to_uint8: bool = T
     do not fill a whole patch are normalised as a smaller patch. With ``round_to_uint8`` the result
     is uint8, clipped to 0..255; otherwise float32 without the offset and rounding.
     """
-    images = np.asarray(images, dtype=np.float32)
+    images = np.asarray(images)
     squeeze = images.ndim == 2
     if squeeze:
         images = images[None]
+    if len(images) > _PATCH_BLOCK:  # bounded float32 temporaries for long traverses
+        parts = [patch_normalise(images[i:i + _PATCH_BLOCK], patch, round_to_uint8)
+                 for i in range(0, len(images), _PATCH_BLOCK)]
+        return np.concatenate(parts)
+    images = images.astype(np.float32)
     n, h, w = images.shape
     out = np.empty_like(images)
     for y in range(0, h, patch):

@@ -1,23 +1,86 @@
-"""Fast, exact distance kernels shared by methods (SAD between patch-normalised images)."""
+"""Fast, exact distance kernels shared by methods (SAD between patch-normalised images).
+
+:func:`sad_matrix` returns the mean absolute difference per pixel. For uint8 images (what
+patch normalisation produces) the sums are exact integers from OpenCV's SIMD L1 kernel
+(``cv2.batchDistance``, int32 output), one reference against a block of queries per call so the
+query block stays in cache; the division by the pixel count is then one correctly rounded
+float32 division, identical to computing the mean in float64 and casting. OpenCV runs each call
+on one core, so the references are shared out over threads. On the 2-core EPYC this is 15-25x
+faster than ``torch.cdist(p=1)`` or an exact bit-plane GEMM (figures:
+``reports/seqslam_benchmark.md``). Other dtypes go through ``torch.cdist`` in float64.
+"""
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
+#: largest pixel count whose uint8 SAD fits in int32
+_INT32_PIXELS = (2**31 - 1) // 255
 
-def sad_matrix(query: np.ndarray, reference: np.ndarray, block: int = 256) -> np.ndarray:
+
+def sad_matrix(query: np.ndarray, reference: np.ndarray, block: int = 512,
+               threads: int | None = None) -> np.ndarray:
     """Mean absolute difference per pixel, (n_query, n_ref) float32, computed in query blocks.
 
     Inputs are (N, ...) arrays of equal pixel count; memory grows with ``block x n_ref``.
+    ``threads`` (default: all cores, at most 8) split the references of the uint8 kernel.
     """
+    q = query.reshape(len(query), -1)
+    r = reference.reshape(len(reference), -1)
+    if q.shape[1] != r.shape[1]:
+        raise ValueError(f"sad_matrix: {q.shape[1]} query pixels against {r.shape[1]} reference pixels")
+    n_pixels = q.shape[1]
+    out = np.empty((q.shape[0], r.shape[0]), dtype=np.float32)
+    if out.size == 0:
+        return out
+    if n_pixels == 0:
+        out[...] = 0.0
+        return out
+    small = q.dtype == np.uint8 and r.dtype == np.uint8 and n_pixels <= _INT32_PIXELS
+    for start in range(0, q.shape[0], block):
+        rows = q[start:start + block]
+        if small:
+            sums = _sad_sums_u8(rows, r, threads or min(os.cpu_count() or 1, 8))
+            np.divide(sums, np.float32(n_pixels), out=out[start:start + block], dtype=np.float32)
+        else:
+            out[start:start + block] = _sad_mean_torch(rows, r)
+    return out
+
+
+def _sad_sums_u8(query: np.ndarray, reference: np.ndarray, threads: int = 1) -> np.ndarray:
+    """Exact integer sums of |q - r| for uint8 rows, (n_query, n_ref) int32.
+
+    OpenCV runs this call on one core and releases the GIL, so ``threads`` Python threads each
+    take a contiguous share of the references."""
+    import cv2
+
+    query = np.ascontiguousarray(query)
+    reference = np.ascontiguousarray(reference)
+    n_ref = len(reference)
+    sums = np.empty((len(query), n_ref), dtype=np.int32)
+
+    def work(j0: int, j1: int) -> None:
+        for j in range(j0, j1):
+            dist, _ = cv2.batchDistance(query, reference[j:j + 1], cv2.CV_32S, normType=cv2.NORM_L1, K=1)
+            sums[:, j] = dist[:, 0]
+
+    if threads <= 1 or len(query) * n_ref < 20_000:
+        work(0, n_ref)
+    else:
+        edges = np.linspace(0, n_ref, threads + 1).astype(int)
+        with ThreadPoolExecutor(threads) as pool:
+            list(pool.map(work, edges[:-1], edges[1:]))
+    return sums
+
+
+def _sad_mean_torch(query: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Mean |q - r| per pixel for any numeric dtype (float64 arithmetic)."""
     import torch
 
-    q = torch.from_numpy(np.ascontiguousarray(query.reshape(len(query), -1), dtype=np.float32))
-    r = torch.from_numpy(np.ascontiguousarray(reference.reshape(len(reference), -1), dtype=np.float32))
-    n_pixels = max(q.shape[1], 1)
-    out = np.empty((q.shape[0], r.shape[0]), dtype=np.float32)
+    qt = torch.from_numpy(np.ascontiguousarray(query, dtype=np.float64))
+    rt = torch.from_numpy(np.ascontiguousarray(reference, dtype=np.float64))
     with torch.no_grad():
-        for start in range(0, q.shape[0], block):
-            d = torch.cdist(q[start:start + block], r, p=1)
-            out[start:start + block] = (d / n_pixels).numpy()
-    return out
+        return (torch.cdist(qt, rt, p=1) / qt.shape[1]).numpy().astype(np.float32)

@@ -1,0 +1,81 @@
+"""SeqSLAM (Milford & Wyeth, ICRA 2012) with OpenSeqSLAM's defaults."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from vprbench.errors import UserError
+from vprbench.images import Preprocess, patch_normalise
+from vprbench.kernels import sad_matrix
+from vprbench.method import MatchResult, Method
+from vprbench.registry import register_method
+from vprbench.seqsearch import (SEQSLAM_DEFAULTS, DifferenceRows, seqslam_match,
+                                seqslam_min_length, seqslam_options, seqslam_unmatched)
+
+#: keep the full score matrix up to this many entries when ``keep_scores=auto``
+KEEP_SCORES_LIMIT = 25_000_000
+
+
+@register_method
+class SeqSLAM(Method):
+    """SeqSLAM: patch-normalised 64x32 SAD, local contrast enhancement, sequence search.
+
+    Front end (OpenSeqSLAM): grey, resize to ``width`` x ``height`` (64 x 32) with ``interpolation``
+    (Lanczos: OpenCV's Lanczos4, which unlike MATLAB's imresize lanczos3 does not widen its kernel
+    when shrinking, i.e. no antialiasing; ``interpolation=area`` is the antialiased choice), ``patch`` x
+    ``patch`` patch normalisation ``127 + round((p - mean) / std)`` as uint8 (a flat patch gives 0),
+    and the difference matrix ``D`` = mean absolute difference per pixel (exact, in blocks of
+    queries, computed as the back end asks for rows). OpenSeqSLAM divides by the number of images
+    instead; contrast enhancement and the ratio test are scale invariant, so this changes neither
+    matches nor confidences. Grey uses OpenCV's 0.299/0.587/0.114 weights (MATLAB: 0.2989/0.5870/0.1140).
+
+    Back end (:mod:`vprbench.seqsearch`, shared with other front ends): contrast enhancement over
+    ``R`` = 10 reference rows, centred search of ``ds`` = 10 over velocities 0.8 .. 1.2 step 0.1,
+    best match with the ratio test outside ``Rwindow`` = 10; confidence = 1 - best / second. The
+    switches ``search``, ``even_ds``, ``rounding``, ``vgrid``, ``enhance_window``,
+    ``ratio_window`` and ``precision`` pick between public implementations (see seqsearch), and
+    ``block`` (0 = automatic) only bounds memory. The first ds//2 and last ds - ds//2 queries
+    have no full sequence and stay unmatched. ``keep_scores=auto`` keeps S only up to
+    25 M entries (``true``/``false`` force it); without S, recall@5/10 come from the top 10.
+    """
+
+    name = "seqslam"
+    summary = "SeqSLAM (OpenSeqSLAM defaults): patch-normalised SAD + sequence search"
+    sequential = True
+    default_config = {"width": 64, "height": 32, "patch": 8, "interpolation": "lanczos",
+                      **SEQSLAM_DEFAULTS, "keep_scores": "auto"}
+
+    def check_config(self) -> None:
+        c = self.config
+        if c["patch"] < 2:
+            raise UserError(f"seqslam: patch must be >= 2 pixels, got {c['patch']}")
+        if c["keep_scores"] not in ("auto", "true", "false"):
+            raise UserError(f"seqslam: keep_scores must be auto, true or false, got {c['keep_scores']!r}")
+        seqslam_options(**self.backend_options())
+
+    def backend_options(self) -> dict[str, Any]:
+        return {k: self.config[k] for k in SEQSLAM_DEFAULTS}
+
+    def preprocess(self) -> Preprocess:
+        c = self.config
+        return Preprocess(width=c["width"], height=c["height"], grey=True, interpolation=c["interpolation"])
+
+    def extract(self, images, traverse, role):
+        return patch_normalise(images, self.config["patch"])
+
+    def match(self, reference_features, query_features) -> MatchResult:
+        n_query, n_ref = len(query_features), len(reference_features)
+        difference = DifferenceRows(
+            (n_query, n_ref), lambda a, b: sad_matrix(query_features[a:b], reference_features))
+        keep = self.config["keep_scores"]
+        keep_scores = keep == "true" or (keep == "auto" and n_query * n_ref <= KEEP_SCORES_LIMIT)
+        return seqslam_match(difference, timer=self.timer, keep_scores=keep_scores,
+                             **self.backend_options())
+
+    def min_length(self) -> int:
+        opts = self.backend_options()
+        return seqslam_min_length(**opts)
+
+    def max_unmatched(self, n_query: int) -> int:
+        return seqslam_unmatched(n_query, **self.backend_options())
+

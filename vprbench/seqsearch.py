@@ -1,0 +1,416 @@
+"""SeqSLAM's temporal back end (Milford & Wyeth, ICRA 2012; OpenSeqSLAM by Suenderhauf, 2013).
+
+:func:`seqslam_match` takes any difference matrix ``D`` (n_query, n_ref), LOWER = more similar
+(front ends with similarities pass ``-S`` or ``1 - S``), and runs OpenSeqSLAM's two steps:
+
+1. **Local contrast enhancement** (``R``): for reference ``i`` and query ``j``,
+   ``E[j, i] = (D[j, i] - mean_W D[j, .]) / std_W D[j, .]``, mean and sample std over the window
+   ``W`` of reference rows around ``i`` (truncated at the ends). ``enhance_window="inclusive"``
+   (default, OpenSeqSLAM and pySeqSLAM) takes ``i - R//2 .. i + R//2``, 11 rows for R = 10;
+   ``"half-open"`` takes ``i - R//2 .. i - R//2 + R - 1`` (10 rows). A window with no spread
+   (variance below 1e-12 of the query's overall variance) gives 0. ``R = 0`` switches it off.
+   Then ``E -= min(E)`` over the whole matrix, as OpenSeqSLAM does; every finite trajectory has
+   ds + 1 terms, so this is applied at the end as a constant, which lets the matrix stream.
+2. **Sequence search** (``ds``, ``vmin``, ``vmax``, ``vstep``): a trajectory of velocity ``v`` covers
+   ds + 1 query frames; ``score(q, c) = min_v sum_k E[q + dq_k, c + dr_k(v)]``, with a trajectory
+   that leaves the reference traverse scoring +inf. ``search="centred"`` (default, OpenSeqSLAM's
+   code) uses queries ``q - ds//2 .. q - ds//2 + ds`` and ``dr_k = step(k v) - ds//2``: the match is
+   the reference at the centre of the v = 1 trajectory, exactly OpenSeqSLAM's "argmin + ds/2".
+   ``search="backward"`` (causal, as the paper describes) uses queries ``q - ds .. q`` and
+   ``dr_k = -step((ds - k) v)``: every velocity ends at the matched reference. ``step`` is floor
+   (``rounding="floor"``, OpenSeqSLAM) or round half up (``"round"``, OpenSeqSLAM2), computed as
+   ``floor(x + 1e-9)`` so that decimal velocities give the intended integers. Identical
+   trajectories are searched once.
+
+Velocities: ``vgrid="vstep"`` (default) searches ``vmin, vmin + vstep, ... <= vmax``;
+``vgrid="moves"`` is OpenSeqSLAM's rule: every whole displacement ``vmin*ds, vmin*ds + 1, ...
+<= vmax*ds`` over ds steps, ``v = move / ds`` (vstep unused). Both give 0.8 .. 1.2 for ds = 10.
+
+Odd and even ds: OpenSeqSLAM rounds an odd ds up to even (``even_ds=True`` does the same); by
+default ds is used as given. For odd ds the centred sequence has ds//2 frames before the query
+and ds//2 + 1 after it, and the centre reference is likewise ``start + ds//2``. Queries without a
+full sequence (ds//2 at the start and ds - ds//2 at the end, or the first ds when backward) are
+unmatched: best -1, confidence -inf, topk -1 (metric spec v1 counts them as wrong).
+
+Best match and confidence: ``best = argmin_c score(q, c)`` (first on ties); ``second`` = the lowest
+score outside the ratio window around it: ``ratio_window="inclusive"`` (default, OpenSeqSLAM's
+MATLAB) excludes ``|c' - best| <= Rwindow//2`` (11 wide for 10), ``"half-open"`` (pySeqSLAM)
+excludes ``best - Rwindow//2 <= c' < best - Rwindow//2 + Rwindow`` (10 wide). The ratio is
+``rho = score_best / second`` in [0, 1] (lower = more distinctive; OpenSeqSLAM's PR sweep
+thresholds it); the confidence is ``1 - rho``, a decreasing function of rho, so its PR curve is
+OpenSeqSLAM's. ``second = inf`` gives rho = 0; ``score_best = second = 0`` gives rho = 1.
+
+The scores ``S[q, c] = -score(q, c)`` (higher = better); entries with no finite trajectory and the
+unmatched rows hold a finite floor, ``min(finite S) - 1``. topk are the ten lowest sequence scores
+(-1 where no finite trajectory). Scaling D (per pixel, as here, or OpenSeqSLAM's per image) changes
+neither matches nor confidences: contrast enhancement and the ratio are both scale invariant.
+
+Memory: query rows are processed in blocks (with ds rows of overlap carried over), so the
+peak grows with n_ref x block; ``D`` may be a :class:`DifferenceRows` that computes its rows on
+demand, and the full S is kept only with ``keep_scores``. ``block`` (queries per block) and
+``threads`` (0 = automatic) change neither results nor their bits: rows are independent and each
+entry is computed in the same order. Arithmetic is in ``precision``
+(float32, OpenSeqSLAM's MATLAB single; or float64); window statistics are taken in float64.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import nullcontext
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from .config import merge_config
+from .errors import UserError
+from .method import TOP_K, MatchResult
+
+SEQSLAM_DEFAULTS: dict[str, Any] = {
+    "ds": 10,
+    "vmin": 0.8,
+    "vmax": 1.2,
+    "vstep": 0.1,
+    "R": 10,
+    "Rwindow": 10,
+    "search": "centred",
+    "even_ds": False,
+    "rounding": "floor",
+    "vgrid": "vstep",
+    "enhance_window": "inclusive",
+    "ratio_window": "inclusive",
+    "precision": "float32",
+    "block": 0,
+    "threads": 0,
+}
+
+CHOICES = {
+    "search": ("centred", "backward"),
+    "rounding": ("floor", "round"),
+    "vgrid": ("vstep", "moves"),
+    "enhance_window": ("inclusive", "half-open"),
+    "ratio_window": ("inclusive", "half-open"),
+    "precision": ("float32", "float64"),
+}
+
+#: working memory aimed at per block when ``block=0`` (bytes)
+BLOCK_BUDGET = 192 * 2**20
+_EPS = 1e-9
+
+
+@dataclass
+class DifferenceRows:
+    """A difference matrix computed on demand: ``rows(start, stop)`` gives rows start..stop-1."""
+
+    shape: tuple[int, int]
+    rows: Callable[[int, int], np.ndarray]
+
+    def __getitem__(self, index: slice) -> np.ndarray:
+        start, stop, _ = index.indices(self.shape[0])
+        return np.asarray(self.rows(start, stop))
+
+
+def seqslam_options(**options: Any) -> dict[str, Any]:
+    """SEQSLAM_DEFAULTS updated by ``options``, checked (unknown keys or bad values: UserError)."""
+    opts = merge_config("seqslam back end", SEQSLAM_DEFAULTS, options)
+    for key, allowed in CHOICES.items():
+        if opts[key] not in allowed:
+            raise UserError(f"seqslam: {key} must be one of {', '.join(allowed)}, got {opts[key]!r}")
+    if opts["ds"] < 1:
+        raise UserError(f"seqslam: ds (sequence length) must be >= 1, got {opts['ds']}")
+    if not 0 <= opts["vmin"] <= opts["vmax"]:
+        raise UserError(f"seqslam: need 0 <= vmin <= vmax, got vmin={opts['vmin']} vmax={opts['vmax']}")
+    if opts["vstep"] <= 0:
+        raise UserError(f"seqslam: vstep must be > 0, got {opts['vstep']}")
+    if opts["R"] < 0 or opts["R"] == 1:
+        raise UserError(f"seqslam: R (contrast window) must be 0 (off) or >= 2, got {opts['R']}")
+    if opts["Rwindow"] < 0:
+        raise UserError(f"seqslam: Rwindow must be >= 0, got {opts['Rwindow']}")
+    if opts["block"] < 0 or opts["threads"] < 0:
+        raise UserError(f"seqslam: block and threads must be >= 0 (0 = automatic), "
+                        f"got block={opts['block']} threads={opts['threads']}")
+    return opts
+
+
+def effective_ds(opts: dict[str, Any]) -> int:
+    """ds after OpenSeqSLAM's rounding up to even when ``even_ds`` is set."""
+    ds = int(opts["ds"])
+    return ds + ds % 2 if opts["even_ds"] else ds
+
+
+def velocities(opts: dict[str, Any]) -> np.ndarray:
+    """The velocities searched (reference frames per query frame)."""
+    ds, vmin, vmax = effective_ds(opts), opts["vmin"], opts["vmax"]
+    if opts["vgrid"] == "moves":
+        n = int(math.floor(vmax * ds - vmin * ds + _EPS))
+        return (vmin * ds + np.arange(n + 1)) / ds
+    n = int(math.floor((vmax - vmin) / opts["vstep"] + _EPS))
+    return vmin + opts["vstep"] * np.arange(n + 1)
+
+
+def trajectories(**options: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``(dq, dr)``: query offsets (ds+1,) and distinct reference offsets (n_traj, ds+1) relative
+    to the matched query and reference."""
+    opts = seqslam_options(**options)
+    ds = effective_ds(opts)
+    k = np.arange(ds + 1)
+    half = 0.5 if opts["rounding"] == "round" else 0.0
+    step = lambda x: np.floor(x + half + _EPS).astype(np.int64)  # noqa: E731
+    rows = []
+    for v in velocities(opts):
+        if opts["search"] == "centred":
+            rows.append(step(k * v) - ds // 2)
+        else:
+            rows.append(-step((ds - k) * v))
+    dq = k - ds // 2 if opts["search"] == "centred" else k - ds
+    return dq, np.unique(np.array(rows), axis=0)
+
+
+def seqslam_min_length(ds: int, **options: Any) -> int:
+    """The shortest traverse (query or reference) a sequence of length ``ds`` fits in."""
+    dq, dr = trajectories(ds=ds, **options)
+    ref_span = int((dr.max(axis=1) - dr.min(axis=1)).min()) + 1
+    return max(len(dq), ref_span)
+
+
+def seqslam_unmatched(n_query: int, ds: int, **options: Any) -> int:
+    """How many queries have no full sequence and so stay unmatched by design."""
+    dq, _ = trajectories(ds=ds, **options)
+    return min(int(n_query), len(dq) - 1)
+
+
+def seqslam_match(difference: np.ndarray | DifferenceRows, *, timer: Any = None,
+                  keep_scores: bool = True, **options: Any) -> MatchResult:
+    """SeqSLAM on ``difference`` (n_query, n_ref, lower = more similar); see the module doc."""
+    opts = seqslam_options(**options)
+    n_query, n_ref = (int(x) for x in difference.shape)
+    need = seqslam_min_length(**opts)
+    for role, n in (("query", n_query), ("reference", n_ref)):
+        if n < need:
+            raise UserError(
+                f"seqslam: the {role} traverse has {n} frames, fewer than the {need} a sequence of "
+                f"ds={opts['ds']} needs; use a longer traverse or a smaller ds (--set ds=...)"
+            )
+    dq, dr = trajectories(**opts)
+    before, after = -int(dq.min()), int(dq.max())
+    pad_lo, pad_hi = max(0, -int(dr.min())), max(0, int(dr.max()))
+    dtype = np.dtype(opts["precision"])
+    width = pad_lo + n_ref + pad_hi
+    first, last = before, n_query - 1 - after  # matched queries: first..last
+    block = opts["block"] or max(8, BLOCK_BUDGET // (width * dtype.itemsize * (len(dr) + 8)))
+    block = min(block, last - first + 1)
+    threads = opts["threads"] or min(os.cpu_count() or 1, 8)
+    lazy = not isinstance(difference, np.ndarray)
+    stage = timer if timer is not None else (lambda name: nullcontext())
+
+    best = np.full(n_query, -1, dtype=np.int64)
+    best_raw = np.full(n_query, np.inf)
+    second_raw = np.full(n_query, np.inf)
+    topk = np.full((n_query, TOP_K), -1, dtype=np.int64)
+    scores = np.zeros((n_query, n_ref), dtype=np.float32) if keep_scores else None
+    gmin = np.inf
+    trie = _trie(dr)
+    # two enhanced-row buffers used in turn (their inf padding is written once) and one for scores
+    bufs = [np.full((block + before + after, width), np.inf, dtype=dtype) for _ in range(2)]
+    raw_buf = np.empty((block, n_ref), dtype=dtype)
+    cur, cur_lo, cur_hi = bufs[1], 0, 0  # rows cur_lo..cur_hi-1 of the enhanced matrix
+
+    with ThreadPoolExecutor(threads) as pool:
+        for i, qa in enumerate(range(first, last + 1, block)):
+            qb = min(qa + block, last + 1)
+            lo, hi = qa - before, qb + after  # enhanced rows needed: lo..hi-1
+            nxt = bufs[i % 2]
+            keep = max(0, cur_hi - lo)
+            nxt[:keep] = cur[lo - cur_lo:cur_hi - cur_lo]
+            if lo + keep < hi:
+                if lazy:
+                    with stage("difference"):
+                        rows = difference[lo + keep:hi]
+                else:
+                    rows = difference[lo + keep:hi]
+                with stage("enhance"):
+                    target = nxt[keep:hi - lo, pad_lo:pad_lo + n_ref]
+                    _parallel(pool, threads, len(rows), lambda a, b: enhance(
+                        rows[a:b], opts["R"], opts["enhance_window"], out=target[a:b]))
+                    gmin = min(gmin, float(target.min()))
+            cur, cur_lo, cur_hi = nxt, lo, hi
+            with stage("search"):
+                raw = raw_buf[:qb - qa]
+                _search(cur, trie, dq + before, raw, pad_lo, pool, threads)
+                _select(raw, qa, opts, best, best_raw, second_raw, topk)
+                if scores is not None:
+                    np.negative(raw, out=scores[qa:qb])
+
+    with stage("search"):
+        return _finish(best, best_raw, second_raw, topk, scores, gmin, len(dq), first, last)
+
+
+def _parallel(pool: ThreadPoolExecutor, threads: int, n: int, work: Callable[[int, int], Any]) -> None:
+    """``work(a, b)`` over contiguous parts of range(n), one per thread (numpy releases the GIL)."""
+    if threads <= 1 or n < 2 * threads:
+        work(0, n)
+        return
+    edges = np.linspace(0, n, threads + 1).astype(int)
+    list(pool.map(work, edges[:-1], edges[1:]))
+
+
+def enhance(rows: np.ndarray, R: int, window: str = "inclusive",
+            out: np.ndarray | None = None) -> np.ndarray:
+    """Local contrast enhancement of difference rows (queries x references) along references."""
+    rows = np.asarray(rows)
+    if not np.isfinite(rows).all():
+        raise UserError("seqslam: the difference matrix holds NaN or inf; pass finite values")
+    out = np.empty(rows.shape, dtype=np.float32) if out is None else out
+    n = rows.shape[1]
+    if R == 0:
+        out[...] = rows
+        return out
+    a = R // 2
+    b = a if window == "inclusive" else R - a - 1
+    w = a + b + 1
+    idx = np.arange(n)
+    count = (np.minimum(idx + b + 1, n) - np.maximum(idx - a, 0)).astype(np.float64)
+    inv_count, inv_dof = 1.0 / count, 1.0 / np.maximum(count - 1, 1)
+    chunk = max(1, 2**20 // (8 * (n + w)))  # about 1 MB per float64 array: stays in cache
+    for s in range(0, rows.shape[0], chunk):
+        x = rows[s:s + chunk].astype(np.float64)
+        x -= x[:, :1]  # a constant row becomes exactly 0
+        # c[:, t] = sum of x[:, :clip(t - a, 0, n)], so window sums are c[:, i + w] - c[:, i]
+        c1 = np.zeros((len(x), n + w))
+        np.cumsum(x, axis=1, out=c1[:, a + 1:a + 1 + n])
+        c1[:, a + 1 + n:] = c1[:, a + n:a + n + 1]
+        c2 = np.zeros_like(c1)
+        np.cumsum(x * x, axis=1, out=c2[:, a + 1:a + 1 + n])
+        c2[:, a + 1 + n:] = c2[:, a + n:a + n + 1]
+        s1 = c1[:, w:w + n] - c1[:, :n]
+        mean = s1 * inv_count
+        var = c2[:, w:w + n] - c2[:, :n]
+        var -= s1 * mean
+        var *= inv_dof
+        # windows without spread (relative to the whole row) give 0, as if std were infinite
+        spread = c2[:, -1:] / n - (c1[:, -1:] / n) ** 2
+        var = np.where(var > 1e-12 * spread, var, np.inf)
+        x -= mean
+        x /= np.sqrt(var)
+        out[s:s + chunk] = x
+    return out
+
+
+def _trie(dr: np.ndarray, k: int = 0) -> list:
+    """Reference-offset sequences as a prefix tree: [(offset, children), ...] at level k."""
+    if k == dr.shape[1]:
+        return []
+    return [(int(off), _trie(dr[dr[:, k] == off], k + 1)) for off in np.unique(dr[:, k])]
+
+
+def _search(buf: np.ndarray, trie: list, rows: np.ndarray, out: np.ndarray, pad_lo: int,
+            pool: ThreadPoolExecutor, threads: int) -> None:
+    """``out`` = min over trajectories of the sums along them, shared prefixes added once.
+
+    Works in tiles of about 256 KB per array so that every pass stays in cache."""
+    n_out, n_ref = out.shape
+    out[...] = np.inf
+    tile_rows = min(n_out, 32)
+    tile_cols = max(256, (2**18 // out.itemsize) // tile_rows)
+
+    def band(t0: int, t1: int) -> None:
+        for r0 in range(t0 * tile_rows, min(t1 * tile_rows, n_out), tile_rows):
+            r1 = min(r0 + tile_rows, n_out)
+            for c0 in range(0, n_ref, tile_cols):
+                c1 = min(c0 + tile_cols, n_ref)
+                _walk(trie, 0, None, buf, rows + r0, r1 - r0, c0 + pad_lo, c1 - c0, out[r0:r1, c0:c1])
+
+    _parallel(pool, threads, -(-n_out // tile_rows), band)
+
+
+def _walk(nodes: list, k: int, acc: np.ndarray | None, buf: np.ndarray, rows: np.ndarray,
+          n_rows: int, col0: int, n_cols: int, best: np.ndarray) -> None:
+    """Depth-first over the prefix tree (a plain function: a recursive closure would form a
+    reference cycle that keeps each block's arrays alive until the garbage collector runs)."""
+    for i, (off, children) in enumerate(nodes):
+        piece = buf[rows[k]:rows[k] + n_rows, col0 + off:col0 + off + n_cols]
+        if acc is None:
+            nxt = piece.copy()
+        elif i == len(nodes) - 1:
+            nxt = np.add(acc, piece, out=acc)  # the last child may reuse the parent's buffer
+        else:
+            nxt = acc + piece
+        if children:
+            _walk(children, k + 1, nxt, buf, rows, n_rows, col0, n_cols, best)
+        else:
+            np.minimum(best, nxt, out=best)
+
+
+def _select(raw: np.ndarray, qa: int, opts: dict, best: np.ndarray, best_raw: np.ndarray,
+            second_raw: np.ndarray, topk: np.ndarray) -> None:
+    """Best, second-best outside the ratio window, and top-k of one block of sequence scores."""
+    n, n_ref = raw.shape
+    rows = np.arange(n)
+    arg = raw.argmin(axis=1)
+    val = raw[rows, arg].astype(np.float64)
+    w = opts["Rwindow"]
+    if opts["ratio_window"] == "inclusive":
+        offsets = np.arange(-(w // 2), w // 2 + 1)
+    else:
+        offsets = np.arange(-(w // 2), -(w // 2) + max(w, 1))
+    cols = np.clip(arg[:, None] + offsets[None, :], 0, n_ref - 1)
+    saved = raw[rows[:, None], cols]
+    raw[rows[:, None], cols] = np.inf
+    sec = raw.min(axis=1).astype(np.float64)
+    raw[rows[:, None], cols] = saved
+    found = np.isfinite(val)
+    q = slice(qa, qa + n)
+    best[q] = np.where(found, arg, -1)
+    best_raw[q] = val
+    second_raw[q] = sec
+    k = min(TOP_K, n_ref)
+    idx = _smallest(raw, k)
+    idx[~np.isfinite(np.take_along_axis(raw, idx, axis=1))] = -1
+    topk[q, :k] = idx
+    topk[q][~found] = -1
+
+
+def _smallest(raw: np.ndarray, k: int) -> np.ndarray:
+    """Indices of the k smallest entries per row, ordered by (value, index).
+
+    Rows are cut into chunks of about sqrt(n_ref); the k chunks with the lowest minima (plus the
+    ragged tail) hold k smallest entries, so only those are partitioned."""
+    n, m = raw.shape
+    size = max(k, int(math.isqrt(m)))
+    n_chunks = m // size
+    if n_chunks <= k + 1:
+        cand = np.argpartition(raw, k - 1, axis=1)[:, :k] if k < m else np.tile(np.arange(m), (n, 1))
+    else:
+        mins = raw[:, :n_chunks * size].reshape(n, n_chunks, size).min(axis=2)
+        chunks = np.argpartition(mins, k - 1, axis=1)[:, :k]
+        cand = (chunks[:, :, None] * size + np.arange(size)).reshape(n, -1)
+        tail = np.arange(n_chunks * size, m)
+        cand = np.concatenate([cand, np.broadcast_to(tail, (n, tail.size))], axis=1)
+        pick = np.argpartition(np.take_along_axis(raw, cand, axis=1), k - 1, axis=1)[:, :k]
+        cand = np.take_along_axis(cand, pick, axis=1)
+    vals = np.take_along_axis(raw, cand, axis=1)
+    order = np.lexsort((cand, vals), axis=1)
+    return np.take_along_axis(cand, order, axis=1)
+
+
+def _finish(best, best_raw, second_raw, topk, scores, gmin, n_terms, first, last) -> MatchResult:
+    """Apply the global shift ``-min(E)`` and turn the ratio into a confidence."""
+    shift = n_terms * gmin
+    matched = best >= 0
+    b = np.maximum(best_raw - shift, 0.0)
+    s = second_raw - shift
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rho = np.where(np.isinf(s), 0.0, np.where(s > 0, b / s, 1.0))
+    confidence = np.where(matched, 1.0 - np.clip(rho, 0.0, 1.0), -np.inf)
+    topk[~matched] = -1
+    if scores is not None:
+        scores += np.float32(shift)  # S = -(raw - shift)
+        finite = np.isfinite(scores)
+        finite[:first] = False
+        finite[last + 1:] = False
+        low = float(np.min(scores, where=finite, initial=np.inf))
+        floor = low - 1.0 if np.isfinite(low) else -1.0
+        np.copyto(scores, np.float32(floor), where=~finite)
+    return MatchResult(best=best, confidence=confidence, topk=topk, scores=scores)
