@@ -39,6 +39,15 @@ class StageTimer:
             self.times[full] = self.times.get(full, 0.0) + time.perf_counter() - start
             self._stack.pop()
 
+    def credit(self, name: str, seconds: float) -> None:
+        """Count ``seconds`` of work done earlier (e.g. a cached external run) in sub-stage ``name``
+        and in every stage open now, as if it had run here."""
+        for depth in range(1, len(self._stack) + 1):
+            outer = "/".join(self._stack[:depth])
+            self.times[outer] = self.times.get(outer, 0.0) + seconds
+        full = "/".join(self._stack + [name])
+        self.times[full] = self.times.get(full, 0.0) + seconds
+
 
 def summarise(samples: list[float]) -> dict[str, float]:
     """Median and spread (min, quartiles, max) of repeated timings, in seconds."""
