@@ -42,6 +42,7 @@ class SeqSLAM(Method):
     name = "seqslam"
     summary = "SeqSLAM (OpenSeqSLAM defaults): patch-normalised SAD + sequence search"
     sequential = True
+    front_end = "sad"
     default_config = {"width": 64, "height": 32, "patch": 8, "interpolation": "lanczos",
                       **SEQSLAM_DEFAULTS, "keep_scores": "auto"}
 
