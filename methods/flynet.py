@@ -276,6 +276,9 @@ class FlyNetSeqSLAM(FlyNet):
     or ``1 - p`` (``difference=one_minus``). The SeqSLAM options (``ds``, ``vmin``, ``vmax``,
     ``vstep``, ``R``, ``Rwindow``) are the back end's, with ds = 20; match and confidence are the
     back end's (queries within ds/2 of either end are left unmatched).
+
+    Velocities searched: SeqSLAM's, forward only, ``vmin``..``vmax`` (0.8 to 1.2 places per query);
+    pauses, other speeds and a reversed query fall outside them and score low.
     """
 
     name = "flynet+seqslam"
@@ -337,6 +340,9 @@ class FlyNetRNN(TorchMethod):
     cross-entropy, ``epochs`` (200) steps, end to end (FC, RNN and output FC). Weights are
     initialised with torch's defaults under ``torch.manual_seed(seed)`` inside
     ``torch.random.fork_rng`` (the global RNG is left as it was). S = softmax; confidence = max.
+
+    Velocities: none searched. The RNN learns reference windows at one place per frame; a query
+    at another speed, pausing or reversed shows it windows it was never trained on.
     """
 
     name = "flynet+rnn"

@@ -142,8 +142,9 @@ class FlyNetCANN(FlyNet):
     The FlyNet part is trained as ``flynet`` (and runs on ``device``); the CANN runs in NumPy on the
     CPU (its per-frame work is a few vector ops over N places, for which GPU launch latency would
     dominate). Queries are filtered in their traverse order, starting from an empty network.
-    Defaults (not given in the paper, chosen on synthetic routes with seeds 1 and 2, not on the
-    evaluation data): ``inject`` 0.2, ``global_inhibition`` 1.0, ``radius`` 2 (5 taps),
+    Defaults (not given in the paper, chosen on synthetic routes with seeds 1 and 2; for
+    ``inhibition`` the real-data scores had been seen, and 0.5 was kept over 0.25, which scored
+    higher on the synthetic routes, because it gives the local inhibition the paper describes): ``inject`` 0.2, ``global_inhibition`` 1.0, ``radius`` 2 (5 taps),
     ``excite_sigma`` 1, ``inhibit_sigma`` 2, ``inhibition`` 0.5 (taps -0.022, 0.133, 0.277, 0.133,
     -0.022: excitation of the two nearest neighbours, inhibition of the next), ``velocity`` 1 place per frame
     (any real number, 0 and negative included). Match = the activity peak. Confidence: ``height``
@@ -151,6 +152,10 @@ class FlyNetCANN(FlyNet):
     highest activity more than ``rwindow``/2 places away (1e6 when there is none).
     Model size: layers 3 (FNA, FC, CANN); neurons 64 + N + (N + 2); params = the FC's 64 N
     trainable weights + the CANN's fixed weights (:meth:`CANN.fixed_weights`).
+
+    Velocities: one, fixed (``velocity``); the network does not estimate speed. A query at another
+    speed, pausing or reversed moves away from the shifted peak, and only FlyNet's injections can
+    pull the activity back (a reversed drive needs ``--set velocity=-1``).
     """
 
     name = "flynet+cann"
