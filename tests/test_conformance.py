@@ -138,3 +138,16 @@ def test_dataset_unknown_traverse_is_a_user_error(name, tmp_path):
 
     with pytest.raises(UserError, match="no traverse"):
         _instance(name, tmp_path).pair(reference="no-such-traverse")
+
+
+@pytest.mark.parametrize("name", METHODS)
+def test_method_takes_resampled_queries(name, hard_pair, tmp_path):
+    """Reverse (negative velocity), pauses (zero velocity) and speed 1.5 at once: no crash and a
+    valid result (sequence methods that cannot follow score low, which is the honest outcome)."""
+    from vprbench.resample import resample_pair
+
+    pair = resample_pair(hard_pair, {"speed": 1.5, "reverse": True, "pauses": 2, "pause_length": 4})
+    config = method_class(name).conformance_config(tmp_path, pair)
+    run = run_method(name, config, pair, seed=0, warmup=0)
+    assert run.result.best.shape == (len(pair.query),)
+    assert 0.0 <= run.metrics["auc_pr"] <= 1.0

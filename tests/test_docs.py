@@ -1,0 +1,28 @@
+"""Documentation coverage: every registered method, dataset and CLI command is in the README."""
+
+import re
+from pathlib import Path
+
+import pytest
+
+from vprbench.cli import cli
+from vprbench.registry import dataset_class, list_datasets, list_methods, method_class
+
+README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+
+
+@pytest.mark.parametrize("name", list_methods())
+def test_method_in_readme_tables(name):
+    assert re.search(rf"^\| `{re.escape(name)}` \|", README, re.M), f"README has no table row for method {name}"
+    assert method_class(name).__doc__, f"method {name} has no docstring"
+
+
+@pytest.mark.parametrize("name", list_datasets())
+def test_dataset_in_readme_tables(name):
+    assert re.search(rf"^\| `{re.escape(name)}` \|", README, re.M), f"README has no table row for dataset {name}"
+    assert dataset_class(name).__doc__
+
+
+@pytest.mark.parametrize("command", sorted(cli.commands))
+def test_command_in_readme_usage(command):
+    assert f"vprbench {command}" in README
