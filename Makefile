@@ -15,7 +15,7 @@ $(VENV)/.installed: requirements.txt pyproject.toml
 	touch $@
 
 demo: venv
-	$(BIN)/vprbench run
+	$(BIN)/vprbench compare
 
 test: venv
 	$(BIN)/python -m pytest -q
