@@ -11,7 +11,6 @@ import numpy as np
 
 from vprbench.dataset import Dataset
 from vprbench.errors import UserError
-from vprbench.groundtruth import GroundTruth
 from vprbench.registry import register_dataset
 from vprbench.traverse import Traverse
 
@@ -42,6 +41,7 @@ class Folders(Dataset):
     name = "folders"
     summary = "your own reference/query folders with a positions CSV (name,x,y or name,lat,lon)"
     traverses = ("reference", "query")
+    any_subfolder = True
     default_reference = "reference"
     default_query = "query"
     default_tolerance = 25.0
@@ -55,16 +55,6 @@ class Folders(Dataset):
         from vprbench.datasets._common import UTMGrid
 
         self._grid = UTMGrid()
-
-    def check_traverse_name(self, name: str) -> None:
-        if name in self.traverses:
-            return
-        root = self.root
-        if name and "/" not in name and name not in (".", "..") and (root / name).is_dir():
-            return
-        folders = sorted(p.name for p in root.iterdir() if p.is_dir())
-        raise UserError(f"dataset {self.name!r} has no traverse {name!r}; choose a folder of {root}: "
-                        f"{', '.join(folders) or '(none)'}")
 
     def traverse(self, name: str) -> Traverse:
         from vprbench.datasets._common import list_image_tree
@@ -97,9 +87,6 @@ class Folders(Dataset):
             warnings.warn(f"{csv_path}: ignored {len(extra)} row(s) for images not in {folder}: "
                           f"{', '.join(extra[:3])}{' ...' if len(extra) > 3 else ''}")
         return Traverse(name=name, frames=[str(p) for p in files], positions=positions)
-
-    def ground_truth(self, reference: Traverse, query: Traverse, tolerance: float) -> GroundTruth:
-        return GroundTruth.distance_tolerance(query.positions, reference.positions, tolerance)
 
     @classmethod
     def example(cls, workdir: Path) -> dict[str, Any]:

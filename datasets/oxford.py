@@ -12,7 +12,6 @@ import numpy as np
 
 from vprbench.dataset import Dataset
 from vprbench.errors import UserError
-from vprbench.groundtruth import GroundTruth
 from vprbench.registry import register_dataset
 from vprbench.traverse import Traverse, read_image
 
@@ -137,9 +136,6 @@ class OxfordRobotCar(Dataset):
                 return run / rel
         raise UserError(f"oxford-robotcar: run {run.name} has no position log ({' or '.join(candidates)}); "
                         "download the run's GPS/INS archive into it")
-
-    def ground_truth(self, reference: Traverse, query: Traverse, tolerance: float) -> GroundTruth:
-        return GroundTruth.distance_tolerance(query.positions, reference.positions, tolerance)
 
     @classmethod
     def example(cls, workdir: Path) -> dict[str, Any]:

@@ -6,7 +6,6 @@ import numpy as np
 
 from vprbench.dataset import Dataset
 from vprbench.errors import UserError
-from vprbench.groundtruth import GroundTruth
 from vprbench.registry import register_dataset
 from vprbench.traverse import Traverse
 
@@ -101,9 +100,6 @@ class Synthetic(Dataset):
         frames = [f"{key}/{i}" for i in range(c["n"])]
         return Traverse(name=name, frames=frames, loader=loader,
                         positions=np.stack([pos[:, 0], np.zeros(len(pos))], axis=1), source_key=key)
-
-    def ground_truth(self, reference: Traverse, query: Traverse, tolerance: float) -> GroundTruth:
-        return GroundTruth.distance_tolerance(query.positions, reference.positions, tolerance)
 
 
 def smooth_noise(rng: np.random.Generator, n: int, period: int) -> np.ndarray:

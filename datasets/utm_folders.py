@@ -9,7 +9,6 @@ import numpy as np
 
 from vprbench.dataset import Dataset
 from vprbench.errors import UserError
-from vprbench.groundtruth import GroundTruth
 from vprbench.registry import register_dataset
 from vprbench.traverse import Traverse
 
@@ -76,9 +75,6 @@ class UTMFolders(Dataset):
             seen[path.name] = path
         positions = np.array([parse_utm_name(p.name) for p in files], dtype=np.float64)
         return Traverse(name=name, frames=[str(p) for p in files], positions=positions)
-
-    def ground_truth(self, reference: Traverse, query: Traverse, tolerance: float) -> GroundTruth:
-        return GroundTruth.distance_tolerance(query.positions, reference.positions, tolerance)
 
     @classmethod
     def example(cls, workdir: Path) -> dict[str, Any]:

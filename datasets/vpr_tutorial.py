@@ -44,6 +44,7 @@ class VPRTutorialFormat(Dataset):
     name = "vpr-tutorial-format"
     summary = "VPR_Tutorial layout: two image folders + GThard/GTsoft matrices"
     traverses = ("reference", "query")
+    any_subfolder = True
     default_reference = "reference"
     default_query = "query"
     default_tolerance = 0
@@ -57,16 +58,6 @@ class VPRTutorialFormat(Dataset):
         if self.config["soft"] not in SOFT_MODES:
             raise UserError(f"vpr-tutorial-format: soft must be one of {', '.join(SOFT_MODES)}, "
                             f"got {self.config['soft']!r}")
-
-    def check_traverse_name(self, name: str) -> None:
-        if name in self.traverses:
-            return
-        root = self.root  # any subfolder of ROOT is a traverse
-        if name and "/" not in name and name not in (".", "..") and (root / name).is_dir():
-            return
-        folders = sorted(p.name for p in root.iterdir() if p.is_dir())
-        raise UserError(f"dataset {self.name!r} has no traverse {name!r}; choose a folder of {root}: "
-                        f"{', '.join(folders) or '(none)'}")
 
     def traverse(self, name: str) -> Traverse:
         self.check_traverse_name(name)

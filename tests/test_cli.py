@@ -14,7 +14,6 @@ import pytest
 from vprbench import cli
 from vprbench.evaluate import pr_curve, auc_pr, average_precision, max_f1, recall_at_100_precision
 
-from conftest import write_images
 
 
 def run_cli(capsys, *args: str) -> tuple[int, str, str]:

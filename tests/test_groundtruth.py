@@ -1,7 +1,6 @@
 """Ground truth: tolerances, explicit sets, files, and the restricted unpickler."""
 
 import os
-import pickle
 
 import numpy as np
 import pytest

@@ -63,7 +63,19 @@ class Dataset:
             raise UserError(f"dataset {self.name!r}: root {str(root)!r} is not a folder; {self.needs}")
         return root
 
+    #: True for layouts where any subfolder of the root is a traverse besides the named ones
+    any_subfolder: ClassVar[bool] = False
+
     def check_traverse_name(self, name: str) -> None:
+        if name in self.traverses:
+            return
+        if self.any_subfolder:
+            root = self.root
+            if name and "/" not in name and name not in (".", "..") and (root / name).is_dir():
+                return
+            folders = sorted(p.name for p in root.iterdir() if p.is_dir())
+            raise UserError(f"dataset {self.name!r} has no traverse {name!r}; choose a folder of {root}: "
+                            f"{', '.join(folders) or '(none)'}")
         if name not in self.traverses:
             raise UserError(
                 f"dataset {self.name!r} has no traverse {name!r}; choose one of: {', '.join(self.traverses)}"
@@ -74,7 +86,10 @@ class Dataset:
         raise NotImplementedError
 
     def ground_truth(self, reference: Traverse, query: Traverse, tolerance: float) -> GroundTruth:
-        """Default: the traverses are aligned by index (through their original frame indices)."""
+        """Default: within ``tolerance`` metres of the query's position where ``tolerance_unit`` is
+        metres; otherwise the traverses are aligned by index (through their original frame indices)."""
+        if self.tolerance_unit == "metres":
+            return GroundTruth.distance_tolerance(query.positions, reference.positions, tolerance)
         ref_index = {int(o): i for i, o in enumerate(reference.original_index)}
         if len(ref_index) != len(reference):
             raise UserError("a frame tolerance needs a reference without repeated frames")
