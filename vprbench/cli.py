@@ -14,32 +14,9 @@ from typing import Any, Callable
 import click
 
 from .errors import UserError
+from .pairing import dataset_option_defaults, method_config, resolve_pair
+from .terminal import NullContext, make_console, metrics_row, metrics_table, progress_factory
 
-DEFAULT_DATASET = "nordland-100"
-
-
-def _console(stderr: bool = False):
-    from rich.console import Console
-
-    stream = sys.stderr if stderr else sys.stdout
-    width = None if stream.isatty() else 132  # pipes and CI logs get full tables
-    return Console(stderr=stderr, highlight=False, width=width)
-
-
-def _progress_factory() -> tuple[Any, Callable[[str, int], Callable[[int], None]] | None]:
-    """A rich progress display on stderr when it is a terminal; nothing otherwise."""
-    if not sys.stderr.isatty():
-        return None, None
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                        TimeElapsedColumn(), console=_console(stderr=True), transient=True)
-
-    def factory(description: str, total: int) -> Callable[[int], None]:
-        task = progress.add_task(description, total=total)
-        return lambda n=1: progress.advance(task, n)
-
-    return progress, factory
 
 
 def dataset_options(func: Callable) -> Callable:
@@ -72,67 +49,6 @@ def dataset_options(func: Callable) -> Callable:
     return func
 
 
-def _resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth, clip, dataset_overrides):
-    """The pair the options name, with the query resampled last (so a --ground-truth file is
-    resampled with it)."""
-    from .dataset import folder_pair
-    from .groundtruth import load_ground_truth
-    from .registry import get_dataset
-    from .resample import RESAMPLE_DEFAULTS, resample_pair
-    from .traverse import DatasetPair
-
-    resampling = {k: v for k, v in dataset_overrides.items() if k in RESAMPLE_DEFAULTS}
-    own = {k: v for k, v in dataset_overrides.items() if k not in RESAMPLE_DEFAULTS}
-    if resampling:
-        from .config import merge_config
-
-        resampling = merge_config("resampling", RESAMPLE_DEFAULTS, resampling)
-    if dataset_name is None and (reference or query):
-        if not (reference and query):
-            raise UserError("give both --reference DIR and --query DIR (or name a --dataset)")
-        if own:
-            raise UserError(f"dataset options {sorted(own)} need a named --dataset")
-        if ground_truth is None and tolerance is None:
-            raise UserError("folders given without ground truth: add --tolerance K (index-aligned) "
-                            "or --ground-truth FILE")
-        pair = folder_pair(reference, query, None if tolerance is None else int(tolerance),
-                           ground_truth, clip)
-        return resample_pair(pair, resampling)
-    dataset = get_dataset(dataset_name or DEFAULT_DATASET, root=root, **own)
-    pair = dataset.pair(reference, query, tolerance)
-    if ground_truth is not None:
-        gt = load_ground_truth(ground_truth, len(pair.query), len(pair.reference),
-                               out_of_range="drop" if clip else "error")
-        pair = DatasetPair(pair.dataset, pair.reference, pair.query, gt,
-                           config=pair.config | {"ground_truth": gt.description,
-                                                 "ground_truth_file": str(ground_truth)})
-    return resample_pair(pair, resampling)
-
-
-def _dataset_defaults(dataset_name, reference, query) -> dict:
-    """Options a bare ``--set`` key may name on the dataset side (its own plus resampling)."""
-    from .registry import dataset_class
-    from .resample import RESAMPLE_DEFAULTS
-
-    if dataset_name is None and (reference or query):
-        return dict(RESAMPLE_DEFAULTS)
-    return {**dataset_class(dataset_name or DEFAULT_DATASET).default_config, **RESAMPLE_DEFAULTS}
-
-
-def _method_config(method_name: str, overrides: dict, device: str | None) -> dict:
-    from .registry import method_class
-
-    defaults = method_class(method_name).default_config
-    config = {k: v for k, v in overrides.items() if k in defaults}
-    if device is not None:
-        if "device" not in defaults:
-            if device != "cpu":
-                raise UserError(f"method {method_name!r} runs on the CPU only; drop --device {device}")
-        else:
-            config["device"] = device
-    return config
-
-
 def _default_output(stem: str) -> Path:
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     base = Path("runs") / f"{stamp}-{_safe(stem)}"
@@ -145,35 +61,6 @@ def _default_output(stem: str) -> Path:
 
 def _safe(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9._+=,-]+", "_", text).strip("_")[:120] or "run"
-
-
-def _metrics_table(rows: list[dict], title: str):
-    from rich.markup import escape
-    from rich.table import Table
-
-    table = Table(title=escape(title), title_style="bold", show_lines=False)
-    cols = [("method", "method"), ("auc_pr", "AUC-PR"), ("average_precision", "AP"),
-            ("recall_at_1", "R@1"), ("recall_at_5", "R@5"), ("recall_at_10", "R@10"),
-            ("recall_at_100_precision", "R@100%P"), ("max_f1", "maxF1"),
-            ("extract_s", "extract s"), ("match_s", "match s"), ("per_query_s", "s/query")]
-    for key, head in cols:
-        table.add_column(head, justify="left" if key == "method" else "right")
-    for row in rows:
-        table.add_row(*[escape(_cell(row.get(key))) for key, _ in cols])
-    return table
-
-
-def _cell(value) -> str:
-    if value is None:
-        return "–"
-    if isinstance(value, float):
-        return f"{value:.3f}" if abs(value) >= 0.001 or value == 0 else f"{value:.1e}"
-    return str(value)
-
-
-def _row(run) -> dict:
-    return {"method": run.method.label, **run.metrics,
-            **{k: run.timing[k] for k in ("extract_s", "match_s", "per_query_s")}}
 
 
 def handle_errors(func: Callable) -> Callable:
@@ -214,7 +101,7 @@ def list_cmd(kind: str, as_json: bool) -> None:
     from rich.markup import escape
     from rich.table import Table
 
-    console = _console()
+    console = make_console()
     if "methods" in data:
         table = Table(title="methods", title_style="bold")
         for col in ("name", "summary", "stages"):
@@ -279,21 +166,21 @@ def run_cmd(method_name, dataset_name, root, reference, query, tolerance, ground
 
     parsed = parse_set_options(set_options)
     method_over, dataset_over = split_set_options(
-        parsed, method_class(method_name).default_config, _dataset_defaults(dataset_name, reference, query))
-    config = _method_config(method_name, method_over, device)
+        parsed, method_class(method_name).default_config, dataset_option_defaults(dataset_name, reference, query))
+    config = method_config(method_name, method_over, device)
     out = Path(output) if output else _default_output(method_name)
     check_output(out, force)
-    pair = _resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth,
+    pair = resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth,
                          clip_ground_truth, dataset_over)
-    progress, factory = _progress_factory()
-    with (progress or _null()):
+    progress, factory = progress_factory()
+    with (progress or NullContext()):
         run = run_method(method_name, config, pair, seed=seed, repeats=repeats, warmup=warmup,
                          use_cache=not no_cache, progress=factory)
     write_run(run, out, force=force)
     from rich.markup import escape
 
-    console = _console()
-    console.print(_metrics_table([_row(run)], f"{pair.label}  ({run.metrics['n_queries']} queries, "
+    console = make_console()
+    console.print(metrics_table([metrics_row(run)], f"{pair.label}  ({run.metrics['n_queries']} queries, "
                                              f"{pair.ground_truth.description})"))
     console.print(escape(f"wrote {out}/"))
 
@@ -325,18 +212,18 @@ def compare_cmd(method_names, robustness, dataset_name, root, reference, query, 
     for name in names:
         union.update(method_class(name).default_config)
     parsed = parse_set_options(set_options)
-    method_over, dataset_over = split_set_options(parsed, union, _dataset_defaults(dataset_name, reference, query))
-    configs = {name: _method_config(name, method_over, device) for name in names}
+    method_over, dataset_over = split_set_options(parsed, union, dataset_option_defaults(dataset_name, reference, query))
+    configs = {name: method_config(name, method_over, device) for name in names}
     out = Path(output) if output else _default_output("compare")
     check_output(out, force)
-    pair = _resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth,
+    pair = resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth,
                          clip_ground_truth, dataset_over)
     if robustness:
         return _robustness(names, configs, pair, seed, repeats, warmup, no_cache, out, force)
-    progress, factory = _progress_factory()
+    progress, factory = progress_factory()
     runs = []
     with atomic_folder(out, force) as tmp:
-        with (progress or _null()):
+        with (progress or NullContext()):
             for name in names:
                 run = run_method(name, configs[name], pair, seed=seed, repeats=repeats, warmup=warmup,
                                  use_cache=not no_cache, progress=factory)
@@ -355,8 +242,8 @@ def compare_cmd(method_names, robustness, dataset_name, root, reference, query, 
             + markdown_table(wide) + "\n![PR curves](pr_curves.png)\n")
     from rich.markup import escape
 
-    _console().print(_metrics_table([_row(r) for r, _ in runs], f"{pair.label}  ({pair.ground_truth.description})"))
-    _console().print(escape(f"wrote {out}/ (report.md, summary.csv, one folder per method)"))
+    make_console().print(metrics_table([metrics_row(r) for r, _ in runs], f"{pair.label}  ({pair.ground_truth.description})"))
+    make_console().print(escape(f"wrote {out}/ (report.md, summary.csv, one folder per method)"))
 
 
 def _robustness(names, configs, pair, seed, repeats, warmup, no_cache, out, force) -> None:
@@ -366,14 +253,14 @@ def _robustness(names, configs, pair, seed, repeats, warmup, no_cache, out, forc
     from .output import atomic_folder, write_run_files
     from .robustness import derived, markdown, pivot, plot, run_robustness
 
-    progress, factory = _progress_factory()
+    progress, factory = progress_factory()
     with atomic_folder(out, force) as tmp:
         def keep(condition: str, run) -> None:
             folder = tmp / "runs" / _safe(condition) / _safe(run.method.label)
             folder.mkdir(parents=True)
             write_run_files(run, folder)
 
-        with (progress or _null()):
+        with (progress or NullContext()):
             result = run_robustness(names, configs, pair, seed, repeats, warmup, not no_cache,
                                     progress=factory, on_run=keep)
         full = result.table
@@ -389,8 +276,8 @@ def _robustness(names, configs, pair, seed, repeats, warmup, no_cache, out, forc
         table.add_column(escape(str(col)), justify="right")
     for method, row in p.iterrows():
         table.add_row(escape(str(method)), *[f"{v:.3f}" for v in row])
-    _console().print(table)
-    _console().print(escape(f"wrote {out}/ (robustness.md, robustness.csv, robustness.png, runs/)"))
+    make_console().print(table)
+    make_console().print(escape(f"wrote {out}/ (robustness.md, robustness.csv, robustness.png, runs/)"))
 
 
 @cli.command("report")
@@ -422,14 +309,6 @@ def report_cmd(run_dirs, fmt, output, force) -> None:
         click.echo(f"wrote {output}")
     else:
         click.echo(text, nl=False)
-
-
-class _null:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:

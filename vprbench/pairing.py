@@ -1,0 +1,68 @@
+"""From command-line options to a pair and method configurations."""
+
+from __future__ import annotations
+
+from .errors import UserError
+
+DEFAULT_DATASET = "nordland-100"
+
+
+def resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth, clip, dataset_overrides):
+    """The pair the options name, with the query resampled last (so a --ground-truth file is
+    resampled with it)."""
+    from .dataset import folder_pair
+    from .groundtruth import load_ground_truth
+    from .registry import get_dataset
+    from .resample import RESAMPLE_DEFAULTS, resample_pair
+    from .traverse import DatasetPair
+
+    resampling = {k: v for k, v in dataset_overrides.items() if k in RESAMPLE_DEFAULTS}
+    own = {k: v for k, v in dataset_overrides.items() if k not in RESAMPLE_DEFAULTS}
+    if resampling:
+        from .config import merge_config
+
+        resampling = merge_config("resampling", RESAMPLE_DEFAULTS, resampling)
+    if dataset_name is None and (reference or query):
+        if not (reference and query):
+            raise UserError("give both --reference DIR and --query DIR (or name a --dataset)")
+        if own:
+            raise UserError(f"dataset options {sorted(own)} need a named --dataset")
+        if ground_truth is None and tolerance is None:
+            raise UserError("folders given without ground truth: add --tolerance K (index-aligned) "
+                            "or --ground-truth FILE")
+        pair = folder_pair(reference, query, None if tolerance is None else int(tolerance),
+                           ground_truth, clip)
+        return resample_pair(pair, resampling)
+    dataset = get_dataset(dataset_name or DEFAULT_DATASET, root=root, **own)
+    pair = dataset.pair(reference, query, tolerance)
+    if ground_truth is not None:
+        gt = load_ground_truth(ground_truth, len(pair.query), len(pair.reference),
+                               out_of_range="drop" if clip else "error")
+        pair = DatasetPair(pair.dataset, pair.reference, pair.query, gt,
+                           config=pair.config | {"ground_truth": gt.description,
+                                                 "ground_truth_file": str(ground_truth)})
+    return resample_pair(pair, resampling)
+
+
+def dataset_option_defaults(dataset_name, reference, query) -> dict:
+    """Options a bare ``--set`` key may name on the dataset side (its own plus resampling)."""
+    from .registry import dataset_class
+    from .resample import RESAMPLE_DEFAULTS
+
+    if dataset_name is None and (reference or query):
+        return dict(RESAMPLE_DEFAULTS)
+    return {**dataset_class(dataset_name or DEFAULT_DATASET).default_config, **RESAMPLE_DEFAULTS}
+
+
+def method_config(method_name: str, overrides: dict, device: str | None) -> dict:
+    from .registry import method_class
+
+    defaults = method_class(method_name).default_config
+    config = {k: v for k, v in overrides.items() if k in defaults}
+    if device is not None:
+        if "device" not in defaults:
+            if device != "cpu":
+                raise UserError(f"method {method_name!r} runs on the CPU only; drop --device {device}")
+        else:
+            config["device"] = device
+    return config

@@ -1,0 +1,73 @@
+"""Terminal output: rich consoles, metrics tables and progress bars."""
+
+from __future__ import annotations
+
+import sys
+from typing import Any, Callable
+
+
+def make_console(stderr: bool = False):
+    """A rich console on stdout (or stderr) that never interprets markup in our strings."""
+    from rich.console import Console
+
+    stream = sys.stderr if stderr else sys.stdout
+    width = None if stream.isatty() else 132  # pipes and CI logs get full tables
+    return Console(stderr=stderr, highlight=False, width=width)
+
+
+def progress_factory() -> tuple[Any, Callable[[str, int], Callable[[int], None]] | None]:
+    """A rich progress display on stderr when it is a terminal; nothing otherwise."""
+    if not sys.stderr.isatty():
+        return None, None
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                        TimeElapsedColumn(), console=make_console(stderr=True), transient=True)
+
+    def factory(description: str, total: int) -> Callable[[int], None]:
+        task = progress.add_task(description, total=total)
+        return lambda n=1: progress.advance(task, n)
+
+    return progress, factory
+
+
+def metrics_table(rows: list[dict], title: str):
+    """The metrics and timing of one or more runs as a rich table."""
+    from rich.markup import escape
+    from rich.table import Table
+
+    table = Table(title=escape(title), title_style="bold", show_lines=False)
+    cols = [("method", "method"), ("auc_pr", "AUC-PR"), ("average_precision", "AP"),
+            ("recall_at_1", "R@1"), ("recall_at_5", "R@5"), ("recall_at_10", "R@10"),
+            ("recall_at_100_precision", "R@100%P"), ("max_f1", "maxF1"),
+            ("extract_s", "extract s"), ("match_s", "match s"), ("per_query_s", "s/query")]
+    for key, head in cols:
+        table.add_column(head, justify="left" if key == "method" else "right")
+    for row in rows:
+        table.add_row(*[escape(cell(row.get(key))) for key, _ in cols])
+    return table
+
+
+def cell(value) -> str:
+    """A number as the tables show it (3 decimals, or scientific when tiny)."""
+    if value is None:
+        return "–"
+    if isinstance(value, float):
+        return f"{value:.3f}" if abs(value) >= 0.001 or value == 0 else f"{value:.1e}"
+    return str(value)
+
+
+def metrics_row(run) -> dict:
+    """One table row from a RunResult."""
+    return {"method": run.method.label, **run.metrics,
+            **{k: run.timing[k] for k in ("extract_s", "match_s", "per_query_s")}}
+
+
+class NullContext:
+    """Stands in for a progress display when stderr is not a terminal."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
