@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime as _dt
+from contextlib import nullcontext
 import functools
 import json
 import re
@@ -15,7 +16,7 @@ import click
 
 from .errors import UserError
 from .pairing import dataset_option_defaults, method_config, resolve_pair
-from .terminal import NullContext, make_console, metrics_row, metrics_table, progress_factory
+from .terminal import make_console, metrics_row, metrics_table, progress_factory
 
 
 
@@ -173,7 +174,7 @@ def run_cmd(method_name, dataset_name, root, reference, query, tolerance, ground
     pair = resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth,
                          clip_ground_truth, dataset_over)
     progress, factory = progress_factory()
-    with (progress or NullContext()):
+    with (progress or nullcontext()):
         run = run_method(method_name, config, pair, seed=seed, repeats=repeats, warmup=warmup,
                          use_cache=not no_cache, progress=factory)
     write_run(run, out, force=force)
@@ -223,7 +224,7 @@ def compare_cmd(method_names, robustness, dataset_name, root, reference, query, 
     progress, factory = progress_factory()
     runs = []
     with atomic_folder(out, force) as tmp:
-        with (progress or NullContext()):
+        with (progress or nullcontext()):
             for name in names:
                 run = run_method(name, configs[name], pair, seed=seed, repeats=repeats, warmup=warmup,
                                  use_cache=not no_cache, progress=factory)
@@ -260,7 +261,7 @@ def _robustness(names, configs, pair, seed, repeats, warmup, no_cache, out, forc
             folder.mkdir(parents=True)
             write_run_files(run, folder)
 
-        with (progress or NullContext()):
+        with (progress or nullcontext()):
             result = run_robustness(names, configs, pair, seed, repeats, warmup, not no_cache,
                                     progress=factory, on_run=keep)
         full = result.table

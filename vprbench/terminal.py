@@ -62,12 +62,3 @@ def metrics_row(run) -> dict:
     return {"method": run.method.label, **run.metrics,
             **{k: run.timing[k] for k in ("extract_s", "match_s", "per_query_s")}}
 
-
-class NullContext:
-    """Stands in for a progress display when stderr is not a terminal."""
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
