@@ -26,7 +26,15 @@ def progress_factory() -> tuple[Any, Callable[[str, int], Callable[[int], None]]
 
     def factory(description: str, total: int) -> Callable[[int], None]:
         task = progress.add_task(description, total=total)
-        return lambda n=1: progress.advance(task, n)
+        done = [0]
+
+        def tick(n: int = 1) -> None:
+            done[0] += n
+            progress.advance(task, n)
+            if done[0] >= total:  # finished bars leave, so long comparisons stay readable
+                progress.remove_task(task)
+
+        return tick
 
     return progress, factory
 
