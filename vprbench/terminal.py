@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import sys
 from typing import Any, Callable
 
@@ -49,8 +50,12 @@ def metrics_table(rows: list[dict], title: str):
             ("recall_at_1", "R@1"), ("recall_at_5", "R@5"), ("recall_at_10", "R@10"),
             ("recall_at_100_precision", "R@100%P"), ("max_f1", "maxF1"),
             ("extract_s", "extract s"), ("match_s", "match s"), ("per_query_s", "s/query")]
+    if sys.stdout.isatty() and shutil.get_terminal_size().columns < 120:  # a narrow terminal
+        narrow = {"average_precision", "recall_at_10", "extract_s", "match_s"}
+        cols = [c for c in cols if c[0] not in narrow]
     for key, head in cols:
-        table.add_column(head, justify="left" if key == "method" else "right")
+        table.add_column(head, justify="left" if key == "method" else "right",
+                         no_wrap=key != "method", overflow="fold")
     for row in rows:
         table.add_row(*[escape(cell(row.get(key))) for key, _ in cols])
     return table
