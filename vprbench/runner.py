@@ -12,7 +12,7 @@ from .evaluate import PRCurve, evaluate
 from .images import load_traverse
 from .method import MatchResult, Method
 from .registry import method_class
-from .timing import StageTimer, peak_rss_mb, summarise
+from .timing import StageTimer, peak_rss_mb, reset_peak_rss, rss_mb, summarise
 from .traverse import DatasetPair
 
 ProgressFactory = Callable[[str, int], Callable[[int], None]]
@@ -55,6 +55,8 @@ def run_method(method_name: str, config: dict[str, Any], pair: DatasetPair, seed
     and the results are identical; the metrics come from the last repeat.
     """
     cls = method_class(method_name)
+    per_run_peak = reset_peak_rss()
+    rss_start = rss_mb()
     probe = cls(seed=seed, **config)
     probe.check_pair_lengths(len(pair.reference), len(pair.query))
     ref_images, query_images, decode_s = _load_images(probe, pair, use_cache, progress)
@@ -89,6 +91,8 @@ def run_method(method_name: str, config: dict[str, Any], pair: DatasetPair, seed
         "per_query_s": (extract_s + match_s) / max(len(pair.query), 1),
         "decode_s": decode_s,
         "peak_rss_mb": peak_rss_mb(),
+        "peak_rss_scope": "this run" if per_run_peak else "process",
+        "rss_start_mb": rss_start,
         "repeats": repeats,
         "warmup": warmup,
         "spread": {k: {s: v for s, v in stages[k].items() if s != "median"} for k in ("extract", "match")},

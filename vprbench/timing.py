@@ -57,7 +57,39 @@ def summarise(samples: list[float]) -> dict[str, float]:
             "max": float(arr.max()), "n": int(arr.size)}
 
 
+def reset_peak_rss() -> bool:
+    """Start a new peak-memory window (Linux: VmHWM reset through /proc/self/clear_refs).
+
+    Returns False where that is not possible; :func:`peak_rss_mb` is then the process's peak so far.
+    """
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+        return True
+    except OSError:
+        return False
+
+
+def rss_mb() -> float | None:
+    """Resident set size now, in MiB (None where /proc is not available)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return None
+
+
 def peak_rss_mb() -> float:
-    """Peak resident set size of this process so far, in MiB."""
+    """Peak resident set size since :func:`reset_peak_rss` (or since the process started), in MiB."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return peak / (1024.0 * 1024.0) if sys.platform == "darwin" else peak / 1024.0
