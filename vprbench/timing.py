@@ -70,26 +70,27 @@ def reset_peak_rss() -> bool:
         return False
 
 
-def rss_mb() -> float | None:
-    """Resident set size now, in MiB (None where /proc is not available)."""
+def _proc_status_mb(field: str) -> float | None:
+    """A memory line of /proc/self/status (e.g. VmRSS, VmHWM) in MiB; None where there is none."""
     try:
         with open("/proc/self/status") as fh:
             for line in fh:
-                if line.startswith("VmRSS:"):
+                if line.startswith(field + ":"):
                     return int(line.split()[1]) / 1024.0
     except OSError:
         pass
     return None
 
 
+def rss_mb() -> float | None:
+    """Resident set size now, in MiB (None where /proc is not available)."""
+    return _proc_status_mb("VmRSS")
+
+
 def peak_rss_mb() -> float:
     """Peak resident set size since :func:`reset_peak_rss` (or since the process started), in MiB."""
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
+    peak_now = _proc_status_mb("VmHWM")
+    if peak_now is not None:
+        return peak_now
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return peak / (1024.0 * 1024.0) if sys.platform == "darwin" else peak / 1024.0
