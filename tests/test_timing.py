@@ -2,7 +2,6 @@
 
 import time
 
-import numpy as np
 import pytest
 
 from vprbench.timing import StageTimer, peak_rss_mb, reset_peak_rss, rss_mb, summarise
@@ -34,12 +33,26 @@ def test_summarise_median_and_spread():
     assert stats["q25"] <= stats["median"] <= stats["q75"]
 
 
+def _touch_fresh_pages(megabytes: int):
+    """Anonymous memory the allocator cannot serve from pages it already holds."""
+    import mmap
+
+    block = mmap.mmap(-1, megabytes << 20)
+    for offset in range(0, len(block), 4096):
+        block[offset] = 1
+    return block
+
+
 def test_peak_memory_window_resets():
     if not reset_peak_rss():
         pytest.skip("this system cannot reset the peak RSS")
-    block = np.ones(40_000_000 // 8)  # 40 MB touched
+    block = _touch_fresh_pages(100)
     high = peak_rss_mb()
-    del block
+    block.close()
     assert reset_peak_rss()
-    assert peak_rss_mb() < high - 20
-    assert rss_mb() is not None and rss_mb() <= peak_rss_mb() + 1
+    # a new window starts at the memory resident now, not at the earlier high-water mark
+    assert peak_rss_mb() <= rss_mb() + 8 < high - 60
+    start = rss_mb()
+    block = _touch_fresh_pages(100)
+    assert peak_rss_mb() >= start + 90
+    block.close()
