@@ -153,6 +153,24 @@ def info_cmd(name: str, n_ref: int, as_json: bool) -> None:
         click.echo("\n" + data["doc"])
 
 
+def _configs_and_pair(names, set_options, device, dataset_name, root, reference, query, tolerance,
+                      ground_truth, clip_ground_truth):
+    """Route ``--set`` options to the methods (each gets the keys it has) and the dataset, then
+    resolve the pair: shared by ``run`` and ``compare``."""
+    from .config import parse_set_options, split_set_options
+    from .registry import method_class
+
+    union: dict[str, Any] = {}
+    for name in names:
+        union.update(method_class(name).default_config)
+    method_over, dataset_over = split_set_options(
+        parse_set_options(set_options), union, dataset_option_defaults(dataset_name, reference, query))
+    configs = {name: method_config(name, method_over, device) for name in names}
+    pair = resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth,
+                        clip_ground_truth, dataset_over)
+    return configs, pair
+
+
 @cli.command("run")
 @click.option("--method", "method_name", default="sad", show_default=True, help="Method name.")
 @dataset_options
@@ -160,22 +178,16 @@ def info_cmd(name: str, n_ref: int, as_json: bool) -> None:
 def run_cmd(method_name, dataset_name, root, reference, query, tolerance, ground_truth,
             clip_ground_truth, set_options, seed, device, repeats, warmup, no_cache, output, force):
     """Run one method on one pair and write its run folder."""
-    from .config import parse_set_options, split_set_options
     from .output import check_output, write_run
-    from .registry import method_class
     from .runner import run_method
 
-    parsed = parse_set_options(set_options)
-    method_over, dataset_over = split_set_options(
-        parsed, method_class(method_name).default_config, dataset_option_defaults(dataset_name, reference, query))
-    config = method_config(method_name, method_over, device)
     out = Path(output) if output else _default_output(method_name)
+    configs, pair = _configs_and_pair([method_name], set_options, device, dataset_name, root, reference,
+                                      query, tolerance, ground_truth, clip_ground_truth)
     check_output(out, force)
-    pair = resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth,
-                         clip_ground_truth, dataset_over)
     progress, factory = progress_factory()
     with (progress or nullcontext()):
-        run = run_method(method_name, config, pair, seed=seed, repeats=repeats, warmup=warmup,
+        run = run_method(method_name, configs[method_name], pair, seed=seed, repeats=repeats, warmup=warmup,
                          use_cache=not no_cache, progress=factory)
     write_run(run, out, force=force)
     from rich.markup import escape
@@ -197,7 +209,6 @@ def run_cmd(method_name, dataset_name, root, reference, query, tolerance, ground
 def compare_cmd(method_names, robustness, dataset_name, root, reference, query, tolerance, ground_truth,
                 clip_ground_truth, set_options, seed, device, repeats, warmup, no_cache, output, force):
     """Run several methods on one pair: a run folder each, summary.csv and report.md."""
-    from .config import parse_set_options, split_set_options
     from .output import atomic_folder, check_output, write_run_files
     from .plots import plot_pr_curves
     from .registry import list_methods, method_class
@@ -209,16 +220,10 @@ def compare_cmd(method_names, robustness, dataset_name, root, reference, query, 
         from .robustness import method_set
 
         names = method_set(names)
-    union: dict[str, Any] = {}
-    for name in names:
-        union.update(method_class(name).default_config)
-    parsed = parse_set_options(set_options)
-    method_over, dataset_over = split_set_options(parsed, union, dataset_option_defaults(dataset_name, reference, query))
-    configs = {name: method_config(name, method_over, device) for name in names}
     out = Path(output) if output else _default_output("compare")
+    configs, pair = _configs_and_pair(names, set_options, device, dataset_name, root, reference, query,
+                                      tolerance, ground_truth, clip_ground_truth)
     check_output(out, force)
-    pair = resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth,
-                         clip_ground_truth, dataset_over)
     if robustness:
         return _robustness(names, configs, pair, seed, repeats, warmup, no_cache, out, force)
     progress, factory = progress_factory()

@@ -90,8 +90,7 @@ class Dataset:
         metres; otherwise the traverses are aligned by index (through their original frame indices)."""
         if self.tolerance_unit == "metres":
             return GroundTruth.distance_tolerance(query.positions, reference.positions, tolerance)
-        ref_index = {int(o): i for i, o in enumerate(reference.original_index)}
-        if len(ref_index) != len(reference):
+        if np.unique(reference.original_index).size != len(reference):
             raise UserError("a frame tolerance needs a reference without repeated frames")
         if len(reference) == len(query) and (reference.original_index == query.original_index).all() \
                 and (reference.original_index == np.arange(len(reference))).all():

@@ -26,8 +26,8 @@ def read_run(folder: str | Path) -> dict:
         metrics = json.loads(path.read_text())
     except ValueError as exc:
         raise UserError(f"{str(path)!r} is not valid JSON ({exc}); re-run to rebuild it") from None
-    row = {k: metrics.get(k) for k in WIDE_COLUMNS[:11]}
     timing, model = metrics.get("timing", {}), metrics.get("model", {})
+    row = {k: metrics.get(k) for k in WIDE_COLUMNS if k not in timing and k not in model}
     row.update({k: timing.get(k) for k in ("extract_s", "match_s", "per_query_s", "peak_rss_mb")})
     row.update({k: model.get(k) for k in ("params", "layers", "neurons")})
     row["run"] = str(folder)
