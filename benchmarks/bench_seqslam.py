@@ -79,7 +79,7 @@ def kernels(n: int = 1000, repeats: int = 3) -> dict:
     import torch
 
     from vprbench.images import load_traverse
-    from vprbench.kernels import sad_matrix
+    from vprbench.algorithms.sad import sad_matrix
     from vprbench.registry import get_dataset, method_class
 
     pair = get_dataset("synthetic", n=n).pair()

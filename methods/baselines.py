@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from vprbench.errors import UserError
-from vprbench.frontends import PATCH_NORMALISED_DEFAULTS, PatchNormalised
-from vprbench.kernels import sad_matrix
+from vprbench.algorithms.patchnorm import PATCH_NORMALISED_DEFAULTS, PatchNormalised
+from vprbench.algorithms.sad import sad_matrix
 from vprbench.method import MatchResult, Method
 from vprbench.registry import register_method
 

@@ -23,16 +23,17 @@ from typing import Any
 import numpy as np
 
 from vprbench.errors import UserError
-from vprbench.images import Preprocess, cache_dir, load_traverse, patch_normalise, traverse_cache_key
+from vprbench.algorithms.patchnorm import patch_normalise
+from vprbench.images import Preprocess, cache_dir, load_traverse, traverse_cache_key
 from vprbench.method import MatchResult, Method
 from vprbench.registry import register_method
-from vprbench.seqsearch import (SEQSLAM_DEFAULTS, seqslam_match, seqslam_min_length, seqslam_options,
+from vprbench.algorithms.seqsearch import (SEQSLAM_DEFAULTS, seqslam_match, seqslam_min_length, seqslam_options,
                                 seqslam_unmatched)
 from vprbench.traverse import Traverse
 
 METRICS = ("cosine", "l2", "l1")
 BACKENDS = ("none", "seqslam")
-#: SeqSLAM back-end options (``vprbench.seqsearch``), with OpenSeqSLAM's defaults
+#: SeqSLAM back-end options (``vprbench.algorithms.seqsearch``), with OpenSeqSLAM's defaults
 SEQ_OPTIONS = dict(SEQSLAM_DEFAULTS)
 SIZE_OPTIONS = {"params": 0, "layers": 0, "neurons": 0}
 PLACEHOLDERS = ("images", "out", "n", "role")
@@ -96,7 +97,7 @@ def descriptor_similarity(query: np.ndarray, reference: np.ndarray, metric: str 
     by rounding; a zero descriptor has cosine similarity 0 with everything.
     """
     if metric == "l1":
-        from vprbench.kernels import sad_matrix
+        from vprbench.algorithms.sad import sad_matrix
 
         return -sad_matrix(query, reference).astype(np.float64)
     q = np.asarray(query, dtype=np.float64)
@@ -165,7 +166,7 @@ class ExternalDescriptors(_External):
     absolute difference per dimension (``metric=l1``, the kernel of ``sad``); the best match
     is the row maximum and its confidence the score. With ``backend=seqslam`` the difference
     matrix (-S: 1 - cosine up to a constant, or the distance) goes through OpenSeqSLAM's contrast
-    enhancement and sequence search instead (``vprbench.seqsearch``; options ``ds``, ``vmin``,
+    enhancement and sequence search instead (``vprbench.algorithms.seqsearch``; options ``ds``, ``vmin``,
     ``vmax``, ``vstep``, ``R``, ``Rwindow``, ... with its defaults), leaving the first and last
     ds/2 queries unmatched. ``params``, ``layers``
     and ``neurons`` only fill the model-size columns of reports. The extract stage times reading

@@ -15,7 +15,7 @@ from vprbench.errors import UserError
 from vprbench.images import Preprocess
 from vprbench.method import MatchResult, Method
 from vprbench.registry import register_method
-from vprbench.seqsearch import SEQSLAM_DEFAULTS
+from vprbench.algorithms.seqsearch import SEQSLAM_DEFAULTS
 
 #: a fixed salt so the FNA matrix and the weight initialisation draw from different streams
 _FNA_SALT = 0x464E41
@@ -269,7 +269,7 @@ def train_fc(codes: np.ndarray, seed: int, epochs: int, lr: float, device) -> np
 
 @register_method
 class FlyNetSeqSLAM(FlyNet):
-    """FlyNet's scores through the SeqSLAM back end (``vprbench.seqsearch``), ds = 20 as the paper.
+    """FlyNet's scores through the SeqSLAM back end (``vprbench.algorithms.seqsearch``), ds = 20 as the paper.
 
     The difference matrix SeqSLAM needs (lower = more similar) is ``-log p`` of FlyNet's softmax
     (``difference=neglog``, the default: sums along a trajectory are then sums of log-likelihoods)
@@ -293,7 +293,7 @@ class FlyNetSeqSLAM(FlyNet):
         if self.config["difference"] not in ("neglog", "one_minus"):
             raise UserError(f"{self.name}: difference must be 'neglog' or 'one_minus', "
                             f"got {self.config['difference']!r}")
-        from vprbench.seqsearch import seqslam_options
+        from vprbench.algorithms.seqsearch import seqslam_options
 
         seqslam_options(**self._seq_options())
 
@@ -304,17 +304,17 @@ class FlyNetSeqSLAM(FlyNet):
         return {k: v for k, v in self._seq_options().items() if k not in ("ds", "block")}
 
     def min_length(self) -> int:
-        from vprbench.seqsearch import seqslam_min_length
+        from vprbench.algorithms.seqsearch import seqslam_min_length
 
         return seqslam_min_length(self.config["ds"], **self._shape_options())
 
     def max_unmatched(self, n_query: int) -> int:
-        from vprbench.seqsearch import seqslam_unmatched
+        from vprbench.algorithms.seqsearch import seqslam_unmatched
 
         return seqslam_unmatched(n_query, self.config["ds"], **self._shape_options())
 
     def match(self, reference_features, query_features) -> MatchResult:
-        from vprbench.seqsearch import seqslam_match
+        from vprbench.algorithms.seqsearch import seqslam_match
 
         p = self.probabilities(query_features).astype(np.float64)
         if self.config["difference"] == "neglog":

@@ -8,7 +8,7 @@ import numpy as np
 
 from vprbench.errors import UserError
 from vprbench.images import Preprocess
-from vprbench.kernels import sad_matrix
+from vprbench.algorithms.sad import sad_matrix
 from vprbench.method import MatchResult, Method
 from vprbench.registry import register_method
 

@@ -5,11 +5,12 @@ from __future__ import annotations
 from typing import Any
 
 from vprbench.errors import UserError
-from vprbench.images import Preprocess, patch_normalise
-from vprbench.kernels import sad_matrix
+from vprbench.algorithms.patchnorm import patch_normalise
+from vprbench.images import Preprocess
+from vprbench.algorithms.sad import sad_matrix
 from vprbench.method import MatchResult, Method
 from vprbench.registry import register_method
-from vprbench.seqsearch import (SEQSLAM_DEFAULTS, DifferenceRows, seqslam_match,
+from vprbench.algorithms.seqsearch import (SEQSLAM_DEFAULTS, DifferenceRows, seqslam_match,
                                 seqslam_min_length, seqslam_options, seqslam_unmatched)
 
 #: keep the full score matrix up to this many entries when ``keep_scores=auto``
@@ -29,7 +30,7 @@ class SeqSLAM(Method):
     instead; contrast enhancement and the ratio test are scale invariant, so this changes neither
     matches nor confidences. Grey uses OpenCV's 0.299/0.587/0.114 weights (MATLAB: 0.2989/0.5870/0.1140).
 
-    Back end (:mod:`vprbench.seqsearch`, shared with other front ends): contrast enhancement over
+    Back end (:mod:`vprbench.algorithms.seqsearch`, shared with other front ends): contrast enhancement over
     ``R`` = 10 reference rows, centred search of ``ds`` = 10 over velocities 0.8 .. 1.2 step 0.1,
     best match with the ratio test outside ``Rwindow`` = 10; confidence = 1 - best / second. The
     switches ``search``, ``even_ds``, ``rounding``, ``vgrid``, ``enhance_window``,

@@ -11,7 +11,8 @@ import pytest
 
 from vprbench.dataset import folder_pair
 from vprbench.errors import UserError
-from vprbench.images import Preprocess, load_traverse, patch_normalise
+from vprbench.algorithms.patchnorm import patch_normalise
+from vprbench.images import Preprocess, load_traverse
 from vprbench.registry import get_dataset, get_method
 from vprbench.runner import run_method
 from vprbench.methods.external import THUMBS_SCRIPT, descriptor_similarity

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from vprbench.errors import UserError
-from vprbench.kernels import sad_matrix
+from vprbench.algorithms.sad import sad_matrix
 from vprbench.registry import get_method
-from vprbench.seqsearch import (SEQSLAM_DEFAULTS, DifferenceRows, seqslam_match, seqslam_min_length,
+from vprbench.algorithms.seqsearch import (SEQSLAM_DEFAULTS, DifferenceRows, seqslam_match, seqslam_min_length,
                                 seqslam_unmatched, trajectories, velocities, seqslam_options)
 
 
@@ -241,7 +241,7 @@ def test_method_on_synthetic_pair_runs_and_matches_sequence():
 
 @pytest.mark.parametrize("m", [10, 11, 200, 2011])
 def test_topk_selection_is_exact(m):
-    from vprbench.seqsearch import _smallest
+    from vprbench.algorithms.seqsearch import _smallest
 
     rng = np.random.default_rng(m)
     for raw in (rng.random((20, m)), np.round(rng.random((20, m)) * 4)):  # distinct, then many ties

@@ -64,9 +64,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .config import merge_config
-from .errors import UserError
-from .method import TOP_K, MatchResult
+from ..config import merge_config
+from ..errors import UserError
+from ..method import TOP_K, MatchResult
 
 SEQSLAM_DEFAULTS: dict[str, Any] = {
     "ds": 10,
