@@ -24,7 +24,8 @@ import numpy as np
 
 from vprbench.errors import UserError
 from vprbench.algorithms.patchnorm import patch_normalise
-from vprbench.images import Preprocess, cache_dir, load_traverse, traverse_cache_key
+from vprbench.cache import cache_dir, traverse_cache_key
+from vprbench.images import Preprocess, load_traverse
 from vprbench.method import MatchResult, Method
 from vprbench.registry import register_method
 from vprbench.algorithms.seqsearch import (SEQSLAM_DEFAULTS, seqslam_match, seqslam_min_length, seqslam_options,

@@ -1,16 +1,12 @@
-"""Decoding and preprocessing frames, with an on-disk cache shared by every method.
+"""Decoding and preprocessing frames.
 
 A traverse is loaded once per preprocessing configuration (size, grey, interpolation) into one
-uint8 array. The array is cached under ``$VPRBENCH_CACHE`` (default ``~/.cache/vprbench``), keyed by
-each source file's path, size and modification time plus the preprocessing config, so a second run
-over the same traverse skips decoding.
+uint8 array, kept in the on-disk cache of :mod:`vprbench.cache` so a second run skips decoding.
 """
 
 from __future__ import annotations
 
-import hashlib
 import os
-import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -18,6 +14,7 @@ from typing import Callable
 
 import numpy as np
 
+from .cache import read_entry, traverse_cache_key, write_entry
 from .errors import UserError
 from .traverse import Traverse
 
@@ -62,29 +59,6 @@ class Preprocess:
         return image
 
 
-def cache_dir() -> Path:
-    """Where preprocessed traverses are cached (``$VPRBENCH_CACHE`` or ``~/.cache/vprbench``)."""
-    root = os.environ.get("VPRBENCH_CACHE")
-    return Path(root) if root else Path.home() / ".cache" / "vprbench"
-
-
-def traverse_cache_key(traverse: Traverse, prep: Preprocess) -> str | None:
-    """A content key for the traverse under ``prep``; None when the frames cannot be fingerprinted."""
-    digest = hashlib.sha1(prep.key.encode())
-    if traverse.source_key is not None:
-        digest.update(traverse.source_key.encode())
-    elif traverse.is_files:
-        for frame in traverse.frames:
-            try:
-                st = os.stat(frame)
-            except OSError:
-                raise UserError(f"image {frame!r} does not exist") from None
-            digest.update(f"{os.path.abspath(frame)}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
-    else:
-        return None
-    return digest.hexdigest()
-
-
 def load_traverse(
     traverse: Traverse,
     prep: Preprocess,
@@ -97,16 +71,11 @@ def load_traverse(
         parent, index = traverse.decode_parent
         return load_traverse(parent, prep, use_cache, progress, workers)[index]
     key = traverse_cache_key(traverse, prep) if use_cache else None
-    path = cache_dir() / f"{key}.npy" if key else None
-    if path is not None and path.is_file():
-        try:
-            cached = np.load(path, allow_pickle=False)
-            if cached.shape[0] == len(traverse):
-                if progress:
-                    progress(len(traverse))
-                return cached
-        except (OSError, ValueError):
-            pass  # a damaged cache entry is rebuilt below
+    cached = read_entry(key, len(traverse)) if key else None
+    if cached is not None:
+        if progress:
+            progress(len(traverse))
+        return cached
     shape = (prep.height, prep.width) if prep.grey else (prep.height, prep.width, 3)
     out = np.empty((len(traverse),) + shape, dtype=np.uint8)
 
@@ -122,17 +91,6 @@ def load_traverse(
     else:
         for i in range(len(traverse)):
             work(i)
-    if path is not None:
-        _atomic_save(path, out)
+    if key:
+        write_entry(key, out)
     return out
-
-
-def _atomic_save(path: Path, array: np.ndarray) -> None:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-        with os.fdopen(fd, "wb") as fh:
-            np.save(fh, array)
-        os.replace(tmp, path)
-    except OSError:
-        pass  # the cache is an optimisation: a read-only or full disk must not fail the run
