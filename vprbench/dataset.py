@@ -8,9 +8,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .config import config_name, merge_config
+from .config import config_name
 from .errors import UserError
 from .groundtruth import GroundTruth
+from .options import Option, options_from_defaults, parse_options
 from .traverse import DatasetPair, Traverse
 
 
@@ -32,12 +33,21 @@ class Dataset:
     default_query: ClassVar[str] = ""
     default_tolerance: ClassVar[float] = 0
     tolerance_unit: ClassVar[str] = "frames"
+    options: ClassVar[dict[str, Option]] = {}
+    #: derived from ``options`` (a plugin may instead set only this plain dict)
     default_config: ClassVar[dict[str, Any]] = {}
     needs: ClassVar[str] = "nothing (built in)"
     root_folder: ClassVar[str | None] = None
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "options" in cls.__dict__:
+            cls.default_config = {key: spec.default for key, spec in cls.options.items()}
+        elif "default_config" in cls.__dict__:
+            cls.options = options_from_defaults(cls.default_config)
+
     def __init__(self, root: str | Path | None = None, **config: Any) -> None:
-        self.config = merge_config(f"dataset {self.name!r}", self.default_config, config)
+        self.config = parse_options(f"dataset {self.name!r}", self.options, config)
         self._root = Path(root) if root is not None else None
         self.check_config()
 
@@ -133,7 +143,8 @@ class Dataset:
         return {"name": cls.name, "summary": cls.summary or doc.split("\n")[0],
                 "traverses": list(cls.traverses), "default_pair": [cls.default_reference, cls.default_query],
                 "tolerance": cls.default_tolerance, "tolerance_unit": cls.tolerance_unit,
-                "defaults": dict(cls.default_config), "needs": cls.needs,
+                "defaults": dict(cls.default_config),
+                "options": {key: spec.describe() for key, spec in cls.options.items()}, "needs": cls.needs,
                 "looks_in": (f"--root DIR, then $VPRBENCH_DATA/{cls.root_folder}" if cls.root_folder
                              else "built in"),
                 "doc": doc}

@@ -14,9 +14,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .config import config_name, merge_config
+from .config import config_name
 from .errors import UserError
 from .images import Preprocess
+from .options import Option, options_from_defaults, options_type, parse_options
 from .timing import StageTimer
 from .traverse import Traverse
 
@@ -91,31 +92,52 @@ def top_k(scores: np.ndarray, k: int = TOP_K) -> np.ndarray:
 class Method:
     """Base class of every VPR method.
 
-    Subclasses set ``name``, ``summary``, ``default_config`` (flat dict; every key settable with
-    ``--set``) and implement :meth:`extract` and :meth:`match`. ``seed`` makes runs repeatable.
+    Subclasses set ``name``, ``summary`` and ``options`` (name -> :class:`~vprbench.options.Option`:
+    default, doc, range; every key settable with ``--set``) and implement :meth:`extract` and
+    :meth:`match`. The values arrive checked, as the dict ``self.config`` and as the typed,
+    frozen ``self.opts``. ``seed`` makes runs repeatable; ``timer`` (a :class:`StageTimer`,
+    handed in by the harness) times named sub-stages. Lifecycle: ``__init__`` (options parsed
+    once) -> :meth:`check_config` (cross-option checks only) -> :meth:`setup` (prepare state,
+    untimed) -> per traverse :meth:`extract`, then :meth:`fit`, then :meth:`match`.
     """
 
     name: ClassVar[str] = ""
     summary: ClassVar[str] = ""
+    options: ClassVar[dict[str, Option]] = {}
+    #: derived from ``options`` (a plugin may instead set only this plain dict)
     default_config: ClassVar[dict[str, Any]] = {}
     stages: ClassVar[tuple[str, ...]] = ("extract", "match")
     #: True for methods that filter over the sequence of queries (for robustness reports)
     sequential: ClassVar[bool] = False
+    #: False for methods that use no randomness: their result does not depend on the seed
+    seeded: ClassVar[bool] = True
     #: for a sequence method, the registered single-frame method it builds on (e.g. seqslam: sad)
     front_end: ClassVar[str | None] = None
     #: False for methods that need user files (descriptors, weights): not run by a bare `compare`
     in_default_compare: ClassVar[bool] = True
 
-    def __init__(self, seed: int = 0, **config: Any) -> None:
-        self.config = merge_config(f"method {self.name!r}", self.default_config, config)
-        self.seed = int(seed)
-        self.timer = StageTimer()
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "options" in cls.__dict__:
+            cls.default_config = {key: spec.default for key, spec in cls.options.items()}
+        elif "default_config" in cls.__dict__:
+            cls.options = options_from_defaults(cls.default_config)
+        cls.Options = options_type(f"{cls.__name__}Options", cls.options)
+
+    def __init__(self, seed: int = 0, timer: StageTimer | None = None, **config: Any) -> None:
+        self.config = parse_options(f"method {self.name!r}", self.options, config)
+        self.opts = self.Options(**self.config)
+        self.seed = check_seed(seed)
+        self.timer = timer if timer is not None else StageTimer()
         self.check_config()
 
     # ---- to override --------------------------------------------------------------------------
 
     def check_config(self) -> None:
-        """Raise :class:`UserError` for invalid option values (called from ``__init__``)."""
+        """Raise :class:`UserError` for invalid combinations of options; set no state here."""
+
+    def setup(self) -> None:
+        """Prepare state before the first traverse (untimed; called once per instance)."""
 
     def preprocess(self) -> Preprocess | None:
         """How frames are decoded for this method; None if it reads no images."""
@@ -171,5 +193,14 @@ class Method:
         """What ``vprbench info`` shows."""
         doc = (cls.__doc__ or "").strip()
         return {"name": cls.name, "summary": cls.summary or doc.split("\n")[0],
-                "defaults": dict(cls.default_config), "stages": list(cls.stages),
+                "defaults": dict(cls.default_config),
+                "options": {key: spec.describe() for key, spec in cls.options.items()},
+                "stages": list(cls.stages), "seeded": cls.seeded,
                 "sequential": cls.sequential, "front_end": cls.front_end, "doc": doc}
+
+
+def check_seed(seed: Any) -> int:
+    """A seed as an int in [0, 2**32); anything else is a :class:`UserError`."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) < 2**32:
+        raise UserError(f"seed must be an integer in [0, 2**32), got {seed!r}")
+    return int(seed)

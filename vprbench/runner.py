@@ -57,7 +57,9 @@ def run_method(method_name: str, config: dict[str, Any], pair: DatasetPair, seed
     cls = method_class(method_name)
     per_run_peak = reset_peak_rss()
     rss_start = rss_mb()
-    probe = cls(seed=seed, **config)
+    sync = _sync_for(config.get("device", cls.default_config.get("device", "cpu")))
+    probe = cls(seed=seed, timer=StageTimer(sync=sync), **config)
+    probe.setup()
     probe.check_pair_lengths(len(pair.reference), len(pair.query))
     ref_images, query_images, decode_s = _load_images(probe, pair, use_cache, progress)
     samples: dict[str, list[float]] = {}
@@ -66,9 +68,12 @@ def run_method(method_name: str, config: dict[str, Any], pair: DatasetPair, seed
     total = warmup + repeats
     tick = progress(f"running {probe.label}", total) if progress else None
     for i in range(total):
-        method = probe if i == 0 else cls(seed=seed, **config)
-        timer = StageTimer(sync=_sync_for(method))
-        method.timer = timer
+        if i == 0:
+            method = probe
+        else:
+            method = cls(seed=seed, timer=StageTimer(sync=sync), **config)
+            method.setup()
+        timer = method.timer
         with timer("extract"):
             ref_feats = method.extract(ref_images, pair.reference, "reference")
             method.fit(ref_feats)
@@ -103,10 +108,9 @@ def run_method(method_name: str, config: dict[str, Any], pair: DatasetPair, seed
                      settings={"seed": seed, "repeats": repeats, "warmup": warmup, "cache": use_cache})
 
 
-def _sync_for(method: Method) -> Callable[[], None] | None:
+def _sync_for(device: Any) -> Callable[[], None] | None:
     """``torch.cuda.synchronize`` for methods running on a GPU, so the clock sees finished work."""
-    device = str(method.config.get("device", "cpu"))
-    if device.startswith("cuda"):
+    if str(device).startswith("cuda"):
         import torch
 
         return torch.cuda.synchronize
