@@ -1,9 +1,11 @@
 """The registry: a dict per kind, a decorator, a wildcard lister, and entry-point discovery.
 
-Built-in methods and datasets are found exactly like third-party ones: each plugin module is
-named in the entry-point group ``vprbench.methods`` or ``vprbench.datasets`` and registers its
-classes with :func:`register_method` / :func:`register_dataset` when imported. The core never
-imports a plugin by name.
+Built-in methods and datasets are found exactly like third-party ones, through the entry-point
+groups ``vprbench.methods`` and ``vprbench.datasets``. An entry point names a module (imported) or
+a loader function (imported and called: the built-ins' one entry point per group imports every
+file of ``methods/`` or ``datasets/``); modules register their classes with
+:func:`register_method` / :func:`register_dataset`. The core never imports a plugin by name. A
+built-in that fails to load is an error; a third-party one gives a warning.
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ from .errors import UserError
 T = TypeVar("T")
 
 GROUPS = {"method": "vprbench.methods", "dataset": "vprbench.datasets"}
+#: entry points whose target lies in vprbench itself
+BUILTIN_PREFIX = "vprbench."
 
 
 class Registry:
@@ -44,9 +48,15 @@ class Registry:
             return
         self._loaded = True
         for ep in sorted(entry_points(group=self.group), key=lambda e: e.name):
+            builtin = ep.value.startswith(BUILTIN_PREFIX)
             try:
-                ep.load()
-            except Exception as exc:  # a broken third-party plugin must not break the tool
+                target = ep.load()
+                if callable(target) and not isinstance(target, type):
+                    target()  # a loader function (the built-ins' ``load``) imports its modules
+            except Exception as exc:
+                if builtin:  # a broken built-in is a bug in vprbench: fail loudly (and the tests)
+                    raise RuntimeError(f"built-in {self.kind} plugins failed to load: {exc}") from exc
+                # a broken third-party plugin must not break the tool
                 warnings.warn(f"could not load {self.kind} plugin {ep.name!r} ({ep.value}): {exc}")
 
     def names(self, pattern: str = "*") -> list[str]:
