@@ -1,4 +1,4 @@
-"""The command line: ``vprbench list | info | run | compare | report``."""
+"""The command line: ``vprbench list | info | check | run | compare | report``."""
 
 from __future__ import annotations
 
@@ -146,11 +146,44 @@ def info_cmd(name: str, n_ref: int, as_json: bool) -> None:
         return
     click.echo(f"{data['name']}: {data['summary']}")
     for key, value in data.items():
-        if key in ("name", "summary", "doc"):
+        if key in ("name", "summary", "doc", "defaults", "options"):
             continue
         click.echo(f"  {key}: {json.dumps(value) if isinstance(value, (dict, list)) else value}")
+    if data.get("options"):
+        click.echo("  options (default, allowed values, meaning):")
+        for key, spec in data["options"].items():
+            line = f"    {key} = {json.dumps(spec['default'])}"
+            line += f"  {spec['range']}" if spec["range"] else ""
+            click.echo(line + (f"  {spec['doc']}" if spec["doc"] else ""))
     if data.get("doc"):
         click.echo("\n" + data["doc"])
+
+
+@cli.command("check")
+@click.argument("names", nargs=-1, required=True)
+@handle_errors
+def check_cmd(names: tuple[str, ...]) -> None:
+    """Run the conformance checks on methods or datasets (all of them: `vprbench check '*'`)."""
+    from .registry import list_datasets, list_methods
+    from .testing import run_checks
+
+    methods = [n for pattern in names for n in list_methods(pattern)]
+    datasets = [n for pattern in names for n in list_datasets(pattern)]
+    unknown = [n for n in names if not list_methods(n) and not list_datasets(n)]
+    if unknown:
+        raise UserError(f"no method or dataset {unknown[0]!r}; methods: {', '.join(list_methods())}; "
+                        f"datasets: {', '.join(list_datasets())}")
+
+    def show(result) -> None:
+        mark = "ok  " if result.passed else "FAIL"
+        click.echo(f"{mark} {result.kind} {result.name}: {result.check}"
+                   + ("" if result.passed else f"\n     {result.error}"))
+
+    results = run_checks(list(dict.fromkeys(methods)), list(dict.fromkeys(datasets)), on_result=show)
+    failed = sum(not r.passed for r in results)
+    click.echo(f"{len(results) - failed} passed, {failed} failed")
+    if failed:
+        sys.exit(1)
 
 
 def _configs_and_pair(names, set_options, device, dataset_name, root, reference, query, tolerance,
