@@ -11,6 +11,7 @@ import numpy as np
 
 from vprbench.dataset import Dataset
 from vprbench.errors import UserError
+from vprbench.options import Option
 from vprbench.registry import register_dataset
 from vprbench.traverse import Traverse
 
@@ -46,15 +47,18 @@ class Folders(Dataset):
     default_query = "query"
     default_tolerance = 25.0
     tolerance_unit = "metres"
-    default_config: dict[str, Any] = {"positions": "positions.csv", "strict": False}
+    options = {"positions": Option("positions.csv", "name of the positions file in each folder or the root"),
+               "strict": Option(False, "refuse a folder that holds non-image files instead of skipping them with a warning")}
     needs = ("reference/ and query/ image folders with positions.csv (name,x,y metres or "
              "name,lat,lon) in each folder or one ROOT/positions.csv naming folder/file")
     root_folder = "folders"
 
-    def check_config(self) -> None:
+    def setup_grid(self):
         from vprbench.datasets._common import UTMGrid
 
-        self._grid = UTMGrid()
+        if getattr(self, "_grid", None) is None:
+            self._grid = UTMGrid()
+        return self._grid
 
     def traverse(self, name: str) -> Traverse:
         from vprbench.datasets._common import list_image_tree
@@ -72,7 +76,7 @@ class Folders(Dataset):
                             "(a CSV name,x,y or name,lat,lon)")
         files = list_image_tree(folder, role=f"folders {name}", strict=self.config["strict"],
                                 recursive=False, allowed=(csv_name,))
-        table = read_positions(csv_path, self._grid)
+        table = read_positions(csv_path, self.setup_grid())
         positions = np.empty((len(files), 2))
         for i, path in enumerate(files):
             key = prefix + path.name

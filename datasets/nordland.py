@@ -10,6 +10,7 @@ import numpy as np
 from vprbench.dataset import Dataset
 from vprbench.errors import UserError
 from vprbench.groundtruth import GroundTruth
+from vprbench.options import Option
 from vprbench.registry import register_dataset
 from vprbench.traverse import Traverse
 
@@ -67,17 +68,19 @@ class Nordland(Dataset):
     default_reference = "summer"
     default_query = "winter"
     default_tolerance = 20
-    default_config: dict[str, Any] = {"start": 0, "length": 1000, "step": 1, "strict": False}
+    options = {"start": Option(0, "first frame used", low=0),
+               "length": Option(1000, "frames used from start (0 = to the end)", low=0),
+               "step": Option(1, "use every step-th frame", low=1),
+               "strict": Option(False, "refuse a folder that holds non-image files instead of skipping them with a warning")}
     needs = ("season folders spring/, summer/, fall/, winter/ (at least the two compared), each "
              "with the same number of index-aligned frames")
     root_folder = "nordland"
 
-    def check_config(self) -> None:
-        c = self.config
-        if c["start"] < 0 or c["length"] < 0 or c["step"] < 1:
-            raise UserError(f"nordland: need start >= 0, length >= 0 (0 = to the end) and step >= 1, "
-                            f"got start={c['start']}, length={c['length']}, step={c['step']}")
-        self._full_lengths: dict[str, int] = {}
+
+    @property
+    def full_lengths(self) -> dict[str, int]:
+        """Frame count of each traverse read so far, before start/length/step (to check alignment)."""
+        return self.__dict__.setdefault("_full_lengths", {})
 
     def selection(self, n_frames: int) -> np.ndarray:
         """Frame numbers chosen by start/length/step from a traverse of ``n_frames``."""
@@ -102,11 +105,11 @@ class Nordland(Dataset):
             raise UserError(f"nordland: no folder {name}/ under {self.root} (found: "
                             f"{', '.join(present) or 'none'}); {self.needs}")
         full = Traverse.from_folder(folder, name=name, role=f"nordland {name}", strict=self.config["strict"])
-        self._full_lengths[name] = len(full)
+        self.full_lengths[name] = len(full)
         return full.subset(self.selection(len(full)), name=name)
 
     def ground_truth(self, reference: Traverse, query: Traverse, tolerance: float) -> GroundTruth:
-        lengths = {n: self._full_lengths[n] for n in (reference.name, query.name) if n in self._full_lengths}
+        lengths = {n: self.full_lengths[n] for n in (reference.name, query.name) if n in self.full_lengths}
         if len(set(lengths.values())) > 1:
             detail = ", ".join(f"{n}/ has {k}" for n, k in lengths.items())
             raise UserError(f"nordland: seasons must be index-aligned with equal frame counts, but {detail}; "

@@ -12,6 +12,7 @@ import numpy as np
 
 from vprbench.dataset import Dataset
 from vprbench.errors import UserError
+from vprbench.options import Option
 from vprbench.registry import register_dataset
 from vprbench.traverse import Traverse, read_image
 
@@ -64,24 +65,26 @@ class OxfordRobotCar(Dataset):
     default_query = "night"
     default_tolerance = 50.0
     tolerance_unit = "metres"
-    default_config: dict[str, Any] = {"camera": "stereo/centre", "positions": "auto", "spacing": 0.0,
-                                      "start": 0, "length": 0, "max_gap": 1.0, "bayer": "gbrg",
-                                      "strict": False}
+    options = {"camera": Option("stereo/centre", "camera folder inside each run"),
+               "positions": Option("auto", "position log inside each run (auto = gps/ins.csv, then the others)"),
+               "spacing": Option(0.0, "keep frames at least this many metres apart (0 = all)", low=0),
+               "start": Option(0, "first kept frame", low=0),
+               "length": Option(0, "kept frames from start (0 = to the end)", low=0),
+               "max_gap": Option(1.0, "largest time gap (s) bridged when interpolating positions",
+                                 low=1e-6, high=3600),
+               "bayer": Option("gbrg", "Bayer pattern of the raw images (none = already colour)",
+                               choices=(*BAYER, "none")),
+               "strict": Option(False, "refuse a folder that holds non-image files instead of skipping them with a warning")}
     needs = ("a folder per run (e.g. 2014-12-09-13-21-02/) with stereo/centre/<timestamp>.png images "
              "and gps/ins.csv, as the RobotCar downloads extract")
     root_folder = "oxford_robotcar"
 
-    def check_config(self) -> None:
+    def setup_grid(self):
         from vprbench.datasets._common import UTMGrid
 
-        c = self.config
-        if c["spacing"] < 0 or c["start"] < 0 or c["length"] < 0 or c["max_gap"] <= 0:
-            raise UserError(f"oxford-robotcar: need spacing >= 0, start >= 0, length >= 0 and max_gap > 0, "
-                            f"got spacing={c['spacing']}, start={c['start']}, length={c['length']}, "
-                            f"max_gap={c['max_gap']}")
-        if c["bayer"] not in (*BAYER, "none"):
-            raise UserError(f"oxford-robotcar: bayer must be one of {', '.join(BAYER)}, none; got {c['bayer']!r}")
-        self._grid = UTMGrid()
+        if getattr(self, "_grid", None) is None:
+            self._grid = UTMGrid()
+        return self._grid
 
     def run_folder(self, name: str) -> Path:
         return self.root / PRESETS.get(name, name)
@@ -117,7 +120,7 @@ class OxfordRobotCar(Dataset):
                                 strict=self.config["strict"], recursive=False)
         stamps = image_timestamps(files)
         log = self._position_file(run)
-        times, metres = read_position_log(log, self._grid)
+        times, metres = read_position_log(log, self.setup_grid())
         positions = interpolate_positions(times, metres, stamps, self.config["max_gap"], str(log))
         pattern = self.config["bayer"]
         loader = source_key = None

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from vprbench.dataset import Dataset
-from vprbench.errors import UserError
+from vprbench.options import Option
 from vprbench.registry import register_dataset
 from vprbench.traverse import Traverse
 
@@ -41,35 +43,27 @@ class Synthetic(Dataset):
     default_query = "query"
     default_tolerance = 2.0
     tolerance_unit = "metres"
-    default_config = {"n": 200, "seed": 0, "width": 128, "height": 64, "speed_jitter": 0.2,
-                      "shift": 2.0, "change": 1.6, "noise": 10.0}
-
-    def check_config(self) -> None:
-        c = self.config
-        if c["n"] < 2:
-            raise UserError(f"synthetic: n must be >= 2 places, got {c['n']}")
-        if not 0 <= c["speed_jitter"] < 1:
-            raise UserError(f"synthetic: speed_jitter must be in [0, 1), got {c['speed_jitter']}")
-        if c["width"] < 8 or c["height"] < 8:
-            raise UserError(f"synthetic: width and height must be >= 8, got {c['width']}x{c['height']}")
-        self._world: np.ndarray | None = None
-        self._query_world: np.ndarray | None = None
+    options = {"n": Option(200, "places on the route (1 m apart)", low=2, high=1_000_000),
+               "seed": Option(0, "seed of the world, the query's speed and its changes (--seed sets it)",
+                              low=0, high=2**32 - 1),
+               "width": Option(128, "frame width in pixels", low=8, high=2048),
+               "height": Option(64, "frame height in pixels", low=8, high=2048),
+               "speed_jitter": Option(0.2, "relative variation of the query's speed", low=0, high=0.99),
+               "shift": Option(2.0, "largest lateral shift of the query camera (world columns)", low=0, high=64),
+               "change": Option(1.6, "strength of the query world's changes (0 = none)", low=0, high=100),
+               "noise": Option(10.0, "grey-level noise of the query camera (std)", low=0, high=255)}
 
     @classmethod
     def example(cls, workdir) -> dict:
         return {"n": 40}
 
-    @property
+    @functools.cached_property
     def world(self) -> np.ndarray:
-        if self._world is None:
-            self._world = make_world(self.config["n"], self.config["seed"])
-        return self._world
+        return make_world(self.config["n"], self.config["seed"])
 
-    @property
+    @functools.cached_property
     def query_world(self) -> np.ndarray:
-        if self._query_world is None:
-            self._query_world = change_world(self.world, self.config["seed"], self.config["change"])
-        return self._query_world
+        return change_world(self.world, self.config["seed"], self.config["change"])
 
     def positions(self, name: str) -> np.ndarray:
         """Camera positions along the route in metres (x) with the lateral shift (y, world columns)."""

@@ -9,6 +9,7 @@ import numpy as np
 
 from vprbench.dataset import Dataset
 from vprbench.errors import UserError
+from vprbench.options import Option
 from vprbench.registry import register_dataset
 from vprbench.traverse import Traverse
 
@@ -50,7 +51,8 @@ class UTMFolders(Dataset):
     default_query = "queries"
     default_tolerance = 25.0
     tolerance_unit = "metres"
-    default_config: dict[str, Any] = {"split": "test", "strict": False}
+    options = {"split": Option("test", "images/<split>/ subfolder used when the traverses are not at the root"),
+               "strict": Option(False, "refuse a folder that holds non-image files instead of skipping them with a warning")}
     needs = "database/ and queries/ of @UTM_east@UTM_north@...@.jpg images (or images/<split>/...)"
     root_folder = "utm"
 

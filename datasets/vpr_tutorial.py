@@ -11,6 +11,7 @@ import numpy as np
 from vprbench.dataset import Dataset
 from vprbench.errors import UserError
 from vprbench.groundtruth import GroundTruth
+from vprbench.options import Option
 from vprbench.registry import register_dataset
 from vprbench.traverse import Traverse
 
@@ -49,15 +50,12 @@ class VPRTutorialFormat(Dataset):
     default_query = "query"
     default_tolerance = 0
     tolerance_unit = "file"
-    default_config: dict[str, Any] = {"gt_file": "GT.npz", "soft": "off", "strict": False}
+    options = {"gt_file": Option("GT.npz", "ground-truth file in the root (GThard/GTsoft)"),
+               "soft": Option("off", "how soft ground truth counts", choices=tuple(SOFT_MODES)),
+               "strict": Option(False, "refuse a folder that holds non-image files instead of skipping them with a warning")}
     needs = ("two image folders (reference/ and query/ unless named) and GT.npz with GThard and "
              "GTsoft [references x queries], or GThard.npy (+ GTsoft.npy)")
     root_folder = "vpr_tutorial"
-
-    def check_config(self) -> None:
-        if self.config["soft"] not in SOFT_MODES:
-            raise UserError(f"vpr-tutorial-format: soft must be one of {', '.join(SOFT_MODES)}, "
-                            f"got {self.config['soft']!r}")
 
     def traverse(self, name: str) -> Traverse:
         self.check_traverse_name(name)

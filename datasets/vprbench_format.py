@@ -11,6 +11,7 @@ import numpy as np
 from vprbench.dataset import Dataset
 from vprbench.errors import UserError
 from vprbench.groundtruth import GroundTruth, load_ground_truth
+from vprbench.options import Option
 from vprbench.registry import register_dataset
 from vprbench.traverse import Traverse
 
@@ -40,7 +41,8 @@ class VPRBenchFormat(Dataset):
     default_query = "query"
     default_tolerance = 0
     tolerance_unit = "file"
-    default_config: dict[str, Any] = {"gt_file": GT_FILE, "strict": False}
+    options = {"gt_file": Option(GT_FILE, "ground-truth file in the root"),
+               "strict": Option(False, "refuse a folder that holds non-image files instead of skipping them with a warning")}
     needs = f"a VPR-Bench dataset folder: ref/ and query/ of images and {GT_FILE}"
     root_folder = "vprbench"
 

@@ -102,7 +102,7 @@ def test_nordland_defaults_are_the_paper_protocol_and_refuse_short_folders(tmp_p
         get_dataset("nordland", root=root).pair()
     with pytest.raises(UserError, match="start=20"):
         get_dataset("nordland", root=root, start=20, length=0).pair()
-    with pytest.raises(UserError, match="step >= 1"):
+    with pytest.raises(UserError, match=r"'step' must be in \[1, inf\]"):
         get_dataset("nordland", root=root, step=0)
 
 
@@ -350,7 +350,7 @@ def test_vpr_tutorial_npy_pair_named_folders_and_orientation(tmp_path):
         ds.pair("100909_0845", "180809_1545")
     with pytest.raises(UserError, match="no traverse 'nope'.*100909_0845, 180809_1545"):
         ds.pair("nope", "180809_1545")
-    with pytest.raises(UserError, match="soft must be one of"):
+    with pytest.raises(UserError, match="'soft' must be one of"):
         get_dataset("vpr-tutorial-format", root=root, soft="maybe")
 
 
