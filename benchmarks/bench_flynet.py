@@ -24,6 +24,8 @@ import sys
 import time
 from pathlib import Path
 
+from vprbench.schema import report_document
+
 ROOT = Path(__file__).resolve().parent.parent
 FAMILY = ("flynet", "flynet+seqslam", "flynet+rnn", "flynet+cann")
 OTHERS = ("seqslam", "sad")
@@ -174,9 +176,9 @@ def write_reports(out: Path, t1: list[dict], t3: list[dict], qps: dict, info: di
         "16.66 Hz for FlyNet+CANN on a GTX 1080 Ti, training included in its 35 s of feature extraction.",
         ""]
     (out / "flynet_table3.md").write_text("\n".join(lines))
-    (out / "flynet_table3.json").write_text(json.dumps(
-        {"command": command, "machine": info, "n": N, "table1": t1, "table3": t3,
-         "cann_after_training": qps}, indent=2))
+    (out / "flynet_table3.json").write_text(json.dumps(report_document(
+        "flynet_tables", command, {"n": N, "table1": t1, "table3": t3, "cann_after_training": qps},
+        machine=info), indent=2) + "\n")
 
 
 def main() -> None:

@@ -55,7 +55,11 @@ def main() -> None:
                                       "n_unmatched")}
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "results.json").write_text(json.dumps(results, indent=2) + "\n")
+    from vprbench.schema import report_document
+
+    (out_dir / "results.json").write_text(json.dumps(
+        report_document("results", "python benchmarks/results.py", results,
+                        notes=[f"ran: {c}" for c in commands]), indent=2) + "\n")
     labels = list(results)
     lines = ["# Results: auc_pr / recall@1 / recall@100%precision", "",
              "Each pair at its dataset's default tolerance (±2 frames); seed 0. Produced by "
