@@ -15,7 +15,8 @@ from vprbench.algorithms.patchnorm import patch_normalise
 from vprbench.images import Preprocess, load_traverse
 from vprbench.registry import get_dataset, get_method
 from vprbench.runner import run_method
-from vprbench.methods.external import THUMBS_SCRIPT, descriptor_similarity
+from vprbench.algorithms.descriptors import descriptor_similarity
+from vprbench.methods.external_command import THUMBS_SCRIPT
 
 METRICS = ("auc_pr", "average_precision", "recall_at_1", "recall_at_5", "recall_at_10",
            "recall_at_100_precision", "max_f1", "n_queries")
@@ -121,7 +122,7 @@ def test_missing_options_and_files_name_the_option(tiny_pair, tmp_path):
     with pytest.raises(UserError, match="query_descriptors: file .* does not exist"):
         run_method("external-descriptors", {"ref_descriptors": save(tmp_path / "r.npy", np.ones((12, 2))),
                                             "query_descriptors": str(tmp_path / "nope.npy")}, tiny_pair)
-    with pytest.raises(UserError, match="metric must be one of"):
+    with pytest.raises(UserError, match="metric.* must be one of"):
         get_method("external-descriptors", metric="hamming")
 
 
@@ -152,8 +153,9 @@ def test_similarity_shape_errors(tiny_folders, tmp_path):
 # ---- external-command -------------------------------------------------------------------------
 
 COUNTING = THUMBS_SCRIPT + '''
-with open(sys.argv[3], "a") as fh:
-    fh.write(sys.argv[4] + "\\n")
+import os
+with open(sys.argv[3], "a") as fh:  # the folder of the first image: which traverse this call saw
+    fh.write(os.path.basename(os.path.dirname(next(filter(None, paths)))) + "\\n")
 '''
 
 
@@ -161,13 +163,13 @@ def counting_command(tmp_path: Path) -> tuple[str, Path]:
     script = tmp_path / "net.py"
     script.write_text(COUNTING)
     calls = tmp_path / "calls.txt"
-    return f"{sys.executable} {script} {{images}} {{out}} {calls} {{role}}", calls
+    return f"{sys.executable} {script} {{images}} {{out}} {calls}", calls
 
 
 def test_command_runs_once_per_traverse_and_is_cached(tiny_pair, tmp_path):
     command, calls = counting_command(tmp_path)
     first = run_method("external-command", {"command": command}, tiny_pair, warmup=1, repeats=2)
-    assert calls.read_text().split() == ["reference", "query"]  # warm-up ran it; repeats were cached
+    assert calls.read_text().split() == ["ref", "query"]  # warm-up ran it; repeats were cached
     assert (first.result.best == np.arange(12)).all()
     stage = first.timing["stages"]["extract/command"]["median"]
     assert 0 < stage <= first.timing["extract_s"]  # its time is reported as extraction
@@ -191,7 +193,7 @@ def test_command_on_in_memory_frames(tmp_path):
     pair = get_dataset("synthetic", n=12).pair()
     command, calls = counting_command(tmp_path)
     run = run_method("external-command", {"command": command}, pair, warmup=0)
-    assert run.result.best.shape == (12,) and calls.read_text().split() == ["reference", "query"]
+    assert run.result.best.shape == (12,) and calls.read_text().split() == ["frames", "frames"]
 
 
 @pytest.mark.parametrize("command, message", [
@@ -212,7 +214,7 @@ def test_command_template_is_checked():
     with pytest.raises(UserError, match="must contain {out}"):
         get_method("external-command", command="net {images}")
     with pytest.raises(UserError, match="needs --set command"):
-        get_method("external-command").preprocess()
+        get_method("external-command").setup()
 
 
 def test_descriptor_similarity_self_match_is_exact():

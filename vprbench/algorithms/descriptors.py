@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vprbench.algorithms.patchnorm import patch_normalise
 from vprbench.errors import UserError
 from vprbench.images import Preprocess, load_traverse
 from vprbench.traverse import Traverse
@@ -86,7 +87,5 @@ def descriptor_similarity(query: np.ndarray, reference: np.ndarray, metric: str 
 
 def simple_descriptors(traverse: Traverse) -> np.ndarray:
     """A stand-in outside front end: patch-normalised 32x16 thumbnails, flattened (float32)."""
-    from vprbench.algorithms.patchnorm import patch_normalise
-
     images = load_traverse(traverse, Preprocess(width=32, height=16), use_cache=False)
     return patch_normalise(images, 8).reshape(len(images), -1).astype(np.float32)

@@ -1,0 +1,121 @@
+"""The options and matching shared by the methods that take their front end from outside vprbench.
+
+:class:`ExternalMethod` is not a method itself: ``external-descriptors``, ``external-similarity``
+and ``external-command`` build on it. It brings a similarity ``metric`` (where the method compares
+descriptors), an optional SeqSLAM ``backend`` with the back end's own options, and the model-size
+options that only fill the report columns.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from vprbench.algorithms.descriptors import descriptor_similarity
+from vprbench.algorithms.seqsearch import (CHOICES, SEQSLAM_DEFAULTS, seqslam_match, seqslam_min_length,
+                                           seqslam_options, seqslam_unmatched)
+from vprbench.errors import UserError
+from vprbench.images import Preprocess
+from vprbench.method import MatchResult, Method
+from vprbench.options import Option
+
+METRICS = ("cosine", "l2", "l1")
+BACKENDS = ("none", "seqslam")
+
+#: doc and range of each SeqSLAM back-end option; the defaults are the back end's own
+_SEQSLAM_SPECS: dict[str, tuple[str, float | None, float | None]] = {
+    "ds": ("sequence length in query frames", 1, 10_000),
+    "vmin": ("lowest velocity searched (reference frames per query frame)", 0, 100),
+    "vmax": ("highest velocity searched", 0, 100),
+    "vstep": ("velocity step (vgrid=vstep)", 1e-3, 100),
+    "R": ("contrast-enhancement window in reference rows (0 = off; 1 is refused)", 0, 100_000),
+    "Rwindow": ("ratio-test window around the best match (reference frames)", 0, 1_000_000),
+    "even_ds": ("round an odd ds up to even, as OpenSeqSLAM", None, None),
+    "search": ("centred (OpenSeqSLAM's code) or backward (causal) sequences", None, None),
+    "rounding": ("trajectory steps: floor (OpenSeqSLAM) or round (OpenSeqSLAM2)", None, None),
+    "vgrid": ("velocities from vmin/vstep/vmax, or OpenSeqSLAM's whole moves", None, None),
+    "enhance_window": ("contrast window: inclusive +-R//2 or half-open R wide", None, None),
+    "ratio_window": ("ratio window: inclusive +-Rwindow//2 or half-open Rwindow wide", None, None),
+    "precision": ("arithmetic of the search", None, None),
+    "block": ("queries per block (0 = automatic; memory only, results unchanged)", 0, 10_000_000),
+    "threads": ("worker threads (0 = automatic; results unchanged)", 0, 1024),
+}
+
+
+def seqslam_backend_options() -> dict[str, Option]:
+    """Declared options of the SeqSLAM back end: its defaults and choices, with ranges and docs."""
+    specs = {}
+    for key, default in SEQSLAM_DEFAULTS.items():
+        doc, low, high = _SEQSLAM_SPECS.get(key, ("SeqSLAM back-end option", None, None))
+        choices = tuple(CHOICES[key]) if key in CHOICES else None
+        specs[key] = Option(default, f"backend=seqslam: {doc}", low=low, high=high, choices=choices)
+    return specs
+
+
+SIZE_OPTIONS = {
+    "params": Option(0, "trainable parameters of the outside model (report column only)", low=0, high=10**13),
+    "layers": Option(0, "layers of the outside model (report column only)", low=0, high=10**6),
+    "neurons": Option(0, "neurons of the outside model (report column only)", low=0, high=10**13),
+}
+
+
+def metric_option() -> dict[str, Option]:
+    return {"metric": Option("cosine", "similarity: cosine, -Euclidean (l2) or -mean absolute difference (l1)",
+                             choices=METRICS)}
+
+
+def shared_options() -> dict[str, Option]:
+    """The back end, its options and the model size: the tail of every external method's options."""
+    return {"backend": Option("none", "none (nearest neighbour on S) or seqslam (sequence search on -S)",
+                              choices=BACKENDS),
+            **seqslam_backend_options(), **SIZE_OPTIONS}
+
+
+class ExternalMethod(Method):
+    """Shared behaviour: no images read here, nearest neighbour or SeqSLAM on S, the declared size."""
+
+    in_default_compare = False
+    seeded = False
+
+    def check_config(self) -> None:
+        seqslam_options(**self.seq_options())  # cross-option checks (vmin <= vmax, R != 1)
+
+    def setup(self) -> None:
+        self.sequential = self.opts.backend == "seqslam"  # per instance: the back end filters over queries
+
+    def preprocess(self) -> Preprocess | None:
+        return None
+
+    def seq_options(self) -> dict[str, Any]:
+        return {k: self.config[k] for k in SEQSLAM_DEFAULTS}
+
+    def min_length(self) -> int:
+        if self.opts.backend == "seqslam":
+            return int(seqslam_min_length(**self.seq_options()))
+        return 1
+
+    def max_unmatched(self, n_query: int) -> int:
+        if self.opts.backend == "seqslam":
+            return int(seqslam_unmatched(n_query, **self.seq_options()))
+        return 0
+
+    def model_size(self, n_ref: int) -> dict[str, int]:
+        return {k: int(self.config[k]) for k in SIZE_OPTIONS}
+
+    def finish(self, scores: np.ndarray) -> MatchResult:
+        """Nearest neighbour on S, or SeqSLAM on the difference -S (lower = more similar)."""
+        if self.opts.backend == "seqslam":
+            difference = np.asarray(-scores, dtype=np.float32)
+            return seqslam_match(difference, timer=self.timer, **self.seq_options())
+        return MatchResult.from_scores(scores)  # best and confidence from the float64 scores
+
+    def match_descriptors(self, reference_features: np.ndarray, query_features: np.ndarray) -> MatchResult:
+        """S from two descriptor sets with ``metric`` (timed as ``difference``), then :meth:`finish`."""
+        if reference_features.shape[1] != query_features.shape[1]:
+            raise UserError(
+                f"descriptor dimensions differ: reference {reference_features.shape[1]}, query "
+                f"{query_features.shape[1]}; write both traverses with the same network and settings")
+        with self.timer("difference"):
+            scores = descriptor_similarity(query_features, reference_features, self.config["metric"])
+        return self.finish(scores)
