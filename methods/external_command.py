@@ -11,8 +11,17 @@ from typing import Any
 
 import numpy as np
 
-from vprbench.algorithms.command import (entry_folder, fill, frame_paths, image_list, load_entry, parse_template,
-                                         run_command, save_entry, write_image_list)
+from vprbench.algorithms.command import (
+    entry_folder,
+    fill,
+    frame_paths,
+    image_list,
+    load_entry,
+    parse_template,
+    run_command,
+    save_entry,
+    write_image_list,
+)
 from vprbench.algorithms.descriptors import check_rows, load_array
 from vprbench.algorithms.external_base import ExternalMethod, metric_option, shared_options
 from vprbench.cache import traverse_cache_key

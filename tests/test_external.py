@@ -4,19 +4,20 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from vprbench.algorithms.descriptors import descriptor_similarity
+from vprbench.algorithms.patchnorm import patch_normalise
 from vprbench.dataset import folder_pair
 from vprbench.errors import UserError
-from vprbench.algorithms.patchnorm import patch_normalise
 from vprbench.images import Preprocess, load_traverse
+from vprbench.methods.external_command import THUMBS_SCRIPT
 from vprbench.registry import get_dataset, get_method
 from vprbench.runner import run_method
-from vprbench.algorithms.descriptors import descriptor_similarity
-from vprbench.methods.external_command import THUMBS_SCRIPT
 
 METRICS = ("auc_pr", "average_precision", "recall_at_1", "recall_at_5", "recall_at_10",
            "recall_at_100_precision", "max_f1", "n_queries")
@@ -49,8 +50,17 @@ def front_end(pair, interpolation: str):
             for t in (pair.reference, pair.query)]
 
 
+def builtin_features(pair, name: str):
+    """The front end of the built-in method ``name`` (its defaults) as an outside tool would write it."""
+    method = get_method(name)
+    method.setup()
+    prep = method.preprocess()
+    return [np.asarray(method.extract(load_traverse(t, prep), t, role)).reshape(len(t), -1)
+            for t, role in ((pair.reference, "reference"), (pair.query, "query"))]
+
+
 def test_descriptors_from_outside_give_the_metrics_of_sad(nordland_pair, tmp_path):
-    ref, query = front_end(nordland_pair, "area")
+    ref, query = builtin_features(nordland_pair, "sad")
     config = {"ref_descriptors": save(tmp_path / "r.npy", ref),
               "query_descriptors": save(tmp_path / "q.npy", query), "metric": "l1"}
     outside = run_method("external-descriptors", config, nordland_pair, warmup=0)
@@ -62,7 +72,7 @@ def test_descriptors_from_outside_give_the_metrics_of_sad(nordland_pair, tmp_pat
 
 
 def test_descriptors_with_seqslam_back_end_give_the_metrics_of_seqslam(nordland_pair, tmp_path):
-    ref, query = front_end(nordland_pair, "lanczos")
+    ref, query = builtin_features(nordland_pair, "seqslam")
     config = {"ref_descriptors": save(tmp_path / "r.npy", ref),
               "query_descriptors": save(tmp_path / "q.npy", query), "metric": "l1", "backend": "seqslam"}
     outside = run_method("external-descriptors", config, nordland_pair, warmup=0)
@@ -75,9 +85,11 @@ def test_cosine_and_l2_scores(tiny_pair, tmp_path):
     rng = np.random.default_rng(1)
     ref = rng.normal(size=(12, 5))
     query = ref * rng.uniform(0.5, 3.0, size=(12, 1)) + rng.normal(scale=0.05, size=(12, 5))
-    files = {"ref_descriptors": save(tmp_path / "r.npy", ref), "query_descriptors": save(tmp_path / "q.npy", query)}
+    files = {"ref_descriptors": save(tmp_path / "r.npy", ref),
+             "query_descriptors": save(tmp_path / "q.npy", query)}
     cos = run_method("external-descriptors", files, tiny_pair, warmup=0).result.scores
-    rn, qn = ref / np.linalg.norm(ref, axis=1, keepdims=True), query / np.linalg.norm(query, axis=1, keepdims=True)
+    rn = ref / np.linalg.norm(ref, axis=1, keepdims=True)
+    qn = query / np.linalg.norm(query, axis=1, keepdims=True)
     np.testing.assert_allclose(cos, qn @ rn.T, rtol=1e-6, atol=1e-6)
     l2 = run_method("external-descriptors", {**files, "metric": "l2"}, tiny_pair, warmup=0).result.scores
     np.testing.assert_allclose(l2, -np.linalg.norm(query[:, None] - ref[None], axis=2), rtol=1e-5)
@@ -197,7 +209,8 @@ def test_command_on_in_memory_frames(tmp_path):
 
 
 @pytest.mark.parametrize("command, message", [
-    ("{python} -c 'import sys; sys.exit(\"no weights here\")' {out}", "exited with status 1.*no weights here"),
+    ("{python} -c 'import sys; sys.exit(\"no weights here\")' {out}",
+     "exited with status 1.*no weights here"),
     ("{python} -c 'pass' {out}", "wrote no {out} file"),
     ("{python} -c 'import numpy, sys; numpy.save(sys.argv[1], numpy.ones((3, 2)))' {out}", "has 3 rows"),
     ("no-such-program-vprbench {out}", "not found"),
@@ -232,7 +245,8 @@ def test_cli_run_with_outside_descriptors(tmp_path, capsys, monkeypatch):
     out = tmp_path / "run"
     monkeypatch.setattr(sys, "argv", [
         "vprbench", "run", "--method", "external-descriptors", "--dataset", "nordland-100",
-        "--reference", "summer", "--query", "fall", "--set", f"ref_descriptors={save(tmp_path / 'r.npy', ref)}",
+        "--reference", "summer", "--query", "fall",
+        "--set", f"ref_descriptors={save(tmp_path / 'r.npy', ref)}",
         "--set", f"query_descriptors={save(tmp_path / 'q.npy', query)}", "--set", "metric=l1",
         "--output", str(out)])
     try:
@@ -243,3 +257,145 @@ def test_cli_run_with_outside_descriptors(tmp_path, capsys, monkeypatch):
     assert metrics["recall_at_1"] == 1.0 and metrics["timing"]["extract_s"] > 0
     config = json.loads((out / "config.json").read_text())
     assert "external-descriptors" in json.dumps(config)
+
+
+# ---- declared options, hardening (issue 12) ---------------------------------------------------
+
+EXTERNAL = ("external-descriptors", "external-similarity", "external-command")
+
+
+@pytest.mark.parametrize("name", EXTERNAL)
+def test_options_are_declared_with_docs_ranges_and_choices(name):
+    from vprbench.registry import method_class
+
+    options = method_class(name).describe()["options"]
+    for key, spec in options.items():
+        assert spec["doc"], key
+        default = spec["default"]
+        numeric = isinstance(default, (int, float)) and not isinstance(default, bool)
+        if numeric or key in ("backend", "metric"):
+            assert spec["range"], key
+    assert options["backend"]["range"] == "{none, seqslam}"
+    method = get_method(name)
+    assert set(vars(method)) == {"config", "opts", "seed", "timer"}  # check_config sets no state
+    assert method_class(name).seeded is False and not method_class(name).sequential
+
+
+def test_seqslam_back_end_makes_the_instance_sequential():
+    method = get_method("external-similarity", backend="seqslam")
+    method.setup()
+    assert method.sequential is True
+
+
+@pytest.mark.parametrize("value", [0, -1, float("nan"), float("inf")])
+def test_timeout_must_be_positive_and_finite(value):
+    with pytest.raises(UserError, match="timeout"):
+        get_method("external-command", command="net {out}", timeout=value)
+    assert get_method("external-command").config["timeout"] == 3600.0
+
+
+@pytest.mark.parametrize("command, message", [
+    ("net {images} {out} {n}", "unknown placeholder {n}"),
+    ("net {images} {out} {role}", "unknown placeholder {role}"),
+    ("net {out:d}", r"placeholder {out:d} takes no format spec or conversion"),
+    ("net {n:>99999999999} {out}", "unknown placeholder {n}"),
+    ("net {images:>99999999999} {out}", "takes no format spec"),
+    ("net {out!r}", r"placeholder {out!r} takes no format spec"),
+])
+def test_only_bare_images_and_out_are_placeholders(command, message):
+    with pytest.raises(UserError, match=message) as err:
+        get_method("external-command", command=command)
+    assert "\n" not in str(err.value)
+
+
+def test_literal_braces_reach_the_command(tiny_pair, tmp_path):
+    script = tmp_path / "net.py"
+    script.write_text(THUMBS_SCRIPT + "assert sys.argv[3] == '{x}', sys.argv[3]\n")
+    command = f"{sys.executable} {script} {{images}} {{out}} {{{{x}}}}"
+    run = run_method("external-command", {"command": command}, tiny_pair, warmup=0)
+    assert (run.result.best == np.arange(12)).all()
+
+
+def test_a_hanging_command_times_out_and_leaves_nothing_running(tiny_pair, tmp_path):
+    from vprbench.algorithms.command import group_alive
+
+    pgid = tmp_path / "pgid"
+    command = (f"{sys.executable} -c 'import os, sys, time; "
+               f"open(sys.argv[1], \"w\").write(str(os.getpgrp())); time.sleep(60)' {pgid} {{out}}")
+    start = time.monotonic()
+    with pytest.raises(UserError, match=r"external-command: command .*time.sleep.*timeout=1 s") as err:
+        run_method("external-command", {"command": command, "timeout": 1}, tiny_pair, warmup=0)
+    assert time.monotonic() - start < 10 and "\n" not in str(err.value)
+    assert not group_alive(int(pgid.read_text()))
+
+
+def test_a_background_child_does_not_keep_vprbench_waiting(tiny_pair, tmp_path):
+    script = tmp_path / "net.py"
+    child = "subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'])\n"
+    script.write_text("import subprocess, sys\n" + child + THUMBS_SCRIPT)
+    start = time.monotonic()
+    config = {"command": f"{sys.executable} {script} {{images}} {{out}}", "timeout": 30}
+    run = run_method("external-command", config, tiny_pair, warmup=0)
+    assert (run.result.best == np.arange(12)).all() and time.monotonic() - start < 20
+
+
+ODD_NAMES = ["Image1²2.png", "with space.png", "quote'and\"double.png", "new\nline.png", "tab\tand\rcr.png",
+             "sep\u2028line.png", "trailing.png ", "ünï 画像.png", "{out}.png", "a{{b}}.png", "-dash.png",
+             "back\\slash.png"]
+
+
+def test_any_file_name_reaches_the_command(tiny_pair, tmp_path):
+    """Odd names (the issue's Image1²2.jpg, spaces, quotes, newlines) give the descriptors of the images."""
+    import shutil
+
+    from vprbench.traverse import Traverse
+
+    traverses = []
+    for trav in (tiny_pair.reference, tiny_pair.query):
+        folder = tmp_path / f"odd-{trav.name}"
+        folder.mkdir()
+        frames = [str(folder / name) for name in ODD_NAMES]
+        for source, target in zip(trav.frames, frames):
+            shutil.copyfile(source, target)
+        traverses.append(Traverse(f"odd-{trav.name}", frames))
+    odd = type(tiny_pair)(tiny_pair.dataset, traverses[0], traverses[1], tiny_pair.ground_truth)
+    command, calls = counting_command(tmp_path)
+    plain = run_method("external-command", {"command": command}, tiny_pair, warmup=0)
+    renamed = run_method("external-command", {"command": command}, odd, warmup=0)
+    assert len(calls.read_text().split()) == 4  # run on the odd names too, not taken from the cache
+    np.testing.assert_array_equal(renamed.result.scores, plain.result.scores)
+
+
+def test_sigterm_to_vprbench_stops_the_command(tiny_folders, tmp_path):
+    """`vprbench run` with a sleeping command: SIGTERM ends vprbench, and the sleeper with it."""
+    import os
+    import signal
+    import subprocess
+
+    from vprbench.algorithms.command import group_alive
+
+    pgid = tmp_path / "pgid"
+    sleeper = tmp_path / "sleeper.py"
+    sleeper.write_text("import os, subprocess, sys, time\n"
+                       "subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(120)'])\n"
+                       "open(sys.argv[1], 'w').write(str(os.getpgrp()))\ntime.sleep(120)\n")
+    env = {**os.environ, "VPRBENCH_CACHE": str(tmp_path / "cache")}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "from vprbench.cli import main; main()", "run", "--method", "external-command",
+         "--reference", str(tiny_folders[0]), "--query", str(tiny_folders[1]), "--tolerance", "0", "--set",
+         f"command={sys.executable} {sleeper} {pgid} {{out}}", "--output", str(tmp_path / "run")],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not (pgid.is_file() and pgid.read_text()) and time.monotonic() < deadline:
+            assert proc.poll() is None, proc.communicate()
+            time.sleep(0.05)
+        group = int(pgid.read_text())
+        assert group_alive(group)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode != 0 and "Traceback" not in err
+    assert not group_alive(group) and not (tmp_path / "run").exists()

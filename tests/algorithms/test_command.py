@@ -12,8 +12,15 @@ from pathlib import Path
 import pytest
 
 from vprbench.algorithms import command as cmd
-from vprbench.algorithms.command import (fill, group_alive, image_list, line_safe, parse_template, run_command,
-                                         write_image_list)
+from vprbench.algorithms.command import (
+    fill,
+    group_alive,
+    image_list,
+    line_safe,
+    parse_template,
+    run_command,
+    write_image_list,
+)
 from vprbench.errors import UserError
 
 PY = sys.executable
@@ -34,7 +41,8 @@ def sleeper(tmp_path: Path, *, children: int = 0, ignore_term: bool = False) -> 
     script.write_text(
         "import os, signal, subprocess, sys, time\n"
         f"if {ignore_term}: signal.signal(signal.SIGTERM, signal.SIG_IGN)\n"
-        f"kids = [subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)']) for _ in range({children})]\n"
+        "sleep = [sys.executable, '-c', 'import time; time.sleep(60)']\n"
+        f"kids = [subprocess.Popen(sleep) for _ in range({children})]\n"
         "open(sys.argv[1], 'w').write(str(os.getpgrp()))\n"
         "time.sleep(60)\n")
     return [PY, str(script), str(tmp_path / "pgid")], tmp_path / "pgid"
@@ -130,7 +138,8 @@ def test_unrunnable_programs_are_user_errors(tmp_path, argv, message):
 def test_timeout_stops_the_whole_group(tmp_path):
     argv, pgid_file = sleeper(tmp_path, children=2)
     start = time.monotonic()
-    with pytest.raises(UserError, match=r"sleeper.py.*did not finish within timeout=1 s.*--set timeout") as err:
+    message = r"sleeper.py.*did not finish within timeout=1 s.*--set timeout"
+    with pytest.raises(UserError, match=message) as err:
         run_command(argv, 1, tmp_path)
     assert time.monotonic() - start < 8 and "\n" not in str(err.value)
     assert not group_alive(int(wait_for(pgid_file)))

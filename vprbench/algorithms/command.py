@@ -64,8 +64,8 @@ def parse_template(command: str, owner: str = "external-command") -> Template:
                 raise UserError(f"{owner}: unknown placeholder {{{field}}} in the command; valid: {valid} "
                                 "(write literal braces as {{ }})")
             if field is not None and (spec or conversion):
-                shown = "{" + field + (f"!{conversion}" if conversion else "") + (f":{spec}" if spec else "") + "}"
-                raise UserError(f"{owner}: placeholder {shown} takes no format spec or conversion; "
+                shown = field + (f"!{conversion}" if conversion else "") + (f":{spec}" if spec else "")
+                raise UserError(f"{owner}: placeholder {{{shown}}} takes no format spec or conversion; "
                                 f"write {{{field}}} as it is")
             argument.append((literal, field))
             fields.add(field)

@@ -52,7 +52,8 @@ def check_rows(array: np.ndarray, n: int, what: str, where: str) -> np.ndarray:
     if not np.issubdtype(array.dtype, np.number) or np.issubdtype(array.dtype, np.complexfloating):
         raise UserError(f"{where} holds {array.dtype} values; expected real numbers, one row per image")
     if array.ndim != 2:
-        raise UserError(f"{where} has shape {array.shape}; expected ({n}, D): one row per image of the {what}")
+        raise UserError(f"{where} has shape {array.shape}; expected ({n}, D): "
+                        f"one row per image of the {what}")
     if array.shape[0] != n:
         raise UserError(f"{where} has {array.shape[0]} rows but the {what} has {n} images; "
                         "write one row per image, in traverse order")

@@ -13,8 +13,14 @@ from typing import Any
 import numpy as np
 
 from vprbench.algorithms.descriptors import descriptor_similarity
-from vprbench.algorithms.seqsearch import (CHOICES, SEQSLAM_DEFAULTS, seqslam_match, seqslam_min_length,
-                                           seqslam_options, seqslam_unmatched)
+from vprbench.algorithms.seqsearch import (
+    CHOICES,
+    SEQSLAM_DEFAULTS,
+    seqslam_match,
+    seqslam_min_length,
+    seqslam_options,
+    seqslam_unmatched,
+)
 from vprbench.errors import UserError
 from vprbench.images import Preprocess
 from vprbench.method import MatchResult, Method
@@ -28,13 +34,13 @@ _SEQSLAM_SPECS: dict[str, tuple[str, float | None, float | None]] = {
     "ds": ("sequence length in query frames", 1, 10_000),
     "vmin": ("lowest velocity searched (reference frames per query frame)", 0, 100),
     "vmax": ("highest velocity searched", 0, 100),
-    "vstep": ("velocity step (vgrid=vstep)", 1e-3, 100),
+    "vstep": ("velocity step (vgrid=vstep only)", 1e-3, 100),
     "R": ("contrast-enhancement window in reference rows (0 = off; 1 is refused)", 0, 100_000),
     "Rwindow": ("ratio-test window around the best match (reference frames)", 0, 1_000_000),
-    "even_ds": ("round an odd ds up to even, as OpenSeqSLAM", None, None),
+    "even_ds": ("round an odd ds up to even, as OpenSeqSLAM does", None, None),
     "search": ("centred (OpenSeqSLAM's code) or backward (causal) sequences", None, None),
     "rounding": ("trajectory steps: floor (OpenSeqSLAM) or round (OpenSeqSLAM2)", None, None),
-    "vgrid": ("velocities from vmin/vstep/vmax, or OpenSeqSLAM's whole moves", None, None),
+    "vgrid": ("velocity grid between vmin and vmax (see vprbench.algorithms.seqtraj)", None, None),
     "enhance_window": ("contrast window: inclusive +-R//2 or half-open R wide", None, None),
     "ratio_window": ("ratio window: inclusive +-Rwindow//2 or half-open Rwindow wide", None, None),
     "precision": ("arithmetic of the search", None, None),
@@ -61,8 +67,8 @@ SIZE_OPTIONS = {
 
 
 def metric_option() -> dict[str, Option]:
-    return {"metric": Option("cosine", "similarity: cosine, -Euclidean (l2) or -mean absolute difference (l1)",
-                             choices=METRICS)}
+    doc = "similarity: cosine, -Euclidean (l2) or -mean absolute difference per dimension (l1)"
+    return {"metric": Option("cosine", doc, choices=METRICS)}
 
 
 def shared_options() -> dict[str, Option]:
