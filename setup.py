@@ -1,0 +1,43 @@
+"""Build hook: stamp the commit of the source checkout into the built package.
+
+An installed vprbench (``pip install .``) then records in every result the commit it was built
+from (``vprbench/_build_commit.txt``, read by ``vprbench.provenance``). Editable installs run from
+the checkout and read its commit directly, so they get no stamp.
+"""
+
+import subprocess
+from pathlib import Path
+
+from setuptools import setup
+from setuptools.command.build_py import build_py
+
+HERE = Path(__file__).resolve().parent
+
+
+def source_commit() -> str:
+    """HEAD of this checkout (with -dirty if changed), or '' when it is not a git checkout."""
+    def git(*args: str) -> str:
+        try:
+            out = subprocess.run(["git", "-C", str(HERE), *args], capture_output=True, text=True, timeout=10)
+        except (OSError, subprocess.SubprocessError):
+            return ""
+        return out.stdout.strip() if out.returncode == 0 else ""
+
+    if Path(git("rev-parse", "--show-toplevel") or "/nonexistent").resolve() != HERE:
+        return ""
+    commit = git("rev-parse", "HEAD")
+    dirty = git("status", "--porcelain", "--untracked-files=no")
+    return commit + ("-dirty" if commit and dirty else "")
+
+
+class BuildPyWithCommit(build_py):
+    def run(self) -> None:
+        super().run()
+        if getattr(self, "editable_mode", False):
+            return
+        commit = source_commit()
+        if commit:
+            (Path(self.build_lib) / "vprbench" / "_build_commit.txt").write_text(commit + "\n")
+
+
+setup(cmdclass={"build_py": BuildPyWithCommit})
