@@ -21,22 +21,30 @@ KEEP_SCORES_LIMIT = 25_000_000
 class SeqSLAM(Method):
     """SeqSLAM: patch-normalised 64x32 SAD, local contrast enhancement, sequence search.
 
-    Front end (OpenSeqSLAM): grey, resize to ``width`` x ``height`` (64 x 32) with ``interpolation``
-    (Lanczos: OpenCV's Lanczos4, which unlike MATLAB's imresize lanczos3 does not widen its kernel
-    when shrinking, i.e. no antialiasing; ``interpolation=area`` is the antialiased choice), ``patch`` x
-    ``patch`` patch normalisation ``127 + round((p - mean) / std)`` as uint8 (a flat patch gives 0),
-    and the difference matrix ``D`` = mean absolute difference per pixel (exact, in blocks of
-    queries, computed as the back end asks for rows). OpenSeqSLAM divides by the number of images
-    instead; contrast enhancement and the ratio test are scale invariant, so this changes neither
-    matches nor confidences. Grey uses OpenCV's 0.299/0.587/0.114 weights (MATLAB: 0.2989/0.5870/0.1140).
+    Every default is OpenSeqSLAM's (2013 MATLAB code, ``defaultParameters.m``), checked against its
+    own output by ``tests/test_openseqslam_golden.py`` at ds 10, 11 and 20 on three real pairs.
 
-    Back end (:mod:`vprbench.algorithms.seqsearch`, shared with other front ends): contrast enhancement over
-    ``R`` = 10 reference rows, centred search of ``ds`` = 10 over velocities 0.8 .. 1.2 step 0.1,
-    best match with the ratio test outside ``Rwindow`` = 10; confidence = 1 - best / second. The
-    switches ``search``, ``even_ds``, ``rounding``, ``vgrid``, ``enhance_window``,
-    ``ratio_window`` and ``precision`` pick between public implementations (see seqsearch), and
-    ``block`` (0 = automatic) only bounds memory. The first ds//2 and last ds - ds//2 queries
-    have no full sequence and stay unmatched. ``keep_scores=auto`` keeps S only up to
+    Front end: grey and resize to ``width`` x ``height`` (64 x 32) with ``interpolation``; the
+    default ``matlab-lanczos3`` is MATLAB's ``rgb2gray`` (0.2989/0.5870/0.1140) and
+    ``imresize(..., 'lanczos3')``, antialiased when shrinking, because that is what OpenSeqSLAM
+    runs (OpenCV's ``lanczos`` does not antialias and picks other matches; ``area``, ``linear``,
+    ``cubic``, ``nearest`` are OpenCV's, with OpenCV's grey). Then ``patch`` x ``patch`` patch
+    normalisation ``127 + round((p - mean) / std)`` as uint8 (a flat patch gives 0), and the
+    difference matrix ``D`` = mean absolute difference per pixel, exact (integer SAD on bytes, in
+    blocks of queries, as the back end asks for rows). OpenSeqSLAM divides the SAD by the number
+    of images instead; contrast enhancement and the ratio are scale invariant, so matches and
+    confidences are the same.
+
+    Back end (:mod:`vprbench.algorithms.seqsearch`, shared with other front ends): contrast
+    enhancement over ``R`` = 10 reference rows; centred search of ``ds`` = 10 frames, rounded up
+    to even (``even_ds``); OpenSeqSLAM's velocity grid (``vgrid=moves``: moves from ``vmin * ds``
+    up to ``vmax * ds`` in steps of 1, v = move / ds, so 0.8 .. 1.2 at ds = 10 and 9.6/12 ..
+    13.6/12 at ds = 11, run as 12); best match with the ratio test outside
+    ``Rwindow`` = 10 (inclusive window); confidence = 1 - best / second. The switches ``search``,
+    ``even_ds``, ``rounding``, ``vgrid``, ``enhance_window``, ``ratio_window`` and ``precision``
+    select other published variants (pySeqSLAM, OpenSeqSLAM2-like, the paper's causal search;
+    table in seqsearch), and ``block`` (0 = automatic) only bounds memory. The first ds/2 and last
+    ds/2 queries have no full sequence and stay unmatched. ``keep_scores=auto`` keeps S only up to
     25 M entries (``true``/``false`` force it); without S, recall@5/10 come from the top 10.
     """
 
@@ -44,7 +52,7 @@ class SeqSLAM(Method):
     summary = "SeqSLAM (OpenSeqSLAM defaults): patch-normalised SAD + sequence search"
     sequential = True
     front_end = "sad"
-    default_config = {"width": 64, "height": 32, "patch": 8, "interpolation": "lanczos",
+    default_config = {"width": 64, "height": 32, "patch": 8, "interpolation": "matlab-lanczos3",
                       **SEQSLAM_DEFAULTS, "keep_scores": "auto"}
 
     def check_config(self) -> None:

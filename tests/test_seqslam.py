@@ -1,4 +1,8 @@
-"""SeqSLAM back end and method: against a plain-loop OpenSeqSLAM, ends, velocities, ds, errors, SAD."""
+"""SeqSLAM back end and method: against a plain-loop restatement, ends, velocities, ds, errors, SAD.
+
+The comparison with OpenSeqSLAM itself (its own output, on real data) is
+tests/test_openseqslam_golden.py; the loops here restate the definitions of seqsearch's docstring.
+"""
 
 from __future__ import annotations
 
@@ -7,18 +11,32 @@ import math
 import numpy as np
 import pytest
 
-from vprbench.errors import UserError
 from vprbench.algorithms.sad import sad_matrix
+from vprbench.algorithms.seqsearch import (
+    SEQSLAM_DEFAULTS,
+    DifferenceRows,
+    seqslam_match,
+    seqslam_min_length,
+    seqslam_options,
+    seqslam_unmatched,
+    trajectories,
+    velocities,
+)
+from vprbench.errors import UserError
 from vprbench.registry import get_method
-from vprbench.algorithms.seqsearch import (SEQSLAM_DEFAULTS, DifferenceRows, seqslam_match, seqslam_min_length,
-                                seqslam_unmatched, trajectories, velocities, seqslam_options)
 
 
 def loop_seqslam(D, ds=10, vmin=0.8, vmax=1.2, vstep=0.1, R=10, Rwindow=10, search="centred",
-                 rounding="floor", ratio_window="inclusive", enhance_window="inclusive"):
-    """OpenSeqSLAM written as plain loops (MATLAB layout: rows = references), 0-based."""
+                 rounding="floor", ratio_window="inclusive", enhance_window="inclusive",
+                 vgrid="moves", even_ds=True):
+    """The back end's definition as plain loops (MATLAB layout: rows = references), 0-based.
+
+    A restatement of seqsearch's docstring written independently of its vectorised code, not
+    OpenSeqSLAM's code: the golden tests compare against OpenSeqSLAM's own output."""
     M = np.asarray(D, dtype=np.float64).T
     n_ref, n_q = M.shape
+    if even_ds:
+        ds += ds % 2
     E = np.zeros_like(M)
     for i in range(n_ref):
         a = max(0, i - R // 2)
@@ -26,8 +44,21 @@ def loop_seqslam(D, ds=10, vmin=0.8, vmax=1.2, vstep=0.1, R=10, Rwindow=10, sear
         window = M[a:b + 1]
         E[i] = (M[i] - window.mean(axis=0)) / window.std(axis=0, ddof=1)
     E -= E.min()
-    vs = [vmin + vstep * i for i in range(int(math.floor((vmax - vmin) / vstep + 1e-9)) + 1)]
-    step = (lambda x: math.floor(x + 1e-9)) if rounding == "floor" else (lambda x: math.floor(x + 0.5 + 1e-9))
+    if vgrid == "moves":  # MATLAB's vmin*ds : vmax*ds, then / ds
+        vs, move = [], vmin * ds
+        while move <= vmax * ds + 1e-9:
+            vs.append(move / ds)
+            move += 1
+    elif vgrid == "whole-moves":
+        vs = [m / ds for m in range(int(vmin * ds), int(vmax * ds) + 1)]
+    else:
+        vs = [vmin + vstep * i for i in range(int(math.floor((vmax - vmin) / vstep + 1e-9)) + 1)]
+    if rounding == "round":
+        step = lambda x: math.floor(x + 0.5 + 1e-9)  # noqa: E731
+    elif vgrid == "vstep":
+        step = lambda x: math.floor(x + 1e-9)  # noqa: E731
+    else:
+        step = math.floor  # exactly as MATLAB floors k * v
 
     def cell(row, col):
         return E[row, col] if 0 <= row < n_ref else math.inf
@@ -71,11 +102,14 @@ def line_difference(n_q, n_r, slope=1.0, seed=0, noise=1.0):
 
 @pytest.mark.parametrize("opts", [
     {},
-    {"ds": 7},
+    {"ds": 7},  # run as 8
+    {"ds": 11, "vmax": 1.3},
+    {"ds": 7, "even_ds": False, "vgrid": "vstep"},
     {"ds": 4, "R": 6, "Rwindow": 6},
     {"search": "backward"},
     {"ratio_window": "half-open", "enhance_window": "half-open"},
-    {"rounding": "round", "ds": 9, "vmax": 1.3},
+    {"ds": 12, "vgrid": "whole-moves", "ratio_window": "half-open"},  # pySeqSLAM
+    {"rounding": "round", "ds": 9, "vmax": 1.3, "vgrid": "vstep", "even_ds": False},
 ])
 def test_matches_plain_loop_reference(opts):
     D = line_difference(45, 55, slope=1.1, seed=3)
@@ -106,13 +140,16 @@ def test_scores_topk_and_confidence_are_consistent():
 @pytest.mark.parametrize("ds", [10, 11, 2, 3])
 def test_traverse_ends_are_unmatched(ds):
     n = 40
-    res = seqslam_match(line_difference(n, n), ds=ds)
+    res = seqslam_match(line_difference(n, n), ds=ds, even_ds=False)
     unmatched = np.flatnonzero(res.best < 0)
     expected = list(range(ds // 2)) + list(range(n - (ds - ds // 2), n))
     assert unmatched.tolist() == expected
-    assert seqslam_unmatched(n, ds) == len(expected) == ds
-    backward = seqslam_match(line_difference(n, n), ds=ds, search="backward")
+    assert seqslam_unmatched(n, ds, even_ds=False) == len(expected) == ds
+    backward = seqslam_match(line_difference(n, n), ds=ds, search="backward", even_ds=False)
     assert np.flatnonzero(backward.best < 0).tolist() == list(range(ds))
+    even = ds + ds % 2  # the default, OpenSeqSLAM's: ds/2 unmatched at each end
+    default = np.flatnonzero(seqslam_match(line_difference(n, n), ds=ds).best < 0)
+    assert default.tolist() == list(range(even // 2)) + list(range(n - even // 2, n))
 
 
 def test_reference_ends_have_no_match_outside_the_traverse():
@@ -128,7 +165,16 @@ def test_reference_ends_have_no_match_outside_the_traverse():
 
 def test_velocity_bounds():
     np.testing.assert_allclose(velocities(seqslam_options()), [0.8, 0.9, 1.0, 1.1, 1.2])
-    np.testing.assert_allclose(velocities(seqslam_options(ds=20, vgrid="moves")), np.arange(16, 25) / 20)
+    np.testing.assert_allclose(velocities(seqslam_options(vgrid="vstep")), [0.8, 0.9, 1.0, 1.1, 1.2])
+    np.testing.assert_allclose(velocities(seqslam_options(ds=20)), np.arange(16, 25) / 20)
+    # OpenSeqSLAM's grid at ds = 11 (run as 12): moves 9.6, 10.6, ..., 13.6; pySeqSLAM's 9 .. 14
+    np.testing.assert_allclose(velocities(seqslam_options(ds=11)), (9.6 + np.arange(5)) / 12)
+    np.testing.assert_allclose(velocities(seqslam_options(ds=11, vgrid="whole-moves")), np.arange(9, 15) / 12)
+    np.testing.assert_allclose(velocities(seqslam_options(ds=20, vgrid="vstep")), [0.8, 0.9, 1.0, 1.1, 1.2])
+    # offsets are floor(k v) as MATLAB computes it: at ds = 36 two fall below the "intended" integer
+    _, dr = trajectories(ds=36)
+    v = (0.8 * 36 + np.arange(15)) / 36
+    np.testing.assert_array_equal(np.unique(np.floor(np.arange(37) * v[:, None]) - 18, axis=0), dr)
     _, dr = trajectories(ds=10)
     assert dr.shape == (5, 11) and dr[:, 0].tolist() == [-5] * 5
     assert sorted(dr[:, -1].tolist()) == [3, 4, 5, 6, 7]  # floor(10 v) - 5
@@ -150,15 +196,15 @@ def test_velocity_bounds():
 
 def test_odd_and_even_ds():
     D = line_difference(40, 40, seed=5)
-    odd = seqslam_match(D, ds=11)
+    odd = seqslam_match(D, ds=11, even_ds=False)
     assert (odd.best >= 0).sum() == 40 - 11
-    dq, _ = trajectories(ds=11)
+    dq, _ = trajectories(ds=11, even_ds=False)
     assert dq.tolist() == list(range(-5, 7))  # 5 frames before the query, 6 after
-    forced = seqslam_match(D, ds=11, even_ds=True)
+    forced = seqslam_match(D, ds=11)  # OpenSeqSLAM's rule, the default: run as 12
     even = seqslam_match(D, ds=12)
     np.testing.assert_array_equal(forced.best, even.best)
     np.testing.assert_array_equal(forced.confidence, even.confidence)
-    assert seqslam_unmatched(40, 11, even_ds=True) == 12
+    assert seqslam_unmatched(40, 11) == 12
 
 
 def test_too_short_traverse_is_a_clear_error():

@@ -14,16 +14,28 @@ from typing import Callable
 
 import numpy as np
 
+from .algorithms.resize import matlab_imresize, matlab_rgb2gray
 from .cache import read_entry, traverse_cache_key, write_entry
 from .errors import UserError
 from .traverse import Traverse
 
-INTERPOLATIONS = ("area", "lanczos", "linear", "cubic", "nearest")
+#: MATLAB's rgb2gray + imresize(..., 'lanczos3'), OpenSeqSLAM's front end (vprbench.algorithms.resize)
+MATLAB_LANCZOS3 = "matlab-lanczos3"
+#: the resize filters: MATLAB's, then OpenCV's
+INTERPOLATIONS = (MATLAB_LANCZOS3, "area", "lanczos", "linear", "cubic", "nearest")
 
 
 @dataclass(frozen=True)
 class Preprocess:
-    """How a method wants its frames: ``width`` x ``height`` pixels, grey or BGR, resize filter."""
+    """How a method wants its frames: ``width`` x ``height`` pixels, grey or BGR, resize filter.
+
+    ``interpolation="matlab-lanczos3"`` is MATLAB's front end as OpenSeqSLAM runs it: grey by
+    ``rgb2gray`` (0.2989/0.5870/0.1140, rounded) and ``imresize(..., 'lanczos3')`` (antialiased
+    when shrinking, mirrored edges). The OpenCV filters (``area``, ``lanczos`` = INTER_LANCZOS4,
+    which does not antialias, ``linear``, ``cubic``, ``nearest``) go with OpenCV's grey
+    (0.299/0.587/0.114): the grey weights follow the interpolation, so one option picks a whole
+    front end. Frames already ``width`` x ``height`` are not resized.
+    """
 
     width: int = 64
     height: int = 32
@@ -43,20 +55,23 @@ class Preprocess:
         return "prep[" + ",".join(f"{k}={v}" for k, v in sorted(asdict(self).items())) + "]"
 
     def apply(self, image: np.ndarray) -> np.ndarray:
-        """Grey conversion (ITU-R 601 weights), then resize to width x height."""
+        """Grey conversion, then resize to width x height (see the class doc)."""
         import cv2
 
+        matlab = self.interpolation == MATLAB_LANCZOS3
         if self.grey and image.ndim == 3:
-            image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+            image = matlab_rgb2gray(image) if matlab else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
         elif not self.grey and image.ndim == 2:
             image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+        if image.shape[1] == self.width and image.shape[0] == self.height:
+            return image
+        if matlab:
+            return matlab_imresize(image, self.width, self.height)
         flag = {
             "area": cv2.INTER_AREA, "lanczos": cv2.INTER_LANCZOS4, "linear": cv2.INTER_LINEAR,
             "cubic": cv2.INTER_CUBIC, "nearest": cv2.INTER_NEAREST,
         }[self.interpolation]
-        if image.shape[1] != self.width or image.shape[0] != self.height:
-            image = cv2.resize(image, (self.width, self.height), interpolation=flag)
-        return image
+        return cv2.resize(image, (self.width, self.height), interpolation=flag)
 
 
 def load_traverse(

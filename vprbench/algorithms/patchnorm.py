@@ -6,20 +6,24 @@ from typing import Any
 
 import numpy as np
 
-from ..images import Preprocess
+from ..images import MATLAB_LANCZOS3, Preprocess
 
-#: images per chunk, so long traverses need bounded float32 temporaries
-_PATCH_BLOCK = 2048
+#: images per chunk, so long traverses need bounded float64 temporaries
+_PATCH_BLOCK = 1024
 
-#: the options of :class:`PatchNormalised`, with OpenSeqSLAM's values
-PATCH_NORMALISED_DEFAULTS: dict[str, Any] = {"width": 64, "height": 32, "patch": 8, "interpolation": "area"}
+#: the options of :class:`PatchNormalised`, with OpenSeqSLAM's values: 64x32, MATLAB's rgb2gray and
+#: imresize lanczos3 (the golden tests check these against OpenSeqSLAM's output), 8x8 patches
+PATCH_NORMALISED_DEFAULTS: dict[str, Any] = {"width": 64, "height": 32, "patch": 8,
+                                             "interpolation": MATLAB_LANCZOS3}
 
 
 class PatchNormalised:
     """Mixin for methods on patch-normalised grey thumbnails (SAD, SeqSLAM, the prior control).
 
     Reads ``width``, ``height``, ``interpolation`` and ``patch`` from ``self.config``: frames are
-    grey, resized, then patch-normalised as OpenSeqSLAM does (see :func:`patch_normalise`).
+    grey, resized, then patch-normalised as OpenSeqSLAM does (see :func:`patch_normalise`). The
+    default ``interpolation=matlab-lanczos3`` is OpenSeqSLAM's front end (MATLAB rgb2gray and
+    antialiased imresize); OpenCV's filters stay available (``--set interpolation=area``, ...).
     """
 
     config: dict[str, Any]
@@ -38,17 +42,18 @@ def patch_normalise(images: np.ndarray, patch: int = 8, round_to_uint8: bool = T
     Each pixel becomes ``127 + round((p - mean) / std)`` with the patch's sample std (ddof=1);
     a flat patch gives 0 everywhere (as MATLAB's NaN-to-uint8 cast does). Trailing rows/columns that
     do not fill a whole patch are normalised as a smaller patch. With ``round_to_uint8`` the result
-    is uint8, clipped to 0..255; otherwise float32 without the offset and rounding.
+    is uint8, clipped to 0..255; otherwise float32 without the offset and rounding. The
+    arithmetic is float64, as MATLAB's (float32 rounds about 1 pixel in 10^7 differently).
     """
     images = np.asarray(images)
     squeeze = images.ndim == 2
     if squeeze:
         images = images[None]
-    if len(images) > _PATCH_BLOCK:  # bounded float32 temporaries for long traverses
+    if len(images) > _PATCH_BLOCK:  # bounded float64 temporaries for long traverses
         parts = [patch_normalise(images[i:i + _PATCH_BLOCK], patch, round_to_uint8)
                  for i in range(0, len(images), _PATCH_BLOCK)]
         return np.concatenate(parts)
-    images = images.astype(np.float32)
+    images = images.astype(np.float64)
     n, h, w = images.shape
     out = np.empty_like(images)
     for y in range(0, h, patch):
@@ -64,6 +69,5 @@ def patch_normalise(images: np.ndarray, patch: int = 8, round_to_uint8: bool = T
                 z = 127.0 + np.sign(z) * np.floor(np.abs(z) + 0.5)  # MATLAB round
             z[flat_patch] = 0.0
             out[:, y:y + patch, x:x + patch] = z.reshape(block.shape)
-    if round_to_uint8:
-        out = np.clip(out, 0, 255).astype(np.uint8)
+    out = np.clip(out, 0, 255).astype(np.uint8) if round_to_uint8 else out.astype(np.float32)
     return out[0] if squeeze else out

@@ -19,6 +19,8 @@ import numpy as np
 
 #: largest pixel count whose uint8 SAD fits in int32
 _INT32_PIXELS = (2**31 - 1) // 255
+#: references per ``cv2.batchDistance`` call (they stay in L1 while each query row passes)
+_REF_BLOCK = 8
 
 
 def sad_matrix(query: np.ndarray, reference: np.ndarray, block: int = 512,
@@ -53,21 +55,26 @@ def sad_matrix(query: np.ndarray, reference: np.ndarray, block: int = 512,
 def _sad_sums_u8(query: np.ndarray, reference: np.ndarray, threads: int = 1) -> np.ndarray:
     """Exact integer sums of |q - r| for uint8 rows, (n_query, n_ref) int32.
 
-    OpenCV runs this call on one core and releases the GIL, so ``threads`` Python threads each
-    take a contiguous share of the references."""
+    Each ``cv2.batchDistance`` call takes the query rows against ``_REF_BLOCK`` references (OpenCV
+    spreads the query rows over its threads); asked for all ``K = _REF_BLOCK`` nearest, it returns
+    every distance, sorted, with its index, and the indices put them back in place. ``threads``
+    Python threads each take a contiguous share of the references."""
     import cv2
 
     query = np.ascontiguousarray(query)
     reference = np.ascontiguousarray(reference)
-    n_ref = len(reference)
-    sums = np.empty((len(query), n_ref), dtype=np.int32)
+    n_query, n_ref = len(query), len(reference)
+    sums = np.empty((n_query, n_ref), dtype=np.int32)
+    flat = sums.reshape(-1)
+    row_start = (np.arange(n_query, dtype=np.int64) * n_ref)[:, None]
 
     def work(j0: int, j1: int) -> None:
-        for j in range(j0, j1):
-            dist, _ = cv2.batchDistance(query, reference[j:j + 1], cv2.CV_32S, normType=cv2.NORM_L1, K=1)
-            sums[:, j] = dist[:, 0]
+        for j in range(j0, j1, _REF_BLOCK):
+            refs = reference[j:min(j + _REF_BLOCK, j1)]
+            dist, index = cv2.batchDistance(query, refs, cv2.CV_32S, normType=cv2.NORM_L1, K=len(refs))
+            flat[row_start + j + index] = dist
 
-    if threads <= 1 or len(query) * n_ref < 20_000:
+    if threads <= 1 or n_query * n_ref < 200_000:
         work(0, n_ref)
     else:
         edges = np.linspace(0, n_ref, threads + 1).astype(int)

@@ -1,55 +1,61 @@
 """SeqSLAM's temporal back end (Milford & Wyeth, ICRA 2012; OpenSeqSLAM by Suenderhauf, 2013).
 
 :func:`seqslam_match` takes any difference matrix ``D`` (n_query, n_ref), LOWER = more similar
-(front ends with similarities pass ``-S`` or ``1 - S``), and runs OpenSeqSLAM's two steps:
+(front ends with similarities pass ``-S`` or ``1 - S``), and runs OpenSeqSLAM's two steps. The
+defaults (:data:`SEQSLAM_DEFAULTS`, in :mod:`.seqtraj` with the velocity grids) are OpenSeqSLAM's
+at every ds.
 
 1. **Local contrast enhancement** (``R``): for reference ``i`` and query ``j``,
    ``E[j, i] = (D[j, i] - mean_W D[j, .]) / std_W D[j, .]``, mean and sample std over the window
    ``W`` of reference rows around ``i`` (truncated at the ends). ``enhance_window="inclusive"``
-   (default, OpenSeqSLAM and pySeqSLAM) takes ``i - R//2 .. i + R//2``, 11 rows for R = 10;
-   ``"half-open"`` takes ``i - R//2 .. i - R//2 + R - 1`` (10 rows). A window with no spread
-   (variance below 1e-12 of the query's overall variance) gives 0. ``R = 0`` switches it off.
-   Then ``E -= min(E)`` over the whole matrix, as OpenSeqSLAM does; every finite trajectory has
-   ds + 1 terms, so this is applied at the end as a constant, which lets the matrix stream.
-2. **Sequence search** (``ds``, ``vmin``, ``vmax``, ``vstep``): a trajectory of velocity ``v`` covers
-   ds + 1 query frames; ``score(q, c) = min_v sum_k E[q + dq_k, c + dr_k(v)]``, with a trajectory
-   that leaves the reference traverse scoring +inf. ``search="centred"`` (default, OpenSeqSLAM's
-   code) uses queries ``q - ds//2 .. q - ds//2 + ds`` and ``dr_k = step(k v) - ds//2``: the match is
-   the reference at the centre of the v = 1 trajectory, exactly OpenSeqSLAM's "argmin + ds/2".
-   ``search="backward"`` (causal, as the paper describes) uses queries ``q - ds .. q`` and
-   ``dr_k = -step((ds - k) v)``: every velocity ends at the matched reference. ``step`` is floor
-   (``rounding="floor"``, OpenSeqSLAM) or round half up (``"round"``, OpenSeqSLAM2), computed as
-   ``floor(x + 1e-9)`` so that decimal velocities give the intended integers. Identical
-   trajectories are searched once.
-
-Velocities: ``vgrid="vstep"`` (default) searches ``vmin, vmin + vstep, ... <= vmax``;
-``vgrid="moves"`` is OpenSeqSLAM's rule: every whole displacement ``vmin*ds, vmin*ds + 1, ...
-<= vmax*ds`` over ds steps, ``v = move / ds`` (vstep unused). Both give 0.8 .. 1.2 for ds = 10.
-
-Odd and even ds: OpenSeqSLAM rounds an odd ds up to even (``even_ds=True`` does the same); by
-default ds is used as given. For odd ds the centred sequence has ds//2 frames before the query
-and ds//2 + 1 after it, and the centre reference is likewise ``start + ds//2``. Queries without a
-full sequence (ds//2 at the start and ds - ds//2 at the end, or the first ds when backward) are
-unmatched: best -1, confidence -inf, topk -1 (metric spec v1 counts them as wrong).
+   (default) takes ``i - R//2 .. i + R//2``, 11 rows for R = 10; ``"half-open"`` takes
+   ``i - R//2 .. i - R//2 + R - 1``. A window with no spread (variance below 1e-12 of the query's
+   overall variance) gives 0. ``R = 0`` switches it off. Then ``E -= min(E)`` over the whole
+   matrix; every finite trajectory has ds + 1 terms, so this is applied at the end as a constant,
+   which lets the matrix stream.
+2. **Sequence search** (``ds``, ``vmin``, ``vmax``, ``vgrid``): with ``even_ds`` (default) an odd
+   ds is rounded up to even, as OpenSeqSLAM does. A trajectory of velocity ``v`` covers ds + 1
+   query frames; ``score(q, c) = min_v sum_k E[q + dq_k, c + dr_k(v)]``, +inf where it leaves the
+   reference traverse. ``search="centred"`` (default) uses queries ``q - ds//2 .. q - ds//2 + ds``
+   and ``dr_k = floor(k v) - ds//2``: the match is OpenSeqSLAM's "start + ds/2". ``"backward"``
+   (causal, as the paper describes) uses queries ``q - ds .. q`` and ``dr_k = -floor((ds - k) v)``.
+   Identical trajectories are searched once. For odd ds (``even_ds=false``) the centred sequence
+   has ds//2 frames before the query and ds//2 + 1 after it. Queries without a full sequence
+   (ds//2 at the start and ds - ds//2 at the end, or the first ds when backward) are unmatched:
+   best -1, confidence -inf, topk -1 (metric spec v1 counts them as wrong).
 
 Best match and confidence: ``best = argmin_c score(q, c)`` (first on ties); ``second`` = the lowest
-score outside the ratio window around it: ``ratio_window="inclusive"`` (default, OpenSeqSLAM's
-MATLAB) excludes ``|c' - best| <= Rwindow//2`` (11 wide for 10), ``"half-open"`` (pySeqSLAM)
-excludes ``best - Rwindow//2 <= c' < best - Rwindow//2 + Rwindow`` (10 wide). The ratio is
-``rho = score_best / second`` in [0, 1] (lower = more distinctive; OpenSeqSLAM's PR sweep
-thresholds it); the confidence is ``1 - rho``, a decreasing function of rho, so its PR curve is
-OpenSeqSLAM's. ``second = inf`` gives rho = 0; ``score_best = second = 0`` gives rho = 1.
+score outside the ratio window around it: ``ratio_window="inclusive"`` (default) excludes
+``|c' - best| <= Rwindow//2``, ``"half-open"`` excludes ``best - Rwindow//2 <= c' < best -
+Rwindow//2 + Rwindow``. The ratio ``rho = score_best / second`` is OpenSeqSLAM's (lower = more
+distinctive); the confidence is ``1 - rho``, so its PR curve is OpenSeqSLAM's. ``second = inf``
+gives rho = 0; ``score_best = second = 0`` gives rho = 1. ``S[q, c] = -score(q, c)``; entries with
+no finite trajectory and the unmatched rows hold ``min(finite S) - 1``; topk are the ten lowest
+sequence scores. Scaling D changes neither matches nor confidences.
 
-The scores ``S[q, c] = -score(q, c)`` (higher = better); entries with no finite trajectory and the
-unmatched rows hold a finite floor, ``min(finite S) - 1``. topk are the ten lowest sequence scores
-(-1 where no finite trajectory). Scaling D (per pixel, as here, or OpenSeqSLAM's per image) changes
-neither matches nor confidences: contrast enhancement and the ratio are both scale invariant.
+Which settings reproduce which implementation (other options at their defaults):
+
+================== ========================================= ==========================================
+implementation     settings                                  checked
+================== ========================================= ==========================================
+OpenSeqSLAM        the defaults: ``even_ds=true              golden tests against its own output
+(2013 MATLAB)      vgrid=moves rounding=floor                (Octave) at ds 10, 11 (run as 12), 20 on
+                   search=centred enhance_window=inclusive   three real pairs: every ref_index, ratio
+                   ratio_window=inclusive``                  to 1e-5 (tests/test_openseqslam_golden.py)
+pySeqSLAM          ``vgrid=whole-moves``                     not run here; grid and window unit
+(tmadl, 56dee08)   ``ratio_window=half-open``                tested; same matches as OpenSeqSLAM at
+                   (its uint8 wrap-around in D is a bug,     ds 10 and 20 (the fixtures' README)
+                   not copied)
+OpenSeqSLAM2 (qcr) approximated only: ``rounding=round       no: it searches ds frames, not ds + 1,
+                   vgrid=vstep``                             snaps velocities, uses localcontrast
+paper (ICRA 2012)  ``search=backward`` (causal; add          unit tests against a plain loop
+                   ``even_ds=false`` to keep an odd ds)
+================== ========================================= ==========================================
 
 Memory: query rows are processed in blocks (with ds rows of overlap carried over), so the
 peak grows with n_ref x block; ``D`` may be a :class:`DifferenceRows` that computes its rows on
 demand, and the full S is kept only with ``keep_scores``. ``block`` (queries per block) and
-``threads`` (0 = automatic) change neither results nor their bits: rows are independent and each
-entry is computed in the same order. Arithmetic is in ``precision``
+``threads`` (0 = automatic) change neither results nor their bits. Arithmetic is in ``precision``
 (float32, OpenSeqSLAM's MATLAB single; or float64); window statistics are taken in float64.
 """
 
@@ -64,40 +70,21 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..config import merge_config
 from ..errors import UserError
 from ..method import TOP_K, MatchResult
-
-SEQSLAM_DEFAULTS: dict[str, Any] = {
-    "ds": 10,
-    "vmin": 0.8,
-    "vmax": 1.2,
-    "vstep": 0.1,
-    "R": 10,
-    "Rwindow": 10,
-    "search": "centred",
-    "even_ds": False,
-    "rounding": "floor",
-    "vgrid": "vstep",
-    "enhance_window": "inclusive",
-    "ratio_window": "inclusive",
-    "precision": "float32",
-    "block": 0,
-    "threads": 0,
-}
-
-CHOICES = {
-    "search": ("centred", "backward"),
-    "rounding": ("floor", "round"),
-    "vgrid": ("vstep", "moves"),
-    "enhance_window": ("inclusive", "half-open"),
-    "ratio_window": ("inclusive", "half-open"),
-    "precision": ("float32", "float64"),
-}
+from .seqtraj import (  # noqa: F401
+    CHOICES,
+    SEQSLAM_DEFAULTS,
+    effective_ds,
+    seqslam_min_length,
+    seqslam_options,
+    seqslam_unmatched,
+    trajectories,
+    velocities,
+)
 
 #: working memory aimed at per block when ``block=0`` (bytes)
 BLOCK_BUDGET = 192 * 2**20
-_EPS = 1e-9
 
 
 @dataclass
@@ -110,75 +97,6 @@ class DifferenceRows:
     def __getitem__(self, index: slice) -> np.ndarray:
         start, stop, _ = index.indices(self.shape[0])
         return np.asarray(self.rows(start, stop))
-
-
-def seqslam_options(**options: Any) -> dict[str, Any]:
-    """SEQSLAM_DEFAULTS updated by ``options``, checked (unknown keys or bad values: UserError)."""
-    opts = merge_config("seqslam back end", SEQSLAM_DEFAULTS, options)
-    for key, allowed in CHOICES.items():
-        if opts[key] not in allowed:
-            raise UserError(f"seqslam: {key} must be one of {', '.join(allowed)}, got {opts[key]!r}")
-    if opts["ds"] < 1:
-        raise UserError(f"seqslam: ds (sequence length) must be >= 1, got {opts['ds']}")
-    if not 0 <= opts["vmin"] <= opts["vmax"]:
-        raise UserError(f"seqslam: need 0 <= vmin <= vmax, got vmin={opts['vmin']} vmax={opts['vmax']}")
-    if opts["vstep"] <= 0:
-        raise UserError(f"seqslam: vstep must be > 0, got {opts['vstep']}")
-    if opts["R"] < 0 or opts["R"] == 1:
-        raise UserError(f"seqslam: R (contrast window) must be 0 (off) or >= 2, got {opts['R']}")
-    if opts["Rwindow"] < 0:
-        raise UserError(f"seqslam: Rwindow must be >= 0, got {opts['Rwindow']}")
-    if opts["block"] < 0 or opts["threads"] < 0:
-        raise UserError(f"seqslam: block and threads must be >= 0 (0 = automatic), "
-                        f"got block={opts['block']} threads={opts['threads']}")
-    return opts
-
-
-def effective_ds(opts: dict[str, Any]) -> int:
-    """ds after OpenSeqSLAM's rounding up to even when ``even_ds`` is set."""
-    ds = int(opts["ds"])
-    return ds + ds % 2 if opts["even_ds"] else ds
-
-
-def velocities(opts: dict[str, Any]) -> np.ndarray:
-    """The velocities searched (reference frames per query frame)."""
-    ds, vmin, vmax = effective_ds(opts), opts["vmin"], opts["vmax"]
-    if opts["vgrid"] == "moves":
-        n = int(math.floor(vmax * ds - vmin * ds + _EPS))
-        return (vmin * ds + np.arange(n + 1)) / ds
-    n = int(math.floor((vmax - vmin) / opts["vstep"] + _EPS))
-    return vmin + opts["vstep"] * np.arange(n + 1)
-
-
-def trajectories(**options: Any) -> tuple[np.ndarray, np.ndarray]:
-    """``(dq, dr)``: query offsets (ds+1,) and distinct reference offsets (n_traj, ds+1) relative
-    to the matched query and reference."""
-    opts = seqslam_options(**options)
-    ds = effective_ds(opts)
-    k = np.arange(ds + 1)
-    half = 0.5 if opts["rounding"] == "round" else 0.0
-    step = lambda x: np.floor(x + half + _EPS).astype(np.int64)  # noqa: E731
-    rows = []
-    for v in velocities(opts):
-        if opts["search"] == "centred":
-            rows.append(step(k * v) - ds // 2)
-        else:
-            rows.append(-step((ds - k) * v))
-    dq = k - ds // 2 if opts["search"] == "centred" else k - ds
-    return dq, np.unique(np.array(rows), axis=0)
-
-
-def seqslam_min_length(ds: int, **options: Any) -> int:
-    """The shortest traverse (query or reference) a sequence of length ``ds`` fits in."""
-    dq, dr = trajectories(ds=ds, **options)
-    ref_span = int((dr.max(axis=1) - dr.min(axis=1)).min()) + 1
-    return max(len(dq), ref_span)
-
-
-def seqslam_unmatched(n_query: int, ds: int, **options: Any) -> int:
-    """How many queries have no full sequence and so stay unmatched by design."""
-    dq, _ = trajectories(ds=ds, **options)
-    return min(int(n_query), len(dq) - 1)
 
 
 def seqslam_match(difference: np.ndarray | DifferenceRows, *, timer: Any = None,
@@ -232,7 +150,7 @@ def seqslam_match(difference: np.ndarray | DifferenceRows, *, timer: Any = None,
                     rows = difference[lo + keep:hi]
                 with stage("enhance"):
                     target = nxt[keep:hi - lo, pad_lo:pad_lo + n_ref]
-                    _parallel(pool, threads, len(rows), lambda a, b: enhance(
+                    _parallel(pool, threads, len(rows), lambda a, b, rows=rows, target=target: enhance(
                         rows[a:b], opts["R"], opts["enhance_window"], out=target[a:b]))
                     gmin = min(gmin, float(target.min()))
             cur, cur_lo, cur_hi = nxt, lo, hi
