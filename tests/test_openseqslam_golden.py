@@ -8,6 +8,7 @@ the 2013 ``openSeqSLAM.m`` gave, run unchanged under GNU Octave, on three real p
 from __future__ import annotations
 
 import csv
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -41,20 +42,16 @@ def traverse(name: str):
     return Traverse(name=name, frames=[str(p) for p in frames])
 
 
-_FEATURES: dict[str, np.ndarray] = {}
-
-
+@lru_cache(maxsize=None)
 def features(name: str) -> np.ndarray:
     """``seqslam``'s front end (its default preprocessing and patch normalisation) on ``inputs/``."""
     from vprbench.images import load_traverse
     from vprbench.registry import get_method
 
-    if name not in _FEATURES:
-        method = get_method("seqslam")
-        images = load_traverse(traverse(name), method.preprocess(), use_cache=False)
-        assert images.shape[1:] == (32, 64)  # already 64x32: no resize
-        _FEATURES[name] = method.extract(images, None, "reference")
-    return _FEATURES[name]
+    method = get_method("seqslam")
+    images = load_traverse(traverse(name), method.preprocess(), use_cache=False)
+    assert images.shape[1:] == (32, 64)  # already 64x32: no resize
+    return method.extract(images, None, "reference")
 
 
 def expected_matches(pair: str, ds: int) -> tuple[np.ndarray, np.ndarray]:
@@ -85,6 +82,23 @@ def test_seqslam_matches_openseqslam(pair, ds):
     method = get_method("seqslam", ds=ds)
     result = method.match(features(ref_name), features(query_name))
     check_against_openseqslam(result, pair, ds)
+
+
+def test_seqslam_from_the_original_images(gardens):
+    """End to end from the original JPEGs (vprbench's own resize): OpenSeqSLAM's matches again."""
+    from vprbench.images import load_traverse
+    from vprbench.registry import get_method
+    from vprbench.traverse import Traverse
+
+    method = get_method("seqslam")
+    feats = {}
+    for name in ("day_right", "night_right"):
+        frames = [str(gardens / name / f"Image{i:03d}.jpg") for i in range(200)]
+        images = load_traverse(Traverse(name=name, frames=frames), method.preprocess(), use_cache=False)
+        feats[name] = method.extract(images, None, "reference")
+    for ds in (10, 11, 20):
+        result = get_method("seqslam", ds=ds).match(feats["day_right"], feats["night_right"])
+        check_against_openseqslam(result, "gp_dr_nr", ds)
 
 
 def test_difference_and_enhanced_matrices():
