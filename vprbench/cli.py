@@ -372,3 +372,8 @@ def main() -> None:
         click.echo(f"error: {exc}", err=True)
         sys.exit(2)
     sys.exit(code if isinstance(code, int) else 0)
+
+
+from .sweep_cli import sweep_cmd  # noqa: E402  (sweeps live in their own module)
+
+cli.add_command(sweep_cmd)

@@ -1,0 +1,15 @@
+"""Sweeps: many methods (with option variants), pairs and seeds in one resumable call.
+
+- :mod:`.spec`: the TOML spec and its cells, each with a stable key;
+- :mod:`.store`: the sweep folder (a run folder per cell, marker last, lock, stale temp clean-up);
+- :mod:`.worker`: running one cell (in this process or on a Dask worker), thread limits;
+- :mod:`.dask_exec`: the Dask distributed side (``--workers N``, ``--scheduler ADDRESS``);
+- :mod:`.engine`: plan, memory check, resume, run, progress;
+- :mod:`.tables`, :mod:`.report`: tidy results, spread over seeds, bootstrap, reports.
+"""
+
+from .engine import SweepOptions, SweepOutcome, run_sweep
+from .spec import Cell, Spec, load_spec, parse_seeds, parse_spec
+
+__all__ = ["Cell", "Spec", "SweepOptions", "SweepOutcome", "load_spec", "parse_seeds", "parse_spec",
+           "run_sweep"]

@@ -1,0 +1,276 @@
+"""The sweep engine: plan the cells, check memory, skip finished ones, run the rest, write the tables.
+
+Sequentially the cells run in this process (threads unlimited). With ``workers`` or ``scheduler``
+they run on Dask distributed (see :mod:`vprbench.sweep.dask_exec`); either way this process writes
+every file of the sweep folder.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from ..errors import UserError
+from .spec import Cell, Spec
+from .store import Store
+
+#: a Python process with numpy, torch and OpenCV loaded, before any data
+BASE_BYTES = 400 * 2**20
+
+
+@dataclass
+class SweepOptions:
+    workers: int | None = None
+    scheduler: str | None = None
+    retry_failed: bool = False
+    bootstrap: int = 0
+    command: str = ""
+    progress: bool = True
+
+
+@dataclass
+class SweepOutcome:
+    cells: list[Cell]
+    done: int = 0
+    skipped: int = 0
+    failed: int = 0
+    failed_kept: int = 0
+    stale_removed: list[str] = field(default_factory=list)
+    parallel: dict[str, Any] = field(default_factory=dict)
+    wall_s: float = 0.0
+    results: Any = None
+    summary: Any = None
+
+
+# ---- memory -------------------------------------------------------------------------------------
+
+def mem_available() -> int | None:
+    """MemAvailable from /proc/meminfo in bytes (None where unknown)."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
+def estimate_bytes(n_ref: int, n_query: int, frame_bytes: int) -> int:
+    """A cell's memory: S (float32 + a float64 working copy, only up to the size methods keep; above
+    it they work block-wise and keep the top matches), the decoded frames and their float copies."""
+    from .. import method
+
+    keep_limit = getattr(method, "KEEP_SCORES_LIMIT", 25_000_000)
+    entries = min(n_ref * n_query, keep_limit)
+    return BASE_BYTES + entries * 12 + n_query * method.TOP_K * 24 + (n_ref + n_query) * frame_bytes * 5
+
+
+def _frame_bytes(cell: Cell) -> int:
+    from ..registry import method_class
+
+    prep = method_class(cell.method.name)(seed=0, **cell.method.config).preprocess()
+    return 0 if prep is None else prep.width * prep.height * (1 if prep.grey else 3)
+
+
+def _gb(n: float) -> str:
+    return f"{n / 2**30:.1f} GiB"
+
+
+def check_memory(cells: list[Cell], sizes: dict[str, tuple[int, int]], concurrent: int,
+                 limit: int | None, what: str) -> None:
+    """Refuse (one line) a cell that cannot fit in ``limit`` bytes, or ``concurrent`` cells at once."""
+    if limit is None:
+        return
+    frames: dict[tuple, int] = {}
+    need = []
+    for cell in cells:
+        fkey = (cell.method.name, json.dumps(cell.method.config, sort_keys=True, default=str))
+        if fkey not in frames:
+            frames[fkey] = _frame_bytes(cell)
+        n_ref, n_query = sizes[cell.pair.name]
+        need.append((estimate_bytes(n_ref, n_query, frames[fkey]), cell))
+    need.sort(key=lambda t: -t[0])
+    if need and need[0][0] > limit:
+        size, cell = need[0]
+        n_ref, n_query = sizes[cell.pair.name]
+        raise UserError(f"cell {cell.describe()} needs about {_gb(size)} of memory ({n_query} queries x "
+                        f"{n_ref} references), but {what} has {_gb(limit)}; use a smaller pair")
+    together = sum(size for size, _ in need[:max(1, concurrent)])
+    if concurrent > 1 and together > limit:
+        raise UserError(f"{concurrent} cells at once need about {_gb(together)} of memory, but {what} has "
+                        f"{_gb(limit)}; use fewer --workers")
+
+
+def quick_sizes(spec: Spec) -> dict[str, tuple[int, int]]:
+    """Sizes of pairs whose dataset declares its length as option ``n`` (known without building it)."""
+    out = {}
+    for pair in spec.pairs:
+        n = pair.resolved["options"].get("n")
+        if isinstance(n, int) and not isinstance(n, bool):
+            resampling = pair.resolved["resampling"]
+            speed = float(resampling.get("speed", 1.0)) or 1.0
+            extra = int(resampling.get("pauses", 0)) * int(resampling.get("pause_length", 0))
+            out[pair.name] = (n, int(n / speed) + 1 + extra)
+    return out
+
+
+def resolve_sizes(spec: Spec) -> dict[str, tuple[int, int]]:
+    """(n_ref, n_query) of every pair, resolving it here (also checks the pairs up front)."""
+    from .worker import resolved_pair
+
+    return {pair.name: (len(p.reference), len(p.query))
+            for pair in spec.pairs for p in [resolved_pair(pair.resolve_args())]}
+
+
+# ---- progress -----------------------------------------------------------------------------------
+
+class Progress:
+    """A rich bar over the cells with done / skipped / failed counts and an ETA on a terminal;
+    one line per finished cell otherwise."""
+
+    def __init__(self, total: int, skipped: int, enabled: bool) -> None:
+        self.total, self.counts, self.n = total, {"done": 0, "skipped": skipped, "failed": 0}, skipped
+        self.bar = None
+        if enabled and sys.stderr.isatty():
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                TextColumn,
+                TimeElapsedColumn,
+                TimeRemainingColumn,
+            )
+            from rich.progress import Progress as Bar
+
+            from ..terminal import make_console
+
+            self.bar = Bar(TextColumn("sweep"), BarColumn(), MofNCompleteColumn(),
+                           TextColumn("{task.fields[counts]}"), TimeElapsedColumn(),
+                           TextColumn("ETA"), TimeRemainingColumn(), console=make_console(stderr=True),
+                           transient=True)
+            self.task = self.bar.add_task("sweep", total=total, completed=skipped, counts=self._text())
+            self.bar.start()
+        self.enabled = enabled
+
+    def _text(self) -> str:
+        c = self.counts
+        return f"done {c['done']}  skipped {c['skipped']}  failed {c['failed']}"
+
+    def advance(self, cell: Cell, outcome: dict) -> None:
+        status = "done" if outcome.get("status") == "ok" else "failed"
+        self.counts[status] += 1
+        self.n += 1
+        if self.bar is not None:
+            self.bar.update(self.task, advance=1, counts=self._text())
+        elif self.enabled:
+            extra = f": {outcome.get('error', '')}" if status == "failed" else ""
+            print(f"[{self.n}/{self.total}] {status:6} {cell.describe()} "
+                  f"({outcome.get('elapsed_s', 0):.1f} s){extra}", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+
+
+# ---- running ------------------------------------------------------------------------------------
+
+def make_task(cell: Cell, spec: Spec, parallel: dict, workers_by_host: dict[str, int]) -> dict:
+    """The plain dict :func:`~vprbench.sweep.worker.run_cell` takes."""
+    return {"key": cell.key, "method": cell.method.name, "config": cell.method.config,
+            "pair": cell.pair.resolve_args(), "pair_name": cell.pair.name, "seed": cell.run_seed,
+            "seeded": cell.method.seeded, "repeats": cell.repeats, "warmup": cell.warmup,
+            "cache": spec.cache, "parallel": parallel, "workers_by_host": workers_by_host}
+
+
+def run_sweep(spec: Spec, out: str | Path, opts: SweepOptions,
+              before_run: Callable[[SweepOutcome, int], None] | None = None) -> SweepOutcome:
+    """Run the cells of ``spec`` that are not complete in ``out``; write the tables and reports."""
+    from .report import write_reports
+    from .worker import run_cell
+
+    if opts.workers is not None and opts.scheduler:
+        raise UserError("give --workers N or --scheduler ADDRESS, not both")
+    if opts.workers is not None and opts.workers < 1:
+        raise UserError(f"--workers must be at least 1, got {opts.workers}")
+    start = time.perf_counter()
+    cells = spec.cells()
+    local_workers = opts.workers or 1
+    if opts.scheduler is None:  # refuse what cannot fit before building anything big
+        check_memory([c for c in cells if c.pair.name in quick_sizes(spec)], quick_sizes(spec),
+                     local_workers, mem_available(), "this machine")
+    sizes = resolve_sizes(spec)
+    if opts.scheduler is None:
+        check_memory(cells, sizes, local_workers, mem_available(), "this machine")
+    outcome = SweepOutcome(cells=cells)
+    store = Store(out)
+    outcome.stale_removed = store.open()
+    try:
+        markers = store.markers()
+        todo = []
+        for cell in cells:
+            marker = markers.get(cell.key, (None, None))[1]
+            if marker is not None and marker.get("status") == "ok":
+                outcome.skipped += 1
+            elif marker is not None and not opts.retry_failed:
+                outcome.skipped += 1
+                outcome.failed_kept += 1
+            else:
+                todo.append(cell)
+        write_plan(store, spec, cells, opts)
+        if before_run:
+            before_run(outcome, len(todo))
+        progress = Progress(len(cells), outcome.skipped, opts.progress)
+
+        def on_done(cell: Cell, result: dict, tmp: Path | None = None) -> None:
+            store.write_outcome(cell, result, tmp)
+            outcome.done += result.get("status") == "ok"
+            outcome.failed += result.get("status") != "ok"
+            progress.advance(cell, result)
+
+        try:
+            if todo and (opts.workers is not None or opts.scheduler):
+                from .dask_exec import dask_client, run_on_dask, worker_layout
+
+                with dask_client(opts.workers, opts.scheduler) as client:
+                    n_workers, per_host, limits = worker_layout(client)
+                    if opts.scheduler and limits:
+                        check_memory(todo, sizes, 1, max(limits), "the largest Dask worker")
+                    outcome.parallel = {"workers": n_workers, "scheduler": opts.scheduler or "local",
+                                        "workers_by_host": per_host}
+                    parallel = {"workers": n_workers, "scheduler": opts.scheduler or "local"}
+                    run_on_dask(client, [(c, make_task(c, spec, parallel, per_host)) for c in todo], on_done)
+            else:
+                outcome.parallel = {"workers": 1, "scheduler": None}
+                for cell in todo:
+                    tmp = store.new_temp(cell)
+                    try:
+                        result = run_cell(make_task(cell, spec, {"workers": 1}, {}), folder=str(tmp))
+                    except BaseException:
+                        shutil.rmtree(tmp, ignore_errors=True)
+                        raise
+                    on_done(cell, result, tmp)
+        finally:
+            progress.close()
+        outcome.results, outcome.summary = write_reports(store, spec, cells, opts)
+    finally:
+        store.close()
+    outcome.wall_s = time.perf_counter() - start
+    return outcome
+
+
+def write_plan(store: Store, spec: Spec, cells: list[Cell], opts: SweepOptions) -> None:
+    """sweep.json: the spec as given and every planned cell."""
+    from .. import __version__
+    from ..schema import SCHEMA_VERSION
+
+    plan = {"schema_version": SCHEMA_VERSION, "vprbench": __version__, "name": spec.name,
+            "spec_file": spec.source, "command": opts.command, "spec": spec.raw, "seeds": spec.seeds,
+            "repeats": spec.repeats, "warmup": spec.warmup,
+            "cells": [{"key": c.key, "folder": c.folder_name, "method": c.method.label, "pair": c.pair.name,
+                       "seed": c.seed} for c in cells]}
+    store.write_text("sweep.json", json.dumps(plan, indent=2, default=str) + "\n")

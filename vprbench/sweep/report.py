@@ -1,0 +1,180 @@
+"""Reports of a sweep folder: summary.csv, report.md, report.json, failed.csv and the terminal table.
+
+Every number over seeds shows as ``mean ± sd [min, max]`` (a single cell, e.g. an unseeded method,
+as its value alone); with ``--bootstrap B``, auc_pr and recall@1 also show a 95% interval from
+resampling the queries. Timings measured while several cells ran at once are marked with ``‡``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from ..errors import UserError
+from .spec import Cell
+from .store import Store, iter_planned
+
+#: (metric, heading) of the report's pivot tables
+SECTIONS = (("auc_pr", "auc_pr"), ("recall_at_1", "recall@1"),
+            ("recall_at_100_precision", "recall@100% precision"), ("per_query_s", "seconds per query"))
+PARALLEL_MARK = "‡"
+
+
+def _num(v: float) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "–"
+    return f"{v:.3f}" if abs(v) >= 0.001 or v == 0 else f"{v:.2e}"
+
+
+def spread(row: Any, ci: bool = True) -> str:
+    """``mean ± sd [min, max]`` of a summary row (its value alone for one cell), + bootstrap."""
+    text = _num(row["mean"]) if row["n"] <= 1 else \
+        f"{_num(row['mean'])} ± {_num(row['sd'])} [{_num(row['min'])}, {_num(row['max'])}]"
+    lo, hi = row.get("boot_low"), row.get("boot_high")
+    if ci and lo is not None and not (isinstance(lo, float) and math.isnan(lo)):
+        text += f" (95% CI {_num(lo)}–{_num(hi)})"
+    return text
+
+
+def pivot_markdown(summary: pd.DataFrame, metric: str, methods: list[str], pairs: list[str]) -> str:
+    sel = summary[summary["metric"] == metric]
+    cells = {(r["method_label"], r["pair"]): r for _, r in sel.iterrows()}
+    mark = f" {PARALLEL_MARK}" if bool(sel["timing_parallel"].any()) else ""
+    lines = ["| method | " + " | ".join(pairs) + " |", "|---" * (len(pairs) + 1) + "|"]
+    for m in methods:
+        row = [spread(cells[(m, p)]) + mark if (m, p) in cells else "–" for p in pairs]
+        lines.append(f"| `{m}` | " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def markdown_report(summary: pd.DataFrame, failed: list[dict], title: str, intro: list[str]) -> str:
+    methods = list(dict.fromkeys(summary["method_label"]))
+    pairs = list(dict.fromkeys(summary["pair"]))
+    parts = [f"# {title}", "", *intro, ""]
+    for metric, heading in SECTIONS:
+        if (summary["metric"] == metric).any():
+            parts += [f"## {heading}", "", pivot_markdown(summary, metric, methods, pairs)]
+    if bool(summary["timing_parallel"].any()):
+        parts += [f"{PARALLEL_MARK} timed while several cells ran at once on the same machine(s): "
+                  "these timings compete for cores and memory bandwidth; compare them with "
+                  "sequential timings only with care.", ""]
+    if failed:
+        parts += ["## failed cells", "", "| method | pair | seed | error |", "|---|---|---|---|"]
+        for f in failed:
+            error = str(f["error"]).replace("|", "\\|").replace("\n", " ")
+            parts.append(f"| `{f['method_label']}` | {f['pair']} | {_seed(f['seed'])} | {error} |")
+        parts.append("")
+    return "\n".join(parts)
+
+
+def _seed(seed: Any) -> str:
+    return "–" if seed is None or (isinstance(seed, float) and math.isnan(seed)) else str(seed)
+
+
+def write_reports(store: Store, spec: Any, cells: list[Cell], opts: Any) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """results.parquet/.csv, failed.csv, summary.csv, report.md and report.json of the planned cells."""
+    from ..schema import report_document
+    from .tables import bootstrap_rows, cell_rows, results_table, summary_table, write_results
+
+    rows, failed, done = [], [], []
+    for cell, folder, marker in iter_planned(cells, store.markers()):
+        if marker.get("status") == "ok":
+            rows.extend(cell_rows(cell, folder, marker))
+            done.append((cell, folder, marker))
+        else:
+            failed.append({"key": cell.key, "cell": folder.name, "method_label": cell.method.label,
+                           "pair": cell.pair.name, "seed": cell.seed, "error": marker.get("error")})
+    boot = {}
+    if opts.bootstrap:
+        boot_rows, boot = bootstrap_rows(done, opts.bootstrap)
+        rows.extend(boot_rows)
+    results = results_table(rows)
+    write_results(results, store)
+    store.write_text("failed.csv", pd.DataFrame(
+        failed, columns=["key", "cell", "method_label", "pair", "seed", "error"]).to_csv(index=False))
+    summary = summary_table(results[~results["metric"].str.contains("_boot_")], boot)
+    store.write_text("summary.csv", summary.to_csv(index=False))
+    workers = sorted({int(w) for w in results["parallel_workers"].dropna()}) if not results.empty else []
+    n_missing = len(cells) - len(done) - len(failed)
+    intro = [f"Sweep `{spec.name}` from `{spec.source or 'compare'}`: {len(cells)} cells "
+             f"({len(spec.methods)} method variant(s) × {len(spec.pairs)} pair(s) × seeds "
+             f"{', '.join(map(str, spec.seeds))}; unseeded methods once per pair), {len(done)} complete, "
+             f"{len(failed)} failed" + (f", {n_missing} not run" if n_missing else "") + ".",
+             f"Each cell: {spec.repeats} timed repeat(s) after {spec.warmup} warm-up. Cells as "
+             "`mean ± sd [min, max]` over seeds (sd with n - 1); a single value where there is one cell."]
+    if opts.bootstrap:
+        intro.append(f"95% CI: percentile bootstrap of the seed mean, {opts.bootstrap} resamples of the "
+                     "queries (the same resample for every seed).")
+    if workers and max(workers) > 1:
+        intro.append(f"Cells ran on Dask with {', '.join(map(str, workers))} worker(s) at once.")
+    if opts.command:
+        intro += ["", "```sh", opts.command, "```"]
+    store.write_text("report.md", markdown_report(summary, failed, f"vprbench sweep: {spec.name}", intro))
+    doc = report_document("sweep", opts.command, {"summary": json.loads(summary.to_json(orient="records")),
+                                                  "failed": failed, "cells": len(cells),
+                                                  "complete": len(done)},
+                          machine=_machine(workers), notes=intro[:3])
+    store.write_text("report.json", json.dumps(doc, indent=2) + "\n")
+    return results, summary
+
+
+def _machine(workers: list[int]) -> dict:
+    from ..provenance import provenance
+
+    p = provenance()
+    return {k: p.get(k) for k in ("cpu", "cpu_count", "platform", "python", "torch", "numpy", "vprbench",
+                                  "git_commit")} | {"parallel_workers": workers}
+
+
+def terminal_table(summary: pd.DataFrame, title: str):
+    """Methods x pairs with mean ± sd over seeds, as a rich table."""
+    from rich.markup import escape
+    from rich.table import Table
+
+    table = Table(title=escape(title), title_style="bold")
+    cols = [("auc_pr", "AUC-PR"), ("recall_at_1", "R@1"), ("recall_at_100_precision", "R@100%P"),
+            ("per_query_s", "s/query")]
+    for head in ("method", "pair", "n"):
+        table.add_column(head, justify="right" if head == "n" else "left", overflow="fold")
+    parallel = bool(summary[summary["metric"] == "per_query_s"]["timing_parallel"].any())
+    for _, head in cols:
+        mark = f" {PARALLEL_MARK}" if head == "s/query" and parallel else ""
+        table.add_column(head + mark, justify="right")
+    index = {(r["method_label"], r["pair"], r["metric"]): r for _, r in summary.iterrows()}
+    for method in dict.fromkeys(summary["method_label"]):
+        for pair in dict.fromkeys(summary["pair"]):
+            if (method, pair, "auc_pr") not in index:
+                continue
+            n = int(index[(method, pair, "auc_pr")]["n"])
+            values = [spread(index[(method, pair, m)], ci=n <= 1) if (method, pair, m) in index else "–"
+                      for m, _ in cols]
+            table.add_row(escape(method), escape(pair), str(n), *map(escape, values))
+    return table
+
+
+def is_sweep_folder(path: str | Path) -> bool:
+    return (Path(path) / "sweep.json").is_file() and (Path(path) / "cells").is_dir()
+
+
+def render_sweep(folder: str | Path, fmt: str) -> str:
+    """``vprbench report SWEEP_DIR``: methods x pairs with mean ± sd, as markdown, CSV or JSON."""
+    folder = Path(folder)
+    path = folder / "summary.csv"
+    if not path.is_file():
+        raise UserError(f"{str(folder)!r} has no summary.csv yet; rerun the sweep to finish it")
+    summary = pd.read_csv(path)
+    if fmt == "csv":
+        return summary.to_csv(index=False)
+    if fmt == "json":
+        return json.dumps(json.loads(summary.to_json(orient="records")), indent=2) + "\n"
+    if fmt == "markdown":
+        failed_csv = folder / "failed.csv"
+        failed = pd.read_csv(failed_csv).to_dict("records") if failed_csv.is_file() else []
+        plan = json.loads((folder / "sweep.json").read_text())
+        return markdown_report(summary, failed, f"vprbench sweep: {plan.get('name', folder.name)}",
+                               [f"{len(plan.get('cells', []))} cells; from `{folder}`."])
+    raise UserError(f"report format must be markdown, csv or json, got {fmt!r}")

@@ -1,0 +1,361 @@
+"""Sweep specs: a TOML grid of methods (with option variants), pairs and seeds, planned into cells.
+
+A cell is (method and its options, pair, seed). A method whose class says ``seeded = False`` gives
+one cell per pair whatever the seeds. Every cell has a stable key: a hash of its fully resolved
+configuration (method options with their defaults filled in, the pair's dataset, traverses,
+tolerance, ground-truth file and dataset options, the seed, repeats and warm-up), so the same cell
+in another spec, or in the same spec rerun, has the same key and is not computed twice.
+
+The format (see ``benchmarks/sweep_example.toml`` for a commented example)::
+
+    [sweep]                 # all optional
+    seeds = "0-4"           # or [0, 1, 2], "0,1,2", or one integer
+    repeats = 1             # timed runs per cell (timings: medians over them)
+    warmup = 0              # untimed runs before them
+    cache = true            # use the preprocessed-image cache
+    device = "cpu"          # for methods that take a device
+
+    [[method]]
+    name = "seqslam"
+    options = { vmax = 1.2 }        # the same for every variant
+    grid = { ds = [10, 20] }        # one variant per combination: seqslam[ds=10,...], seqslam[ds=20,...]
+    # variants = [{ ds = 10 }, { ds = 20, vmin = 0.8 }]   # or an explicit list
+
+    [[pair]]
+    name = "summer-winter"          # optional: the label in reports
+    dataset = "nordland-100"
+    reference = "summer"
+    query = "winter"
+    tolerance = 2                   # optional: the dataset's default
+    options = { length = 100 }      # dataset options, the query resamplings (speed, ...) included
+    grid = { speed = [1, 2] }       # one pair per combination
+    # root = "../data/gardens_point_walking"   # relative paths: from the spec file's folder
+    # ground_truth = "gt.npy"
+    # clip_ground_truth = false
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..errors import UserError
+
+#: part of every cell key: bump when the meaning of a key's fields changes
+KEY_VERSION = 1
+SWEEP_KEYS = ("seeds", "seed", "repeats", "warmup", "cache", "device", "name")
+METHOD_KEYS = ("name", "options", "grid", "variants")
+PAIR_KEYS = ("name", "dataset", "root", "reference", "query", "tolerance", "ground_truth",
+             "clip_ground_truth", "options", "grid")
+
+
+@dataclass(frozen=True)
+class MethodVariant:
+    """One method with one set of options: ``config`` holds every option (defaults filled in)."""
+
+    name: str
+    options: dict[str, Any]
+    config: dict[str, Any]
+    label: str
+    seeded: bool
+
+
+@dataclass(frozen=True)
+class PairSpec:
+    """One reference-query pair as the spec gives it; ``resolved`` is the key's view of it."""
+
+    name: str
+    dataset: str | None
+    root: str | None
+    reference: str | None
+    query: str | None
+    tolerance: float | None
+    ground_truth: str | None
+    clip_ground_truth: bool
+    options: dict[str, Any]
+    resolved: dict[str, Any]
+
+    def resolve_args(self) -> dict[str, Any]:
+        """Keyword arguments of :func:`vprbench.pairing.resolve_pair`."""
+        return {"dataset_name": self.dataset, "root": self.root, "reference": self.reference,
+                "query": self.query, "tolerance": self.tolerance, "ground_truth": self.ground_truth,
+                "clip": self.clip_ground_truth, "dataset_overrides": dict(self.options)}
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One unit of work: a method variant on a pair with a seed (None: the method is unseeded)."""
+
+    method: MethodVariant
+    pair: PairSpec
+    seed: int | None
+    repeats: int
+    warmup: int
+    key: str
+    identity: dict[str, Any]
+
+    @property
+    def run_seed(self) -> int:
+        return 0 if self.seed is None else self.seed
+
+    @property
+    def folder_name(self) -> str:
+        seed = "s-" if self.seed is None else f"s{self.seed}"
+        prefix = f"{_safe(self.method.label)}__{_safe(self.pair.name)}__{seed}"
+        return f"{prefix[:110]}-{self.key}"
+
+    def describe(self) -> str:
+        seed = "unseeded" if self.seed is None else f"seed {self.seed}"
+        return f"{self.method.label} | {self.pair.name} | {seed}"
+
+
+@dataclass
+class Spec:
+    """A parsed sweep: its method variants, pairs, seeds and run settings."""
+
+    methods: list[MethodVariant]
+    pairs: list[PairSpec]
+    seeds: list[int]
+    repeats: int = 1
+    warmup: int = 1
+    cache: bool = True
+    name: str = "sweep"
+    source: str = ""
+    raw: dict[str, Any] = field(default_factory=dict)
+
+    def cells(self) -> list[Cell]:
+        """Every cell, methods outermost, then pairs, then seeds; unseeded methods once per pair."""
+        out, seen = [], {}
+        for method in self.methods:
+            for pair in self.pairs:
+                for seed in (self.seeds if method.seeded else [None]):
+                    identity = {"v": KEY_VERSION, "method": method.name, "config": method.config,
+                                "pair": pair.resolved, "seed": seed, "repeats": self.repeats,
+                                "warmup": self.warmup}
+                    key = cell_key(identity)
+                    cell = Cell(method, pair, seed, self.repeats, self.warmup, key, identity)
+                    if key in seen:
+                        raise UserError(f"cells {seen[key].describe()!r} and {cell.describe()!r} have the "
+                                        "same configuration; drop one of them from the spec")
+                    seen[key] = cell
+                    out.append(cell)
+        return out
+
+
+def cell_key(identity: dict[str, Any]) -> str:
+    """16 hex digits of the SHA-256 of the canonical JSON of ``identity``."""
+    text = json.dumps(identity, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _safe(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._+=,-]+", "_", text).strip("_") or "x"
+
+
+def parse_seeds(value: Any) -> list[int]:
+    """Seeds from ``"0-4"``, ``"0,1,2"``, ``"0-2,7"``, a list of integers or one integer."""
+    if isinstance(value, bool):
+        raise UserError(f"seeds: expected integers such as 0-4 or 0,1,2, got {value!r}")
+    if isinstance(value, int):
+        items: list[Any] = [value]
+    elif isinstance(value, (list, tuple)):
+        items = list(value)
+    elif isinstance(value, str):
+        items = []
+        for part in filter(None, (p.strip() for p in value.split(","))):
+            m = re.fullmatch(r"(\d+)\s*-\s*(\d+)", part)
+            if m:
+                lo, hi = int(m.group(1)), int(m.group(2))
+                if hi < lo:
+                    raise UserError(f"seeds: range {part!r} runs backwards; write {hi}-{lo}")
+                items.extend(range(lo, hi + 1))
+            elif part.isdigit():
+                items.append(int(part))
+            else:
+                raise UserError(f"seeds: expected integers such as 0-4 or 0,1,2, got {part!r}")
+    else:
+        raise UserError(f"seeds: expected integers such as 0-4 or 0,1,2, got {value!r}")
+    seeds = []
+    for s in items:
+        if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < 2**32:
+            raise UserError(f"seeds: each seed must be an integer in [0, 2**32), got {s!r}")
+        if s not in seeds:
+            seeds.append(s)
+    if not seeds:
+        raise UserError("seeds: give at least one seed, e.g. seeds = \"0-4\"")
+    return seeds
+
+
+def _check_keys(where: str, table: Any, allowed: tuple[str, ...]) -> dict:
+    if not isinstance(table, dict):
+        raise UserError(f"{where}: expected a table, got {type(table).__name__}")
+    unknown = [k for k in table if k not in allowed]
+    if unknown:
+        raise UserError(f"{where}: unknown key {unknown[0]!r}; valid keys: {', '.join(allowed)}")
+    return table
+
+
+def _expand(where: str, base: Any, grid: Any, variants: Any) -> list[dict]:
+    """``base`` updated by each combination of ``grid`` and/or each entry of ``variants``."""
+    base = dict(_check_keys(f"{where}.options", base or {}, tuple(base or {})))
+    grid = _check_keys(f"{where}.grid", grid or {}, tuple(grid or {}))
+    for key, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise UserError(f"{where}.grid.{key}: expected a non-empty list of values, got {values!r}")
+    combos = [dict(zip(grid, values)) for values in itertools.product(*grid.values())] if grid else [{}]
+    if variants is None:
+        extra = [{}]
+    elif isinstance(variants, list) and variants and all(isinstance(v, dict) for v in variants):
+        extra = variants
+    else:
+        raise UserError(f"{where}.variants: expected a non-empty list of option tables, got {variants!r}")
+    return [{**base, **combo, **var} for combo in combos for var in extra]
+
+
+def method_variants(entry: dict, index: int, device: str | None) -> list[MethodVariant]:
+    """The variants of one ``[[method]]`` entry, each checked against the method's options."""
+    from ..config import config_name
+    from ..options import parse_options
+    from ..registry import list_methods, method_class
+
+    where = f"method #{index + 1}"
+    _check_keys(where, entry, METHOD_KEYS)
+    name = entry.get("name")
+    if not isinstance(name, str) or name not in list_methods():
+        raise UserError(f"{where}: name must be a registered method, got {name!r}; "
+                        f"choose one of: {', '.join(list_methods())}")
+    cls = method_class(name)
+    out = []
+    expanded = _expand(f"{where} ({name})", entry.get("options"), entry.get("grid"), entry.get("variants"))
+    for options in expanded:
+        if device is not None and "device" in cls.default_config:
+            options = {"device": device, **options}
+        config = parse_options(f"method {name!r}", cls.options, options)
+        cls(seed=0, **config)  # cross-option checks (check_config sets no state)
+        out.append(MethodVariant(name, options, config, config_name(name, config, cls.default_config),
+                                 bool(getattr(cls, "seeded", True))))
+    return out
+
+
+def _path(value: Any, where: str, base: Path) -> str | None:
+    if value is None:
+        return None
+    if not isinstance(value, str) or not value:
+        raise UserError(f"{where}: expected a path, got {value!r}")
+    path = Path(value).expanduser()
+    return str(path if path.is_absolute() else (base / path))
+
+
+def pair_specs(entry: dict, index: int, base: Path) -> list[PairSpec]:
+    """The pairs of one ``[[pair]]`` entry (one per combination of its ``grid``)."""
+    from ..config import config_name, merge_config
+    from ..options import parse_options
+    from ..pairing import DEFAULT_DATASET
+    from ..registry import dataset_class, list_datasets
+    from ..resample import RESAMPLE_DEFAULTS
+
+    where = f"pair #{index + 1}"
+    _check_keys(where, entry, PAIR_KEYS)
+    dataset = entry.get("dataset")
+    folders = dataset is None and (entry.get("reference") or entry.get("query"))
+    if dataset is None and not folders:
+        dataset = DEFAULT_DATASET
+    if dataset is not None and dataset not in list_datasets():
+        raise UserError(f"{where}: dataset must be a registered dataset, got {dataset!r}; "
+                        f"choose one of: {', '.join(list_datasets())}")
+    tolerance = entry.get("tolerance")
+    if tolerance is not None and (isinstance(tolerance, bool) or not isinstance(tolerance, (int, float))):
+        raise UserError(f"{where}: tolerance must be a number, got {tolerance!r}")
+    clip = entry.get("clip_ground_truth", False)
+    if not isinstance(clip, bool):
+        raise UserError(f"{where}: clip_ground_truth must be true or false, got {clip!r}")
+    root = _path(entry.get("root"), f"{where}.root", base)
+    gt = _path(entry.get("ground_truth"), f"{where}.ground_truth", base)
+    ref, qry = entry.get("reference"), entry.get("query")
+    if folders:
+        ref, qry = _path(ref, f"{where}.reference", base), _path(qry, f"{where}.query", base)
+    out = []
+    for options in _expand(where, entry.get("options"), entry.get("grid"), None):
+        resampling = {k: v for k, v in options.items() if k in RESAMPLE_DEFAULTS}
+        own = {k: v for k, v in options.items() if k not in RESAMPLE_DEFAULTS}
+        full_resampling = merge_config("resampling", RESAMPLE_DEFAULTS, resampling)
+        if folders:
+            if own:
+                raise UserError(f"{where}: dataset options {sorted(own)} need a named dataset")
+            full_own, reference, query = {}, ref, qry
+            tol = tolerance
+        else:
+            cls = dataset_class(dataset)
+            full_own = parse_options(f"dataset {dataset!r}", cls.options, own)
+            reference, query = ref or cls.default_reference, qry or cls.default_query
+            tol = cls.default_tolerance if tolerance is None else tolerance
+        # the key sees paths as the spec writes them, so moving a checkout keeps the keys
+        resolved = {"dataset": dataset, "root": entry.get("root"),
+                    "reference": entry.get("reference") if folders else reference,
+                    "query": entry.get("query") if folders else query,
+                    "tolerance": None if tol is None else float(tol),
+                    "ground_truth": entry.get("ground_truth"), "clip_ground_truth": clip,
+                    "options": full_own, "resampling": full_resampling}
+        name = entry.get("name")
+        if name is not None and not isinstance(name, str):
+            raise UserError(f"{where}: name must be a string, got {name!r}")
+        varied = {k: options[k] for k in (entry.get("grid") or {})}
+        if name is None:
+            label = config_name(f"{dataset or 'folders'}:{Path(reference).name}->{Path(query).name}", options)
+        else:
+            label = config_name(name, varied)
+        out.append(PairSpec(label, dataset, root, reference, query, tolerance, gt, clip, options, resolved))
+    return out
+
+
+def parse_spec(data: dict, base: Path, source: str = "", default_name: str = "sweep") -> Spec:
+    """A :class:`Spec` from the parsed TOML ``data``; relative paths are taken from ``base``."""
+    _check_keys("spec", data, ("sweep", "method", "pair"))
+    sweep = _check_keys("[sweep]", data.get("sweep", {}), SWEEP_KEYS)
+    if "seeds" in sweep and "seed" in sweep:
+        raise UserError("[sweep]: give seeds or seed, not both")
+    seeds = parse_seeds(sweep.get("seeds", sweep.get("seed", 0)))
+    repeats, warmup = sweep.get("repeats", 1), sweep.get("warmup", 1)
+    for key, value, low in (("repeats", repeats, 1), ("warmup", warmup, 0)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise UserError(f"[sweep]: {key} must be an integer >= {low}, got {value!r}")
+    cache = sweep.get("cache", True)
+    if not isinstance(cache, bool):
+        raise UserError(f"[sweep]: cache must be true or false, got {cache!r}")
+    device = sweep.get("device")
+    methods_raw, pairs_raw = data.get("method"), data.get("pair")
+    if not isinstance(methods_raw, list) or not methods_raw:
+        raise UserError("the spec names no method: add at least one [[method]] table with a name")
+    if not isinstance(pairs_raw, list) or not pairs_raw:
+        raise UserError("the spec names no pair: add at least one [[pair]] table (dataset, reference, query)")
+    methods = [v for i, e in enumerate(methods_raw) for v in method_variants(e, i, device)]
+    pairs = [p for i, e in enumerate(pairs_raw) for p in pair_specs(e, i, base)]
+    names = [p.name for p in pairs]
+    dup = next((n for n in names if names.count(n) > 1), None)
+    if dup is not None:
+        raise UserError(f"two pairs are both labelled {dup!r}; give them different names")
+    name = str(sweep.get("name", default_name))
+    return Spec(methods, pairs, seeds, repeats, warmup, cache, name, source, data)
+
+
+def load_spec(path: str | Path) -> Spec:
+    """Read and parse a TOML sweep spec."""
+    try:
+        import tomllib
+    except ImportError:  # Python 3.10
+        import tomli as tomllib
+
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"sweep spec {str(path)!r} does not exist; give a .toml file "
+                        "(see benchmarks/sweep_example.toml)")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise UserError(f"sweep spec {str(path)!r} is not valid TOML: {exc}") from None
+    return parse_spec(data, path.resolve().parent, str(path), path.stem)

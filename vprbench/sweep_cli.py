@@ -1,0 +1,119 @@
+"""``vprbench sweep SPEC.toml``: the command line of sweeps (registered on the main group by cli.py)."""
+
+from __future__ import annotations
+
+import functools
+import shlex
+import sys
+from pathlib import Path
+from typing import Callable
+
+import click
+
+from .errors import UserError
+
+
+def _one_line_errors(func: Callable) -> Callable:
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        try:
+            return func(*args, **kwargs)
+        except UserError as exc:
+            raise click.ClickException(str(exc)) from None
+    return wrapper
+
+
+def parallel_options(func: Callable) -> Callable:
+    """``--workers`` and ``--scheduler``, shared by ``sweep`` and ``compare``."""
+    func = click.option("--scheduler", metavar="tcp://HOST:PORT",
+                        help="Run the cells on an existing Dask cluster (started with `dask scheduler` "
+                             "and `dask worker`).")(func)
+    return click.option("--workers", type=click.IntRange(min=1),
+                        help="Run the cells on a local Dask cluster of N worker processes, "
+                             "one thread each.")(func)
+
+
+def execute(spec, out: Path, workers, scheduler, retry_failed: bool, bootstrap: int, command: str,
+            title: str) -> None:
+    """Run ``spec`` into ``out`` and print the table; shared by ``sweep`` and ``compare --seeds``."""
+    from rich.markup import escape
+
+    from .sweep import SweepOptions, run_sweep
+    from .sweep.report import terminal_table
+    from .terminal import make_console
+
+    console = make_console()
+    err = make_console(stderr=True)
+
+    def before(outcome, n_todo: int) -> None:
+        where = ("sequentially" if not (workers or scheduler) else
+                 f"on a local Dask cluster of {workers} worker(s)" if workers
+                 else f"on the Dask cluster at {scheduler}")
+        n_stale, n_kept = len(outcome.stale_removed), outcome.failed_kept
+        stale = f"; removed {n_stale} stale temporary folder(s)" if n_stale else ""
+        kept = f" ({n_kept} failed, kept: --retry-failed reruns them)" if n_kept else ""
+        err.print(escape(f"{len(outcome.cells)} cells: {outcome.skipped} complete{kept}, {n_todo} to run "
+                         f"{where}{stale}"))
+
+    try:
+        opts = SweepOptions(workers=workers, scheduler=scheduler, retry_failed=retry_failed,
+                            bootstrap=bootstrap, command=command)
+        outcome = run_sweep(spec, out, opts, before_run=before)
+    except BaseException as exc:  # Ctrl-C, SIGTERM (the CLI raises them): say how to resume
+        if not isinstance(exc, (Exception, SystemExit)):
+            err.print(escape(f"finished cells are kept in {out}/; run the same command again to resume"))
+        raise
+    if outcome.summary is not None and not outcome.summary.empty:
+        console.print(terminal_table(outcome.summary, title))
+    n_failed = outcome.failed + outcome.failed_kept
+    console.print(escape(f"{outcome.done} run, {outcome.skipped} skipped, {n_failed} failed in "
+                         f"{outcome.wall_s:.1f} s; wrote {out}/ (report.md, summary.csv, results.parquet, "
+                         "results.csv, cells/)"))
+    if n_failed:
+        raise click.ClickException(f"{n_failed} cell(s) failed (see {out}/failed.csv); fix the cause and "
+                                   "rerun with --retry-failed")
+
+
+@click.command("sweep")
+@click.argument("spec_file", type=click.Path(dir_okay=False))
+@click.option("--output", type=click.Path(file_okay=False),
+              help="Sweep folder (default: runs/sweep-<spec name>); rerunning into it resumes.")
+@parallel_options
+@click.option("--retry-failed", is_flag=True, help="Rerun cells whose method raised before.")
+@click.option("--bootstrap", type=click.IntRange(min=0), default=0, show_default=True, metavar="B",
+              help="Add 95% intervals of auc_pr and recall@1 from B resamples of the queries.")
+@click.option("--dry-run", is_flag=True,
+              help="Print the planned cells and what is already done; run nothing.")
+@_one_line_errors
+def sweep_cmd(spec_file, output, workers, scheduler, retry_failed, bootstrap, dry_run) -> None:
+    """Run a grid of methods x pairs x seeds from a TOML spec (see benchmarks/sweep_example.toml).
+
+    Each cell (method options, pair, seed) gets an ordinary run folder under OUTPUT/cells/, named
+    by a hash of its configuration; results.parquet/.csv, summary.csv (mean, sd, min, max over
+    seeds) and report.md sum them up. Rerunning skips complete cells.
+    """
+    from .sweep import load_spec
+
+    spec = load_spec(spec_file)
+    out = Path(output) if output else Path("runs") / f"sweep-{Path(spec_file).stem}"
+    if workers and scheduler:
+        raise UserError("give --workers N or --scheduler ADDRESS, not both")
+    if dry_run:
+        return _dry_run(spec, out)
+    command = "vprbench sweep " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 2 \
+        else f"vprbench sweep {spec_file}"
+    execute(spec, out, workers, scheduler, retry_failed, bootstrap, command, f"sweep {spec.name}")
+
+
+def _dry_run(spec, out: Path) -> None:
+    from .sweep.store import Store
+
+    cells = spec.cells()
+    markers = Store(out).markers()
+    done = sum(markers.get(c.key, (None, {}))[1].get("status") == "ok" for c in cells)
+    seeded = sum(m.seeded for m in spec.methods)
+    click.echo(f"{len(cells)} cells: {len(spec.methods)} method variant(s) ({seeded} seeded) x "
+               f"{len(spec.pairs)} pair(s) x {len(spec.seeds)} seed(s); {done} already complete in {out}/")
+    for cell in cells:
+        status = markers.get(cell.key, (None, {}))[1].get("status", "todo")
+        click.echo(f"  {status:6} {cell.key}  {cell.describe()}")
