@@ -63,7 +63,9 @@ def test_rgb2gray_weights_and_rounding():
     rng = np.random.default_rng(0)
     image = rng.integers(0, 256, (300, 300, 3), dtype=np.uint8)
     b, g, r = (image[..., i].astype(np.float64) for i in range(3))
-    np.testing.assert_array_equal(matlab_rgb2gray(image), np.floor(0.2989 * r + 0.5870 * g + 0.1140 * b + 0.5))
+    expected = np.floor(0.2989 * r + 0.5870 * g + 0.1140 * b + 0.5)
+    assert ((2989 * r + 5870 * g + 1140 * b) % 10000 == 5000).sum() > 3  # halfway cases included
+    np.testing.assert_array_equal(matlab_rgb2gray(image), expected)
     grey = image[..., 0]
     assert matlab_rgb2gray(grey) is grey
 

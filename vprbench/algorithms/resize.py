@@ -6,15 +6,16 @@ when shrinking the kernel is widened to ``s * lanczos3(s * x)``, ``6 / s`` pixel
 the weights of each output pixel are normalised to sum to 1, and samples beyond the edges are
 mirrored (symmetric padding). Rows and columns are resized in float64, then the result is rounded
 half up once and clipped to 0..255 (uint8). :func:`matlab_rgb2gray` is ``round(0.2989 R + 0.5870 G +
-0.1140 B)``, computed exactly in integers.
+0.1140 B)``, computed exactly (see there).
 
 The weights are dense ``(out, in)`` matrices, built once per ``(in, out)`` size and cached, so one
-image costs two small matrix products. Speed, against the PyPI package ``resize-right`` 0.0.2
-(``resize(x, out_shape, interp_method=lanczos3, antialiasing=True, pad_mode='symmetric')``, which
-gives the same pixels) on the 2-core Xeon, median of 200 calls, grey already done:
-960x540 -> 64x32 (Gardens Point): 0.55 ms here, 6.8 ms resize-right; 640x360 -> 64x32 (Nordland):
-0.26 ms here, 3.5 ms resize-right. Decoding the JPEG itself takes about 4 ms, so this adds little
-to a cold load, and no new dependency was needed.
+image costs two small matrix products (OpenCV's GEMM; NumPy's OpenBLAS stalls when the loader's
+threads call it at once). Chosen over the PyPI package ``resize-right`` 0.0.2 (``resize(x,
+out_shape, interp_method=lanczos3, antialiasing=True, pad_mode='symmetric')``, which gives the
+same pixels here) on speed: CPU time per grey image on the 2-core Xeon, one thread, 100 calls
+(the machine was loaded, so CPU time, not wall time): 960x540 -> 64x32 (Gardens Point) 1.0 ms
+here against 19.1 ms for resize-right; 640x360 -> 64x32 (Nordland) 0.5 ms against 4.1 ms.
+Decoding the file takes 1.4 ms (JPEG) and 5.6 ms (PNG), the grey conversion 1.7 and 0.9 ms.
 """
 
 from __future__ import annotations
@@ -87,21 +88,22 @@ def matlab_rgb2gray(image: np.ndarray, order: str = "BGR") -> np.ndarray:
     """MATLAB ``rgb2gray`` of a uint8 colour image: round(0.2989 R + 0.5870 G + 0.1140 B), half up.
 
     ``order`` is the channel order of ``image`` (OpenCV decodes to BGR); grey input is returned as
-    is. The sum is exact in integers; where it is exactly halfway the float64 sum (in that order)
-    decides, as in a float64 implementation of the formula.
+    is. The weighted sum is exact (integers in float32, through OpenCV); where it is exactly
+    halfway, the float64 sum in that order decides, as in a float64 implementation of the formula.
     """
+    import cv2
+
     if image.ndim == 2:
         return image
-    r, g, b = (image[..., order.index(c)] for c in "RGB")
-    wr, wg, wb = _GREY_WEIGHTS_E4
-    total = r.astype(np.int32) * wr
-    total += g * np.int32(wg)
-    total += b * np.int32(wb)
-    grey = (total + 5000) // 10000
-    ties = np.flatnonzero(total % 10000 == 5000)
+    weights = np.zeros((1, image.shape[2]), dtype=np.float32)
+    for channel, weight in zip("RGB", _GREY_WEIGHTS_E4):
+        weights[0, order.index(channel)] = weight
+    total = cv2.transform(np.ascontiguousarray(image, dtype=np.float32), weights).astype(np.int32)
+    total += 5000
+    grey = total // 10000
+    ties = np.flatnonzero(grey * 10000 == total)  # exactly halfway before the +5000
     if ties.size:
-        rf, gf, bf = (np.take(c, ties).astype(np.float64) for c in (r, g, b))
-        fr, fg, fb = GREY_WEIGHTS
-        exact = np.floor(fr * rf + fg * gf + fb * bf + 0.5)
-        np.put(grey, ties, exact.astype(np.int32))
+        r, g, b = (np.take(image[..., order.index(c)], ties).astype(np.float64) for c in "RGB")
+        wr, wg, wb = GREY_WEIGHTS
+        np.put(grey, ties, np.floor(wr * r + wg * g + wb * b + 0.5).astype(np.int32))
     return np.minimum(grey, 255).astype(np.uint8)
