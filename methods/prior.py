@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from vprbench.errors import UserError
 from vprbench.algorithms.patchnorm import PATCH_NORMALISED_DEFAULTS, PatchNormalised
 from vprbench.algorithms.sad import sad_matrix
-from vprbench.method import TOP_K, MatchResult, Method
+from vprbench.images import INTERPOLATIONS
+from vprbench.method import KEEP_SCORES_LIMIT, TOP_K, MatchResult, Method
+from vprbench.options import Option
 from vprbench.registry import register_method
-
-#: above this many entries the prior does not build its (synthetic) score matrix
-KEEP_SCORES_LIMIT = 25_000_000
 
 
 @register_method
@@ -36,18 +34,22 @@ class Prior(PatchNormalised, Method):
 
     name = "prior"
     summary = "control: sad for the first k queries, then a fixed speed, appearance ignored"
-    default_config = {"k": 10, "velocity": 1.0, **PATCH_NORMALISED_DEFAULTS}
     sequential = True
-
-    def check_config(self) -> None:
-        if self.config["k"] < 1:
-            raise UserError(f"prior: k must be >= 1 query, got {self.config['k']}")
-        if self.config["velocity"] <= 0:
-            raise UserError(f"prior: velocity must be > 0 places per frame, got {self.config['velocity']}")
+    seeded = False
+    options = {
+        "k": Option(10, "queries compared by appearance to find the start", low=1, high=100_000),
+        "velocity": Option(1.0, "places per frame after the start", low=1e-3, high=1000.0),
+        "width": Option(PATCH_NORMALISED_DEFAULTS["width"], "thumbnail width, pixels", low=1, high=4096),
+        "height": Option(PATCH_NORMALISED_DEFAULTS["height"], "thumbnail height, pixels", low=1, high=4096),
+        "patch": Option(PATCH_NORMALISED_DEFAULTS["patch"], "patch normalisation block, pixels",
+                        low=1, high=4096),
+        "interpolation": Option(PATCH_NORMALISED_DEFAULTS["interpolation"], "resize filter",
+                                choices=INTERPOLATIONS),
+    }
 
     def match(self, reference_features, query_features) -> MatchResult:
         n_ref, n_query = len(reference_features), len(query_features)
-        k, velocity = min(self.config["k"], n_query), self.config["velocity"]
+        k, velocity = min(self.opts.k, n_query), self.opts.velocity
         with self.timer("difference"):
             distance = sad_matrix(query_features[:k], reference_features)
         with self.timer("start"):

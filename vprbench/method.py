@@ -22,6 +22,9 @@ from .timing import StageTimer
 from .traverse import Traverse
 
 TOP_K = 10
+#: above this many entries (n_query x n_ref) methods do not keep S by default (recall@5/10 then
+#: come from the top ``TOP_K``)
+KEEP_SCORES_LIMIT = 25_000_000
 
 
 @dataclass

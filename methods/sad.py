@@ -1,13 +1,15 @@
-"""Single-frame baselines."""
+"""SAD: the single-frame baseline on patch-normalised thumbnails."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from vprbench.errors import UserError
 from vprbench.algorithms.patchnorm import PATCH_NORMALISED_DEFAULTS, PatchNormalised
+from vprbench.algorithms.ratio import second_outside, window
 from vprbench.algorithms.sad import sad_matrix
+from vprbench.images import INTERPOLATIONS
 from vprbench.method import MatchResult, Method
+from vprbench.options import Option
 from vprbench.registry import register_method
 
 
@@ -27,30 +29,36 @@ class SAD(PatchNormalised, Method):
 
     name = "sad"
     summary = "patch-normalised 64x32 SAD, nearest neighbour (single frame)"
-    default_config = {**PATCH_NORMALISED_DEFAULTS, "confidence": "distance", "rwindow": 10}
-
-    def check_config(self) -> None:
-        if self.config["confidence"] not in ("distance", "ratio"):
-            raise UserError(f"sad: confidence must be 'distance' or 'ratio', got {self.config['confidence']!r}")
-        if self.config["patch"] < 2:
-            raise UserError(f"sad: patch must be >= 2 pixels, got {self.config['patch']}")
+    seeded = False
+    options = {
+        "width": Option(PATCH_NORMALISED_DEFAULTS["width"], "thumbnail width, pixels", low=1, high=4096),
+        "height": Option(PATCH_NORMALISED_DEFAULTS["height"], "thumbnail height, pixels", low=1, high=4096),
+        "patch": Option(PATCH_NORMALISED_DEFAULTS["patch"], "patch normalisation block, pixels",
+                        low=2, high=4096),
+        "interpolation": Option(PATCH_NORMALISED_DEFAULTS["interpolation"], "resize filter",
+                                choices=INTERPOLATIONS),
+        "confidence": Option("distance", "-best distance, or the ratio test outside rwindow",
+                             choices=("distance", "ratio")),
+        "rwindow": Option(10, "ratio test: skip rwindow // 2 references either side of the best",
+                          low=0, high=100_000),
+    }
 
     def match(self, reference_features, query_features) -> MatchResult:
         with self.timer("difference"):
             distance = sad_matrix(query_features, reference_features)
         scores = -distance
-        if self.config["confidence"] == "distance":
+        if self.opts.confidence == "distance":
             return MatchResult.from_scores(scores)
-        return MatchResult.from_scores(scores, confidence=ratio_confidence(distance, self.config["rwindow"]))
+        return MatchResult.from_scores(scores, confidence=ratio_confidence(distance, self.opts.rwindow))
 
 
 def ratio_confidence(distance: np.ndarray, rwindow: int) -> np.ndarray:
-    """``second / best - 1`` per row, the second-best taken outside ``rwindow`` around the best."""
-    n_query, n_ref = distance.shape
+    """``second / best - 1`` per row, the second-best taken outside ``rwindow`` around the best
+    (OpenSeqSLAM's inclusive +-rwindow//2): 1e9 where that is infinite (a zero best distance, or
+    nothing outside the window), 0 where best and second are both 0."""
+    n_query = len(distance)
     best = distance.argmin(axis=1)
-    cols = np.arange(n_ref)
-    outside = np.abs(cols[None, :] - best[:, None]) > rwindow // 2
-    second = np.where(outside, distance, np.inf).min(axis=1)
+    second = second_outside(distance, best, *window(rwindow, "inclusive"), largest=False)
     best_d = distance[np.arange(n_query), best].astype(np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(best_d > 0, second / best_d - 1.0, np.where(second > 0, 1e9, 0.0))
