@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -10,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from vprbench.algorithms.command import group_alive
 from vprbench.algorithms.descriptors import descriptor_similarity
 from vprbench.algorithms.patchnorm import patch_normalise
 from vprbench.dataset import folder_pair
@@ -317,8 +321,6 @@ def test_literal_braces_reach_the_command(tiny_pair, tmp_path):
 
 
 def test_a_hanging_command_times_out_and_leaves_nothing_running(tiny_pair, tmp_path):
-    from vprbench.algorithms.command import group_alive
-
     pgid = tmp_path / "pgid"
     command = (f"{sys.executable} -c 'import os, sys, time; "
                f"open(sys.argv[1], \"w\").write(str(os.getpgrp())); time.sleep(60)' {pgid} {{out}}")
@@ -368,12 +370,6 @@ def test_any_file_name_reaches_the_command(tiny_pair, tmp_path):
 
 def test_sigterm_to_vprbench_stops_the_command(tiny_folders, tmp_path):
     """`vprbench run` with a sleeping command: SIGTERM ends vprbench, and the sleeper with it."""
-    import os
-    import signal
-    import subprocess
-
-    from vprbench.algorithms.command import group_alive
-
     pgid = tmp_path / "pgid"
     sleeper = tmp_path / "sleeper.py"
     sleeper.write_text("import os, subprocess, sys, time\n"
