@@ -15,6 +15,9 @@ NORDLAND_SHARED = SHARED_DATA / "nordland_subset_100"
 
 
 def pytest_configure(config):
+    from _hypothesis_profile import load_profile
+
+    load_profile()  # deterministic property tests
     # every test run decodes into its own cache, never the user's
     if "VPRBENCH_CACHE" not in os.environ or not os.environ.get("VPRBENCH_KEEP_CACHE"):
         import tempfile

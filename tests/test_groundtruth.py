@@ -1,4 +1,4 @@
-"""Ground truth: tolerances, explicit sets, files, and the restricted unpickler."""
+"""Ground truth: tolerances, explicit sets, files, and the safe reader of VPR-Bench pickles."""
 
 import os
 
@@ -68,9 +68,56 @@ def test_vprbench_npy_rows(tmp_path):
 
 
 def test_real_vprbench_file_loads(gardens):
-    gt = load_ground_truth(gardens / "vprbench_format" / "ground_truth_new.npy", 200, 200, out_of_range="drop")
+    path = gardens / "vprbench_format" / "ground_truth_new.npy"
+    gt = load_ground_truth(path, 200, 200, out_of_range="drop")
     assert gt.refs(0).tolist() == [0, 1, 2] and gt.refs(100).tolist() == [98, 99, 100, 101, 102]
     assert gt.refs(199).tolist() == [197, 198, 199]
+
+
+def test_real_vprbench_file_reads_as_numpy_reads_it(gardens):
+    """The safe reader gives exactly the rows of numpy's own unpickler (trusted here: a known file)."""
+    from vprbench.gtfiles import read_vprbench_rows
+
+    path = gardens / "vprbench_format" / "ground_truth_new.npy"
+    rows = read_vprbench_rows(path)
+    trusted = np.load(path, allow_pickle=True, encoding="latin1")
+    assert len(rows) == len(trusted) == 200
+    for (q, refs), (tq, trefs) in zip(rows, trusted):
+        assert q == tq and refs.tolist() == list(trefs)
+    # Python-2 pickle of protocol 2: 201 lists, no arrays; rows 198 and 199 pad past the end
+    assert rows[199][1].tolist() == [197, 198, 199, 200, 201]
+
+
+@pytest.mark.parametrize("protocol", [0, 1, 2, 3, 4, 5])
+def test_every_pickle_protocol_of_numpy_rows(tmp_path, protocol):
+    import pickle
+
+    arr = np.empty((3, 2), dtype=object)
+    arr[0] = np.int64(0), np.array([0, 1], dtype=">i4")
+    arr[1] = 1, [1, 2]
+    arr[2] = np.int32(2), np.array([2], dtype=np.uint8)
+    path = tmp_path / "gt.npy"
+    with open(path, "wb") as fh:
+        np.lib.format.write_array_header_1_0(fh, {"descr": "|O", "fortran_order": False, "shape": (3, 2)})
+        pickle.dump(arr, fh, protocol=protocol)
+    gt = load_ground_truth(path, 3, 3)
+    assert [gt.refs(q).tolist() for q in range(3)] == [[0, 1], [1, 2], [2]]
+
+
+def test_fortran_ordered_object_array_of_rows(tmp_path):
+    arr = np.empty((3, 2), dtype=object)
+    for q in range(3):
+        arr[q, 0], arr[q, 1] = q, [q, (q + 1) % 3]
+    np.save(tmp_path / "gt.npy", np.asfortranarray(arr), allow_pickle=True)
+    gt = load_ground_truth(tmp_path / "gt.npy", 3, 3)
+    assert [gt.refs(q).tolist() for q in range(3)] == [[0, 1], [1, 2], [0, 2]]
+
+
+def test_rows_as_a_one_dimensional_array_of_lists(tmp_path):
+    arr = np.empty(2, dtype=object)
+    arr[0], arr[1] = [0, [0]], (1, np.array([0, 1]))
+    np.save(tmp_path / "gt.npy", arr, allow_pickle=True)
+    assert load_ground_truth(tmp_path / "gt.npy", 2, 2).to_matrix().tolist() == [[True, False], [True, True]]
 
 
 class _Evil:
@@ -119,12 +166,17 @@ def test_matrix_of_wrong_shape(tmp_path):
 
 def test_csv(tmp_path):
     path = tmp_path / "gt.csv"
-    path.write_text("query_index,ref_index\n0,0\n0,1\n1,2 3\n")
+    path.write_text("query_index,ref_index\n0,0,1\n1,2 3\n")
     gt = load_ground_truth(path, 3, 4)
     assert [gt.refs(q).tolist() for q in range(3)] == [[0, 1], [2, 3], []]
-    path.write_text("0,0\nx,y\n")
-    with pytest.raises(UserError, match="expected integers"):
+    path.write_text("query_index,ref_index\n0,0\n0,1\n")
+    with pytest.raises(UserError, match="query 0 appears again"):
         load_ground_truth(path, 3, 4)
+    path.write_text("0,0\nx,y\n")
+    with pytest.raises(UserError, match="expected ASCII decimal integers"):
+        load_ground_truth(path, 3, 4)
+    path.write_text("1,0\n0,0\n")  # a first data row is data, never skipped as a header
+    assert load_ground_truth(path, 3, 4).refs(1).tolist() == [0]
     path.write_text("7,0\n")
     with pytest.raises(UserError, match="query 7 out of range"):
         load_ground_truth(path, 3, 4)

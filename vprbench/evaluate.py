@@ -94,7 +94,12 @@ def query_correctness(result: MatchResult, gt: GroundTruth) -> np.ndarray:
 
 
 def evaluate(result: MatchResult, gt: GroundTruth) -> tuple[dict, PRCurve, np.ndarray]:
-    """Metrics of spec v1, the PR curve, and per-query correctness (all queries)."""
+    """Metrics of spec v1, the PR curve, and per-query correctness (all queries).
+
+    Ground truth in which no query has a true reference is refused (UserError): every metric would
+    be 0 whatever the method did.
+    """
+    gt.require_positive()
     correct = query_correctness(result, gt)
     counted = gt.has_positive
     n_pos = int(counted.sum())

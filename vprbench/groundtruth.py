@@ -6,15 +6,13 @@ Stored as a compressed sparse row structure (``indptr``, ``indices``) so that fr
 
 from __future__ import annotations
 
-import csv
-import io
-import pickle
 from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
 
 from .errors import UserError
+from .gtfiles import npy_dtype, read_csv_sets, read_npz_matrix, read_plain_npy, read_vprbench_rows, where
 
 
 class GroundTruth:
@@ -47,6 +45,14 @@ class GroundTruth:
     def has_positive(self) -> np.ndarray:
         """True for queries with at least one correct reference (the ones that count)."""
         return np.diff(self.indptr) > 0
+
+    def require_positive(self) -> None:
+        """Refuse ground truth in which no query has a true reference (every metric would be 0)."""
+        if not self.has_positive.any():
+            raise UserError(
+                f"the ground truth ({self.description}) leaves no query with a true reference "
+                f"({self.n_query} queries, {self.n_ref} references): every metric would be 0; check "
+                "the tolerance, the positions or the ground-truth file of this pair")
 
     def contains(self, queries: np.ndarray, refs: np.ndarray) -> np.ndarray:
         """Elementwise: is ``refs[i]`` correct for ``queries[i]``? (-1 refs are never correct)."""
@@ -83,7 +89,7 @@ class GroundTruth:
         """
         indptr, chunks = [0], []
         for q, refs in enumerate(sets):
-            arr = np.unique(np.asarray(list(refs), dtype=np.int64))
+            arr = np.unique(_index_array(refs, q))
             bad = arr[(arr < 0) | (arr >= n_ref)]
             if bad.size:
                 if out_of_range == "error":
@@ -145,95 +151,63 @@ class GroundTruth:
                     description: str = "boolean matrix") -> "GroundTruth":
         """From a boolean matrix: (n_ref, n_query) as VPR_Tutorial's GThard, or (n_query, n_ref)."""
         m = np.asarray(matrix)
-        if m.dtype != bool:
-            if not np.isin(m, (0, 1)).all():
-                raise UserError(f"ground-truth matrix must be boolean (0/1), got values of {m.dtype}")
-            m = m.astype(bool)
-        if m.shape == (n_ref, n_query):
-            m = m.T  # VPR_Tutorial layout: [database x query]
-        elif m.shape != (n_query, n_ref):
+        if m.ndim != 2 or m.dtype.fields is not None or m.dtype.kind not in "biuf":
+            raise UserError(f"ground-truth matrix must be a 2-D boolean (0/1) array, got {m.ndim}-D "
+                            f"{m.dtype.str} data")
+        if m.shape not in ((n_ref, n_query), (n_query, n_ref)):
             raise UserError(
                 f"ground-truth matrix has shape {m.shape}; expected ({n_ref}, {n_query}) "
                 f"(references x queries) or ({n_query}, {n_ref}) for this pair"
             )
+        if m.dtype != bool:
+            if not np.isin(m, (0, 1)).all():
+                raise UserError(f"ground-truth matrix must be boolean (0/1), got other values of {m.dtype}")
+            m = m.astype(bool)
+        if m.shape == (n_ref, n_query):
+            m = m.T  # VPR_Tutorial layout: [database x query] (square: taken as this one)
         rows, cols = np.nonzero(m)
         indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=n_query))])
         return cls(indptr, cols, n_ref, description)
 
 
+def _index_array(refs: Iterable[int], query: int) -> np.ndarray:
+    """Reference indices of one query as int64 (refuses bools, non-integers and >= 2**63)."""
+    if isinstance(refs, np.ndarray) and refs.dtype == np.int64 and refs.ndim == 1:
+        return refs
+    values = list(refs)
+    if not all(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in values):
+        raise UserError(f"ground truth for query {query}: expected integer reference indices, got "
+                        f"{sorted({type(v).__name__ for v in values})[:3]}")
+    if any(not -(2 ** 63) <= int(v) < 2 ** 63 for v in values):
+        raise UserError(f"ground truth for query {query} holds an index that does not fit in 64 bits")
+    return np.asarray([int(v) for v in values], dtype=np.int64)
+
+
 # ---- files ----------------------------------------------------------------------------------------
-
-_ALLOWED_GLOBALS = {
-    ("numpy.core.multiarray", "_reconstruct"),
-    ("numpy._core.multiarray", "_reconstruct"),
-    ("numpy.core.multiarray", "scalar"),
-    ("numpy._core.multiarray", "scalar"),
-    ("numpy", "ndarray"),
-    ("numpy", "dtype"),
-}
-
-
-class _RestrictedUnpickler(pickle.Unpickler):
-    """Unpickles numpy object arrays of ints and lists; refuses every other global."""
-
-    def find_class(self, module: str, name: str):
-        if (module, name) in _ALLOWED_GLOBALS:
-            return super().find_class(module, name)
-        raise pickle.UnpicklingError(f"refused global {module}.{name}")
-
-
-def _read_npy_header(fh, path: Path) -> tuple[tuple, np.dtype]:
-    try:
-        version = np.lib.format.read_magic(fh)
-        reader = np.lib.format.read_array_header_1_0 if version == (1, 0) else \
-            np.lib.format.read_array_header_2_0
-        shape, _fortran, dtype = reader(fh)
-    except (ValueError, OSError) as exc:
-        raise UserError(f"ground-truth file {str(path)!r} is not a valid .npy file ({exc})") from None
-    return shape, dtype
-
+# The readers live in gtfiles (and the pickle interpreter in gtpickle); these names stay for callers.
 
 def _npy_dtype(path: Path) -> np.dtype:
-    with open(path, "rb") as fh:
-        return _read_npy_header(fh, path)[1]
+    return npy_dtype(Path(path))
 
 
-def _load_object_npy(path: Path) -> np.ndarray:
-    with open(path, "rb") as fh:
-        shape, _dtype = _read_npy_header(fh, path)
-        try:
-            arr = _RestrictedUnpickler(io.BytesIO(fh.read())).load()
-        except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError) as exc:
-            raise UserError(
-                f"refused ground-truth file {str(path)!r}: its pickle holds more than ints and lists "
-                f"({exc}); give a plain index list, boolean matrix or CSV"
-            ) from None
-    return np.asarray(arr, dtype=object).reshape(shape)
+def _load_object_npy(path: Path) -> list[tuple[int, np.ndarray]]:
+    """VPR-Bench rows ``(query_index, reference indices)``, read without ``pickle``."""
+    return read_vprbench_rows(Path(path))
 
 
-def _int(value, path: Path) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise UserError(f"{path}: expected integer indices, found {type(value).__name__} {value!r}")
-    return int(value)
-
-
-def _sets_from_rows(rows, n_query: int, path: Path) -> list[list[int]]:
-    """VPR-Bench rows ``[query_index, [ref indices]]`` -> one list per query."""
-    sets: list[list[int]] = [[] for _ in range(n_query)]
-    for row in rows:
-        if len(row) != 2:
-            raise UserError(f"{path}: expected rows [query_index, [reference indices]], got {row!r}")
-        q = _int(row[0], path)
+def _sets_from_rows(rows: Sequence[tuple[int, np.ndarray]], n_query: int, path: Path) -> list[np.ndarray]:
+    """VPR-Bench rows -> one reference array per query (a query named twice is refused)."""
+    sets: list[np.ndarray] = [np.zeros(0, dtype=np.int64)] * n_query
+    seen: dict[int, int] = {}
+    for i, (q, refs) in enumerate(rows):
         if not 0 <= q < n_query:
-            raise UserError(
-                f"{path}: names query {q}, but the query traverse has {n_query} images (0..{n_query - 1})"
-            )
-        refs = row[1]
-        refs = refs.tolist() if isinstance(refs, np.ndarray) else refs
-        refs = [refs] if isinstance(refs, (int, np.integer)) else refs
-        if not isinstance(refs, (list, tuple)):
-            raise UserError(f"{path}: reference set of query {q} is {type(refs).__name__}, not a list")
-        sets[q].extend(_int(r, path) for r in refs)
+            raise UserError(f"ground-truth file {where(path)} names query {q}, but the query traverse has "
+                            f"{n_query} images (0..{n_query - 1}); give the ground truth of this pair")
+        if q in seen:
+            raise UserError(f"ground-truth file {where(path)}: rows {seen[q]} and {i} both name query {q}; "
+                            "give one row per query")
+        seen[q] = i
+        sets[q] = refs
     return sets
 
 
@@ -241,67 +215,50 @@ def load_ground_truth(path: str | Path, n_query: int, n_ref: int,
                       out_of_range: str = "error", soft: bool = False) -> GroundTruth:
     """Read ground truth from a VPR-Bench ``.npy``, a boolean ``.npy``/``.npz`` matrix, or a CSV.
 
-    CSV rows are ``query_index,ref_index[,ref_index...]`` (a header line is allowed; several rows
-    may name the same query). ``soft`` picks GTsoft instead of GThard from a VPR_Tutorial ``.npz``.
+    CSV rows are ``query_index,ref_index[,ref_index...]``, one row per query (a header of names is
+    allowed). ``soft`` picks GTsoft instead of GThard from a VPR_Tutorial ``.npz``. Ground truth
+    in which no query has a true reference is refused.
     """
     path = Path(path)
     if not path.is_file():
-        raise UserError(f"ground-truth file {str(path)!r} does not exist")
+        raise UserError(f"ground-truth file {where(path)} does not exist")
+    try:
+        gt = _load(path, n_query, n_ref, out_of_range, soft)
+    except UserError as exc:
+        if where(path) in str(exc):
+            raise
+        raise UserError(f"ground-truth file {where(path)}: {exc}") from None
+    except OSError as exc:
+        raise UserError(f"could not read ground-truth file {where(path)}: {exc.strerror or 'I/O error'}") \
+            from None
+    if not gt.has_positive.any():
+        dropped = " once indices outside the reference traverse are dropped" if out_of_range == "drop" else ""
+        raise UserError(f"ground-truth file {where(path)} leaves no query with a true reference{dropped} "
+                        f"({n_query} queries, {n_ref} references): every metric would be 0; "
+                        "give the ground truth of this pair")
+    return gt
+
+
+def _load(path: Path, n_query: int, n_ref: int, out_of_range: str, soft: bool) -> GroundTruth:
     suffix = path.suffix.lower()
     label = f"file {path.name}"
     if suffix == ".npy":
-        if _npy_dtype(path).hasobject:  # VPR-Bench rows: parse without executing anything
-            rows = _load_object_npy(path)
-            sets = _sets_from_rows(rows, n_query, path)
-            return GroundTruth.from_sets(sets, n_ref, label, out_of_range=out_of_range)
-        try:
-            arr = np.load(path, allow_pickle=False)
-        except Exception as exc:
-            raise UserError(f"could not read ground-truth file {str(path)!r}: {exc}") from None
-        if arr.ndim == 2 and (arr.dtype == bool or arr.shape in ((n_ref, n_query), (n_query, n_ref))):
-            return GroundTruth.from_matrix(arr, n_query, n_ref, label)
-        if arr.ndim == 1 and arr.shape[0] == n_query and np.issubdtype(arr.dtype, np.integer):
-            return GroundTruth.from_sets([[int(v)] if v >= 0 else [] for v in arr], n_ref, label,
-                                         out_of_range=out_of_range)
-        raise UserError(
-            f"ground-truth array in {str(path)!r} has shape {arr.shape}; expected a boolean "
-            f"({n_ref}, {n_query}) or ({n_query}, {n_ref}) matrix"
-        )
-    if suffix == ".npz":
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                keys = list(data.keys())
-                key = next((k for k in (("GTsoft", "GThard") if soft else ("GThard", "gt", "ground_truth"))
-                            if k in keys), keys[0] if len(keys) == 1 else None)
-                if key is None:
-                    raise UserError(f"{str(path)!r} holds arrays {keys}; expected GThard (and GTsoft)")
-                matrix = data[key]
-        except UserError:
-            raise
-        except Exception as exc:
-            raise UserError(f"could not read ground-truth file {str(path)!r}: {exc}") from None
-        return GroundTruth.from_matrix(matrix, n_query, n_ref, f"{label}:{key}")
-    if suffix == ".csv":
-        return GroundTruth.from_sets(_read_csv_sets(path, n_query), n_ref, label, out_of_range=out_of_range)
-    raise UserError(f"ground-truth file {str(path)!r}: expected .npy, .npz or .csv, got {suffix or 'no suffix'}")
-
-
-def _read_csv_sets(path: Path, n_query: int) -> list[list[int]]:
-    sets: list[list[int]] = [[] for _ in range(n_query)]
-    with open(path, newline="") as fh:
-        for line_no, row in enumerate(csv.reader(fh), start=1):
-            cells = [c for cell in row for c in cell.replace(";", " ").split()]
-            if not cells or cells[0].startswith("#"):
-                continue
-            try:
-                values = [int(c) for c in cells]
-            except ValueError:
-                if line_no == 1:
-                    continue  # header
-                raise UserError(f"{path}:{line_no}: expected integers query_index,ref_index..., got {row}") \
-                    from None
-            q = values[0]
-            if not 0 <= q < n_query:
-                raise UserError(f"{path}:{line_no}: query {q} out of range 0..{n_query - 1}")
-            sets[q].extend(values[1:])
-    return sets
+        if npy_dtype(path).hasobject:  # VPR-Bench rows: parse without executing anything
+            sets = _sets_from_rows(read_vprbench_rows(path), n_query, path)
+            gt = GroundTruth.from_sets(sets, n_ref, label, out_of_range=out_of_range)
+        else:
+            arr = read_plain_npy(path, n_query, n_ref)
+            if arr.ndim == 2:
+                gt = GroundTruth.from_matrix(arr, n_query, n_ref, label)
+            else:
+                gt = GroundTruth.from_sets([arr[q:q + 1] if arr[q] >= 0 else arr[:0] for q in range(n_query)],
+                                           n_ref, label, out_of_range=out_of_range)
+    elif suffix == ".npz":
+        key, matrix = read_npz_matrix(path, n_query, n_ref, soft)
+        gt = GroundTruth.from_matrix(matrix, n_query, n_ref, f"{label}:{key}")
+    elif suffix == ".csv":
+        gt = GroundTruth.from_sets(read_csv_sets(path, n_query), n_ref, label, out_of_range=out_of_range)
+    else:
+        raise UserError(f"ground-truth file {where(path)}: expected .npy, .npz or .csv, "
+                        f"got {suffix[:20] or 'no suffix'}")
+    return gt
