@@ -62,24 +62,21 @@ class VPRTutorialFormat(Dataset):
         return Traverse.from_folder(self.root / name, name=name, role=f"vpr-tutorial-format {name}",
                                     strict=self.config["strict"])
 
-    def matrices(self) -> tuple[np.ndarray, np.ndarray | None, str]:
-        """(GThard, GTsoft or None, where from), as stored."""
+    def matrices(self, n_query: int, n_ref: int) -> tuple[np.ndarray, np.ndarray | None, str]:
+        """(GThard, GTsoft or None, where from), read with the strict readers of vprbench.gtfiles."""
+        from vprbench.gtfiles import read_npz_matrix, read_plain_npy
+
         need_soft = self.config["soft"] != "off"
         npz = self.root / self.config["gt_file"]
         if npz.is_file():
-            try:
-                with np.load(npz, allow_pickle=False) as data:
-                    keys = list(data.keys())
-                    if "GThard" not in keys:
-                        raise UserError(f"{npz} holds {keys}; expected arrays GThard and GTsoft")
-                    if need_soft and "GTsoft" not in keys:
-                        raise UserError(f"{npz} has no GTsoft, which soft={self.config['soft']} needs; "
-                                        "add it or use soft=off")
-                    return data["GThard"], data["GTsoft"] if need_soft else None, npz.name
-            except UserError:
-                raise
-            except Exception as exc:
-                raise UserError(f"could not read ground-truth file {str(npz)!r}: {exc}") from None
+            _, hard = read_npz_matrix(npz, n_query, n_ref, soft=False)
+            soft = None
+            if need_soft:
+                key, soft = read_npz_matrix(npz, n_query, n_ref, soft=True)
+                if key != "GTsoft":
+                    raise UserError(f"{npz} has no GTsoft, which soft={self.config['soft']} needs; "
+                                    "add it or use soft=off")
+            return hard, soft, npz.name
         hard, soft = self.root / "GThard.npy", self.root / "GTsoft.npy"
         if not hard.is_file():
             raise UserError(f"vpr-tutorial-format: neither {npz.name} nor GThard.npy in {self.root}; "
@@ -87,14 +84,18 @@ class VPRTutorialFormat(Dataset):
         if need_soft and not soft.is_file():
             raise UserError(f"vpr-tutorial-format: soft={self.config['soft']} needs GTsoft.npy beside "
                             f"{hard.name} in {self.root}; add it or use soft=off")
-        return _load_bool(hard), _load_bool(soft) if need_soft else None, "GThard.npy"
+        matrices = [read_plain_npy(p, n_query, n_ref) for p in ((hard, soft) if need_soft else (hard,))]
+        if any(m.ndim != 2 for m in matrices):
+            raise UserError(f"vpr-tutorial-format: {hard.name}/{soft.name} must be boolean matrices "
+                            f"(references x queries), not index vectors")
+        return matrices[0], matrices[1] if need_soft else None, "GThard.npy"
 
     def ground_truth(self, reference: Traverse, query: Traverse, tolerance: float) -> GroundTruth:
         if tolerance:
             warnings.warn(f"{self.name}: --tolerance {tolerance:g} is ignored; the tolerance is in the "
                           "ground-truth file")
-        hard, soft, source = self.matrices()
         n_q, n_r = len(query), len(reference)
+        hard, soft, source = self.matrices(n_q, n_r)
         mode = self.config["soft"]
         if mode == "correct":
             hard, soft = _as_bool(hard, "GThard"), _as_bool(soft, "GTsoft")
@@ -129,9 +130,3 @@ def _as_bool(matrix: np.ndarray, source: str) -> np.ndarray:
         raise UserError(f"{source}: ground-truth matrix must be boolean (0/1), got values of {m.dtype}")
     return m.astype(bool)
 
-
-def _load_bool(path: Path) -> np.ndarray:
-    try:
-        return np.load(path, allow_pickle=False)
-    except Exception as exc:
-        raise UserError(f"could not read ground-truth file {str(path)!r} as a boolean matrix: {exc}") from None
