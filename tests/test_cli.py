@@ -61,7 +61,8 @@ def test_run_without_options_uses_embedded_pair(capsys, tmp_path, monkeypatch):
     runs = list((tmp_path / "runs").iterdir())
     assert len(runs) == 1
     assert {p.name for p in runs[0].iterdir()} == {"config.json", "metrics.json", "matches.csv",
-                                                   "similarity.npy", "pr_curve.csv", "pr_curve.png"}
+                                                   "similarity.npy", "pr_curve.csv", "pr_curve.png",
+                                                   ".vprbench-result"}
 
 
 def _check_metrics_follow_from_matches(folder: Path, tolerance: int, n_ref: int) -> dict:

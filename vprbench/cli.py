@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import datetime as _dt
-from contextlib import nullcontext
 import functools
 import json
+import os
 import re
+import signal
 import sys
 import warnings
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Any, Callable
 
@@ -17,7 +19,6 @@ import click
 from .errors import UserError
 from .pairing import dataset_option_defaults, method_config, resolve_pair
 from .terminal import make_console, metrics_row, metrics_table, progress_factory
-
 
 
 def dataset_options(func: Callable) -> Callable:
@@ -48,6 +49,15 @@ def dataset_options(func: Callable) -> Callable:
     for option in reversed(options):
         func = option(func)
     return func
+
+
+def _output_path(output: str | None, stem: str) -> Path:
+    """``--output`` as given, else a fresh ``runs/STAMP-STEM``."""
+    if output is None:
+        return _default_output(stem)
+    if not output.strip():
+        raise UserError("--output is empty; give a folder path such as runs/my-run, or leave it out")
+    return Path(output)
 
 
 def _default_output(stem: str) -> Path:
@@ -196,12 +206,90 @@ def _configs_and_pair(names, set_options, device, dataset_name, root, reference,
     union: dict[str, Any] = {}
     for name in names:
         union.update(method_class(name).default_config)
+    which = (f"method {names[0]!r}" if len(names) == 1
+             else f"any of the compared methods ({', '.join(names)})")
     method_over, dataset_over = split_set_options(
-        parse_set_options(set_options), union, dataset_option_defaults(dataset_name, reference, query))
+        parse_set_options(set_options), union, dataset_option_defaults(dataset_name, reference, query),
+        methods=which)
     configs = {name: method_config(name, method_over, device) for name in names}
     pair = resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth,
                         clip_ground_truth, dataset_over)
     return configs, pair
+
+
+def _check_run_settings(seed: int, tolerance: float | None) -> None:
+    """Seed and tolerance, before anything is read (the tolerance's unit is checked with the pair)."""
+    from .method import check_seed
+    from .pairing import check_tolerance
+
+    try:
+        check_seed(seed)
+    except UserError:
+        raise UserError(f"--seed must be a whole number from 0 to {2**32 - 1} (2**32 - 1), got {seed}; "
+                        "give e.g. --seed 0") from None
+    if tolerance is not None:
+        check_tolerance(tolerance, "frames or metres")
+
+
+def _arg_inputs(root, reference, query, ground_truth) -> list[tuple[str, str]]:
+    """The inputs named on the command line that exist as paths."""
+    given = (("--root", root), ("--reference", reference), ("--query", query),
+             ("--ground-truth", ground_truth))
+    return [(label, value) for label, value in given if value and os.path.lexists(value)]
+
+
+def _pair_inputs(pair, configs: dict[str, dict]) -> list[tuple[str, str]]:
+    """The folders of every image of the pair, its ground-truth file, and method options that name
+    existing files or folders (e.g. ``load_model``)."""
+    folders: dict[str, str] = {}
+    for role, trav in (("reference", pair.reference), ("query", pair.query)):
+        if trav.is_files:
+            for frame in trav.frames:
+                folders.setdefault(os.path.dirname(os.path.abspath(frame)), role)
+    out = [(f"(folder of {role} images)", folder) for folder, role in folders.items()]
+    if pair.config.get("ground_truth_file"):
+        out.append(("--ground-truth", pair.config["ground_truth_file"]))
+    for name, config in configs.items():
+        for key, value in config.items():
+            if key != "save_model" and isinstance(value, str) and value and os.path.lexists(value):
+                out.append((f"({name} option {key})", value))
+    return out
+
+
+def _check_model_files(configs: dict[str, dict], force: bool, inputs: list, out: Path) -> None:
+    """``save_model`` paths follow the output rules: new, or (--force) a model file vprbench wrote."""
+    from .output import check_new_file, is_vprbench_npz
+
+    seen: dict[str, str] = {}
+    for name, config in configs.items():
+        path = config.get("save_model")
+        if not path or not isinstance(path, str):
+            continue
+        key = os.path.realpath(path)
+        if key in seen:
+            raise UserError(f"--set save_model={path}: both {seen[key]!r} and {name!r} would write it; "
+                            "run them one at a time with a path each")
+        seen[key] = name
+        check_new_file(path, force, inputs, recognise=is_vprbench_npz, what="save_model", outputs=[out])
+
+
+def _prepare(out: Path, force: bool, names, set_options, device, dataset_name, root, reference, query,
+             tolerance, ground_truth, clip_ground_truth, runs: int = 1, query_factor: int = 1):
+    """Check the settings and the output, resolve configurations and pair, check the output again
+    against every input and the free space for ``runs`` run folders (queries up to
+    ``query_factor`` times longer): all before any image is decoded. Returns (configs, pair, inputs,
+    the id of the result --force may replace)."""
+    from .output import check_free_space, check_output, result_id, run_size_estimate
+
+    early = _arg_inputs(root, reference, query, ground_truth)
+    check_output(out, force, early)
+    configs, pair = _configs_and_pair(names, set_options, device, dataset_name, root, reference, query,
+                                      tolerance, ground_truth, clip_ground_truth)
+    inputs = early + _pair_inputs(pair, configs)
+    check_output(out, force, inputs)
+    _check_model_files(configs, force, inputs, out)
+    check_free_space(out, runs * run_size_estimate(len(pair.query) * query_factor, len(pair.reference)))
+    return configs, pair, inputs, result_id(out)
 
 
 @cli.command("run")
@@ -211,18 +299,20 @@ def _configs_and_pair(names, set_options, device, dataset_name, root, reference,
 def run_cmd(method_name, dataset_name, root, reference, query, tolerance, ground_truth,
             clip_ground_truth, set_options, seed, device, repeats, warmup, no_cache, output, force):
     """Run one method on one pair and write its run folder."""
-    from .output import check_output, write_run
+    from .output import write_policy, write_run
     from .runner import run_method
 
-    out = Path(output) if output else _default_output(method_name)
-    configs, pair = _configs_and_pair([method_name], set_options, device, dataset_name, root, reference,
-                                      query, tolerance, ground_truth, clip_ground_truth)
-    check_output(out, force)
+    _check_run_settings(seed, tolerance)
+    out = _output_path(output, method_name)
+    configs, pair, inputs, seen = _prepare(out, force, [method_name], set_options, device, dataset_name,
+                                           root, reference, query, tolerance, ground_truth,
+                                           clip_ground_truth)
     progress, factory = progress_factory()
-    with (progress or nullcontext()):
-        run = run_method(method_name, configs[method_name], pair, seed=seed, repeats=repeats, warmup=warmup,
-                         use_cache=not no_cache, progress=factory)
-    write_run(run, out, force=force)
+    with write_policy(force, inputs, [out]):
+        with (progress or nullcontext()):
+            run = run_method(method_name, configs[method_name], pair, seed=seed, repeats=repeats,
+                             warmup=warmup, use_cache=not no_cache, progress=factory)
+        write_run(run, out, force=force, inputs=inputs, seen=seen)
     from rich.markup import escape
 
     console = make_console()
@@ -242,26 +332,30 @@ def run_cmd(method_name, dataset_name, root, reference, query, tolerance, ground
 def compare_cmd(method_names, robustness, dataset_name, root, reference, query, tolerance, ground_truth,
                 clip_ground_truth, set_options, seed, device, repeats, warmup, no_cache, output, force):
     """Run several methods on one pair: a run folder each, summary.csv and report.md."""
-    from .output import atomic_folder, check_output, write_run_files
+    from .output import atomic_folder, write_policy, write_run_files
     from .plots import plot_pr_curves
     from .registry import list_methods, method_class
     from .report import markdown_table, tidy_table, wide_table
     from .runner import run_method
 
+    _check_run_settings(seed, tolerance)
     names = list(dict.fromkeys(method_names)) or [n for n in list_methods() if method_class(n).in_default_compare]
     if robustness:
         from .robustness import method_set
 
         names = method_set(names)
-    out = Path(output) if output else _default_output("compare")
-    configs, pair = _configs_and_pair(names, set_options, device, dataset_name, root, reference, query,
-                                      tolerance, ground_truth, clip_ground_truth)
-    check_output(out, force)
+    out = _output_path(output, "compare")
+    configs, pair, inputs, seen = _prepare(out, force, names, set_options, device, dataset_name, root,
+                                           reference, query, tolerance, ground_truth, clip_ground_truth,
+                                     runs=len(names) * (7 if robustness else 1) + 1,
+                                     query_factor=2 if robustness else 1)
     if robustness:
-        return _robustness(names, configs, pair, seed, repeats, warmup, no_cache, out, force)
+        with write_policy(force, inputs, [out]):
+            return _robustness(names, configs, pair, seed, repeats, warmup, no_cache, out, force,
+                               inputs, seen)
     progress, factory = progress_factory()
     runs = []
-    with atomic_folder(out, force) as tmp:
+    with write_policy(force, inputs, [out]), atomic_folder(out, force, "compare", inputs, seen) as tmp:
         with (progress or nullcontext()):
             for name in names:
                 run = run_method(name, configs[name], pair, seed=seed, repeats=repeats, warmup=warmup,
@@ -285,7 +379,7 @@ def compare_cmd(method_names, robustness, dataset_name, root, reference, query, 
     make_console().print(escape(f"wrote {out}/ (report.md, summary.csv, one folder per method)"))
 
 
-def _robustness(names, configs, pair, seed, repeats, warmup, no_cache, out, force) -> None:
+def _robustness(names, configs, pair, seed, repeats, warmup, no_cache, out, force, inputs, seen) -> None:
     from rich.markup import escape
     from rich.table import Table
 
@@ -293,7 +387,7 @@ def _robustness(names, configs, pair, seed, repeats, warmup, no_cache, out, forc
     from .robustness import derived, markdown, pivot, plot, run_robustness
 
     progress, factory = progress_factory()
-    with atomic_folder(out, force) as tmp:
+    with atomic_folder(out, force, "robustness", inputs, seen) as tmp:
         def keep(condition: str, run) -> None:
             folder = tmp / "runs" / _safe(condition) / _safe(run.method.label)
             folder.mkdir(parents=True)
@@ -324,53 +418,131 @@ def _robustness(names, configs, pair, seed, repeats, warmup, no_cache, out, forc
 @click.option("--format", "fmt", type=click.Choice(["markdown", "csv", "json"]), default="markdown",
               show_default=True)
 @click.option("--output", type=click.Path(dir_okay=False), help="Write to this file instead of stdout.")
-@click.option("--force", is_flag=True, help="Replace an existing --output file.")
+@click.option("--force", is_flag=True, help="Replace an existing --output file (one vprbench wrote).")
 @handle_errors
 def report_cmd(run_dirs, fmt, output, force) -> None:
     """Tabulate run folders (a compare folder stands for the runs inside it)."""
+    from .output import check_new_file, write_text_atomic
     from .report import render
 
     folders: list[Path] = []
     for d in map(Path, run_dirs):
-        if not (d / "metrics.json").is_file() and d.is_dir():
-            inner = sorted(p for p in d.iterdir() if (p / "metrics.json").is_file())
-            folders.extend(inner or [d])
-        else:
-            folders.append(d)
+        try:
+            if not (d / "metrics.json").is_file() and d.is_dir():
+                inner = sorted(p for p in d.iterdir() if (p / "metrics.json").is_file())
+                folders.extend(inner or [d])
+            else:
+                folders.append(d)
+        except OSError as exc:
+            raise UserError(f"cannot read run folder {str(d)!r} ({exc.strerror or exc}); "
+                            "check its permissions") from None
+    if output:
+        inputs = [("run folder", d) for d in run_dirs]
+        check_new_file(output, force, inputs, recognise=_is_report_file, what="--output")
     text = render(folders, fmt)
     if output:
-        path = Path(output)
-        if path.exists() and not force:
-            raise UserError(f"{output!r} exists; choose another --output or pass --force")
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(text)
-        tmp.replace(path)
+        write_text_atomic(output, text, force=force, inputs=inputs, recognise=_is_report_file,
+                          what="--output")
         click.echo(f"wrote {output}")
     else:
         click.echo(text, nl=False)
+
+
+def _is_report_file(path: Path) -> bool:
+    """Whether ``path`` looks like a report vprbench wrote (markdown, CSV or JSON), so that
+    --force may replace it."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(1 << 16)
+        if head.startswith(b"| dataset | method |") or head.startswith(b"dataset,method,run,metric,value\n"):
+            return True
+        if not head.lstrip().startswith(b"[") or os.path.getsize(path) > 64 << 20:
+            return False
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return False
+    return isinstance(data, list) and all(isinstance(r, dict) and {"dataset", "method", "run"} <= set(r)
+                                          for r in data)
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
     click.echo(f"warning: {message}", err=True)
 
 
+class Stopped(BaseException):
+    """SIGTERM or SIGHUP arrived: raised like KeyboardInterrupt so that every temporary file and
+    folder is removed on the way out (not an Exception, so nothing swallows it)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _stop_signals() -> dict:
+    """Make SIGTERM and SIGHUP raise :class:`Stopped` once (later ones are ignored while the first
+    unwinds); returns the handlers to put back."""
+    if sys.platform == "win32":
+        return {}
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    seen: list[int] = []
+
+    def handler(signum, frame) -> None:
+        if not seen:
+            seen.append(signum)
+            raise Stopped(signum)
+
+    previous = {}
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        if signal.getsignal(sig) in (signal.SIG_DFL, None):
+            previous[sig] = signal.signal(sig, handler)
+    return previous
+
+
 def main() -> None:
-    """Console entry point: user errors are one line and exit code 2."""
+    """Console entry point: user errors are one line and exit code 2; interrupts (SIGINT, SIGTERM,
+    SIGHUP) remove what the run had started to write and exit 130, 143 or 129."""
     warnings.showwarning = _show_warning
+    previous = _stop_signals()
     try:
         code = cli.main(standalone_mode=False)
     except click.ClickException as exc:
         click.echo(f"error: {exc.format_message()}", err=True)
         sys.exit(2)
-    except click.exceptions.Abort:
-        click.echo("aborted", err=True)
+    except (click.exceptions.Abort, KeyboardInterrupt) as exc:
+        if isinstance(exc.__context__, EOFError):  # click turns EOFError into Abort
+            text = " ".join(str(exc.__context__).split())[:300] or "unexpected end of a file"
+            click.echo(f"error: {text}; a file is truncated or empty: check the inputs and the cache "
+                       "(vprbench --no-cache)", err=True)
+            sys.exit(2)
+        click.echo("interrupted; no unfinished result was left behind", err=True)
         sys.exit(130)
-    except KeyboardInterrupt:
-        click.echo("interrupted; no result was written", err=True)
-        sys.exit(130)
+    except Stopped as exc:
+        click.echo(f"stopped by {signal.Signals(exc.signum).name}; no unfinished result was left behind",
+                   err=True)
+        sys.exit(128 + exc.signum)
     except UserError as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(2)
+    except OSError as exc:
+        where = f" ({exc.filename})" if exc.filename else ""
+        click.echo(f"error: {exc.strerror or exc}{where}; check the path and its permissions", err=True)
+        sys.exit(2)
+    except MemoryError:
+        click.echo("error: out of memory; use a smaller pair or smaller options", err=True)
+        sys.exit(2)
+    except Exception as exc:  # noqa: BLE001 (never a traceback; VPRBENCH_DEBUG=1 shows it)
+        if os.environ.get("VPRBENCH_DEBUG"):
+            raise
+        text = " ".join(str(exc).split())[:300]
+        click.echo(f"error: internal error ({type(exc).__name__}: {text}); please report it "
+                   "(VPRBENCH_DEBUG=1 shows the traceback)", err=True)
+        sys.exit(1)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     sys.exit(code if isinstance(code, int) else 0)
 
 

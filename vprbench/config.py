@@ -100,11 +100,19 @@ def split_set_options(
     parsed: list[tuple[str | None, str, Any]],
     method_defaults: Mapping[str, Any],
     dataset_defaults: Mapping[str, Any],
+    methods: str = "the method",
 ) -> tuple[dict, dict]:
-    """Route ``--set`` options to the method or the dataset; a bare key must belong to exactly one."""
+    """Route ``--set`` options to the method or the dataset; a bare key must belong to exactly one,
+    a ``method.`` key to the method (in a comparison: to at least one of the methods, whose
+    options ``method_defaults`` then joins). ``methods`` names them in messages. ``dataset.`` keys
+    are checked by the dataset."""
     method, dataset = {}, {}
     for scope, key, value in parsed:
         if scope == "method":
+            if key not in method_defaults:
+                valid = ", ".join(f"method.{k}" for k in sorted(method_defaults)) or "(none)"
+                raise UserError(f"--set method.{key}=...: no option {key!r} in {methods}; "
+                                f"valid method options: {valid}")
             method[key] = value
         elif scope == "dataset":
             dataset[key] = value

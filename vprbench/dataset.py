@@ -121,8 +121,10 @@ class Dataset:
         for name in (reference, query):
             self.check_traverse_name(name)
         tol = self.default_tolerance if tolerance is None else tolerance
-        if tol < 0:
-            raise UserError(f"--tolerance must be >= 0, got {tol:g}")
+        if tolerance is not None:
+            from .pairing import check_tolerance
+
+            tol = check_tolerance(tol, self.tolerance_unit)
         ref, qry = self.traverse(reference), self.traverse(query)
         gt = self.ground_truth(ref, qry, tol)
         return DatasetPair(self.label, ref, qry, gt, config={

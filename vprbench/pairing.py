@@ -2,9 +2,33 @@
 
 from __future__ import annotations
 
+import math
+from numbers import Real
+
 from .errors import UserError
 
 DEFAULT_DATASET = "nordland-100"
+#: a frame tolerance beyond this is refused (far past the length of any traverse)
+MAX_FRAME_TOLERANCE = 10**9
+
+
+def check_tolerance(value, unit: str = "frames") -> float | int:
+    """``--tolerance`` as a finite number >= 0; a whole number of frames where the unit is frames."""
+    if isinstance(value, bool) or not isinstance(value, Real):
+        raise UserError(f"--tolerance must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or v < 0:
+        raise UserError(f"--tolerance must be a finite number >= 0 ({unit}), got {v:g}; "
+                        "give e.g. --tolerance 2")
+    if unit != "frames":
+        return v
+    if not v.is_integer():
+        raise UserError(f"--tolerance {v:g}: frame tolerances are whole frames; give an integer "
+                        f"such as {math.floor(v)} or {math.ceil(v)}")
+    if v > MAX_FRAME_TOLERANCE:
+        raise UserError(f"--tolerance {v:g} frames is too large; give at most {MAX_FRAME_TOLERANCE} "
+                        "(any tolerance past the traverse's length already accepts every reference)")
+    return int(v)
 
 
 def resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth, clip, dataset_overrides):
@@ -30,7 +54,7 @@ def resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth, 
         if ground_truth is None and tolerance is None:
             raise UserError("folders given without ground truth: add --tolerance K (index-aligned) "
                             "or --ground-truth FILE")
-        pair = folder_pair(reference, query, None if tolerance is None else int(tolerance),
+        pair = folder_pair(reference, query, None if tolerance is None else check_tolerance(tolerance),
                            ground_truth, clip)
         return resample_pair(pair, resampling)
     dataset = get_dataset(dataset_name or DEFAULT_DATASET, root=root, **own)

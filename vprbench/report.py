@@ -14,6 +14,13 @@ WIDE_COLUMNS = ("dataset", "method", "auc_pr", "average_precision", "recall_at_1
                 "recall_at_10", "recall_at_100_precision", "max_f1", "n_queries", "extract_s",
                 "match_s", "per_query_s", "peak_rss_mb", "params", "layers", "neurons")
 METRIC_COLUMNS = WIDE_COLUMNS[2:]
+#: a metrics.json larger than this is not one vprbench wrote
+MAX_METRICS_BYTES = 16 << 20
+
+
+def _scalar(value) -> bool:
+    """What a metrics.json cell may hold: a number, a name, or nothing."""
+    return value is None or isinstance(value, (bool, int, float, str))
 
 
 def read_run(folder: str | Path) -> dict:
@@ -23,9 +30,27 @@ def read_run(folder: str | Path) -> dict:
     if not path.is_file():
         raise UserError(f"{str(folder)!r} is not a run folder: it has no metrics.json (make one with vprbench run)")
     try:
-        metrics = json.loads(path.read_text())
-    except ValueError as exc:
-        raise UserError(f"{str(path)!r} is not valid JSON ({exc}); re-run to rebuild it") from None
+        if path.stat().st_size > MAX_METRICS_BYTES:
+            raise UserError(f"{str(path)!r} is {path.stat().st_size} bytes, far more than a metrics.json "
+                            "holds; re-run to rebuild it")
+        metrics = json.loads(path.read_text(encoding="utf-8"))
+    except (ValueError, RecursionError) as exc:
+        why = "nested too deeply" if isinstance(exc, RecursionError) else " ".join(str(exc).split())[:120]
+        raise UserError(f"{str(path)!r} is not valid JSON ({why}); re-run to rebuild it") from None
+    except OSError as exc:
+        raise UserError(f"cannot read {str(path)!r} ({exc.strerror or exc}); check its permissions") from None
+    if not isinstance(metrics, dict):
+        raise UserError(f"{str(path)!r} holds a JSON {type(metrics).__name__}, not the object of metrics "
+                        "vprbench writes; re-run to rebuild it")
+    for key in ("timing", "model"):
+        if not isinstance(metrics.get(key, {}), dict):
+            raise UserError(f"{str(path)!r}: {key!r} is a {type(metrics[key]).__name__}, not an object; "
+                            "re-run to rebuild it")
+    bad = [k for k in WIDE_COLUMNS if not _scalar(metrics.get(k))]
+    bad += [k for part in ("timing", "model") for k, v in metrics.get(part, {}).items()
+            if k in WIDE_COLUMNS and not _scalar(v)]
+    if bad:
+        raise UserError(f"{str(path)!r}: {bad[0]!r} is not a number or a name; re-run to rebuild it")
     timing, model = metrics.get("timing", {}), metrics.get("model", {})
     row = {k: metrics.get(k) for k in WIDE_COLUMNS if k not in timing and k not in model}
     row.update({k: timing.get(k) for k in ("extract_s", "match_s", "per_query_s", "peak_rss_mb")})
