@@ -1,15 +1,19 @@
-"""The FlyNet family: FNA, flynet, flynet+seqslam, flynet+rnn, flynet+cann."""
+"""The FlyNet family's methods: flynet, flynet+seqslam, flynet+rnn, flynet+cann.
+
+The algorithms they share have their own tests: tests/algorithms/test_fna.py, test_cann.py and
+test_torchtrain.py.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from vprbench.algorithms.fna import fna_matrix
 from vprbench.errors import UserError
 from vprbench.images import load_traverse
-from vprbench.methods.flynet import FlyNet, fna_dense, fna_encode, fna_matrix
-from vprbench.methods.flynet_cann import CANN, cann_kernel, shift_activity
-from vprbench.registry import get_dataset, get_method
+from vprbench.methods.flynet import FlyNet
+from vprbench.registry import get_dataset, get_method, method_class
 
 FAMILY = ("flynet", "flynet+seqslam", "flynet+rnn", "flynet+cann")
 
@@ -24,40 +28,6 @@ def run(method, ref_images, query_images, traverse=None):
     ref = method.extract(ref_images, traverse, "reference")
     method.fit(ref)
     return method.match(ref, method.extract(query_images, traverse, "query"))
-
-
-# ---- FNA -------------------------------------------------------------------------------------------
-
-def test_fna_matrix_is_sparse_binary_and_drawn_without_replacement():
-    index = fna_matrix(seed=5)
-    assert index.shape == (64, 204)  # int(0.1 * 2048) inputs per output
-    assert all(len(np.unique(row)) == 204 for row in index)
-    assert index.min() >= 0 and index.max() < 2048
-    w = fna_dense(index, 2048)
-    assert set(np.unique(w)) == {0.0, 1.0}
-    np.testing.assert_array_equal(w.sum(axis=0), 204)
-    assert w.mean() == pytest.approx(204 / 2048)
-    assert len({tuple(r) for r in index}) == 64, "outputs draw their inputs independently"
-
-
-def test_fna_is_seeded():
-    np.testing.assert_array_equal(fna_matrix(3), fna_matrix(3))
-    assert not np.array_equal(fna_matrix(3), fna_matrix(4))
-
-
-def test_wta_keeps_exactly_the_top_half_even_with_ties():
-    rng = np.random.default_rng(0)
-    images = rng.integers(0, 256, (20, 32, 64), dtype=np.uint8)
-    images[0] = 128  # a flat frame: all 64 sums tie
-    index = fna_matrix(1)
-    code = fna_encode(images, index)
-    assert code.dtype == np.uint8 and set(np.unique(code)) <= {0, 1}
-    np.testing.assert_array_equal(code.sum(axis=1), 32)
-    y = images.reshape(20, -1).astype(np.int64) @ fna_dense(index, 2048).astype(np.int64)
-    for row, sums in zip(code[1:], y[1:]):  # every winner sums at least as much as every loser
-        assert sums[row == 1].min() >= sums[row == 0].max()
-    np.testing.assert_array_equal(code[0], np.r_[np.ones(32), np.zeros(32)])  # ties: lower index
-    assert fna_encode(images, index, wta=0.25).sum(axis=1).tolist() == [16] * 20
 
 
 # ---- determinism, saving -----------------------------------------------------------------------------
@@ -115,72 +85,19 @@ def test_flynet_recalls_every_place_whose_code_is_unique(summer):
     np.testing.assert_allclose(res.confidence, res.scores.max(axis=1), rtol=1e-6)
 
 
-@pytest.mark.parametrize("name", ["flynet+cann", "flynet+rnn", "flynet+seqslam"])
-def test_sequence_methods_recall_every_place(name, summer):
+@pytest.mark.parametrize("name,seed", [("flynet+cann", 0), ("flynet+rnn", 0), ("flynet+seqslam", 6)])
+def test_sequence_methods_recall_every_place(name, seed, summer):
+    """flynet+seqslam at seed 6, whose 100 codes are distinct: through seed 0's colliding frames
+    (32-34 and 37, 47-48) OpenSeqSLAM's velocity grid (v step 0.05 at ds = 20) scores query 43's
+    sequence one place later a little higher (the former 0.1 grid did not)."""
     traverse, images = summer
-    method = get_method(name, seed=0)
+    method = get_method(name, seed=seed)
     res = run(method, images, images)
     matched = res.best >= 0
     np.testing.assert_array_equal(res.best[matched], np.flatnonzero(matched))
     assert (~matched).sum() == method.max_unmatched(100)
     if name == "flynet+seqslam":
         assert method.max_unmatched(100) == 20 and method.config["ds"] == 20
-
-
-# ---- the CANN ----------------------------------------------------------------------------------------
-
-def one_hot(n_frames: int, n: int, places) -> np.ndarray:
-    x = np.zeros((n_frames, n))
-    for t, p in enumerate(places):
-        if p is not None:
-            x[t, p] = 1.0
-    return x
-
-
-@pytest.mark.parametrize("velocity", [1, 2, 0, -1, -3])
-def test_cann_moves_its_peak_by_the_shift(velocity):
-    n = 200
-    places = [100] + [None] * 9  # one frame of evidence, then nothing: movement alone
-    activity = CANN(velocity=velocity).run(one_hot(10, n, places))
-    np.testing.assert_array_equal(activity.argmax(axis=1), 100 + velocity * np.arange(10))
-
-
-def test_cann_fractional_shift_moves_half_a_place_per_frame():
-    activity = CANN(velocity=0.5).run(one_hot(21, 200, [50] + [None] * 20))
-    centre = (activity * np.arange(200)).sum(axis=1)
-    np.testing.assert_allclose(centre, 50 + 0.5 * np.arange(21), atol=1e-9)
-
-
-def test_cann_holds_the_peak_through_missing_and_wrong_frames():
-    n, rng = 300, np.random.default_rng(0)
-    truth = 20 + np.arange(60)
-    places: list = list(truth)
-    for t in (20, 21, 22):  # three frames with no evidence at all
-        places[t] = None
-    for t in (35, 36, 37):  # three confidently wrong frames
-        places[t] = int(rng.integers(150, 280))
-    x = one_hot(60, n, places) * 0.7 + 0.3 / n  # softmax-like rows: a peak over a floor
-    x[[20, 21, 22]] = 0.0
-    activity = CANN().run(x)
-    np.testing.assert_array_equal(activity[5:].argmax(axis=1), truth[5:])
-    # a wrong frame leaves a small side bump that moves on with the shift and fades
-    side = [activity[t, places[35] + t - 35] for t in range(35, 45)]
-    assert max(side) < 0.5 * activity[35].max()
-    assert all(a > b for a, b in zip(side[2:], side[3:])) and side[-1] < 0.2 * side[0]
-
-
-def test_cann_local_weights_excite_neighbours_and_inhibit_the_next():
-    k = cann_kernel()
-    assert k.shape == (5,) and np.allclose(k, k[::-1])
-    assert k[2] > k[1] > 0 > k[0]
-    assert shift_activity(np.array([1.0, 2.0, 3.0]), 5).sum() == 0  # moved off the map
-
-
-def test_cann_parameter_count_grows_linearly():
-    cann = CANN()
-    counts = [cann.fixed_weights(n) for n in (1000, 2000, 4000)]
-    assert counts[0] == 1000 * 5 - 6 + 3 * 1000
-    assert counts[2] - counts[1] == 2 * (counts[1] - counts[0])
 
 
 # ---- model size and options --------------------------------------------------------------------------
@@ -211,13 +128,54 @@ def test_rnn_windows_end_at_the_query_and_pad_with_the_first_frame():
 
 
 @pytest.mark.parametrize("name,option", [("flynet", {"device": "tpu"}), ("flynet", {"wta": 0}),
+                                         ("flynet", {"lr": 0}), ("flynet", {"epochs": -1}),
+                                         ("flynet", {"fna_fraction": 0.0004}),
+                                         ("flynet", {"interpolation": "bicubic"}),
                                          ("flynet+cann", {"inhibition": 1.0}),
                                          ("flynet+cann", {"confidence": "area"}),
+                                         ("flynet+cann", {"velocity": float("inf")}),
+                                         ("flynet+cann", {"radius": -1}),
                                          ("flynet+rnn", {"window": 0}),
-                                         ("flynet+seqslam", {"difference": "l2"})])
+                                         ("flynet+rnn", {"fc_units": -1}),
+                                         ("flynet+seqslam", {"difference": "l2"}),
+                                         ("flynet+seqslam", {"vmin": 1.5})])
 def test_bad_options_are_user_errors(name, option):
     with pytest.raises(UserError):
         get_method(name, **option)
+
+
+@pytest.mark.parametrize("name", FAMILY)
+def test_options_are_declared_with_docs_and_ranges(name):
+    cls = method_class(name)
+    assert cls.seeded, "the FNA and the weights are drawn from the seed"
+    free_text = {"device", "save_model", "load_model"}
+    for key, option in cls.options.items():
+        assert option.doc, key
+        if isinstance(option.default, str) and key not in free_text:
+            assert option.choices and option.default in option.choices, key
+        if isinstance(option.default, (int, float)) and not isinstance(option.default, bool):
+            assert option.low is not None and option.high is not None, key
+            assert option.low <= option.default <= option.high, key
+
+
+def test_flynet_seqslam_runs_the_back_end_at_ds_20():
+    from vprbench.algorithms.seqsearch import SEQSLAM_DEFAULTS
+
+    method = get_method("flynet+seqslam")
+    assert method.config["ds"] == 20
+    assert {k: v for k, v in method.config.items() if k in SEQSLAM_DEFAULTS and k != "ds"} == \
+        {k: v for k, v in SEQSLAM_DEFAULTS.items() if k != "ds"}
+
+
+def test_cann_ratio_confidence_is_the_peak_over_the_second(summer):
+    from vprbench.algorithms.cann import peak_ratio
+
+    traverse, images = summer
+    method = get_method("flynet+cann", seed=0, epochs=30, confidence="ratio", rwindow=6)
+    res = run(method, images[:40], images[:40])
+    np.testing.assert_array_equal(res.best, res.scores.argmax(axis=1))
+    np.testing.assert_array_equal(res.confidence, peak_ratio(res.scores, 6))
+    assert (res.confidence >= 1).all()
 
 
 @pytest.mark.skipif(not __import__("torch").cuda.is_available(), reason="no CUDA GPU here")

@@ -1,0 +1,134 @@
+"""Torch plumbing of the FlyNet family: full-batch Adam, the FC softmax, the RNN, the base class."""
+
+import numpy as np
+import pytest
+import torch
+
+from vprbench.algorithms.fna import fna_matrix
+from vprbench.algorithms.torchtrain import (
+    TRAIN_OPTIONS,
+    FlyNetSoftmax,
+    adam_full_batch,
+    causal_windows,
+    check_device,
+    fc_softmax,
+    rnn_classifier,
+    train_fc,
+)
+from vprbench.errors import UserError
+
+
+class TinyFlyNet(FlyNetSoftmax):
+    """A FlyNet on 8 x 4 frames (not registered)."""
+
+    name = "tiny-flynet"
+
+
+TINY = {"width": 8, "height": 4, "fna_units": 16, "fna_fraction": 0.25}
+
+
+def frames(n: int, seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).integers(0, 256, (n, 4, 8), dtype=np.uint8)
+
+
+def fit_match(method, ref, qry):
+    ref_codes = method.extract(ref, None, "reference")
+    method.fit(ref_codes)
+    return method.match(ref_codes, method.extract(qry, None, "query"))
+
+
+def test_adam_full_batch_minimises_the_loss():
+    x = torch.zeros(3, requires_grad=True)
+    target = torch.tensor([1.0, -2.0, 0.5])
+    adam_full_batch([x], lambda: ((x - target) ** 2).sum(), epochs=300, lr=0.05)
+    np.testing.assert_allclose(x.detach().numpy(), target.numpy(), atol=1e-3)
+    y = torch.ones(2, requires_grad=True)
+    adam_full_batch([y], lambda: (y ** 2).sum(), epochs=0, lr=0.1)
+    assert y.tolist() == [1.0, 1.0]  # no steps, no change
+
+
+def test_train_fc_is_seeded_and_separates_distinct_codes():
+    codes = np.eye(12, 16, dtype=np.uint8) + np.eye(12, 16, k=3, dtype=np.uint8)
+    a = train_fc(codes, seed=1, epochs=100, lr=0.05, device="cpu")
+    assert a.shape == (12, 16) and a.dtype == np.float32
+    np.testing.assert_array_equal(a, train_fc(codes, 1, 100, 0.05, "cpu"))
+    assert not np.array_equal(a, train_fc(codes, 2, 100, 0.05, "cpu"))
+    p = fc_softmax(codes, a, "cpu")
+    np.testing.assert_array_equal(p.argmax(axis=1), np.arange(12))
+    np.testing.assert_allclose(p.sum(axis=1), 1.0, rtol=1e-6)
+    start = train_fc(codes, 1, 0, 0.05, "cpu")  # uniform(+-1/sqrt(16)) before training
+    assert np.abs(start).max() <= 0.25
+
+
+def test_causal_windows_end_at_the_frame_and_pad_with_the_first():
+    codes = np.arange(6, dtype=np.uint8)[:, None] * np.ones((1, 3), dtype=np.uint8)
+    windows = causal_windows(codes, 4, "cpu").numpy()
+    assert windows.shape == (6, 4, 3) and windows.dtype == np.float32
+    np.testing.assert_array_equal(windows[:, :, 0], [[0, 0, 0, 0], [0, 0, 0, 1], [0, 0, 1, 2],
+                                                     [0, 1, 2, 3], [1, 2, 3, 4], [2, 3, 4, 5]])
+
+
+def test_rnn_classifier_is_seeded_and_leaves_the_global_rng_alone():
+    torch.manual_seed(123)
+    state = torch.get_rng_state()
+    a = rnn_classifier(16, 10, 8, 5, seed=3, device="cpu")
+    assert torch.equal(torch.get_rng_state(), state)
+    b = rnn_classifier(16, 10, 8, 5, seed=3, device="cpu")
+    c = rnn_classifier(16, 10, 8, 5, seed=4, device="cpu")
+    x = torch.rand(7, 4, 16)
+    assert torch.equal(a(x), b(x)) and not torch.equal(a(x), c(x))
+    assert a(x).shape == (7, 5)
+    assert sorted(a.state_dict()) == ["fc.weight", "out.bias", "out.weight", "rnn.bias_hh_l0",
+                                      "rnn.bias_ih_l0", "rnn.weight_hh_l0", "rnn.weight_ih_l0"]
+
+
+def test_rnn_forward_is_the_plain_fc_then_rnn():
+    net = rnn_classifier(16, 10, 8, 5, seed=0, device="cpu")
+    x = torch.rand(3, 6, 16)
+    with torch.no_grad():
+        _, h = net.rnn(net.fc(x))
+        torch.testing.assert_close(net(x), net.out(h[0]), rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("device", ["tpu", "gpu", ""])
+def test_unknown_devices_are_user_errors(device):
+    with pytest.raises(UserError, match="device"):
+        check_device("flynet", device)
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="a GPU is present")
+def test_cuda_without_a_gpu_is_a_user_error():
+    with pytest.raises(UserError, match="sees no GPU"):
+        check_device("flynet", "cuda")
+
+
+def test_base_class_draws_the_fna_from_the_seed_and_checks_the_fraction():
+    method = TinyFlyNet(seed=5, **TINY)
+    method.setup()
+    np.testing.assert_array_equal(method.fna_index, fna_matrix(5, 32, 16, 0.25))
+    assert set(TRAIN_OPTIONS) <= set(method.config)
+    with pytest.raises(UserError, match="connections"):
+        TinyFlyNet(**{**TINY, "fna_fraction": 0.01})  # 0.32 of one input per unit
+
+
+def test_model_file_round_trip_and_checks(tmp_path):
+    ref, qry = frames(20), frames(20, seed=1)
+    path = tmp_path / "sub" / "tiny.npz"
+    trained = TinyFlyNet(seed=2, epochs=20, save_model=str(path), **TINY)
+    first = fit_match(trained, ref, qry)
+    assert path.exists() and not list(path.parent.glob("*.tmp.npz"))
+    loaded = TinyFlyNet(seed=9, load_model=str(path), **TINY)
+    loaded.setup()
+    np.testing.assert_array_equal(loaded.fna_index, trained.fna_index)
+    np.testing.assert_array_equal(fit_match(loaded, ref, qry).scores, first.scores)
+    with pytest.raises(UserError, match="knows 20 places"):
+        fit_match(TinyFlyNet(load_model=str(path), **TINY), ref[:10], qry)
+    with pytest.raises(UserError, match="trained with other fna_units"):
+        TinyFlyNet(load_model=str(path), **{**TINY, "fna_units": 8}).setup()
+    with pytest.raises(UserError, match="could not read model file"):
+        TinyFlyNet(load_model=str(tmp_path / "missing.npz"), **TINY).setup()
+
+
+def test_size_is_the_fc():
+    assert TinyFlyNet(**TINY).model_size(100) == {"params": 1600, "layers": 2, "neurons": 116,
+                                                 "trainable_params": 1600, "fixed_params": 0}
