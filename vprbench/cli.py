@@ -546,6 +546,8 @@ def main() -> None:
     sys.exit(code if isinstance(code, int) else 0)
 
 
+from .cache_cli import cache_cmd  # noqa: E402  (the cache commands live in their own module)
 from .sweep_cli import sweep_cmd  # noqa: E402  (sweeps live in their own module)
 
 cli.add_command(sweep_cmd)
+cli.add_command(cache_cmd)
