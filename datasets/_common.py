@@ -142,3 +142,27 @@ def write_images(folder: Path, names: Sequence[str], places: Sequence[int] | Non
             raise OSError(f"could not write {path}")
         paths.append(path)
     return paths
+
+
+def read_csv_rows(path: Path, limit_bytes: int = 512 * 2**20) -> list[list[str]]:
+    """The rows of a UTF-8 (or UTF-8 with BOM) CSV file; another encoding or a binary file is one line."""
+    import csv
+    import io
+
+    try:
+        if path.stat().st_size > limit_bytes:
+            raise UserError(f"{path} is larger than {limit_bytes // 2**20} MiB; is it really a positions file?")
+        data = path.read_bytes()
+    except OSError as exc:
+        raise UserError(f"cannot read {path}: {exc.strerror or exc}") from None
+    if b"\0" in data:
+        raise UserError(f"{path} is a binary file; expected a text CSV (UTF-8)")
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise UserError(f"{path} is not UTF-8 text (byte {exc.start} cannot be read); save it as UTF-8, "
+                        "e.g. iconv -f latin1 -t utf-8") from None
+    try:
+        return list(csv.reader(io.StringIO(text, newline="")))
+    except csv.Error as exc:
+        raise UserError(f"{path} is not a readable CSV: {exc}") from None

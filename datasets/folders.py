@@ -122,8 +122,9 @@ def _column(header: list[str], names: tuple[str, ...]) -> int | None:
 
 def read_positions(path: Path, grid) -> dict[str, np.ndarray]:
     """``name -> (x, y)`` metres from a CSV with ``name,x,y`` or ``name,lat,lon`` columns."""
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
+    from vprbench.datasets._common import read_csv_rows
+
+    rows = read_csv_rows(path)
     if not rows:
         raise UserError(f"{path} is empty; expected a header name,x,y or name,lat,lon and a row per image")
     header = rows[0]

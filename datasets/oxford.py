@@ -160,10 +160,11 @@ def image_timestamps(files: list[Path]) -> np.ndarray:
 
 def read_position_log(path: Path, grid) -> tuple[np.ndarray, np.ndarray]:
     """(times in microseconds, N x 2 easting/northing metres), sorted, rows with missing cells dropped."""
-    with open(path, newline="") as fh:
-        reader = csv.reader(fh)
-        header = [h.strip().lower() for h in next(reader, [])]
-        rows = list(reader)
+    from vprbench.datasets._common import read_csv_rows
+
+    every = read_csv_rows(path)
+    header = [h.strip().lower() for h in (every[0] if every else [])]
+    rows = every[1:]
     cols = {name: header.index(name) for name in ("timestamp", "easting", "northing", "latitude", "longitude")
             if name in header}
     metric = "easting" in cols and "northing" in cols

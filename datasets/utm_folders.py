@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -14,11 +15,15 @@ from vprbench.registry import register_dataset
 from vprbench.traverse import Traverse
 
 
+#: a plain ASCII decimal number (no "1_0", "inf", "nan", spaces or Unicode digits)
+_NUMBER = re.compile(r"[+-]?[0-9]+(\.[0-9]*)?([eE][+-]?[0-9]{1,3})?")
+
+
 def parse_utm_name(name: str) -> tuple[float, float]:
     """(easting, northing) from ``@UTM_east@UTM_north@...@.jpg``; a UserError otherwise."""
     fields = name.split("@")
     try:
-        if len(fields) < 3 or fields[0] != "":
+        if len(fields) < 3 or fields[0] != "" or not all(_NUMBER.fullmatch(f) for f in fields[1:3]):
             raise ValueError
         east, north = float(fields[1]), float(fields[2])
     except ValueError:

@@ -391,7 +391,7 @@ def test_utm_folders_split_layout_subfolders_and_bad_names(tmp_path):
         get_dataset("utm-folders", root=root).pair()
     (base / "queries" / "@east@21.0@.jpg").unlink()
     write_images(base / "queries", ["@nan@21.0@.jpg"])
-    with pytest.raises(UserError, match="must be numbers"):
+    with pytest.raises(UserError, match="is not @UTM_east@UTM_north"):
         get_dataset("utm-folders", root=root).pair()
 
 
@@ -527,5 +527,6 @@ def test_cache_covers_demosaiced_frames_and_mixed_sizes(tmp_path, monkeypatch):
     write_images(tmp_path / "big", [f"{i}.png" for i in range(3)], size=(64, 48))
     write_images(tmp_path / "small", [f"{i}.png" for i in range(3)], size=(32, 24))
     pair = folder_pair(tmp_path / "big", tmp_path / "small", tolerance=0)
-    run = run_method("sad", {}, pair, warmup=0)
+    # area filtering: on these 3 tiny frames the 2x shrink vs 2x enlargement keeps every match
+    run = run_method("sad", {"interpolation": "area"}, pair, warmup=0)
     assert run.result.scores.shape == (3, 3) and run.metrics["recall_at_1"] == 1.0

@@ -44,12 +44,14 @@ def test_pauses_repeat_frames_and_drop_removes_them_seeded():
 
 
 def test_bad_resampling_options():
-    with pytest.raises(UserError, match="speed must be > 0"):
+    with pytest.raises(UserError, match=r"'speed' must be in \[0.01, 1000\]"):
         query_indices(10, {"speed": 0})
     with pytest.raises(UserError, match="offset must be within"):
         query_indices(10, {"offset": 10})
-    with pytest.raises(UserError, match="drop must be"):
+    with pytest.raises(UserError, match=r"'drop' must be in \[0, 0.99\]"):
         query_indices(10, {"drop": 1.0})
+    with pytest.raises(UserError, match="would have 10,000,100 frames"):
+        query_indices(100, {"pauses": 100_000, "pause_length": 100_000})
 
 
 def test_ground_truth_follows_the_original_frames():

@@ -27,10 +27,22 @@ import numpy as np
 
 from .errors import UserError
 from .groundtruth import GroundTruth
+from .options import Option, parse_options
 from .traverse import DatasetPair
 
-RESAMPLE_DEFAULTS: dict[str, Any] = {"speed": 1.0, "offset": 0, "pauses": 0, "pause_length": 10,
-                                     "reverse": False, "drop": 0.0, "resample_seed": 0}
+RESAMPLE_OPTIONS: dict[str, Option] = {
+    "speed": Option(1.0, "original frames per new frame (0.5 shows each twice, 2 skips every other)",
+                    low=0.01, high=1000),
+    "offset": Option(0, "original frame the query starts at", low=0),
+    "pauses": Option(0, "stops at random frames (zero velocity)", low=0, high=100_000),
+    "pause_length": Option(10, "frames each stop repeats", low=1, high=100_000),
+    "reverse": Option(False, "drive the query the other way (negative velocity)"),
+    "drop": Option(0.0, "fraction of frames dropped at random", low=0, high=0.99),
+    "resample_seed": Option(0, "seed of the pauses and drops (--seed sets it)", low=0, high=2**32 - 1),
+}
+RESAMPLE_DEFAULTS: dict[str, Any] = {key: spec.default for key, spec in RESAMPLE_OPTIONS.items()}
+#: the longest resampled query, so a tiny speed or many pauses cannot exhaust memory
+MAX_QUERY_FRAMES = 10_000_000
 
 
 def is_identity(options: dict[str, Any]) -> bool:
@@ -39,7 +51,7 @@ def is_identity(options: dict[str, Any]) -> bool:
 
 def query_indices(n: int, options: dict[str, Any]) -> np.ndarray:
     """Original query frame indices of the resampled query, in its order."""
-    o = {**RESAMPLE_DEFAULTS, **options}
+    o = parse_options("resampling", RESAMPLE_OPTIONS, options)
     speed, offset = float(o["speed"]), int(o["offset"])
     if speed <= 0:
         raise UserError(f"speed must be > 0 (use reverse=true to drive backwards), got {speed:g}")
@@ -50,6 +62,11 @@ def query_indices(n: int, options: dict[str, Any]) -> np.ndarray:
     if int(o["pauses"]) < 0 or int(o["pause_length"]) < 1:
         raise UserError(f"pauses must be >= 0 and pause_length >= 1, got {o['pauses']}, {o['pause_length']}")
     count = int(np.floor((n - 1 - offset) / speed)) + 1
+    longest = count + min(int(o["pauses"]), count) * int(o["pause_length"])
+    if longest > MAX_QUERY_FRAMES:
+        raise UserError(f"the resampled query would have {longest:,} frames (speed={speed:g}, "
+                        f"pauses={o['pauses']}, pause_length={o['pause_length']}); at most "
+                        f"{MAX_QUERY_FRAMES:,}: choose a larger speed or fewer pauses")
     idx = np.floor(offset + np.arange(count) * speed + 1e-9).astype(np.int64)
     idx = idx[idx < n]
     rng = np.random.default_rng([int(o["resample_seed"]), 7])
@@ -82,9 +99,7 @@ def select_queries(gt: GroundTruth, indices: np.ndarray) -> GroundTruth:
 
 def resample_pair(pair: DatasetPair, options: dict[str, Any]) -> DatasetPair:
     """The pair with its query resampled by ``options`` (unchanged when they are the defaults)."""
-    unknown = sorted(set(options) - set(RESAMPLE_DEFAULTS))
-    if unknown:
-        raise UserError(f"no resampling option {unknown[0]!r}; valid: {', '.join(RESAMPLE_DEFAULTS)}")
+    options = parse_options("resampling", RESAMPLE_OPTIONS, options)
     if is_identity(options):
         return pair
     idx = query_indices(len(pair.query), options)

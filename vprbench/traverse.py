@@ -20,7 +20,9 @@ Loader = Callable[[int], np.ndarray]
 
 def natural_key(text: str) -> list:
     """Sort key that orders ``2.png`` before ``10.png``."""
-    return [int(part) if part.isdigit() else part.lower() for part in re.split(r"(\d+)", text)]
+    # ASCII digits only: "Image1²2.jpg" and other Unicode digits sort as text, never crash int()
+    return [int(part) if part.isascii() and part.isdigit() else part.lower()
+            for part in re.split(r"([0-9]+)", text)]
 
 
 def list_images(folder: str | Path, role: str = "traverse", strict: bool = False) -> list[Path]:
