@@ -53,7 +53,7 @@ def list_images(folder: str | Path, role: str = "traverse", strict: bool = False
             f"{role} folder {str(folder)!r} holds no images ({', '.join(IMAGE_SUFFIXES)}); "
             "point it at the folder that contains the frames"
         )
-    return sorted(images, key=lambda p: natural_key(p.name))
+    return sorted(images, key=lambda p: (natural_key(p.name), p.name))  # name breaks "a01"/"a1" ties
 
 
 def read_image(path: str | Path) -> np.ndarray:
