@@ -236,3 +236,17 @@ def test_folders_need_ground_truth(capsys, tmp_path, tiny_folders):
     assert_user_error(code, err, "--tolerance")
     code, err = _bad(capsys, tmp_path, "--reference", str(ref))
     assert_user_error(code, err, "--query")
+
+
+def test_seed_reaches_the_dataset_and_the_resampling_unless_set_apart(capsys, tmp_path):
+    def dataset_options(*extra: str) -> dict:
+        out = tmp_path / f"s{len(list(tmp_path.iterdir()))}"
+        code, _, err = run_cli(capsys, "run", "--dataset", "synthetic", "--set", "n=40", "--set", "drop=0.1",
+                               "--warmup", "0", "--output", str(out), *extra)
+        assert code == 0, err
+        config = json.loads((out / "config.json").read_text())
+        return config["dataset"]
+    seeded = dataset_options("--seed", "5")
+    assert seeded["options"]["seed"] == 5 and seeded["resample"]["resample_seed"] == 5
+    apart = dataset_options("--seed", "5", "--set", "dataset.seed=2", "--set", "resample_seed=3")
+    assert apart["options"]["seed"] == 2 and apart["resample"]["resample_seed"] == 3

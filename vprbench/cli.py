@@ -36,7 +36,9 @@ def dataset_options(func: Callable) -> Callable:
                      help="Drop ground-truth indices past the ends of the traverse instead of failing."),
         click.option("--set", "set_options", multiple=True, metavar="KEY=VALUE",
                      help="Method or dataset option, e.g. --set method.ds=20 --set dataset.n=500."),
-        click.option("--seed", type=int, default=0, show_default=True, help="Seed for every random choice."),
+        click.option("--seed", type=int, default=0, show_default=True,
+                     help="Seed of every random choice: the method's, the dataset's (e.g. synthetic's "
+                          "world) and the query resampling's, unless set apart with --set dataset.seed=..."),
         click.option("--device", default=None, help="cpu (default) or cuda, for methods that use torch."),
         click.option("--repeats", type=click.IntRange(min=1), default=1, show_default=True,
                      help="Timed runs; timings are medians over them."),
@@ -197,9 +199,11 @@ def check_cmd(names: tuple[str, ...]) -> None:
 
 
 def _configs_and_pair(names, set_options, device, dataset_name, root, reference, query, tolerance,
-                      ground_truth, clip_ground_truth):
+                      ground_truth, clip_ground_truth, seed: int = 0):
     """Route ``--set`` options to the methods (each gets the keys it has) and the dataset, then
-    resolve the pair: shared by ``run`` and ``compare``."""
+    resolve the pair: shared by ``run`` and ``compare``. ``--seed`` also seeds the dataset
+    (its ``seed`` option, e.g. synthetic's world) and the query resampling (``resample_seed``)
+    unless those are set with ``--set``."""
     from .config import parse_set_options, split_set_options
     from .registry import method_class
 
@@ -211,6 +215,10 @@ def _configs_and_pair(names, set_options, device, dataset_name, root, reference,
     method_over, dataset_over = split_set_options(
         parse_set_options(set_options), union, dataset_option_defaults(dataset_name, reference, query),
         methods=which)
+    dataset_keys = dataset_option_defaults(dataset_name, reference, query)
+    for key in ("seed", "resample_seed"):
+        if key in dataset_keys:
+            dataset_over.setdefault(key, seed)
     configs = {name: method_config(name, method_over, device) for name in names}
     pair = resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth,
                         clip_ground_truth, dataset_over)
@@ -274,7 +282,7 @@ def _check_model_files(configs: dict[str, dict], force: bool, inputs: list, out:
 
 
 def _prepare(out: Path, force: bool, names, set_options, device, dataset_name, root, reference, query,
-             tolerance, ground_truth, clip_ground_truth, runs: int = 1, query_factor: int = 1):
+             tolerance, ground_truth, clip_ground_truth, runs: int = 1, query_factor: int = 1, seed: int = 0):
     """Check the settings and the output, resolve configurations and pair, check the output again
     against every input and the free space for ``runs`` run folders (queries up to
     ``query_factor`` times longer): all before any image is decoded. Returns (configs, pair, inputs,
@@ -284,7 +292,7 @@ def _prepare(out: Path, force: bool, names, set_options, device, dataset_name, r
     early = _arg_inputs(root, reference, query, ground_truth)
     check_output(out, force, early)
     configs, pair = _configs_and_pair(names, set_options, device, dataset_name, root, reference, query,
-                                      tolerance, ground_truth, clip_ground_truth)
+                                      tolerance, ground_truth, clip_ground_truth, seed)
     inputs = early + _pair_inputs(pair, configs)
     check_output(out, force, inputs)
     _check_model_files(configs, force, inputs, out)
@@ -306,7 +314,7 @@ def run_cmd(method_name, dataset_name, root, reference, query, tolerance, ground
     out = _output_path(output, method_name)
     configs, pair, inputs, seen = _prepare(out, force, [method_name], set_options, device, dataset_name,
                                            root, reference, query, tolerance, ground_truth,
-                                           clip_ground_truth)
+                                           clip_ground_truth, seed=seed)
     progress, factory = progress_factory()
     with write_policy(force, inputs, [out]):
         with (progress or nullcontext()):
@@ -348,7 +356,7 @@ def compare_cmd(method_names, robustness, dataset_name, root, reference, query, 
     configs, pair, inputs, seen = _prepare(out, force, names, set_options, device, dataset_name, root,
                                            reference, query, tolerance, ground_truth, clip_ground_truth,
                                      runs=len(names) * (7 if robustness else 1) + 1,
-                                     query_factor=2 if robustness else 1)
+                                     query_factor=2 if robustness else 1, seed=seed)
     if robustness:
         with write_policy(force, inputs, [out]):
             return _robustness(names, configs, pair, seed, repeats, warmup, no_cache, out, force,
