@@ -1,12 +1,13 @@
 """Benchmark of the `seqslam` method on synthetic traverses: stage times and peak RSS per N.
 
 Each N runs in a fresh subprocess, so its peak RSS is its own. Stages: decode (render the
-synthetic frames, grey, 64x32 Lanczos), preprocess (8x8 patch normalisation), then the match
-stage split into difference (exact SAD), enhance (contrast enhancement) and search (sequence
-search, ratio test, top 10). Times are medians over repeats of the match stage (decode and
-preprocess are timed once, with the cache off).
+synthetic frames, grey, 64x32 MATLAB lanczos3), preprocess (8x8 patch normalisation), then the
+match stage split into difference (exact SAD on bytes), enhance (contrast enhancement) and search
+(sequence search, ratio test, top 10). Times are medians over repeats of the match stage (decode
+and preprocess are timed once, with the cache off). The 1-minute load average is recorded before
+and after each N: the machine is shared, and a load above its 2 cores inflates the times.
 
-    .venv/bin/python benchmarks/bench_seqslam.py                 # N = 1000, 5000, 20000
+    .venv/bin/python benchmarks/bench_seqslam.py                 # N = 1000, 5000, 20000, 35768
     .venv/bin/python benchmarks/bench_seqslam.py --sizes 1000 --repeats 5
 
 Writes reports/seqslam_benchmark.md and reports/seqslam_benchmark.json.
@@ -21,12 +22,18 @@ import platform
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-TARGET_1000_S = 0.5
-TARGET_20000_MB = 2048.0
+#: targets on the 2-core machine (issue 11): seconds after preprocessing at N = 1000, seconds for
+#: the difference matrix at N = 20000, seconds and peak MiB for the match stage at N = 35768
+TARGET_1000_S = 0.05
+TARGET_20000_DIFF_S = 8.0
+TARGET_35768_S = 120.0
+TARGET_MB = 2048.0
 STAGES = ("difference", "enhance", "search")
+DEFAULT_REPEATS = {1000: 7, 5000: 3, 20000: 3, 35768: 1}
 
 
 def worker(n: int, repeats: int) -> dict:
@@ -38,6 +45,7 @@ def worker(n: int, repeats: int) -> dict:
     from vprbench.registry import get_dataset, method_class
     from vprbench.timing import StageTimer, peak_rss_mb
 
+    load_before = list(os.getloadavg())
     pair = get_dataset("synthetic", n=n).pair()
     method = method_class("seqslam")()
     prep = method.preprocess()
@@ -69,25 +77,55 @@ def worker(n: int, repeats: int) -> dict:
         "median_s": med, "all_s": samples, "peak_rss_mb": peak_rss_mb(),
         "kept_scores": result.scores is not None, "recall_at_1": metrics["recall_at_1"],
         "auc_pr": metrics["auc_pr"], "n_unmatched": metrics["n_unmatched"],
-        "load_average": list(os.getloadavg()),
+        "load_before": load_before, "load_average": list(os.getloadavg()),
     }
 
 
-def kernels(n: int = 1000, repeats: int = 3) -> dict:
+def kernels(n: int = 1000, repeats: int = 5) -> dict:
     """Exact SAD kernels on n x n patch-normalised synthetic frames (64x32): median seconds."""
+    import cv2
     import numpy as np
     import torch
 
+    from vprbench.algorithms.sad import _REF_BLOCK, sad_matrix
     from vprbench.images import load_traverse
-    from vprbench.algorithms.sad import sad_matrix
     from vprbench.registry import get_dataset, method_class
 
     pair = get_dataset("synthetic", n=n).pair()
     method = method_class("seqslam")()
-    ref = method.extract(load_traverse(pair.reference, method.preprocess(), use_cache=False), None, "reference")
-    qry = method.extract(load_traverse(pair.query, method.preprocess(), use_cache=False), None, "query")
+    prep = method.preprocess()
+    ref = method.extract(load_traverse(pair.reference, prep, use_cache=False), None, "reference")
+    qry = method.extract(load_traverse(pair.query, prep, use_cache=False), None, "query")
     q2, r2 = qry.reshape(n, -1), ref.reshape(n, -1)
     truth = sad_matrix(qry, ref, threads=1)
+    pixels = np.float32(q2.shape[1])
+
+    def per_reference(block: int = 512, threads: int = 2):  # the kernel before issue 11
+        out = np.empty((n, n), dtype=np.float32)
+        for a in range(0, n, block):
+            rows = q2[a:a + block]
+            sums = np.empty((len(rows), n), dtype=np.int32)
+
+            def work(j0, j1, rows=rows, sums=sums):
+                for j in range(j0, j1):
+                    dist, _ = cv2.batchDistance(rows, r2[j:j + 1], cv2.CV_32S, normType=cv2.NORM_L1, K=1)
+                    sums[:, j] = dist[:, 0]
+            edges = np.linspace(0, n, threads + 1).astype(int)
+            with ThreadPoolExecutor(threads) as pool:
+                list(pool.map(work, edges[:-1], edges[1:]))
+            out[a:a + block] = sums / pixels
+        return out
+
+    def absdiff_reduce(block: int = 64):
+        out = np.empty((n, n), dtype=np.float32)
+        diff = np.empty((block, q2.shape[1]), dtype=np.uint8)
+        for j in range(n):
+            tiled = np.broadcast_to(r2[j], (block, q2.shape[1]))
+            for a in range(0, n, block):
+                rows = q2[a:a + block]
+                d = cv2.absdiff(rows, np.ascontiguousarray(tiled[:len(rows)]), dst=diff[:len(rows)])
+                out[a:a + block, j] = cv2.reduce(d, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0] / pixels
+        return out
 
     def cdist():
         with torch.no_grad():
@@ -99,24 +137,29 @@ def kernels(n: int = 1000, repeats: int = 3) -> dict:
         r16 = r2.astype(np.int16)
         for a in range(0, n, block):
             diff = np.abs(q2[a:a + block, None, :].astype(np.int16) - r16[None])
-            out[a:a + block] = diff.sum(axis=2, dtype=np.int32) / np.float32(q2.shape[1])
+            out[a:a + block] = diff.sum(axis=2, dtype=np.int32) / pixels
         return out
 
     def bitplane_gemm():
         levels = np.union1d(np.unique(q2), np.unique(r2))
         weights = np.sqrt(np.diff(levels)).astype(np.float32)
+
         def planes(x):
-            return torch.from_numpy(((x[:, None, :] > levels[:-1, None]) * weights[:, None]).reshape(len(x), -1)
-                                    .astype(np.float32))
+            bits = (x[:, None, :] > levels[:-1, None]) * weights[:, None]
+            return torch.from_numpy(bits.reshape(len(x), -1).astype(np.float32))
         a, b = planes(q2), planes(r2)
         inner = (a * a).sum(1)[:, None] + (b * b).sum(1)[None, :] - 2 * (a @ b.T)
         return (inner / q2.shape[1]).numpy()
 
-    candidates = {"sad_matrix (OpenCV L1, all cores)": lambda: sad_matrix(qry, ref),
-                  "sad_matrix (OpenCV L1, 1 thread)": lambda: sad_matrix(qry, ref, threads=1),
-                  "torch.cdist p=1 float32": cdist, "numpy int16 blocks": int16_blocks,
-                  "bit-plane GEMM float32 (torch)": bitplane_gemm}
+    candidates = {
+        f"sad_matrix: OpenCV batchDistance L1, {_REF_BLOCK} references per call (now)": lambda: sad_matrix(qry, ref),
+        "OpenCV batchDistance L1, 1 reference per call, 2 Python threads (before)": per_reference,
+        "OpenCV absdiff + reduce": absdiff_reduce,
+        "torch.cdist p=1 float32": cdist, "numpy int16 blocks": int16_blocks,
+        "bit-plane GEMM float32 (torch)": bitplane_gemm,
+    }
     rows = {}
+    load_before = list(os.getloadavg())
     for name, fn in candidates.items():
         out = fn()
         times = []
@@ -125,9 +168,10 @@ def kernels(n: int = 1000, repeats: int = 3) -> dict:
             fn()
             times.append(time.perf_counter() - start)
         rows[name] = {"median_s": float(np.median(times)), "exact": bool(np.array_equal(out, truth)),
-                      "max_abs_error": float(np.abs(out - truth).max())}
+                      "max_abs_error": float(np.abs(out - truth).max()),
+                      "ns_per_pair": float(np.median(times)) / (n * n) * 1e9}
     return {"n": n, "pixels": int(q2.shape[1]), "repeats": repeats, "kernels": rows,
-            "load_average": list(os.getloadavg())}
+            "load_before": load_before, "load_average": list(os.getloadavg())}
 
 
 def machine() -> dict:
@@ -148,23 +192,39 @@ def machine() -> dict:
             "platform": platform.platform(), "date": time.strftime("%Y-%m-%d %H:%M:%S")}
 
 
+def target_notes(rows: list[dict]) -> list[str]:
+    """One line per target of issue 11: the figure, the target, met or by how much it missed."""
+    def verdict(value: float, target: float, unit: str) -> str:
+        return "met" if value <= target else f"missed by {value - target:.3g} {unit}"
+
+    notes = []
+    for r in rows:
+        m = r["median_s"]
+        if r["n"] == 1000:
+            notes.append(f"N = 1000 after preprocessing: {m['match']:.3f} s, target <= {TARGET_1000_S} s: "
+                         + verdict(m["match"], TARGET_1000_S, "s"))
+        if r["n"] == 20000:
+            notes.append(f"N = 20000 difference matrix: {m['difference']:.2f} s, "
+                         f"target <= {TARGET_20000_DIFF_S} s: "
+                         + verdict(m["difference"], TARGET_20000_DIFF_S, "s"))
+        if r["n"] == 35768:
+            notes.append(f"N = 35768 after preprocessing: {m['match']:.1f} s, "
+                         f"target <= {TARGET_35768_S:.0f} s: " + verdict(m["match"], TARGET_35768_S, "s"))
+        if r["n"] >= 20000:
+            notes.append(f"N = {r['n']} peak RSS: {r['peak_rss_mb']:.0f} MiB, target <= {TARGET_MB:.0f} MiB: "
+                         + verdict(r["peak_rss_mb"], TARGET_MB, "MiB"))
+    return notes
+
+
 def write_report(rows: list[dict], command: str, kern: dict | None) -> None:
     info = machine()
     out = ROOT / "reports"
     out.mkdir(exist_ok=True)
-    notes = []
-    for r in rows:
-        after = r["median_s"]["match"]
-        if r["n"] == 1000:
-            ok = after < TARGET_1000_S
-            notes.append(f"N = 1000 after preprocessing: {after:.3f} s, target < {TARGET_1000_S} s: "
-                         + ("met" if ok else f"missed by {after - TARGET_1000_S:.3f} s"))
-        if r["n"] == 20000:
-            ok = r["peak_rss_mb"] < TARGET_20000_MB
-            notes.append(f"N = 20000 peak RSS: {r['peak_rss_mb']:.0f} MiB, target < {TARGET_20000_MB:.0f} MiB: "
-                         + ("met" if ok else f"missed by {r['peak_rss_mb'] - TARGET_20000_MB:.0f} MiB"))
+    notes = target_notes(rows)
     data = {"benchmark": "seqslam", "command": command, "machine": info, "results": rows, "kernels": kern,
-            "targets": {"n1000_after_preprocessing_s": TARGET_1000_S, "n20000_peak_rss_mb": TARGET_20000_MB},
+            "targets": {"n1000_after_preprocessing_s": TARGET_1000_S,
+                        "n20000_difference_s": TARGET_20000_DIFF_S,
+                        "n35768_after_preprocessing_s": TARGET_35768_S, "peak_rss_mb": TARGET_MB},
             "notes": notes}
     (out / "seqslam_benchmark.json").write_text(json.dumps(data, indent=2) + "\n")
     lines = [
@@ -172,45 +232,46 @@ def write_report(rows: list[dict], command: str, kern: dict | None) -> None:
         f"Machine: {info['cpu']}, {info['cores']} cores, {info['memory_gb']} GiB; Python {info['python']}, "
         f"numpy {info['numpy']}, OpenCV {info['opencv']}; {info['date']}.", "",
         f"Command: `{command}`", "",
-        "`seqslam` with its defaults (64x32 Lanczos, 8x8 patch normalisation, exact SAD, R = 10, "
-        "ds = 10, v = 0.8..1.2 step 0.1, Rwindow = 10) on `synthetic` with `n = N` (reference and query "
-        "of N frames each). Each N ran in a fresh process; decode and preprocess were timed once "
-        "(no cache), the match stage is the median of the repeats. *After preprocessing* = "
-        "difference + enhance + search (the whole match stage). Peak RSS is the process's, "
-        "decoding included.", "",
-        "The machine was shared with other jobs: *CPU s* is the process's CPU time for the match "
-        "stage and *load* the 1-minute load average at the end of the run. The difference, "
-        "enhancement and search are split over two threads; CPU s close to the wall time means "
-        "the run got about one core's worth, so wall times on an idle machine may be lower.", "",
+        "`seqslam` with its defaults (OpenSeqSLAM's: 64x32 MATLAB lanczos3, 8x8 patch normalisation, "
+        "exact SAD on bytes, R = 10, ds = 10, v = 0.8..1.2, Rwindow = 10) on `synthetic` with `n = N` "
+        "(reference and query of N frames each). Each N ran in a fresh process; decode and "
+        "preprocess were timed once (no cache), the match stage is the median of the repeats. "
+        "*After preprocessing* = difference + enhance + search (the whole match stage). Peak RSS "
+        "is the process's, decoding included.", "",
+        "*CPU s* is the process's CPU time for the match stage, *load* the 1-minute load average "
+        "before and after the N (the machine is shared: a load above 2 means other work competed "
+        "for its 2 cores and the wall times are inflated).", "",
         "| N | repeats | decode s | preprocess s | difference s | enhance s | search s | "
         "after preprocessing s | CPU s | load | peak RSS MiB | S kept | recall@1 |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         m = r["median_s"]
+        load = f"{r.get('load_before', r['load_average'])[0]:.1f} / {r['load_average'][0]:.1f}"
         lines.append(f"| {r['n']} | {r['repeats']} | {r['decode_s']:.2f} | {r['preprocess_s']:.2f} | "
                      f"{m['difference']:.3f} | {m['enhance']:.3f} | {m['search']:.3f} | {m['match']:.3f} | "
-                     f"{m['match_cpu']:.2f} | {r['load_average'][0]:.1f} | "
+                     f"{m['match_cpu']:.2f} | {load} | "
                      f"{r['peak_rss_mb']:.0f} | {'yes' if r['kept_scores'] else 'no'} | "
                      f"{r['recall_at_1']:.3f} |")
     lines += ["", "Targets (2-core machine): " + "; ".join(notes) + ".", ""]
     if kern:
         lines += [f"## Exact SAD kernels, {kern['n']} x {kern['n']} frames of {kern['pixels']} pixels", "",
                   f"Patch-normalised synthetic frames (uint8); median of {kern['repeats']} runs; "
-                  f"'exact' = bit-identical to `sad_matrix` with one thread (load {kern['load_average'][0]:.1f}).",
-                  "", "| kernel | seconds | exact | max abs error |", "|---|---|---|---|"]
+                  f"'exact' = bit-identical to `sad_matrix` with one thread (load "
+                  f"{kern.get('load_before', kern['load_average'])[0]:.1f} / {kern['load_average'][0]:.1f}).",
+                  "", "| kernel | seconds | ns per pair | exact | max abs error |", "|---|---|---|---|---|"]
         for name, k in kern["kernels"].items():
-            lines.append(f"| {name} | {k['median_s']:.3f} | {'yes' if k['exact'] else 'no'} | "
-                         f"{k['max_abs_error']:.2g} |")
+            lines.append(f"| {name} | {k['median_s']:.3f} | {k.get('ns_per_pair', float('nan')):.0f} | "
+                         f"{'yes' if k['exact'] else 'no'} | {k['max_abs_error']:.2g} |")
         lines.append("")
     (out / "seqslam_benchmark.md").write_text("\n".join(lines))
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=[1000, 5000, 20000])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[1000, 5000, 20000, 35768])
     parser.add_argument("--repeats", type=int, nargs="+", default=None,
-                        help="repeats per size (one value for all, or one per size); default 5, 3, 3")
+                        help="repeats per size (one value for all, or one per size); default 7, 3, 3, 1")
     parser.add_argument("--no-kernels", action="store_true", help="skip the SAD kernel comparison")
     parser.add_argument("--worker", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--kernel-worker", action="store_true", help=argparse.SUPPRESS)
@@ -221,7 +282,7 @@ def main() -> None:
     if args.worker:
         print(json.dumps(worker(args.worker, args.repeats[0] if args.repeats else 3)))
         return
-    reps = args.repeats or [{1000: 5, 5000: 3}.get(n, 3) for n in args.sizes]
+    reps = args.repeats or [DEFAULT_REPEATS.get(n, 3) for n in args.sizes]
     if len(reps) == 1:
         reps = reps * len(args.sizes)
     rows = []
@@ -231,7 +292,9 @@ def main() -> None:
         if proc.returncode != 0:
             sys.exit(f"benchmark for N={n} failed:\n{proc.stderr}")
         row = json.loads(proc.stdout.strip().splitlines()[-1])
-        print(f"N={n}: match {row['median_s']['match']:.3f} s, peak RSS {row['peak_rss_mb']:.0f} MiB",
+        med = row["median_s"]
+        print(f"N={n}: difference {med['difference']:.3f} s, match {med['match']:.3f} s, "
+              f"peak RSS {row['peak_rss_mb']:.0f} MiB, load {row['load_average'][0]:.1f}",
               flush=True)
         rows.append(row)
     kern = None

@@ -12,7 +12,6 @@ faster than ``torch.cdist(p=1)`` or an exact bit-plane GEMM (figures:
 
 from __future__ import annotations
 
-import os
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -20,7 +19,7 @@ import numpy as np
 #: largest pixel count whose uint8 SAD fits in int32
 _INT32_PIXELS = (2**31 - 1) // 255
 #: references per ``cv2.batchDistance`` call (they stay in L1 while each query row passes)
-_REF_BLOCK = 8
+_REF_BLOCK = 16
 
 
 def sad_matrix(query: np.ndarray, reference: np.ndarray, block: int = 512,
@@ -28,7 +27,8 @@ def sad_matrix(query: np.ndarray, reference: np.ndarray, block: int = 512,
     """Mean absolute difference per pixel, (n_query, n_ref) float32, computed in query blocks.
 
     Inputs are (N, ...) arrays of equal pixel count; memory grows with ``block x n_ref``.
-    ``threads`` (default: all cores, at most 8) split the references of the uint8 kernel.
+    ``threads`` Python threads (default 1: OpenCV already spreads each call over its own threads)
+    split the references of the uint8 kernel; the result does not depend on them.
     """
     q = query.reshape(len(query), -1)
     r = reference.reshape(len(reference), -1)
@@ -45,7 +45,7 @@ def sad_matrix(query: np.ndarray, reference: np.ndarray, block: int = 512,
     for start in range(0, q.shape[0], block):
         rows = q[start:start + block]
         if small:
-            sums = _sad_sums_u8(rows, r, threads or min(os.cpu_count() or 1, 8))
+            sums = _sad_sums_u8(rows, r, threads or 1)
             np.divide(sums, np.float32(n_pixels), out=out[start:start + block], dtype=np.float32)
         else:
             out[start:start + block] = _sad_mean_torch(rows, r)
