@@ -170,15 +170,15 @@ class TorchMethod(Method):
 
     # model files: one .npz holding the FNA matrix, the trained weights and the config
     def save(self, path: str | Path) -> None:
-        """Write the model (FNA matrix, trained weights, config, seed) to ``path`` (.npz)."""
+        """Write the model (FNA matrix, trained weights, config, seed) to ``path`` (.npz) by the
+        output rules: a new file, or (--force) one vprbench wrote; never an input or a result folder."""
+        from ..output import is_vprbench_npz, write_file_atomic  # here: output imports the runner
+
         arrays = {f"w_{k}": v for k, v in self.weights().items()}
-        meta = json.dumps({"method": self.name, "kind": self.model_kind, "seed": self.seed,
-                           "config": self.config})
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp.npz")
-        np.savez(tmp, fna_index=self.fna_index, meta=np.array(meta), **arrays)
-        tmp.replace(path)
+        meta = json.dumps({"written_by": "vprbench", "method": self.name, "kind": self.model_kind,
+                           "seed": self.seed, "config": self.config})
+        write_file_atomic(path, lambda fh: np.savez(fh, fna_index=self.fna_index, meta=np.array(meta), **arrays),
+                          recognise=is_vprbench_npz, what="save_model")
 
     def _load_file(self, path: str | Path) -> None:
         try:
