@@ -152,7 +152,8 @@ def kernels(n: int = 1000, repeats: int = 5) -> dict:
         return (inner / q2.shape[1]).numpy()
 
     candidates = {
-        f"sad_matrix: OpenCV batchDistance L1, {_REF_BLOCK} references per call (now)": lambda: sad_matrix(qry, ref),
+        f"sad_matrix: OpenCV batchDistance L1, {_REF_BLOCK} references per call (now)":
+            lambda: sad_matrix(qry, ref),
         "OpenCV batchDistance L1, 1 reference per call, 2 Python threads (before)": per_reference,
         "OpenCV absdiff + reduce": absdiff_reduce,
         "torch.cdist p=1 float32": cdist, "numpy int16 blocks": int16_blocks,

@@ -1,13 +1,21 @@
 """Fast, exact distance kernels shared by methods (SAD between patch-normalised images).
 
 :func:`sad_matrix` returns the mean absolute difference per pixel. For uint8 images (what
-patch normalisation produces) the sums are exact integers from OpenCV's SIMD L1 kernel
-(``cv2.batchDistance``, int32 output), one reference against a block of queries per call so the
-query block stays in cache; the division by the pixel count is then one correctly rounded
-float32 division, identical to computing the mean in float64 and casting. OpenCV runs each call
-on one core, so the references are shared out over threads. On the 2-core EPYC this is 15-25x
-faster than ``torch.cdist(p=1)`` or an exact bit-plane GEMM (figures:
-``reports/seqslam_benchmark.md``). Other dtypes go through ``torch.cdist`` in float64.
+patch normalisation produces, as OpenSeqSLAM stores them: 127 + round(z)) the sums are exact
+integers from OpenCV's SIMD L1 kernel (``cv2.batchDistance``, int32 output): each call takes a
+block of queries against 16 references, asks for all 16 "nearest" (so every distance comes back,
+sorted, with its index) and puts them back in place; OpenCV spreads the query rows over its own
+threads. The division by the pixel count is then one correctly rounded float32 division,
+identical to computing the mean in float64 and casting. Other dtypes go through ``torch.cdist``
+in float64.
+
+Kernels measured at 1 000 x 1 000 frames of 2 048 pixels on the 2-core Xeon (load 3.8, medians;
+``reports/seqslam_benchmark.md``): this one 0.086 s; one reference per call over two Python
+threads (the kernel before) 0.095 s; ``cv2.absdiff`` + ``cv2.reduce`` 0.26 s; an exact bit-plane
+GEMM (torch, float32) 0.61 s; ``torch.cdist(p=1)`` 1.2 s; NumPy int16 blocks 2.4 s. All are exact.
+The limit is OpenCV's L1 loop itself (SSE ``psadbw``, 16 bytes a step, about 45 ns per pair per
+core here): a GEMM needs one bit plane per grey level (17 after patch normalisation), and NumPy and
+torch have no fused |a - b| reduction; an AVX2 SAD loop would need a compiled extension.
 """
 
 from __future__ import annotations
