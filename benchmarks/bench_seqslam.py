@@ -217,12 +217,13 @@ def target_notes(rows: list[dict]) -> list[str]:
     return notes
 
 
-def write_report(rows: list[dict], command: str, kern: dict | None) -> None:
+def write_report(rows: list[dict], command: str, kern: dict | None, before: dict | None = None) -> None:
     info = machine()
     out = ROOT / "reports"
     out.mkdir(exist_ok=True)
     notes = target_notes(rows)
     data = {"benchmark": "seqslam", "command": command, "machine": info, "results": rows, "kernels": kern,
+            "before": before,
             "targets": {"n1000_after_preprocessing_s": TARGET_1000_S,
                         "n20000_difference_s": TARGET_20000_DIFF_S,
                         "n35768_after_preprocessing_s": TARGET_35768_S, "peak_rss_mb": TARGET_MB},
@@ -255,6 +256,17 @@ def write_report(rows: list[dict], command: str, kern: dict | None) -> None:
                      f"{r['peak_rss_mb']:.0f} | {'yes' if r['kept_scores'] else 'no'} | "
                      f"{r['recall_at_1']:.3f} |")
     lines += ["", "Targets (2-core machine): " + "; ".join(notes) + ".", ""]
+    if before:
+        lines += [f"Before: the code of {before.get('label', 'the previous run')}, on the same machine, for "
+                  "comparison:", "",
+                  "| N | difference s | enhance s | search s | after preprocessing s | CPU s | load | "
+                  "peak RSS MiB |", "|---|---|---|---|---|---|---|---|"]
+        for r in before["results"]:
+            m = r["median_s"]
+            lines.append(f"| {r['n']} | {m['difference']:.3f} | {m['enhance']:.3f} | {m['search']:.3f} | "
+                         f"{m['match']:.3f} | {m['match_cpu']:.2f} | {r['load_average'][0]:.1f} | "
+                         f"{r['peak_rss_mb']:.0f} |")
+        lines.append("")
     if kern:
         lines += [f"## Exact SAD kernels, {kern['n']} x {kern['n']} frames of {kern['pixels']} pixels", "",
                   f"Patch-normalised synthetic frames (uint8); median of {kern['repeats']} runs; "
@@ -274,6 +286,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, nargs="+", default=None,
                         help="repeats per size (one value for all, or one per size); default 7, 3, 3, 1")
     parser.add_argument("--no-kernels", action="store_true", help="skip the SAD kernel comparison")
+    parser.add_argument("--before", help="a previous run's seqslam_benchmark.json to show beside this one")
+    parser.add_argument("--before-label", default="the previous run", help="what --before ran")
     parser.add_argument("--worker", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--kernel-worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -305,8 +319,12 @@ def main() -> None:
         if proc.returncode != 0:
             sys.exit(f"kernel comparison failed:\n{proc.stderr}")
         kern = json.loads(proc.stdout.strip().splitlines()[-1])
+    before = None
+    if args.before:
+        before = json.loads(Path(args.before).read_text())
+        before = {"label": args.before_label, "results": before["results"]}
     command = "python benchmarks/bench_seqslam.py " + " ".join(sys.argv[1:])
-    write_report(rows, command.strip(), kern)
+    write_report(rows, command.strip(), kern, before)
 
 
 if __name__ == "__main__":
