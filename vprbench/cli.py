@@ -18,6 +18,7 @@ import click
 
 from .errors import UserError
 from .pairing import dataset_option_defaults, method_config, resolve_pair
+from .sweep_cli import sweep_options
 from .terminal import make_console, metrics_row, metrics_table, progress_factory
 
 
@@ -336,9 +337,11 @@ def run_cmd(method_name, dataset_name, root, reference, query, tolerance, ground
               help="Also run every method under the standard query resamplings (speeds, offset, "
                    "pauses, reverse), with front ends and the prior control added.")
 @dataset_options
+@sweep_options  # --seeds, --workers, --scheduler, --bootstrap: through the sweep engine (sweep_cli)
 @handle_errors
 def compare_cmd(method_names, robustness, dataset_name, root, reference, query, tolerance, ground_truth,
-                clip_ground_truth, set_options, seed, device, repeats, warmup, no_cache, output, force):
+                clip_ground_truth, set_options, seed, device, repeats, warmup, no_cache, output, force,
+                **sweep):
     """Run several methods on one pair: a run folder each, summary.csv and report.md."""
     from .output import atomic_folder, write_policy, write_run_files
     from .plots import plot_pr_curves
@@ -352,6 +355,17 @@ def compare_cmd(method_names, robustness, dataset_name, root, reference, query, 
         from .robustness import method_set
 
         names = method_set(names)
+    if any(v is not None for v in sweep.values()):
+        from .sweep_cli import compare_sweep
+
+        if robustness:
+            raise UserError("--robustness does not combine with --seeds/--workers/--scheduler; "
+                            "use a sweep spec with a pair per resampling (vprbench sweep)")
+        return compare_sweep(names, dataset_name=dataset_name, root=root, reference=reference,
+                             query=query, tolerance=tolerance, ground_truth=ground_truth,
+                             clip_ground_truth=clip_ground_truth, set_options=set_options, seed=seed,
+                             device=device, repeats=repeats, warmup=warmup, no_cache=no_cache,
+                             output=_output_path(output, "compare"), force=force, **sweep)
     out = _output_path(output, "compare")
     configs, pair, inputs, seen = _prepare(out, force, names, set_options, device, dataset_name, root,
                                            reference, query, tolerance, ground_truth, clip_ground_truth,
@@ -447,7 +461,10 @@ def report_cmd(run_dirs, fmt, output, force) -> None:
     if output:
         inputs = [("run folder", d) for d in run_dirs]
         check_new_file(output, force, inputs, recognise=_is_report_file, what="--output")
-    text = render(folders, fmt)
+    from .sweep.report import is_sweep_folder, render_sweep
+
+    sweep_dir = len(run_dirs) == 1 and is_sweep_folder(run_dirs[0])
+    text = render_sweep(run_dirs[0], fmt) if sweep_dir else render(folders, fmt)
     if output:
         write_text_atomic(output, text, force=force, inputs=inputs, recognise=_is_report_file,
                           what="--output")
@@ -462,7 +479,7 @@ def _is_report_file(path: Path) -> bool:
     try:
         with open(path, "rb") as fh:
             head = fh.read(1 << 16)
-        if head.startswith(b"| dataset | method |") or head.startswith(b"dataset,method,run,metric,value\n"):
+        if head.startswith(b"| dataset | method |") or head.startswith(b"dataset,method,run,metric,value"):
             return True
         if not head.lstrip().startswith(b"[") or os.path.getsize(path) > 64 << 20:
             return False

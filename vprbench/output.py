@@ -773,7 +773,10 @@ def write_json(path: Path, data: dict) -> None:
 
 
 def run_config(run: RunResult) -> dict:
+    from .schema import SCHEMA_VERSION
+
     return {
+        "schema_version": SCHEMA_VERSION,
         "method": {"name": run.method.name, "label": run.method.label, "config": run.method.config},
         "dataset": run.pair.config | {"label": run.pair.label, "n_reference": len(run.pair.reference),
                                       "n_query": len(run.pair.query)},
@@ -783,7 +786,9 @@ def run_config(run: RunResult) -> dict:
 
 
 def run_metrics(run: RunResult, similarity_note: str | None) -> dict:
-    data = {"method": run.method.label, "dataset": run.pair.label, **run.metrics,
+    from .schema import SCHEMA_VERSION
+
+    data = {"schema_version": SCHEMA_VERSION, "method": run.method.label, "dataset": run.pair.label, **run.metrics,
             "timing": run.timing, "model": run.model}
     if similarity_note:
         data["similarity_note"] = similarity_note

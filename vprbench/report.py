@@ -66,8 +66,12 @@ def wide_table(folders: Iterable[str | Path]) -> pd.DataFrame:
 
 def tidy_table(wide: pd.DataFrame) -> pd.DataFrame:
     """One row per (dataset, method, metric): the form for CSV files and pandas."""
-    return wide.melt(id_vars=["dataset", "method", "run"], value_vars=list(METRIC_COLUMNS),
+    from .schema import SCHEMA_VERSION
+
+    tidy = wide.melt(id_vars=["dataset", "method", "run"], value_vars=list(METRIC_COLUMNS),
                      var_name="metric", value_name="value")
+    tidy["schema_version"] = SCHEMA_VERSION
+    return tidy
 
 
 def _fmt(value) -> str:
