@@ -208,10 +208,35 @@ def test_sweep_writes_run_folders_tables_and_reports_then_resumes(tmp_path: Path
     assert code == 0 and "3 complete, 0 to run" in err
     assert snapshot(out / "cells") == before
 
-    # a report over the sweep folder: methods x pairs with mean ± sd
-    code, stdout, _ = run_cli(capsys, "report", str(out))
-    if code == 0 and "±" in stdout:  # `vprbench report` knows sweep folders
-        assert "flynet[epochs=5]" in stdout
+    # a report over the sweep folder: methods x pairs with mean ± sd, as markdown, CSV or JSON
+    code, stdout, err = run_cli(capsys, "report", str(out))
+    assert code == 0 and "flynet[epochs=5]" in stdout and " ± " in stdout, err
+    code, stdout, _ = run_cli(capsys, "report", str(out), "--format", "csv")
+    assert code == 0 and stdout.startswith("method_label,pair,metric,n,mean,sd,min,max")
+    code, stdout, _ = run_cli(capsys, "report", str(out), "--format", "json")
+    assert code == 0 and json.loads(stdout)[0]["method_label"] == "sad"
+
+
+def test_compare_with_seeds_runs_through_the_sweep_engine_and_resumes(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "cmp"
+    args = ["compare", "--method", "sad", "--method", "flynet", "--dataset", "synthetic", "--set", "n=30",
+            "--set", "epochs=5", "--seeds", "0-1", "--warmup", "0", "--output", str(out)]
+    code, stdout, err = run_cli(capsys, *args)
+    assert code == 0, err
+    summary = pd.read_csv(out / "summary.csv")
+    n = summary[summary.metric == "auc_pr"].set_index("method_label")["n"].to_dict()
+    assert n == {"sad": 1, "flynet[epochs=5]": 2}
+    # the same cells as a spec that says the same
+    spec = load_spec(write_spec(tmp_path, FAST))
+    assert {c.key for c in spec.cells()} == {json.loads(p.read_text())["key"]
+                                             for p in (out / "cells").glob("*/cell.json")}
+    before = snapshot(out / "cells")
+    code, _, err = run_cli(capsys, *args)
+    assert code == 0 and "3 complete, 0 to run" in err and snapshot(out / "cells") == before
+    code, _, err = run_cli(capsys, *args, "--force")  # --force recomputes every cell
+    assert code == 0 and "0 complete, 3 to run" in err
+    code, _, err = run_cli(capsys, *args, "--robustness")
+    one_line_error(code, err, "--robustness does not combine")
 
 
 def test_spec_changes_add_and_drop_cells_without_recomputing(tmp_path: Path, capsys) -> None:

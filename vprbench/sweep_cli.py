@@ -33,8 +33,20 @@ def parallel_options(func: Callable) -> Callable:
                              "one thread each.")(func)
 
 
+def sweep_options(func: Callable) -> Callable:
+    """``compare``'s options that run it through the sweep engine: ``--seeds``, ``--workers``,
+    ``--scheduler`` and ``--bootstrap`` (they reach the command as keyword arguments)."""
+    func = click.option("--bootstrap", type=click.IntRange(min=1), metavar="B",
+                        help="With --seeds: 95% intervals of auc_pr and recall@1 from B resamples of the "
+                             "queries.")(func)
+    func = parallel_options(func)
+    return click.option("--seeds", metavar="SEEDS",
+                        help="Run every method with each seed (0-4, 0,1,2): a resumable sweep folder with "
+                             "mean ± sd over seeds (also implied by --workers/--scheduler).")(func)
+
+
 def execute(spec, out: Path, workers, scheduler, retry_failed: bool, bootstrap: int, command: str,
-            title: str) -> None:
+            title: str, redo: bool = False) -> None:
     """Run ``spec`` into ``out`` and print the table; shared by ``sweep`` and ``compare --seeds``."""
     from rich.markup import escape
 
@@ -57,7 +69,7 @@ def execute(spec, out: Path, workers, scheduler, retry_failed: bool, bootstrap: 
 
     try:
         opts = SweepOptions(workers=workers, scheduler=scheduler, retry_failed=retry_failed,
-                            bootstrap=bootstrap, command=command)
+                            bootstrap=bootstrap, command=command, redo=redo)
         outcome = run_sweep(spec, out, opts, before_run=before)
     except BaseException as exc:  # Ctrl-C, SIGTERM (the CLI raises them): say how to resume
         if not isinstance(exc, (Exception, SystemExit)):
@@ -117,3 +129,43 @@ def _dry_run(spec, out: Path) -> None:
     for cell in cells:
         status = markers.get(cell.key, (None, {}))[1].get("status", "todo")
         click.echo(f"  {status:6} {cell.key}  {cell.describe()}")
+
+
+def compare_sweep(names: list[str], *, dataset_name, root, reference, query, tolerance, ground_truth,
+                  clip_ground_truth, set_options, seed: int, seeds: str | None, device, repeats: int,
+                  warmup: int, no_cache: bool, output: Path, force: bool, workers: int | None,
+                  scheduler: str | None, bootstrap: int = 0, retry_failed: bool = False) -> None:
+    """``vprbench compare --seeds/--workers/--scheduler``: the compare as a one-pair sweep.
+
+    The output folder is a sweep folder (cells/, results.parquet, summary.csv, report.md), so the
+    same command with the same ``--output`` resumes; ``--force`` recomputes every cell (each new
+    folder replaces its old one only once it is complete). ``--set``
+    options route as for ``compare``: each method gets the keys it has, the dataset the rest.
+    """
+    from .config import parse_set_options, split_set_options
+    from .pairing import dataset_option_defaults
+    from .registry import method_class
+    from .sweep import parse_seeds
+    from .sweep.spec import Spec, method_variants, pair_specs
+
+    union: dict = {}
+    for name in names:
+        union.update(method_class(name).default_config)
+    method_over, dataset_over = split_set_options(
+        parse_set_options(set_options), union, dataset_option_defaults(dataset_name, reference, query))
+    methods = []
+    for i, name in enumerate(names):
+        options = {k: v for k, v in method_over.items() if k in method_class(name).default_config}
+        methods.extend(method_variants({"name": name, "options": options}, i, device))
+    entry = {"dataset": dataset_name, "root": root, "reference": reference, "query": query,
+             "tolerance": tolerance, "ground_truth": ground_truth,
+             "clip_ground_truth": bool(clip_ground_truth), "options": dataset_over}
+    pairs = pair_specs({k: v for k, v in entry.items() if v is not None}, 0, Path.cwd())
+    seed_list = parse_seeds(seeds) if seeds is not None else [seed]
+    raw = {"sweep": {"seeds": seed_list, "repeats": repeats, "warmup": warmup, "cache": not no_cache},
+           "method": [{"name": m.name, "options": m.options} for m in methods], "pair": [entry]}
+    spec = Spec(methods, pairs, seed_list, repeats, warmup, not no_cache, "compare", "", raw)
+    command = "vprbench " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    execute(spec, output, workers, scheduler, retry_failed, bootstrap, command, f"compare {pairs[0].name}",
+            redo=force)
+

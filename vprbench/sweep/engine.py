@@ -28,6 +28,8 @@ class SweepOptions:
     workers: int | None = None
     scheduler: str | None = None
     retry_failed: bool = False
+    #: recompute every cell, complete or not (a new folder replaces the old one when it is complete)
+    redo: bool = False
     bootstrap: int = 0
     command: str = ""
     progress: bool = True
@@ -201,8 +203,9 @@ def run_sweep(spec: Spec, out: str | Path, opts: SweepOptions,
     cells = spec.cells()
     local_workers = opts.workers or 1
     if opts.scheduler is None:  # refuse what cannot fit before building anything big
-        check_memory([c for c in cells if c.pair.name in quick_sizes(spec)], quick_sizes(spec),
-                     local_workers, mem_available(), "this machine")
+        quick = quick_sizes(spec)
+        check_memory([c for c in cells if c.pair.name in quick], quick, local_workers, mem_available(),
+                     "this machine")
     sizes = resolve_sizes(spec)
     if opts.scheduler is None:
         check_memory(cells, sizes, local_workers, mem_available(), "this machine")
@@ -213,7 +216,7 @@ def run_sweep(spec: Spec, out: str | Path, opts: SweepOptions,
         markers = store.markers()
         todo = []
         for cell in cells:
-            marker = markers.get(cell.key, (None, None))[1]
+            marker = None if opts.redo else markers.get(cell.key, (None, None))[1]
             if marker is not None and marker.get("status") == "ok":
                 outcome.skipped += 1
             elif marker is not None and not opts.retry_failed:
