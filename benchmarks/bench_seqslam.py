@@ -242,7 +242,9 @@ def write_report(rows: list[dict], command: str, kern: dict | None, before: dict
         "is the process's, decoding included.", "",
         "*CPU s* is the process's CPU time for the match stage, *load* the 1-minute load average "
         "before and after the N (the machine is shared: a load above 2 means other work competed "
-        "for its 2 cores and the wall times are inflated).", "",
+        "for its 2 cores and the wall times are inflated; two runs compare by wall time only at "
+        "similar load, by CPU s better, since a program with more threads takes a larger share of a "
+        "busy machine).", "",
         "| N | repeats | decode s | preprocess s | difference s | enhance s | search s | "
         "after preprocessing s | CPU s | load | peak RSS MiB | S kept | recall@1 |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
