@@ -4,22 +4,25 @@
 patch normalisation produces, as OpenSeqSLAM stores them: 127 + round(z)) the sums are exact
 integers from OpenCV's SIMD L1 kernel (``cv2.batchDistance``, int32 output): each call takes a
 block of queries against 16 references, asks for all 16 "nearest" (so every distance comes back,
-sorted, with its index) and puts them back in place; OpenCV spreads the query rows over its own
-threads. The division by the pixel count is then one correctly rounded float32 division,
+sorted, with its index) and puts them back in place. OpenCV spreads the query rows over its own
+threads and Python threads share out the references: the two cores here are worth about 1.4 of
+one on this kernel. The division by the pixel count is then one correctly rounded float32 division,
 identical to computing the mean in float64 and casting. Other dtypes go through ``torch.cdist``
 in float64.
 
-Kernels measured at 1 000 x 1 000 frames of 2 048 pixels on the 2-core Xeon (load 3.8, medians;
-``reports/seqslam_benchmark.md``): this one 0.086 s; one reference per call over two Python
-threads (the kernel before) 0.095 s; ``cv2.absdiff`` + ``cv2.reduce`` 0.26 s; an exact bit-plane
-GEMM (torch, float32) 0.61 s; ``torch.cdist(p=1)`` 1.2 s; NumPy int16 blocks 2.4 s. All are exact.
-The limit is OpenCV's L1 loop itself (SSE ``psadbw``, 16 bytes a step, about 45 ns per pair per
-core here): a GEMM needs one bit plane per grey level (17 after patch normalisation), and NumPy and
-torch have no fused |a - b| reduction; an AVX2 SAD loop would need a compiled extension.
+Kernels measured at 1 000 x 1 000 frames of 2 048 pixels on the 2-core Xeon (load 2, medians;
+``reports/seqslam_benchmark.md``): this one 0.084 s; one reference per call over two Python
+threads (the kernel before) 0.097 s; ``cv2.absdiff`` + ``cv2.reduce`` 0.32 s; ``torch.cdist(p=1)``
+0.60 s; an exact bit-plane GEMM (torch, float32) 0.86 s; NumPy int16 blocks 2.6 s. All are exact.
+The limit is OpenCV's L1 loop itself (SSE ``psadbw``, 16 bytes a step: about 85 ns per pair on
+one core here, 48 on both): a GEMM needs one bit plane per grey level (17 after patch
+normalisation), NumPy and torch have no fused |a - b| reduction, and an AVX2 SAD loop would need
+a compiled extension.
 """
 
 from __future__ import annotations
 
+import os
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -35,8 +38,8 @@ def sad_matrix(query: np.ndarray, reference: np.ndarray, block: int = 512,
     """Mean absolute difference per pixel, (n_query, n_ref) float32, computed in query blocks.
 
     Inputs are (N, ...) arrays of equal pixel count; memory grows with ``block x n_ref``.
-    ``threads`` Python threads (default 1: OpenCV already spreads each call over its own threads)
-    split the references of the uint8 kernel; the result does not depend on them.
+    ``threads`` Python threads (default: one per core, at most 8) split the references of the uint8
+    kernel, on top of OpenCV's own threads; the result does not depend on them.
     """
     q = query.reshape(len(query), -1)
     r = reference.reshape(len(reference), -1)
@@ -53,7 +56,7 @@ def sad_matrix(query: np.ndarray, reference: np.ndarray, block: int = 512,
     for start in range(0, q.shape[0], block):
         rows = q[start:start + block]
         if small:
-            sums = _sad_sums_u8(rows, r, threads or 1)
+            sums = _sad_sums_u8(rows, r, threads or min(os.cpu_count() or 1, 8))
             np.divide(sums, np.float32(n_pixels), out=out[start:start + block], dtype=np.float32)
         else:
             out[start:start + block] = _sad_mean_torch(rows, r)
