@@ -217,13 +217,14 @@ def target_notes(rows: list[dict]) -> list[str]:
     return notes
 
 
-def write_report(rows: list[dict], command: str, kern: dict | None, before: dict | None = None) -> None:
+def write_report(rows: list[dict], command: str, kern: dict | None, before: dict | None = None,
+                 note: str = "") -> None:
     info = machine()
     out = ROOT / "reports"
     out.mkdir(exist_ok=True)
     notes = target_notes(rows)
     data = {"benchmark": "seqslam", "command": command, "machine": info, "results": rows, "kernels": kern,
-            "before": before,
+            "before": before, "note": note,
             "targets": {"n1000_after_preprocessing_s": TARGET_1000_S,
                         "n20000_difference_s": TARGET_20000_DIFF_S,
                         "n35768_after_preprocessing_s": TARGET_35768_S, "peak_rss_mb": TARGET_MB},
@@ -258,6 +259,8 @@ def write_report(rows: list[dict], command: str, kern: dict | None, before: dict
                      f"{r['peak_rss_mb']:.0f} | {'yes' if r['kept_scores'] else 'no'} | "
                      f"{r['recall_at_1']:.3f} |")
     lines += ["", "Targets (2-core machine): " + "; ".join(notes) + ".", ""]
+    if note:
+        lines += [note, ""]
     if before:
         lines += [f"Before: the code of {before.get('label', 'the previous run')}, on the same machine, for "
                   "comparison:", "",
@@ -290,6 +293,7 @@ def main() -> None:
     parser.add_argument("--no-kernels", action="store_true", help="skip the SAD kernel comparison")
     parser.add_argument("--before", help="a previous run's seqslam_benchmark.json to show beside this one")
     parser.add_argument("--before-label", default="the previous run", help="what --before ran")
+    parser.add_argument("--note", default="", help="a paragraph to add under the targets")
     parser.add_argument("--worker", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--kernel-worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -326,7 +330,7 @@ def main() -> None:
         before = json.loads(Path(args.before).read_text())
         before = {"label": args.before_label, "results": before["results"]}
     command = "python benchmarks/bench_seqslam.py " + " ".join(sys.argv[1:])
-    write_report(rows, command.strip(), kern, before)
+    write_report(rows, command.strip(), kern, before, args.note)
 
 
 if __name__ == "__main__":
