@@ -12,10 +12,10 @@ import numpy as np
 
 from vprbench.algorithms.fna import FNA_OPTIONS
 from vprbench.algorithms.seqsearch import (
-    CHOICES,
     SEQSLAM_DEFAULTS,
     seqslam_match,
     seqslam_min_length,
+    seqslam_option_specs,
     seqslam_options,
     seqslam_unmatched,
 )
@@ -54,29 +54,6 @@ class FlyNet(FlyNetSoftmax):
         return {"fna_units": 128}
 
 
-#: doc and range of each SeqSLAM back-end option (defaults and choices are the back end's)
-_SEQSLAM_DOCS: dict[str, tuple[str, float | None, float | None]] = {
-    "ds": ("sequence length in query frames", 1, 10_000),
-    "vmin": ("lowest velocity searched (reference frames per query frame)", 0, 100),
-    "vmax": ("highest velocity searched", 0, 100),
-    "vstep": ("velocity step (vgrid=vstep)", 1e-3, 100),
-    "R": ("contrast-enhancement window in reference rows (0 = off; 1 is refused)", 0, 100_000),
-    "Rwindow": ("ratio-test window around the best match (reference frames)", 0, 1_000_000),
-    "block": ("queries per block (0 = automatic; memory only, results unchanged)", 0, 10_000_000),
-    "threads": ("worker threads (0 = automatic; results unchanged)", 0, 1024),
-}
-
-
-def seqslam_specs(ds: int) -> dict[str, Option]:
-    """The SeqSLAM back end's options: its defaults (``ds`` apart) and choices, a range and a doc each."""
-    specs = {}
-    for key, default in SEQSLAM_DEFAULTS.items():
-        doc, low, high = _SEQSLAM_DOCS.get(key, ("SeqSLAM variant switch (see vprbench.algorithms.seqsearch)",
-                                                 None, None))
-        specs[key] = Option(ds if key == "ds" else default, doc, low=low, high=high, choices=CHOICES.get(key))
-    return specs
-
-
 @register_method
 class FlyNetSeqSLAM(FlyNet):
     """FlyNet's scores through the SeqSLAM back end (``vprbench.algorithms.seqsearch``), ds = 20 as the paper.
@@ -99,7 +76,7 @@ class FlyNetSeqSLAM(FlyNet):
     options = {**FNA_OPTIONS, **TRAIN_OPTIONS,
                "difference": Option("neglog", "SeqSLAM's difference from the softmax p: -log p or 1 - p",
                                     choices=DIFFERENCES),
-               **seqslam_specs(ds=20)}
+               **seqslam_option_specs(ds=20)}
 
     def check_config(self) -> None:
         super().check_config()

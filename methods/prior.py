@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from vprbench.algorithms.patchnorm import PATCH_NORMALISED_DEFAULTS, PatchNormalised
+from vprbench.algorithms.patchnorm import PATCH_NORMALISED_OPTIONS, PatchNormalised
 from vprbench.algorithms.sad import sad_matrix
-from vprbench.images import INTERPOLATIONS
 from vprbench.method import KEEP_SCORES_LIMIT, TOP_K, MatchResult, Method
 from vprbench.options import Option
 from vprbench.registry import register_method
@@ -39,12 +38,7 @@ class Prior(PatchNormalised, Method):
     options = {
         "k": Option(10, "queries compared by appearance to find the start", low=1, high=100_000),
         "velocity": Option(1.0, "places per frame after the start", low=1e-3, high=1000.0),
-        "width": Option(PATCH_NORMALISED_DEFAULTS["width"], "thumbnail width, pixels", low=1, high=4096),
-        "height": Option(PATCH_NORMALISED_DEFAULTS["height"], "thumbnail height, pixels", low=1, high=4096),
-        "patch": Option(PATCH_NORMALISED_DEFAULTS["patch"], "patch normalisation block, pixels",
-                        low=1, high=4096),
-        "interpolation": Option(PATCH_NORMALISED_DEFAULTS["interpolation"], "resize filter",
-                                choices=INTERPOLATIONS),
+        **PATCH_NORMALISED_OPTIONS,
     }
 
     def match(self, reference_features, query_features) -> MatchResult:

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from vprbench.algorithms.patchnorm import PATCH_NORMALISED_DEFAULTS, PatchNormalised
+from vprbench.algorithms.patchnorm import PATCH_NORMALISED_OPTIONS, PatchNormalised
 from vprbench.algorithms.ratio import second_outside, window
 from vprbench.algorithms.sad import sad_matrix
-from vprbench.images import INTERPOLATIONS
 from vprbench.method import MatchResult, Method
 from vprbench.options import Option
 from vprbench.registry import register_method
@@ -31,12 +30,7 @@ class SAD(PatchNormalised, Method):
     summary = "patch-normalised 64x32 SAD, nearest neighbour (single frame)"
     seeded = False
     options = {
-        "width": Option(PATCH_NORMALISED_DEFAULTS["width"], "thumbnail width, pixels", low=1, high=4096),
-        "height": Option(PATCH_NORMALISED_DEFAULTS["height"], "thumbnail height, pixels", low=1, high=4096),
-        "patch": Option(PATCH_NORMALISED_DEFAULTS["patch"], "patch normalisation block, pixels",
-                        low=2, high=4096),
-        "interpolation": Option(PATCH_NORMALISED_DEFAULTS["interpolation"], "resize filter",
-                                choices=INTERPOLATIONS),
+        **PATCH_NORMALISED_OPTIONS,
         "confidence": Option("distance", "-best distance, or the ratio test outside rwindow",
                              choices=("distance", "ratio")),
         "rwindow": Option(10, "ratio test: skip rwindow // 2 references either side of the best",

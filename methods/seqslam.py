@@ -4,17 +4,15 @@ from __future__ import annotations
 
 from typing import Any
 
-from vprbench.errors import UserError
-from vprbench.algorithms.patchnorm import patch_normalise
-from vprbench.images import Preprocess
+from vprbench.algorithms.patchnorm import PATCH_NORMALISED_OPTIONS, patch_normalise
 from vprbench.algorithms.sad import sad_matrix
-from vprbench.method import MatchResult, Method
-from vprbench.registry import register_method
 from vprbench.algorithms.seqsearch import (SEQSLAM_DEFAULTS, DifferenceRows, seqslam_match,
-                                seqslam_min_length, seqslam_options, seqslam_unmatched)
-
-#: keep the full score matrix up to this many entries when ``keep_scores=auto``
-KEEP_SCORES_LIMIT = 25_000_000
+                                           seqslam_min_length, seqslam_option_specs, seqslam_options,
+                                           seqslam_unmatched)
+from vprbench.images import Preprocess
+from vprbench.method import KEEP_SCORES_LIMIT, MatchResult, Method
+from vprbench.options import Option
+from vprbench.registry import register_method
 
 
 @register_method
@@ -52,16 +50,13 @@ class SeqSLAM(Method):
     summary = "SeqSLAM (OpenSeqSLAM defaults): patch-normalised SAD + sequence search"
     sequential = True
     front_end = "sad"
-    default_config = {"width": 64, "height": 32, "patch": 8, "interpolation": "matlab-lanczos3",
-                      **SEQSLAM_DEFAULTS, "keep_scores": "auto"}
+    seeded = False
+    options = {**PATCH_NORMALISED_OPTIONS, **seqslam_option_specs(),
+               "keep_scores": Option("auto", "keep the full score matrix (auto: up to 25 M entries)",
+                                     choices=("auto", "true", "false"))}
 
     def check_config(self) -> None:
-        c = self.config
-        if c["patch"] < 2:
-            raise UserError(f"seqslam: patch must be >= 2 pixels, got {c['patch']}")
-        if c["keep_scores"] not in ("auto", "true", "false"):
-            raise UserError(f"seqslam: keep_scores must be auto, true or false, got {c['keep_scores']!r}")
-        seqslam_options(**self.backend_options())
+        seqslam_options(**self.backend_options())  # the checks across options (vmin <= vmax, ...)
 
     def backend_options(self) -> dict[str, Any]:
         return {k: self.config[k] for k in SEQSLAM_DEFAULTS}

@@ -14,10 +14,10 @@ import numpy as np
 
 from vprbench.algorithms.descriptors import descriptor_similarity
 from vprbench.algorithms.seqsearch import (
-    CHOICES,
     SEQSLAM_DEFAULTS,
     seqslam_match,
     seqslam_min_length,
+    seqslam_option_specs,
     seqslam_options,
     seqslam_unmatched,
 )
@@ -29,34 +29,9 @@ from vprbench.options import Option
 METRICS = ("cosine", "l2", "l1")
 BACKENDS = ("none", "seqslam")
 
-#: doc and range of each SeqSLAM back-end option; the defaults are the back end's own
-_SEQSLAM_SPECS: dict[str, tuple[str, float | None, float | None]] = {
-    "ds": ("sequence length in query frames", 1, 10_000),
-    "vmin": ("lowest velocity searched (reference frames per query frame)", 0, 100),
-    "vmax": ("highest velocity searched", 0, 100),
-    "vstep": ("velocity step (vgrid=vstep only)", 1e-3, 100),
-    "R": ("contrast-enhancement window in reference rows (0 = off; 1 is refused)", 0, 100_000),
-    "Rwindow": ("ratio-test window around the best match (reference frames)", 0, 1_000_000),
-    "even_ds": ("round an odd ds up to even, as OpenSeqSLAM does", None, None),
-    "search": ("centred (OpenSeqSLAM's code) or backward (causal) sequences", None, None),
-    "rounding": ("trajectory steps: floor (OpenSeqSLAM) or round (OpenSeqSLAM2)", None, None),
-    "vgrid": ("velocity grid between vmin and vmax (see vprbench.algorithms.seqtraj)", None, None),
-    "enhance_window": ("contrast window: inclusive +-R//2 or half-open R wide", None, None),
-    "ratio_window": ("ratio window: inclusive +-Rwindow//2 or half-open Rwindow wide", None, None),
-    "precision": ("arithmetic of the search", None, None),
-    "block": ("queries per block (0 = automatic; memory only, results unchanged)", 0, 10_000_000),
-    "threads": ("worker threads (0 = automatic; results unchanged)", 0, 1024),
-}
-
-
 def seqslam_backend_options() -> dict[str, Option]:
-    """Declared options of the SeqSLAM back end: its defaults and choices, with ranges and docs."""
-    specs = {}
-    for key, default in SEQSLAM_DEFAULTS.items():
-        doc, low, high = _SEQSLAM_SPECS.get(key, ("SeqSLAM back-end option", None, None))
-        choices = tuple(CHOICES[key]) if key in CHOICES else None
-        specs[key] = Option(default, f"backend=seqslam: {doc}", low=low, high=high, choices=choices)
-    return specs
+    """Declared options of the SeqSLAM back end (``backend=seqslam``)."""
+    return seqslam_option_specs(prefix="backend=seqslam: ")
 
 
 SIZE_OPTIONS = {

@@ -6,15 +6,23 @@ from typing import Any
 
 import numpy as np
 
-from ..images import MATLAB_LANCZOS3, Preprocess
+from ..images import INTERPOLATIONS, MATLAB_LANCZOS3, Preprocess
+from ..options import Option
 
 #: images per chunk, so long traverses need bounded float64 temporaries
 _PATCH_BLOCK = 1024
 
 #: the options of :class:`PatchNormalised`, with OpenSeqSLAM's values: 64x32, MATLAB's rgb2gray and
 #: imresize lanczos3 (the golden tests check these against OpenSeqSLAM's output), 8x8 patches
-PATCH_NORMALISED_DEFAULTS: dict[str, Any] = {"width": 64, "height": 32, "patch": 8,
-                                             "interpolation": MATLAB_LANCZOS3}
+PATCH_NORMALISED_OPTIONS: dict[str, Option] = {
+    "width": Option(64, "thumbnail width, pixels", low=1, high=4096),
+    "height": Option(32, "thumbnail height, pixels", low=1, high=4096),
+    "patch": Option(8, "patch normalisation block, pixels", low=2, high=4096),
+    "interpolation": Option(MATLAB_LANCZOS3, "grey conversion and resize filter (matlab-lanczos3 = "
+                            "OpenSeqSLAM's rgb2gray + imresize; the others are OpenCV's)",
+                            choices=INTERPOLATIONS),
+}
+PATCH_NORMALISED_DEFAULTS: dict[str, Any] = {k: spec.default for k, spec in PATCH_NORMALISED_OPTIONS.items()}
 
 
 class PatchNormalised:

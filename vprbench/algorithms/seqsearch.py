@@ -77,6 +77,7 @@ from .seqtraj import (  # noqa: F401
     SEQSLAM_DEFAULTS,
     effective_ds,
     seqslam_min_length,
+    seqslam_option_specs,
     seqslam_options,
     seqslam_unmatched,
     trajectories,

@@ -24,6 +24,7 @@ import numpy as np
 
 from ..config import merge_config
 from ..errors import UserError
+from ..options import Option
 
 #: OpenSeqSLAM's defaults (``defaultParameters.m``) and the switches for other variants
 SEQSLAM_DEFAULTS: dict[str, Any] = {
@@ -53,7 +54,37 @@ CHOICES = {
     "precision": ("float32", "float64"),
 }
 
+#: doc and range of each option (defaults and choices above): the one table every SeqSLAM user shares
+_OPTION_DOCS: dict[str, tuple[str, float | None, float | None]] = {
+    "ds": ("sequence length in query frames", 1, 10_000),
+    "vmin": ("lowest velocity searched (reference frames per query frame)", 0, 100),
+    "vmax": ("highest velocity searched", 0, 100),
+    "vstep": ("velocity step (vgrid=vstep only)", 1e-3, 100),
+    "R": ("contrast-enhancement window in reference rows (0 = off; 1 is refused)", 0, 100_000),
+    "Rwindow": ("ratio-test window around the best match (reference frames)", 0, 1_000_000),
+    "even_ds": ("round an odd ds up to even, as OpenSeqSLAM does", None, None),
+    "search": ("centred (OpenSeqSLAM's code) or backward (causal) sequences", None, None),
+    "rounding": ("trajectory steps: floor (OpenSeqSLAM) or round (OpenSeqSLAM2)", None, None),
+    "vgrid": ("velocity grid: moves (OpenSeqSLAM's), whole-moves (pySeqSLAM) or vstep", None, None),
+    "enhance_window": ("contrast window: inclusive +-R//2 or half-open R wide", None, None),
+    "ratio_window": ("ratio window: inclusive +-Rwindow//2 or half-open Rwindow wide", None, None),
+    "precision": ("arithmetic of the search", None, None),
+    "block": ("queries per block (0 = automatic; memory only, results unchanged)", 0, 10_000_000),
+    "threads": ("worker threads (0 = automatic; results unchanged)", 0, 1024),
+}
+
 _EPS = 1e-9
+
+
+def seqslam_option_specs(ds: int | None = None, prefix: str = "") -> dict[str, Option]:
+    """The back end's options declared (default, range or choices, doc); ``ds`` overrides its default
+    (flynet+seqslam: 20), ``prefix`` starts each doc (e.g. ``"backend=seqslam: "``)."""
+    specs = {}
+    for key, default in SEQSLAM_DEFAULTS.items():
+        doc, low, high = _OPTION_DOCS[key]
+        value = ds if key == "ds" and ds is not None else default
+        specs[key] = Option(value, prefix + doc, low=low, high=high, choices=CHOICES.get(key))
+    return specs
 
 
 def seqslam_options(**options: Any) -> dict[str, Any]:
