@@ -40,9 +40,17 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
                             "`dask scheduler` and workers with `dask worker ADDRESS`") from None
     else:
         threads = max(1, cpu_count() // max(1, workers or 1))
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR,
-                               env=thread_env(threads))
+        # no statistical profiler in the workers: it samples the running cell every 10 ms, time a
+        # Python-heavy method (an RNN stepped frame by frame) then spends waiting for the GIL
+        env = {**thread_env(threads), "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False"}
+        # nor MALLOC_TRIM_THRESHOLD_, which slows allocation-heavy cells (see worker.relax_malloc_trim)
+        import dask
+
+        spawn_env = {k: v for k, v in (dask.config.get("distributed.nanny.pre-spawn-environ") or {}).items()
+                     if k != "MALLOC_TRIM_THRESHOLD_"}
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": spawn_env}):
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.ERROR, env=env)
         client = Client(cluster)
     try:
         yield client

@@ -71,7 +71,7 @@ def summary_table(results: pd.DataFrame, boot: dict | None = None) -> pd.DataFra
     cols = ["method_label", "pair", "metric", "n", "mean", "sd", "min", "max", "boot_low", "boot_high",
             "timing_parallel"]
     if results.empty:
-        return pd.DataFrame(columns=cols)
+        return pd.DataFrame(columns=cols + ["schema_version"])
     grouped = results.groupby(["method_label", "pair", "metric"], sort=False)
     out = grouped["value"].agg(n="count", mean="mean", sd="std", min="min", max="max").reset_index()
     out["timing_parallel"] = grouped["timing_parallel"].any().values
@@ -80,7 +80,11 @@ def summary_table(results: pd.DataFrame, boot: dict | None = None) -> pd.DataFra
     for (label, pair, metric), (lo, hi) in (boot or {}).items():
         sel = (out["method_label"] == label) & (out["pair"] == pair) & (out["metric"] == metric)
         out.loc[sel, ["boot_low", "boot_high"]] = [lo, hi]
-    return out[cols]
+    out = out[cols]
+    from ..schema import SCHEMA_VERSION
+
+    out.insert(len(cols), "schema_version", SCHEMA_VERSION)
+    return out
 
 
 # ---- bootstrap over queries --------------------------------------------------------------------

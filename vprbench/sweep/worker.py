@@ -65,6 +65,29 @@ def limit_threads(threads: int) -> None:
         pass
 
 
+def relax_malloc_trim() -> None:
+    """Undo what ``MALLOC_TRIM_THRESHOLD_`` does to this process's allocator.
+
+    Dask's nanny starts its workers with ``MALLOC_TRIM_THRESHOLD_=65536`` (to hand freed memory back
+    to the system). Setting it also switches off glibc's dynamic mmap threshold, so every buffer
+    over 128 KiB becomes a fresh mmap with its page faults: flynet+rnn ran 40-90% slower per cell
+    on a worker than in a plain process. This puts the thresholds near where the dynamic rule would
+    take them (glibc only; elsewhere nothing happens).
+    """
+    if "MALLOC_TRIM_THRESHOLD_" not in os.environ:
+        return
+    try:
+        import ctypes
+        import ctypes.util
+
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        m_trim_threshold, m_mmap_threshold = -1, -3
+        libc.mallopt(m_mmap_threshold, 32 * 2**20)
+        libc.mallopt(m_trim_threshold, 64 * 2**20)
+    except (OSError, AttributeError):
+        pass
+
+
 def _worker_host() -> str | None:
     """The host part of this Dask worker's address (None outside a worker)."""
     try:
@@ -111,6 +134,7 @@ def run_cell(task: dict[str, Any], folder: str | None = None) -> dict[str, Any]:
         if parallel.get("workers", 1) > 1 or task.get("workers_by_host"):
             threads = share_of_cores(task.get("workers_by_host") or {}, parallel.get("workers", 1))
             limit_threads(threads)
+            relax_malloc_trim()
             parallel["threads_per_worker"] = threads
         out["parallel"] = parallel
         import numpy as np
