@@ -223,12 +223,14 @@ def write_report(rows: list[dict], command: str, kern: dict | None, before: dict
     out = ROOT / "reports"
     out.mkdir(exist_ok=True)
     notes = target_notes(rows)
-    data = {"benchmark": "seqslam", "command": command, "machine": info, "results": rows, "kernels": kern,
-            "before": before, "note": note,
-            "targets": {"n1000_after_preprocessing_s": TARGET_1000_S,
-                        "n20000_difference_s": TARGET_20000_DIFF_S,
-                        "n35768_after_preprocessing_s": TARGET_35768_S, "peak_rss_mb": TARGET_MB},
-            "notes": notes}
+    from vprbench.schema import report_document
+
+    results = {"rows": rows, "kernels": kern, "before": before,
+               "targets": {"n1000_after_preprocessing_s": TARGET_1000_S,
+                           "n20000_difference_s": TARGET_20000_DIFF_S,
+                           "n35768_after_preprocessing_s": TARGET_35768_S, "peak_rss_mb": TARGET_MB}}
+    data = report_document("seqslam_benchmark", command, results, machine=info,
+                           notes=([note] if note else []) + list(notes))
     (out / "seqslam_benchmark.json").write_text(json.dumps(data, indent=2) + "\n")
     lines = [
         "# SeqSLAM benchmark (synthetic traverses)", "",
@@ -328,7 +330,8 @@ def main() -> None:
     before = None
     if args.before:
         before = json.loads(Path(args.before).read_text())
-        before = {"label": args.before_label, "results": before["results"]}
+        rows_before = before["results"]["rows"] if "schema_version" in before else before["results"]
+        before = {"label": args.before_label, "results": rows_before}
     command = "python benchmarks/bench_seqslam.py " + " ".join(sys.argv[1:])
     write_report(rows, command.strip(), kern, before, args.note)
 
