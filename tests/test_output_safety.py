@@ -7,9 +7,11 @@ from __future__ import annotations
 import errno
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -17,7 +19,7 @@ import numpy as np
 import pytest
 from test_cli import assert_user_error, run_cli
 
-from vprbench import output
+from vprbench import output, safe_io
 from vprbench.errors import UserError
 from vprbench.output import MARKER
 
@@ -156,14 +158,14 @@ def test_bad_output_locations_are_refused_before_any_work(capsys, tmp_path, tiny
 
 def test_an_unwritable_parent_is_refused_before_any_work(capsys, tmp_path, tiny_folders, monkeypatch,
                                                          no_compute):
-    real_mkdtemp = output.tempfile.mkdtemp
+    real_mkdtemp = tempfile.mkdtemp
 
     def read_only(*args, **kwargs):
         if kwargs.get("prefix", "").startswith(".vprbench-probe-"):
             raise OSError(errno.EROFS, "Read-only file system")
         return real_mkdtemp(*args, **kwargs)
 
-    monkeypatch.setattr(output.tempfile, "mkdtemp", read_only)
+    monkeypatch.setattr(tempfile, "mkdtemp", read_only)
     out = tmp_path / "ro" / "run"
     code, _, err = run_cli(capsys, "run", *folder_args(tiny_folders), "--output", str(out))
     assert_user_error(code, err, "read-only")
@@ -178,7 +180,7 @@ def test_io_errors_while_writing_are_one_line_and_leave_nothing(capsys, tmp_path
     def fail(path, *args, **kwargs):
         raise OSError(code_, os.strerror(code_), str(path))
 
-    monkeypatch.setattr(output.np, "save", fail)
+    monkeypatch.setattr(np, "save", fail)
     out = tmp_path / "deep" / "run"
     code, _, err = run_cli(capsys, "run", *folder_args(tiny_folders), "--output", str(out))
     assert_user_error(code, err, "could not write results", "nothing was written")
@@ -211,7 +213,7 @@ def test_a_full_disk_gives_one_line_and_no_leftovers(capsys, tiny_folders, tiny_
 
     # pretend there is room, so that the disk fills while writing
     usage = namedtuple("usage", "total used free")
-    monkeypatch.setattr(output.shutil, "disk_usage", lambda path: usage(2**40, 0, 2**40))
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: usage(2**40, 0, 2**40))
     args = ["--method", "sad"] if command == "compare" else []
     code, _, err = run_cli(capsys, command, *args, *folder_args(tiny_folders),
                            "--output", str(tiny_disk / "r"))
@@ -236,7 +238,7 @@ def test_a_read_only_file_system_is_refused_up_front(capsys, tiny_folders, tiny_
 @pytest.mark.parametrize("fallback", [False, True])
 def test_rename_noreplace_never_replaces(tmp_path, monkeypatch, fallback):
     if fallback:
-        monkeypatch.setattr(output, "_renameat2", lambda: None)
+        monkeypatch.setattr(safe_io, "_renameat2", lambda: None)
     a, b = tmp_path / "a", tmp_path / "b"
     a.write_text("a")
     b.write_text("b")
@@ -343,7 +345,7 @@ def test_the_next_run_removes_what_a_killed_run_left(capsys, tmp_path, tiny_fold
 
 def test_leftovers_of_live_runs_and_of_other_names_are_kept(tmp_path):
     target = tmp_path / "cmp"
-    host = output._host_tag()
+    host = safe_io._host_tag()
     dead, alive = dead_pid(), os.getpid()
     stale = tmp_path / f".cmp.tmp-{host}-{dead}-0123abcd"
     live = tmp_path / f".cmp.tmp-{host}-{alive}-0123abcd"
@@ -362,7 +364,7 @@ def test_leftovers_of_live_runs_and_of_other_names_are_kept(tmp_path):
 
 def test_a_result_moved_aside_by_a_killed_force_run_comes_back(tmp_path):
     target = tmp_path / "run"
-    aside = tmp_path / f".run.old-{output._host_tag()}-{dead_pid()}-0123abcd"
+    aside = tmp_path / f".run.old-{safe_io._host_tag()}-{dead_pid()}-0123abcd"
     aside.mkdir()
     (aside / "metrics.json").write_text("{}")
     output.write_marker(aside, "run")
