@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import datetime as _dt
-import functools
-import json
 import os
 import re
 import signal
@@ -12,12 +10,12 @@ import sys
 import warnings
 from contextlib import nullcontext
 from pathlib import Path
-from typing import Any, Callable
+from typing import Callable
 
 import click
 
+from .cli_prepare import _check_run_settings, _prepare, handle_errors
 from .errors import UserError
-from .pairing import dataset_option_defaults, method_config, resolve_pair
 from .sweep_cli import sweep_options
 from .terminal import make_console, metrics_row, metrics_table, progress_factory
 
@@ -77,228 +75,10 @@ def _safe(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9._+=,-]+", "_", text).strip("_")[:120] or "run"
 
 
-def handle_errors(func: Callable) -> Callable:
-    @functools.wraps(func)
-    def wrapper(*args, **kwargs):
-        try:
-            return func(*args, **kwargs)
-        except UserError as exc:
-            raise click.ClickException(str(exc)) from None
-    return wrapper
-
-
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="vprbench")
 def cli() -> None:
     """Benchmark visual place recognition methods on reference-query traverse pairs."""
-
-
-@cli.command("list")
-@click.argument("kind", type=click.Choice(["methods", "datasets", "all"]), default="all")
-@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
-@handle_errors
-def list_cmd(kind: str, as_json: bool) -> None:
-    """List registered methods and/or datasets."""
-    from .registry import dataset_class, list_datasets, list_methods, method_class
-
-    data: dict[str, list] = {}
-    if kind in ("methods", "all"):
-        data["methods"] = [method_class(n).describe() for n in list_methods()]
-    if kind in ("datasets", "all"):
-        data["datasets"] = [dataset_class(n).describe() for n in list_datasets()]
-    if as_json:
-        for items in data.values():
-            for item in items:
-                item.pop("doc", None)
-        click.echo(json.dumps(data, indent=2))
-        return
-    from rich.markup import escape
-    from rich.table import Table
-
-    console = make_console()
-    if "methods" in data:
-        table = Table(title="methods", title_style="bold")
-        for col in ("name", "summary", "stages"):
-            table.add_column(col)
-        for m in data["methods"]:
-            table.add_row(*map(escape, (m["name"], m["summary"], ", ".join(m["stages"]))))
-        console.print(table)
-    if "datasets" in data:
-        table = Table(title="datasets", title_style="bold")
-        for col in ("name", "traverses", "default pair", "tolerance", "needs / looks in"):
-            table.add_column(col)
-        for d in data["datasets"]:
-            table.add_row(*map(escape, (d["name"], ", ".join(d["traverses"]), " -> ".join(d["default_pair"]),
-                                        "in file" if d["tolerance_unit"] == "file" else f"{d['tolerance']:g} {d['tolerance_unit']}",
-                                        d["needs"] if d["looks_in"] == "built in"
-                                        else f"{d['needs']} (looks in {d['looks_in']})")))
-        console.print(table)
-
-
-@cli.command("info")
-@click.argument("name")
-@click.option("--n-ref", type=int, default=1000, show_default=True,
-              help="Number of reference places for the model size.")
-@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
-@handle_errors
-def info_cmd(name: str, n_ref: int, as_json: bool) -> None:
-    """Defaults, stages and model size of a method (or the description of a dataset)."""
-    from .registry import dataset_class, list_datasets, list_methods, method_class
-
-    if name in list_methods():
-        cls = method_class(name)
-        data = cls.describe()
-        data["model"] = {"n_ref": n_ref, **cls().model_size(n_ref)}
-    elif name in list_datasets():
-        data = dataset_class(name).describe()
-    else:
-        raise UserError(f"no method or dataset {name!r}; methods: {', '.join(list_methods())}; "
-                        f"datasets: {', '.join(list_datasets())}")
-    if as_json:
-        click.echo(json.dumps(data, indent=2))
-        return
-    click.echo(f"{data['name']}: {data['summary']}")
-    for key, value in data.items():
-        if key in ("name", "summary", "doc", "defaults", "options"):
-            continue
-        click.echo(f"  {key}: {json.dumps(value) if isinstance(value, (dict, list)) else value}")
-    if data.get("options"):
-        click.echo("  options (default, allowed values, meaning):")
-        for key, spec in data["options"].items():
-            line = f"    {key} = {json.dumps(spec['default'])}"
-            line += f"  {spec['range']}" if spec["range"] else ""
-            click.echo(line + (f"  {spec['doc']}" if spec["doc"] else ""))
-    if data.get("doc"):
-        click.echo("\n" + data["doc"])
-
-
-@cli.command("check")
-@click.argument("names", nargs=-1, required=True)
-@handle_errors
-def check_cmd(names: tuple[str, ...]) -> None:
-    """Run the conformance checks on methods or datasets (all of them: `vprbench check '*'`)."""
-    from .registry import list_datasets, list_methods
-    from .testing import run_checks
-
-    methods = [n for pattern in names for n in list_methods(pattern)]
-    datasets = [n for pattern in names for n in list_datasets(pattern)]
-    unknown = [n for n in names if not list_methods(n) and not list_datasets(n)]
-    if unknown:
-        raise UserError(f"no method or dataset {unknown[0]!r}; methods: {', '.join(list_methods())}; "
-                        f"datasets: {', '.join(list_datasets())}")
-
-    def show(result) -> None:
-        mark = "ok  " if result.passed else "FAIL"
-        click.echo(f"{mark} {result.kind} {result.name}: {result.check}"
-                   + ("" if result.passed else f"\n     {result.error}"))
-
-    results = run_checks(list(dict.fromkeys(methods)), list(dict.fromkeys(datasets)), on_result=show)
-    failed = sum(not r.passed for r in results)
-    click.echo(f"{len(results) - failed} passed, {failed} failed")
-    if failed:
-        sys.exit(1)
-
-
-def _configs_and_pair(names, set_options, device, dataset_name, root, reference, query, tolerance,
-                      ground_truth, clip_ground_truth, seed: int = 0):
-    """Route ``--set`` options to the methods (each gets the keys it has) and the dataset, then
-    resolve the pair: shared by ``run`` and ``compare``. ``--seed`` also seeds the dataset
-    (its ``seed`` option, e.g. synthetic's world) and the query resampling (``resample_seed``)
-    unless those are set with ``--set``."""
-    from .config import parse_set_options, split_set_options
-    from .registry import method_class
-
-    union: dict[str, Any] = {}
-    for name in names:
-        union.update(method_class(name).default_config)
-    which = (f"method {names[0]!r}" if len(names) == 1
-             else f"any of the compared methods ({', '.join(names)})")
-    method_over, dataset_over = split_set_options(
-        parse_set_options(set_options), union, dataset_option_defaults(dataset_name, reference, query),
-        methods=which)
-    dataset_keys = dataset_option_defaults(dataset_name, reference, query)
-    for key in ("seed", "resample_seed"):
-        if key in dataset_keys:
-            dataset_over.setdefault(key, seed)
-    configs = {name: method_config(name, method_over, device) for name in names}
-    pair = resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth,
-                        clip_ground_truth, dataset_over)
-    return configs, pair
-
-
-def _check_run_settings(seed: int, tolerance: float | None) -> None:
-    """Seed and tolerance, before anything is read (the tolerance's unit is checked with the pair)."""
-    from .method import check_seed
-    from .pairing import check_tolerance
-
-    try:
-        check_seed(seed)
-    except UserError:
-        raise UserError(f"--seed must be a whole number from 0 to {2**32 - 1} (2**32 - 1), got {seed}; "
-                        "give e.g. --seed 0") from None
-    if tolerance is not None:
-        check_tolerance(tolerance, "frames or metres")
-
-
-def _arg_inputs(root, reference, query, ground_truth) -> list[tuple[str, str]]:
-    """The inputs named on the command line that exist as paths."""
-    given = (("--root", root), ("--reference", reference), ("--query", query),
-             ("--ground-truth", ground_truth))
-    return [(label, value) for label, value in given if value and os.path.lexists(value)]
-
-
-def _pair_inputs(pair, configs: dict[str, dict]) -> list[tuple[str, str]]:
-    """The folders of every image of the pair, its ground-truth file, and method options that name
-    existing files or folders (e.g. ``load_model``)."""
-    folders: dict[str, str] = {}
-    for role, trav in (("reference", pair.reference), ("query", pair.query)):
-        if trav.is_files:
-            for frame in trav.frames:
-                folders.setdefault(os.path.dirname(os.path.abspath(frame)), role)
-    out = [(f"(folder of {role} images)", folder) for folder, role in folders.items()]
-    if pair.config.get("ground_truth_file"):
-        out.append(("--ground-truth", pair.config["ground_truth_file"]))
-    for name, config in configs.items():
-        for key, value in config.items():
-            if key != "save_model" and isinstance(value, str) and value and os.path.lexists(value):
-                out.append((f"({name} option {key})", value))
-    return out
-
-
-def _check_model_files(configs: dict[str, dict], force: bool, inputs: list, out: Path) -> None:
-    """``save_model`` paths follow the output rules: new, or (--force) a model file vprbench wrote."""
-    from .output import check_new_file, is_vprbench_npz
-
-    seen: dict[str, str] = {}
-    for name, config in configs.items():
-        path = config.get("save_model")
-        if not path or not isinstance(path, str):
-            continue
-        key = os.path.realpath(path)
-        if key in seen:
-            raise UserError(f"--set save_model={path}: both {seen[key]!r} and {name!r} would write it; "
-                            "run them one at a time with a path each")
-        seen[key] = name
-        check_new_file(path, force, inputs, recognise=is_vprbench_npz, what="save_model", outputs=[out])
-
-
-def _prepare(out: Path, force: bool, names, set_options, device, dataset_name, root, reference, query,
-             tolerance, ground_truth, clip_ground_truth, runs: int = 1, query_factor: int = 1, seed: int = 0):
-    """Check the settings and the output, resolve configurations and pair, check the output again
-    against every input and the free space for ``runs`` run folders (queries up to
-    ``query_factor`` times longer): all before any image is decoded. Returns (configs, pair, inputs,
-    the id of the result --force may replace)."""
-    from .output import check_free_space, check_output, result_id, run_size_estimate
-
-    early = _arg_inputs(root, reference, query, ground_truth)
-    check_output(out, force, early)
-    configs, pair = _configs_and_pair(names, set_options, device, dataset_name, root, reference, query,
-                                      tolerance, ground_truth, clip_ground_truth, seed)
-    inputs = early + _pair_inputs(pair, configs)
-    check_output(out, force, inputs)
-    _check_model_files(configs, force, inputs, out)
-    check_free_space(out, runs * run_size_estimate(len(pair.query) * query_factor, len(pair.reference)))
-    return configs, pair, inputs, result_id(out)
 
 
 @cli.command("run")
@@ -435,61 +215,6 @@ def _robustness(names, configs, pair, seed, repeats, warmup, no_cache, out, forc
     make_console().print(escape(f"wrote {out}/ (robustness.md, robustness.csv, robustness.png, runs/)"))
 
 
-@cli.command("report")
-@click.argument("run_dirs", nargs=-1, required=True, type=click.Path())
-@click.option("--format", "fmt", type=click.Choice(["markdown", "csv", "json"]), default="markdown",
-              show_default=True)
-@click.option("--output", type=click.Path(dir_okay=False), help="Write to this file instead of stdout.")
-@click.option("--force", is_flag=True, help="Replace an existing --output file (one vprbench wrote).")
-@handle_errors
-def report_cmd(run_dirs, fmt, output, force) -> None:
-    """Tabulate run folders (a compare folder stands for the runs inside it)."""
-    from .output import check_new_file, write_text_atomic
-    from .report import render
-
-    folders: list[Path] = []
-    for d in map(Path, run_dirs):
-        try:
-            if not (d / "metrics.json").is_file() and d.is_dir():
-                inner = sorted(p for p in d.iterdir() if (p / "metrics.json").is_file())
-                folders.extend(inner or [d])
-            else:
-                folders.append(d)
-        except OSError as exc:
-            raise UserError(f"cannot read run folder {str(d)!r} ({exc.strerror or exc}); "
-                            "check its permissions") from None
-    if output:
-        inputs = [("run folder", d) for d in run_dirs]
-        check_new_file(output, force, inputs, recognise=_is_report_file, what="--output")
-    from .sweep.report import is_sweep_folder, render_sweep
-
-    sweep_dir = len(run_dirs) == 1 and is_sweep_folder(run_dirs[0])
-    text = render_sweep(run_dirs[0], fmt) if sweep_dir else render(folders, fmt)
-    if output:
-        write_text_atomic(output, text, force=force, inputs=inputs, recognise=_is_report_file,
-                          what="--output")
-        click.echo(f"wrote {output}")
-    else:
-        click.echo(text, nl=False)
-
-
-def _is_report_file(path: Path) -> bool:
-    """Whether ``path`` looks like a report vprbench wrote (markdown, CSV or JSON), so that
-    --force may replace it."""
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(1 << 16)
-        if head.startswith(b"| dataset | method |") or head.startswith(b"dataset,method,run,metric,value"):
-            return True
-        if not head.lstrip().startswith(b"[") or os.path.getsize(path) > 64 << 20:
-            return False
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, ValueError, RecursionError):
-        return False
-    return isinstance(data, list) and all(isinstance(r, dict) and {"dataset", "method", "run"} <= set(r)
-                                          for r in data)
-
-
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
     click.echo(f"warning: {message}", err=True)
 
@@ -572,7 +297,12 @@ def main() -> None:
 
 
 from .cache_cli import cache_cmd  # noqa: E402  (the cache commands live in their own module)
+from .cli_info import check_cmd, info_cmd, list_cmd  # noqa: E402
+from .cli_report import report_cmd  # noqa: E402
 from .sweep_cli import sweep_cmd  # noqa: E402  (sweeps live in their own module)
 
 cli.add_command(sweep_cmd)
 cli.add_command(cache_cmd)
+cli.add_command(report_cmd)
+for _command in (list_cmd, info_cmd, check_cmd):
+    cli.add_command(_command)

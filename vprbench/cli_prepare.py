@@ -1,0 +1,127 @@
+"""What ``run`` and ``compare`` settle before any image is decoded: the settings, the options of
+every method and the dataset, the pair, and every output location against every input."""
+
+from __future__ import annotations
+
+import functools
+import os
+from pathlib import Path
+from typing import Any, Callable
+
+import click
+
+from .errors import UserError
+from .pairing import dataset_option_defaults, method_config, resolve_pair
+
+
+def handle_errors(func: Callable) -> Callable:
+    """A command wrapper that shows a :class:`UserError` as click's one-line error (exit 2)."""
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        try:
+            return func(*args, **kwargs)
+        except UserError as exc:
+            raise click.ClickException(str(exc)) from None
+    return wrapper
+
+
+def _configs_and_pair(names, set_options, device, dataset_name, root, reference, query, tolerance,
+                      ground_truth, clip_ground_truth, seed: int = 0):
+    """Route ``--set`` options to the methods (each gets the keys it has) and the dataset, then
+    resolve the pair: shared by ``run`` and ``compare``. ``--seed`` also seeds the dataset
+    (its ``seed`` option, e.g. synthetic's world) and the query resampling (``resample_seed``)
+    unless those are set with ``--set``."""
+    from .config import parse_set_options, split_set_options
+    from .registry import method_class
+
+    union: dict[str, Any] = {}
+    for name in names:
+        union.update(method_class(name).default_config)
+    which = (f"method {names[0]!r}" if len(names) == 1
+             else f"any of the compared methods ({', '.join(names)})")
+    method_over, dataset_over = split_set_options(
+        parse_set_options(set_options), union, dataset_option_defaults(dataset_name, reference, query),
+        methods=which)
+    dataset_keys = dataset_option_defaults(dataset_name, reference, query)
+    for key in ("seed", "resample_seed"):
+        if key in dataset_keys:
+            dataset_over.setdefault(key, seed)
+    configs = {name: method_config(name, method_over, device) for name in names}
+    pair = resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth,
+                        clip_ground_truth, dataset_over)
+    return configs, pair
+
+
+def _check_run_settings(seed: int, tolerance: float | None) -> None:
+    """Seed and tolerance, before anything is read (the tolerance's unit is checked with the pair)."""
+    from .method import check_seed
+    from .pairing import check_tolerance
+
+    try:
+        check_seed(seed)
+    except UserError:
+        raise UserError(f"--seed must be a whole number from 0 to {2**32 - 1} (2**32 - 1), got {seed}; "
+                        "give e.g. --seed 0") from None
+    if tolerance is not None:
+        check_tolerance(tolerance, "frames or metres")
+
+
+def _arg_inputs(root, reference, query, ground_truth) -> list[tuple[str, str]]:
+    """The inputs named on the command line that exist as paths."""
+    given = (("--root", root), ("--reference", reference), ("--query", query),
+             ("--ground-truth", ground_truth))
+    return [(label, value) for label, value in given if value and os.path.lexists(value)]
+
+
+def _pair_inputs(pair, configs: dict[str, dict]) -> list[tuple[str, str]]:
+    """The folders of every image of the pair, its ground-truth file, and method options that name
+    existing files or folders (e.g. ``load_model``)."""
+    folders: dict[str, str] = {}
+    for role, trav in (("reference", pair.reference), ("query", pair.query)):
+        if trav.is_files:
+            for frame in trav.frames:
+                folders.setdefault(os.path.dirname(os.path.abspath(frame)), role)
+    out = [(f"(folder of {role} images)", folder) for folder, role in folders.items()]
+    if pair.config.get("ground_truth_file"):
+        out.append(("--ground-truth", pair.config["ground_truth_file"]))
+    for name, config in configs.items():
+        for key, value in config.items():
+            if key != "save_model" and isinstance(value, str) and value and os.path.lexists(value):
+                out.append((f"({name} option {key})", value))
+    return out
+
+
+def _check_model_files(configs: dict[str, dict], force: bool, inputs: list, out: Path) -> None:
+    """``save_model`` paths follow the output rules: new, or (--force) a model file vprbench wrote."""
+    from .output import check_new_file, is_vprbench_npz
+
+    seen: dict[str, str] = {}
+    for name, config in configs.items():
+        path = config.get("save_model")
+        if not path or not isinstance(path, str):
+            continue
+        key = os.path.realpath(path)
+        if key in seen:
+            raise UserError(f"--set save_model={path}: both {seen[key]!r} and {name!r} would write it; "
+                            "run them one at a time with a path each")
+        seen[key] = name
+        check_new_file(path, force, inputs, recognise=is_vprbench_npz, what="save_model", outputs=[out])
+
+
+def _prepare(out: Path, force: bool, names, set_options, device, dataset_name, root, reference, query,
+             tolerance, ground_truth, clip_ground_truth, runs: int = 1, query_factor: int = 1, seed: int = 0):
+    """Check the settings and the output, resolve configurations and pair, check the output again
+    against every input and the free space for ``runs`` run folders (queries up to
+    ``query_factor`` times longer): all before any image is decoded. Returns (configs, pair, inputs,
+    the id of the result --force may replace)."""
+    from .output import check_free_space, check_output, result_id, run_size_estimate
+
+    early = _arg_inputs(root, reference, query, ground_truth)
+    check_output(out, force, early)
+    configs, pair = _configs_and_pair(names, set_options, device, dataset_name, root, reference, query,
+                                      tolerance, ground_truth, clip_ground_truth, seed)
+    inputs = early + _pair_inputs(pair, configs)
+    check_output(out, force, inputs)
+    _check_model_files(configs, force, inputs, out)
+    check_free_space(out, runs * run_size_estimate(len(pair.query) * query_factor, len(pair.reference)))
+    return configs, pair, inputs, result_id(out)
