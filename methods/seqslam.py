@@ -6,9 +6,15 @@ from typing import Any
 
 from vprbench.algorithms.patchnorm import PATCH_NORMALISED_OPTIONS, patch_normalise
 from vprbench.algorithms.sad import sad_matrix
-from vprbench.algorithms.seqsearch import (SEQSLAM_DEFAULTS, DifferenceRows, seqslam_match,
-                                           seqslam_min_length, seqslam_option_specs, seqslam_options,
-                                           seqslam_unmatched)
+from vprbench.algorithms.seqsearch import (
+    SEQSLAM_DEFAULTS,
+    DifferenceRows,
+    seqslam_match,
+    seqslam_min_length,
+    seqslam_option_specs,
+    seqslam_options,
+    seqslam_unmatched,
+)
 from vprbench.images import Preprocess
 from vprbench.method import KEEP_SCORES_LIMIT, MatchResult, Method
 from vprbench.options import Option
@@ -51,9 +57,14 @@ class SeqSLAM(Method):
     sequential = True
     front_end = "sad"
     seeded = False
-    options = {**PATCH_NORMALISED_OPTIONS, **seqslam_option_specs(),
-               "keep_scores": Option("auto", "keep the full score matrix (auto: up to 25 M entries)",
-                                     choices=("auto", "true", "false"))}
+    streams_scores = True
+    options = {
+        **PATCH_NORMALISED_OPTIONS,
+        **seqslam_option_specs(),
+        "keep_scores": Option(
+            "auto", "keep the full score matrix (auto: up to 25 M entries)", choices=("auto", "true", "false")
+        ),
+    }
 
     def check_config(self) -> None:
         seqslam_options(**self.backend_options())  # the checks across options (vmin <= vmax, ...)
@@ -71,11 +82,11 @@ class SeqSLAM(Method):
     def match(self, reference_features, query_features) -> MatchResult:
         n_query, n_ref = len(query_features), len(reference_features)
         difference = DifferenceRows(
-            (n_query, n_ref), lambda a, b: sad_matrix(query_features[a:b], reference_features))
+            (n_query, n_ref), lambda a, b: sad_matrix(query_features[a:b], reference_features)
+        )
         keep = self.config["keep_scores"]
         keep_scores = keep == "true" or (keep == "auto" and n_query * n_ref <= KEEP_SCORES_LIMIT)
-        return seqslam_match(difference, timer=self.timer, keep_scores=keep_scores,
-                             **self.backend_options())
+        return seqslam_match(difference, timer=self.timer, keep_scores=keep_scores, **self.backend_options())
 
     def min_length(self) -> int:
         opts = self.backend_options()
@@ -83,4 +94,3 @@ class SeqSLAM(Method):
 
     def max_unmatched(self, n_query: int) -> int:
         return seqslam_unmatched(n_query, **self.backend_options())
-

@@ -12,8 +12,7 @@ import numpy as np
 import pytest
 
 from vprbench import cli
-from vprbench.evaluate import pr_curve, auc_pr, average_precision, max_f1, recall_at_100_precision
-
+from vprbench.evaluate import auc_pr, average_precision, max_f1, pr_curve, recall_at_100_precision
 
 
 def run_cli(capsys, *args: str) -> tuple[int, str, str]:
@@ -60,9 +59,15 @@ def test_run_without_options_uses_embedded_pair(capsys, tmp_path, monkeypatch):
     assert "nordland-100:summer->winter" in out and "AUC-PR" in out
     runs = list((tmp_path / "runs").iterdir())
     assert len(runs) == 1
-    assert {p.name for p in runs[0].iterdir()} == {"config.json", "metrics.json", "matches.csv",
-                                                   "similarity.npy", "pr_curve.csv", "pr_curve.png",
-                                                   ".vprbench-result"}
+    assert {p.name for p in runs[0].iterdir()} == {
+        "config.json",
+        "metrics.json",
+        "matches.csv",
+        "similarity.npy",
+        "pr_curve.csv",
+        "pr_curve.png",
+        ".vprbench-result",
+    }
 
 
 def _check_metrics_follow_from_matches(folder: Path, tolerance: int, n_ref: int) -> dict:
@@ -85,7 +90,9 @@ def _check_metrics_follow_from_matches(folder: Path, tolerance: int, n_ref: int)
     assert S.shape == (len(rows), n_ref) and S.dtype == np.float32
     assert (S.argmax(axis=1) == b).all()
     top5 = np.argsort(-S, axis=1)[:, :5]
-    assert metrics["recall_at_5"] == pytest.approx((np.abs(top5 - q[:, None]) <= tolerance).any(axis=1).mean())
+    assert metrics["recall_at_5"] == pytest.approx(
+        (np.abs(top5 - q[:, None]) <= tolerance).any(axis=1).mean()
+    )
     pr = list(csv.DictReader(open(folder / "pr_curve.csv")))
     assert pr[0]["threshold"] == "inf" and float(pr[0]["precision"]) == 1.0 and float(pr[0]["recall"]) == 0.0
     config = json.loads((folder / "config.json").read_text())
@@ -99,9 +106,22 @@ def _check_metrics_follow_from_matches(folder: Path, tolerance: int, n_ref: int)
 
 def test_run_on_gardens_point_writes_consistent_files(capsys, tmp_path, gardens):
     out = tmp_path / "gp"
-    code, stdout, err = run_cli(capsys, "run", "--method", "sad", "--reference", str(gardens / "day_right"),
-                                "--query", str(gardens / "night_right"), "--tolerance", "2",
-                                "--output", str(out), "--repeats", "2")
+    code, stdout, err = run_cli(
+        capsys,
+        "run",
+        "--method",
+        "sad",
+        "--reference",
+        str(gardens / "day_right"),
+        "--query",
+        str(gardens / "night_right"),
+        "--tolerance",
+        "2",
+        "--output",
+        str(out),
+        "--repeats",
+        "2",
+    )
     assert code == 0, err
     metrics = _check_metrics_follow_from_matches(out, 2, 200)
     assert metrics["n_queries"] == 200 and metrics["timing"]["repeats"] == 2
@@ -126,14 +146,43 @@ def test_output_is_never_silently_overwritten(capsys, tiny_folders, tmp_path):
 def test_compare_and_report(capsys, tiny_folders, tmp_path):
     ref, qry = tiny_folders
     out = tmp_path / "cmp"
-    code, stdout, err = run_cli(capsys, "compare", "--method", "sad", "--method", "sad", "--reference",
-                                str(ref), "--query", str(qry), "--tolerance", "1", "--output", str(out),
-                                "--warmup", "0")
+    code, stdout, err = run_cli(
+        capsys,
+        "compare",
+        "--method",
+        "sad",
+        "--method",
+        "sad",
+        "--reference",
+        str(ref),
+        "--query",
+        str(qry),
+        "--tolerance",
+        "1",
+        "--output",
+        str(out),
+        "--warmup",
+        "0",
+    )
     assert code == 0, err
     assert [p.name for p in out.iterdir() if p.is_dir()] == ["sad"]  # a repeated --method runs once
     out = tmp_path / "cmp2"
-    code, stdout, err = run_cli(capsys, "compare", "--method", "sad", "--reference", str(ref), "--query",
-                                str(qry), "--tolerance", "1", "--output", str(out), "--warmup", "0")
+    code, stdout, err = run_cli(
+        capsys,
+        "compare",
+        "--method",
+        "sad",
+        "--reference",
+        str(ref),
+        "--query",
+        str(qry),
+        "--tolerance",
+        "1",
+        "--output",
+        str(out),
+        "--warmup",
+        "0",
+    )
     assert code == 0, err
     assert (out / "report.md").is_file() and (out / "summary.csv").is_file() and (out / "sad").is_dir()
     rows = list(csv.DictReader(open(out / "summary.csv")))
@@ -151,6 +200,7 @@ def test_compare_and_report(capsys, tiny_folders, tmp_path):
 
 # ---- bad input: one line, non-zero exit, no traceback, nothing written ---------------------------
 
+
 def _bad(capsys, tmp_path, *args):
     out = tmp_path / "never"
     code, _, err = run_cli(capsys, "run", *args, "--output", str(out))
@@ -160,25 +210,43 @@ def _bad(capsys, tmp_path, *args):
 
 def test_missing_and_empty_folders(capsys, tmp_path, tiny_folders):
     ref, _ = tiny_folders
-    code, err = _bad(capsys, tmp_path, "--reference", str(tmp_path / "nope"), "--query", str(ref), "--tolerance", "1")
+    code, err = _bad(
+        capsys, tmp_path, "--reference", str(tmp_path / "nope"), "--query", str(ref), "--tolerance", "1"
+    )
     assert_user_error(code, err, "does not exist")
     (tmp_path / "empty").mkdir()
-    code, err = _bad(capsys, tmp_path, "--reference", str(ref), "--query", str(tmp_path / "empty"), "--tolerance", "1")
+    code, err = _bad(
+        capsys, tmp_path, "--reference", str(ref), "--query", str(tmp_path / "empty"), "--tolerance", "1"
+    )
     assert_user_error(code, err, "holds no images")
 
 
 def test_corrupt_image(capsys, tmp_path, tiny_folders):
     ref, qry = tiny_folders
     (qry / "5.png").write_bytes(b"this is not a png")
-    code, err = _bad(capsys, tmp_path, "--reference", str(ref), "--query", str(qry), "--tolerance", "1", "--no-cache")
+    code, err = _bad(
+        capsys, tmp_path, "--reference", str(ref), "--query", str(qry), "--tolerance", "1", "--no-cache"
+    )
     assert_user_error(code, err, "could not decode image", "5.png")
 
 
 def test_non_image_files_are_skipped_with_a_warning(capsys, tmp_path, tiny_folders):
     ref, qry = tiny_folders
     (qry / "notes.txt").write_text("hello")
-    code, _, err = run_cli(capsys, "run", "--reference", str(ref), "--query", str(qry), "--tolerance", "1",
-                           "--output", str(tmp_path / "ok"), "--warmup", "0")
+    code, _, err = run_cli(
+        capsys,
+        "run",
+        "--reference",
+        str(ref),
+        "--query",
+        str(qry),
+        "--tolerance",
+        "1",
+        "--output",
+        str(tmp_path / "ok"),
+        "--warmup",
+        "0",
+    )
     assert code == 0 and "warning:" in err and "notes.txt" in err
 
 
@@ -192,12 +260,28 @@ def test_different_lengths_under_frame_tolerance(capsys, tmp_path, tiny_folders)
 def test_ground_truth_wrong_shape_out_of_range_and_evil(capsys, tmp_path, tiny_folders):
     ref, qry = tiny_folders
     np.save(tmp_path / "shape.npy", np.eye(5, dtype=bool))
-    code, err = _bad(capsys, tmp_path, "--reference", str(ref), "--query", str(qry), "--ground-truth",
-                     str(tmp_path / "shape.npy"))
+    code, err = _bad(
+        capsys,
+        tmp_path,
+        "--reference",
+        str(ref),
+        "--query",
+        str(qry),
+        "--ground-truth",
+        str(tmp_path / "shape.npy"),
+    )
     assert_user_error(code, err, "shape (5, 5)")
     (tmp_path / "range.csv").write_text("0,0\n1,40\n")
-    code, err = _bad(capsys, tmp_path, "--reference", str(ref), "--query", str(qry), "--ground-truth",
-                     str(tmp_path / "range.csv"))
+    code, err = _bad(
+        capsys,
+        tmp_path,
+        "--reference",
+        str(ref),
+        "--query",
+        str(qry),
+        "--ground-truth",
+        str(tmp_path / "range.csv"),
+    )
     assert_user_error(code, err, "reference 40")
 
     class Evil:
@@ -207,8 +291,16 @@ def test_ground_truth_wrong_shape_out_of_range_and_evil(capsys, tmp_path, tiny_f
     arr = np.empty((1, 2), dtype=object)
     arr[0, 0], arr[0, 1] = 0, Evil()
     np.save(tmp_path / "evil.npy", arr, allow_pickle=True)
-    code, err = _bad(capsys, tmp_path, "--reference", str(ref), "--query", str(qry), "--ground-truth",
-                     str(tmp_path / "evil.npy"))
+    code, err = _bad(
+        capsys,
+        tmp_path,
+        "--reference",
+        str(ref),
+        "--query",
+        str(qry),
+        "--ground-truth",
+        str(tmp_path / "evil.npy"),
+    )
     assert_user_error(code, err, "refused")
     assert not (tmp_path / "pwned").exists()
 
@@ -241,12 +333,35 @@ def test_folders_need_ground_truth(capsys, tmp_path, tiny_folders):
 def test_seed_reaches_the_dataset_and_the_resampling_unless_set_apart(capsys, tmp_path):
     def dataset_options(*extra: str) -> dict:
         out = tmp_path / f"s{len(list(tmp_path.iterdir()))}"
-        code, _, err = run_cli(capsys, "run", "--dataset", "synthetic", "--set", "n=40", "--set", "drop=0.1",
-                               "--warmup", "0", "--output", str(out), *extra)
+        code, _, err = run_cli(
+            capsys,
+            "run",
+            "--dataset",
+            "synthetic",
+            "--set",
+            "n=40",
+            "--set",
+            "drop=0.1",
+            "--warmup",
+            "0",
+            "--output",
+            str(out),
+            *extra,
+        )
         assert code == 0, err
         config = json.loads((out / "config.json").read_text())
         return config["dataset"]
+
     seeded = dataset_options("--seed", "5")
     assert seeded["options"]["seed"] == 5 and seeded["resample"]["resample_seed"] == 5
     apart = dataset_options("--seed", "5", "--set", "dataset.seed=2", "--set", "resample_seed=3")
     assert apart["options"]["seed"] == 2 and apart["resample"]["resample_seed"] == 3
+
+
+def test_a_run_that_cannot_fit_in_memory_is_refused_before_any_work(capsys, tmp_path):
+    out = tmp_path / "huge"
+    code, _, err = run_cli(
+        capsys, "run", "--dataset", "synthetic", "--set", "n=1000000", "--output", str(out)
+    )
+    assert_user_error(code, err, "GiB of memory", "1000000 queries")
+    assert code == 2 and not out.exists()

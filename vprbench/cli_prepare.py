@@ -16,17 +16,30 @@ from .pairing import dataset_option_defaults, method_config, resolve_pair
 
 def handle_errors(func: Callable) -> Callable:
     """A command wrapper that shows a :class:`UserError` as click's one-line error (exit 2)."""
+
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
         try:
             return func(*args, **kwargs)
         except UserError as exc:
             raise click.ClickException(str(exc)) from None
+
     return wrapper
 
 
-def _configs_and_pair(names, set_options, device, dataset_name, root, reference, query, tolerance,
-                      ground_truth, clip_ground_truth, seed: int = 0):
+def _configs_and_pair(
+    names,
+    set_options,
+    device,
+    dataset_name,
+    root,
+    reference,
+    query,
+    tolerance,
+    ground_truth,
+    clip_ground_truth,
+    seed: int = 0,
+):
     """Route ``--set`` options to the methods (each gets the keys it has) and the dataset, then
     resolve the pair: shared by ``run`` and ``compare``. ``--seed`` also seeds the dataset
     (its ``seed`` option, e.g. synthetic's world) and the query resampling (``resample_seed``)
@@ -37,18 +50,21 @@ def _configs_and_pair(names, set_options, device, dataset_name, root, reference,
     union: dict[str, Any] = {}
     for name in names:
         union.update(method_class(name).default_config)
-    which = (f"method {names[0]!r}" if len(names) == 1
-             else f"any of the compared methods ({', '.join(names)})")
+    which = f"method {names[0]!r}" if len(names) == 1 else f"any of the compared methods ({', '.join(names)})"
     method_over, dataset_over = split_set_options(
-        parse_set_options(set_options), union, dataset_option_defaults(dataset_name, reference, query),
-        methods=which)
+        parse_set_options(set_options),
+        union,
+        dataset_option_defaults(dataset_name, reference, query),
+        methods=which,
+    )
     dataset_keys = dataset_option_defaults(dataset_name, reference, query)
     for key in ("seed", "resample_seed"):
         if key in dataset_keys:
             dataset_over.setdefault(key, seed)
     configs = {name: method_config(name, method_over, device) for name in names}
-    pair = resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth,
-                        clip_ground_truth, dataset_over)
+    pair = resolve_pair(
+        dataset_name, root, reference, query, tolerance, ground_truth, clip_ground_truth, dataset_over
+    )
     return configs, pair
 
 
@@ -60,16 +76,21 @@ def _check_run_settings(seed: int, tolerance: float | None) -> None:
     try:
         check_seed(seed)
     except UserError:
-        raise UserError(f"--seed must be a whole number from 0 to {2**32 - 1} (2**32 - 1), got {seed}; "
-                        "give e.g. --seed 0") from None
+        raise UserError(
+            f"--seed must be a whole number from 0 to {2**32 - 1} (2**32 - 1), got {seed}; give e.g. --seed 0"
+        ) from None
     if tolerance is not None:
         check_tolerance(tolerance, "frames or metres")
 
 
 def _arg_inputs(root, reference, query, ground_truth) -> list[tuple[str, str]]:
     """The inputs named on the command line that exist as paths."""
-    given = (("--root", root), ("--reference", reference), ("--query", query),
-             ("--ground-truth", ground_truth))
+    given = (
+        ("--root", root),
+        ("--reference", reference),
+        ("--query", query),
+        ("--ground-truth", ground_truth),
+    )
     return [(label, value) for label, value in given if value and os.path.lexists(value)]
 
 
@@ -102,14 +123,31 @@ def _check_model_files(configs: dict[str, dict], force: bool, inputs: list, out:
             continue
         key = os.path.realpath(path)
         if key in seen:
-            raise UserError(f"--set save_model={path}: both {seen[key]!r} and {name!r} would write it; "
-                            "run them one at a time with a path each")
+            raise UserError(
+                f"--set save_model={path}: both {seen[key]!r} and {name!r} would write it; "
+                "run them one at a time with a path each"
+            )
         seen[key] = name
         check_new_file(path, force, inputs, recognise=is_vprbench_npz, what="save_model", outputs=[out])
 
 
-def _prepare(out: Path, force: bool, names, set_options, device, dataset_name, root, reference, query,
-             tolerance, ground_truth, clip_ground_truth, runs: int = 1, query_factor: int = 1, seed: int = 0):
+def _prepare(
+    out: Path,
+    force: bool,
+    names,
+    set_options,
+    device,
+    dataset_name,
+    root,
+    reference,
+    query,
+    tolerance,
+    ground_truth,
+    clip_ground_truth,
+    runs: int = 1,
+    query_factor: int = 1,
+    seed: int = 0,
+):
     """Check the settings and the output, resolve configurations and pair, check the output again
     against every input and the free space for ``runs`` run folders (queries up to
     ``query_factor`` times longer): all before any image is decoded. Returns (configs, pair, inputs,
@@ -118,10 +156,47 @@ def _prepare(out: Path, force: bool, names, set_options, device, dataset_name, r
 
     early = _arg_inputs(root, reference, query, ground_truth)
     check_output(out, force, early)
-    configs, pair = _configs_and_pair(names, set_options, device, dataset_name, root, reference, query,
-                                      tolerance, ground_truth, clip_ground_truth, seed)
+    configs, pair = _configs_and_pair(
+        names,
+        set_options,
+        device,
+        dataset_name,
+        root,
+        reference,
+        query,
+        tolerance,
+        ground_truth,
+        clip_ground_truth,
+        seed,
+    )
     inputs = early + _pair_inputs(pair, configs)
     check_output(out, force, inputs)
     _check_model_files(configs, force, inputs, out)
     check_free_space(out, runs * run_size_estimate(len(pair.query) * query_factor, len(pair.reference)))
+    check_memory(configs, len(pair.query) * query_factor, len(pair.reference), seed)
     return configs, pair, inputs, result_id(out)
+
+
+def check_memory(configs: dict[str, dict], n_query: int, n_ref: int, seed: int = 0) -> None:
+    """Refuse, before any allocation, a method whose score matrix and frames cannot fit in the memory
+    this machine has available (``MemAvailable``); one line that says how much it needs."""
+    from .method import KEEP_SCORES_LIMIT
+    from .registry import method_class
+    from .sweep.engine import estimate_bytes, mem_available
+
+    available = mem_available()
+    if available is None:
+        return
+    for name, config in configs.items():
+        cls = method_class(name)
+        prep = cls(seed=seed, **config).preprocess()
+        frame = 0 if prep is None else prep.width * prep.height * (1 if prep.grey else 3)
+        need = estimate_bytes(n_ref, n_query, frame)
+        if not cls.streams_scores and n_query * n_ref > KEEP_SCORES_LIMIT:
+            need += (n_query * n_ref - KEEP_SCORES_LIMIT) * 12  # the full S and its working copy
+        if need > available:
+            raise UserError(
+                f"method {name} needs about {need / 2**30:.1f} GiB of memory for {n_query} queries x "
+                f"{n_ref} references, but {available / 2**30:.1f} GiB are available; use a shorter pair "
+                "(e.g. --set dataset.length=...) or a method that streams its scores (seqslam)"
+            )

@@ -38,23 +38,35 @@ class MatchResult:
     scores: np.ndarray | None = None
 
     @classmethod
-    def from_scores(cls, scores: np.ndarray, confidence: np.ndarray | None = None,
-                    valid: np.ndarray | None = None, keep_scores: bool = True,
-                    k: int = TOP_K) -> "MatchResult":
+    def from_scores(
+        cls,
+        scores: np.ndarray,
+        confidence: np.ndarray | None = None,
+        valid: np.ndarray | None = None,
+        keep_scores: bool = True,
+        k: int = TOP_K,
+    ) -> "MatchResult":
         """Best match = row argmax of S; confidence = row max unless given; ``valid`` masks queries."""
         scores = np.asarray(scores)
         n_query, n_ref = scores.shape
         best = scores.argmax(axis=1) if n_ref else np.full(n_query, -1)
-        conf = scores[np.arange(n_query), best].astype(np.float64) if confidence is None \
+        conf = (
+            scores[np.arange(n_query), best].astype(np.float64)
+            if confidence is None
             else np.asarray(confidence, dtype=np.float64).copy()
+        )
         topk = top_k(scores, k)
         if valid is not None:
             valid = np.asarray(valid, dtype=bool)
             best = np.where(valid, best, -1)
             conf[~valid] = -np.inf
             topk[~valid] = -1
-        return cls(best=best.astype(np.int64), confidence=conf, topk=topk,
-                   scores=scores.astype(np.float32, copy=False) if keep_scores else None)
+        return cls(
+            best=best.astype(np.int64),
+            confidence=conf,
+            topk=topk,
+            scores=scores.astype(np.float32, copy=False) if keep_scores else None,
+        )
 
     def validate(self, n_query: int, n_ref: int, who: str) -> None:
         """Raise if the result breaks the contract (shapes, ranges, finite scores)."""
@@ -85,8 +97,11 @@ def top_k(scores: np.ndarray, k: int = TOP_K) -> np.ndarray:
     out = np.full((n_query, k), -1, dtype=np.int64)
     if kk == 0:
         return out
-    part = np.argpartition(-scores, kk - 1, axis=1)[:, :kk] if kk < n_ref else \
-        np.broadcast_to(np.arange(n_ref), (n_query, n_ref)).copy()
+    part = (
+        np.argpartition(-scores, kk - 1, axis=1)[:, :kk]
+        if kk < n_ref
+        else np.broadcast_to(np.arange(n_ref), (n_query, n_ref)).copy()
+    )
     order = np.argsort(-np.take_along_axis(scores, part, axis=1), axis=1, kind="stable")
     out[:, :kk] = np.take_along_axis(part, order, axis=1)
     return out
@@ -118,6 +133,8 @@ class Method:
     front_end: ClassVar[str | None] = None
     #: False for methods that need user files (descriptors, weights): not run by a bare `compare`
     in_default_compare: ClassVar[bool] = True
+    #: True for methods that compute S in blocks and keep it only up to KEEP_SCORES_LIMIT entries
+    streams_scores: ClassVar[bool] = False
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -195,11 +212,17 @@ class Method:
     def describe(cls) -> dict[str, Any]:
         """What ``vprbench info`` shows."""
         doc = (cls.__doc__ or "").strip()
-        return {"name": cls.name, "summary": cls.summary or doc.split("\n")[0],
-                "defaults": dict(cls.default_config),
-                "options": {key: spec.describe() for key, spec in cls.options.items()},
-                "stages": list(cls.stages), "seeded": cls.seeded,
-                "sequential": cls.sequential, "front_end": cls.front_end, "doc": doc}
+        return {
+            "name": cls.name,
+            "summary": cls.summary or doc.split("\n")[0],
+            "defaults": dict(cls.default_config),
+            "options": {key: spec.describe() for key, spec in cls.options.items()},
+            "stages": list(cls.stages),
+            "seeded": cls.seeded,
+            "sequential": cls.sequential,
+            "front_end": cls.front_end,
+            "doc": doc,
+        }
 
 
 def check_seed(seed: Any) -> int:
