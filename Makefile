@@ -4,7 +4,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: venv demo test clean
+.PHONY: venv demo test lint clean
 
 venv: $(VENV)/.installed
 
@@ -22,3 +22,7 @@ test: venv
 
 clean:
 	rm -rf $(VENV) build *.egg-info
+
+lint: venv
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .

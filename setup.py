@@ -16,6 +16,7 @@ HERE = Path(__file__).resolve().parent
 
 def source_commit() -> str:
     """HEAD of this checkout (with -dirty if changed), or '' when it is not a git checkout."""
+
     def git(*args: str) -> str:
         try:
             out = subprocess.run(["git", "-C", str(HERE), *args], capture_output=True, text=True, timeout=10)

@@ -73,11 +73,19 @@ def worker(n: int, repeats: int) -> dict:
     metrics, _, _ = evaluate(result, pair.ground_truth)
     med = {k: float(np.median(v)) for k, v in samples.items()}
     return {
-        "n": n, "repeats": repeats, "decode_s": decode_s, "preprocess_s": preprocess_s,
-        "median_s": med, "all_s": samples, "peak_rss_mb": peak_rss_mb(),
-        "kept_scores": result.scores is not None, "recall_at_1": metrics["recall_at_1"],
-        "auc_pr": metrics["auc_pr"], "n_unmatched": metrics["n_unmatched"],
-        "load_before": load_before, "load_average": list(os.getloadavg()),
+        "n": n,
+        "repeats": repeats,
+        "decode_s": decode_s,
+        "preprocess_s": preprocess_s,
+        "median_s": med,
+        "all_s": samples,
+        "peak_rss_mb": peak_rss_mb(),
+        "kept_scores": result.scores is not None,
+        "recall_at_1": metrics["recall_at_1"],
+        "auc_pr": metrics["auc_pr"],
+        "n_unmatched": metrics["n_unmatched"],
+        "load_before": load_before,
+        "load_average": list(os.getloadavg()),
     }
 
 
@@ -103,17 +111,18 @@ def kernels(n: int = 1000, repeats: int = 5) -> dict:
     def per_reference(block: int = 512, threads: int = 2):  # the kernel before issue 11
         out = np.empty((n, n), dtype=np.float32)
         for a in range(0, n, block):
-            rows = q2[a:a + block]
+            rows = q2[a : a + block]
             sums = np.empty((len(rows), n), dtype=np.int32)
 
             def work(j0, j1, rows=rows, sums=sums):
                 for j in range(j0, j1):
-                    dist, _ = cv2.batchDistance(rows, r2[j:j + 1], cv2.CV_32S, normType=cv2.NORM_L1, K=1)
+                    dist, _ = cv2.batchDistance(rows, r2[j : j + 1], cv2.CV_32S, normType=cv2.NORM_L1, K=1)
                     sums[:, j] = dist[:, 0]
+
             edges = np.linspace(0, n, threads + 1).astype(int)
             with ThreadPoolExecutor(threads) as pool:
                 list(pool.map(work, edges[:-1], edges[1:]))
-            out[a:a + block] = sums / pixels
+            out[a : a + block] = sums / pixels
         return out
 
     def absdiff_reduce(block: int = 64):
@@ -122,9 +131,9 @@ def kernels(n: int = 1000, repeats: int = 5) -> dict:
         for j in range(n):
             tiled = np.broadcast_to(r2[j], (block, q2.shape[1]))
             for a in range(0, n, block):
-                rows = q2[a:a + block]
-                d = cv2.absdiff(rows, np.ascontiguousarray(tiled[:len(rows)]), dst=diff[:len(rows)])
-                out[a:a + block, j] = cv2.reduce(d, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0] / pixels
+                rows = q2[a : a + block]
+                d = cv2.absdiff(rows, np.ascontiguousarray(tiled[: len(rows)]), dst=diff[: len(rows)])
+                out[a : a + block, j] = cv2.reduce(d, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S)[:, 0] / pixels
         return out
 
     def cdist():
@@ -136,8 +145,8 @@ def kernels(n: int = 1000, repeats: int = 5) -> dict:
         out = np.empty((n, n), dtype=np.float32)
         r16 = r2.astype(np.int16)
         for a in range(0, n, block):
-            diff = np.abs(q2[a:a + block, None, :].astype(np.int16) - r16[None])
-            out[a:a + block] = diff.sum(axis=2, dtype=np.int32) / pixels
+            diff = np.abs(q2[a : a + block, None, :].astype(np.int16) - r16[None])
+            out[a : a + block] = diff.sum(axis=2, dtype=np.int32) / pixels
         return out
 
     def bitplane_gemm():
@@ -147,16 +156,19 @@ def kernels(n: int = 1000, repeats: int = 5) -> dict:
         def planes(x):
             bits = (x[:, None, :] > levels[:-1, None]) * weights[:, None]
             return torch.from_numpy(bits.reshape(len(x), -1).astype(np.float32))
+
         a, b = planes(q2), planes(r2)
         inner = (a * a).sum(1)[:, None] + (b * b).sum(1)[None, :] - 2 * (a @ b.T)
         return (inner / q2.shape[1]).numpy()
 
     candidates = {
-        f"sad_matrix: OpenCV batchDistance L1, {_REF_BLOCK} references per call (now)":
-            lambda: sad_matrix(qry, ref),
+        f"sad_matrix: OpenCV batchDistance L1, {_REF_BLOCK} references per call (now)": lambda: sad_matrix(
+            qry, ref
+        ),
         "OpenCV batchDistance L1, 1 reference per call, 2 Python threads (before)": per_reference,
         "OpenCV absdiff + reduce": absdiff_reduce,
-        "torch.cdist p=1 float32": cdist, "numpy int16 blocks": int16_blocks,
+        "torch.cdist p=1 float32": cdist,
+        "numpy int16 blocks": int16_blocks,
         "bit-plane GEMM float32 (torch)": bitplane_gemm,
     }
     rows = {}
@@ -168,11 +180,20 @@ def kernels(n: int = 1000, repeats: int = 5) -> dict:
             start = time.perf_counter()
             fn()
             times.append(time.perf_counter() - start)
-        rows[name] = {"median_s": float(np.median(times)), "exact": bool(np.array_equal(out, truth)),
-                      "max_abs_error": float(np.abs(out - truth).max()),
-                      "ns_per_pair": float(np.median(times)) / (n * n) * 1e9}
-    return {"n": n, "pixels": int(q2.shape[1]), "repeats": repeats, "kernels": rows,
-            "load_before": load_before, "load_average": list(os.getloadavg())}
+        rows[name] = {
+            "median_s": float(np.median(times)),
+            "exact": bool(np.array_equal(out, truth)),
+            "max_abs_error": float(np.abs(out - truth).max()),
+            "ns_per_pair": float(np.median(times)) / (n * n) * 1e9,
+        }
+    return {
+        "n": n,
+        "pixels": int(q2.shape[1]),
+        "repeats": repeats,
+        "kernels": rows,
+        "load_before": load_before,
+        "load_average": list(os.getloadavg()),
+    }
 
 
 def machine() -> dict:
@@ -188,13 +209,21 @@ def machine() -> dict:
     except OSError:
         pass
     mem_gb = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
-    return {"cpu": cpu, "cores": os.cpu_count(), "memory_gb": round(mem_gb, 1),
-            "python": platform.python_version(), "numpy": np.__version__, "opencv": cv2.__version__,
-            "platform": platform.platform(), "date": time.strftime("%Y-%m-%d %H:%M:%S")}
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "memory_gb": round(mem_gb, 1),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "opencv": cv2.__version__,
+        "platform": platform.platform(),
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+    }
 
 
 def target_notes(rows: list[dict]) -> list[str]:
     """One line per target of issue 11: the figure, the target, met or by how much it missed."""
+
     def verdict(value: float, target: float, unit: str) -> str:
         return "met" if value <= target else f"missed by {value - target:.3g} {unit}"
 
@@ -202,52 +231,73 @@ def target_notes(rows: list[dict]) -> list[str]:
     for r in rows:
         m = r["median_s"]
         if r["n"] == 1000:
-            notes.append(f"N = 1000 after preprocessing: {m['match']:.3f} s, target <= {TARGET_1000_S} s: "
-                         + verdict(m["match"], TARGET_1000_S, "s"))
+            notes.append(
+                f"N = 1000 after preprocessing: {m['match']:.3f} s, target <= {TARGET_1000_S} s: "
+                + verdict(m["match"], TARGET_1000_S, "s")
+            )
         if r["n"] == 20000:
-            notes.append(f"N = 20000 difference matrix: {m['difference']:.2f} s, "
-                         f"target <= {TARGET_20000_DIFF_S} s: "
-                         + verdict(m["difference"], TARGET_20000_DIFF_S, "s"))
+            notes.append(
+                f"N = 20000 difference matrix: {m['difference']:.2f} s, "
+                f"target <= {TARGET_20000_DIFF_S} s: " + verdict(m["difference"], TARGET_20000_DIFF_S, "s")
+            )
         if r["n"] == 35768:
-            notes.append(f"N = 35768 after preprocessing: {m['match']:.1f} s, "
-                         f"target <= {TARGET_35768_S:.0f} s: " + verdict(m["match"], TARGET_35768_S, "s"))
+            notes.append(
+                f"N = 35768 after preprocessing: {m['match']:.1f} s, "
+                f"target <= {TARGET_35768_S:.0f} s: " + verdict(m["match"], TARGET_35768_S, "s")
+            )
         if r["n"] >= 20000:
-            notes.append(f"N = {r['n']} peak RSS: {r['peak_rss_mb']:.0f} MiB, target <= {TARGET_MB:.0f} MiB: "
-                         + verdict(r["peak_rss_mb"], TARGET_MB, "MiB"))
+            notes.append(
+                f"N = {r['n']} peak RSS: {r['peak_rss_mb']:.0f} MiB, target <= {TARGET_MB:.0f} MiB: "
+                + verdict(r["peak_rss_mb"], TARGET_MB, "MiB")
+            )
     return notes
 
 
-def write_report(rows: list[dict], command: str, kern: dict | None, before: dict | None = None,
-                 note: str = "") -> None:
+def write_report(
+    rows: list[dict], command: str, kern: dict | None, before: dict | None = None, note: str = ""
+) -> None:
     info = machine()
     out = ROOT / "reports"
     out.mkdir(exist_ok=True)
     notes = target_notes(rows)
     from vprbench.schema import report_document
 
-    results = {"rows": rows, "kernels": kern, "before": before,
-               "targets": {"n1000_after_preprocessing_s": TARGET_1000_S,
-                           "n20000_difference_s": TARGET_20000_DIFF_S,
-                           "n35768_after_preprocessing_s": TARGET_35768_S, "peak_rss_mb": TARGET_MB}}
-    data = report_document("seqslam_benchmark", command, results, machine=info,
-                           notes=([note] if note else []) + list(notes))
+    results = {
+        "rows": rows,
+        "kernels": kern,
+        "before": before,
+        "targets": {
+            "n1000_after_preprocessing_s": TARGET_1000_S,
+            "n20000_difference_s": TARGET_20000_DIFF_S,
+            "n35768_after_preprocessing_s": TARGET_35768_S,
+            "peak_rss_mb": TARGET_MB,
+        },
+    }
+    data = report_document(
+        "seqslam_benchmark", command, results, machine=info, notes=([note] if note else []) + list(notes)
+    )
     (out / "seqslam_benchmark.json").write_text(json.dumps(data, indent=2) + "\n")
     lines = [
-        "# SeqSLAM benchmark (synthetic traverses)", "",
+        "# SeqSLAM benchmark (synthetic traverses)",
+        "",
         f"Machine: {info['cpu']}, {info['cores']} cores, {info['memory_gb']} GiB; Python {info['python']}, "
-        f"numpy {info['numpy']}, OpenCV {info['opencv']}; {info['date']}.", "",
-        f"Command: `{command}`", "",
+        f"numpy {info['numpy']}, OpenCV {info['opencv']}; {info['date']}.",
+        "",
+        f"Command: `{command}`",
+        "",
         "`seqslam` with its defaults (OpenSeqSLAM's: 64x32 MATLAB lanczos3, 8x8 patch normalisation, "
         "exact SAD on bytes, R = 10, ds = 10, v = 0.8..1.2, Rwindow = 10) on `synthetic` with `n = N` "
         "(reference and query of N frames each). Each N ran in a fresh process; decode and "
         "preprocess were timed once (no cache), the match stage is the median of the repeats. "
         "*After preprocessing* = difference + enhance + search (the whole match stage). Peak RSS "
-        "is the process's, decoding included.", "",
+        "is the process's, decoding included.",
+        "",
         "*CPU s* is the process's CPU time for the match stage, *load* the 1-minute load average "
         "before and after the N (the machine is shared: a load above 2 means other work competed "
         "for its 2 cores and the wall times are inflated; two runs compare by wall time only at "
         "similar load, by CPU s better, since a program with more threads takes a larger share of a "
-        "busy machine).", "",
+        "busy machine).",
+        "",
         "| N | repeats | decode s | preprocess s | difference s | enhance s | search s | "
         "after preprocessing s | CPU s | load | peak RSS MiB | S kept | recall@1 |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
@@ -255,34 +305,49 @@ def write_report(rows: list[dict], command: str, kern: dict | None, before: dict
     for r in rows:
         m = r["median_s"]
         load = f"{r.get('load_before', r['load_average'])[0]:.1f} / {r['load_average'][0]:.1f}"
-        lines.append(f"| {r['n']} | {r['repeats']} | {r['decode_s']:.2f} | {r['preprocess_s']:.2f} | "
-                     f"{m['difference']:.3f} | {m['enhance']:.3f} | {m['search']:.3f} | {m['match']:.3f} | "
-                     f"{m['match_cpu']:.2f} | {load} | "
-                     f"{r['peak_rss_mb']:.0f} | {'yes' if r['kept_scores'] else 'no'} | "
-                     f"{r['recall_at_1']:.3f} |")
+        lines.append(
+            f"| {r['n']} | {r['repeats']} | {r['decode_s']:.2f} | {r['preprocess_s']:.2f} | "
+            f"{m['difference']:.3f} | {m['enhance']:.3f} | {m['search']:.3f} | {m['match']:.3f} | "
+            f"{m['match_cpu']:.2f} | {load} | "
+            f"{r['peak_rss_mb']:.0f} | {'yes' if r['kept_scores'] else 'no'} | "
+            f"{r['recall_at_1']:.3f} |"
+        )
     lines += ["", "Targets (2-core machine): " + "; ".join(notes) + ".", ""]
     if note:
         lines += [note, ""]
     if before:
-        lines += [f"Before: the code of {before.get('label', 'the previous run')}, on the same machine, for "
-                  "comparison:", "",
-                  "| N | difference s | enhance s | search s | after preprocessing s | CPU s | load | "
-                  "peak RSS MiB |", "|---|---|---|---|---|---|---|---|"]
+        lines += [
+            f"Before: the code of {before.get('label', 'the previous run')}, on the same machine, for "
+            "comparison:",
+            "",
+            "| N | difference s | enhance s | search s | after preprocessing s | CPU s | load | "
+            "peak RSS MiB |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
         for r in before["results"]:
             m = r["median_s"]
-            lines.append(f"| {r['n']} | {m['difference']:.3f} | {m['enhance']:.3f} | {m['search']:.3f} | "
-                         f"{m['match']:.3f} | {m['match_cpu']:.2f} | {r['load_average'][0]:.1f} | "
-                         f"{r['peak_rss_mb']:.0f} |")
+            lines.append(
+                f"| {r['n']} | {m['difference']:.3f} | {m['enhance']:.3f} | {m['search']:.3f} | "
+                f"{m['match']:.3f} | {m['match_cpu']:.2f} | {r['load_average'][0]:.1f} | "
+                f"{r['peak_rss_mb']:.0f} |"
+            )
         lines.append("")
     if kern:
-        lines += [f"## Exact SAD kernels, {kern['n']} x {kern['n']} frames of {kern['pixels']} pixels", "",
-                  f"Patch-normalised synthetic frames (uint8); median of {kern['repeats']} runs; "
-                  f"'exact' = bit-identical to `sad_matrix` with one thread (load "
-                  f"{kern.get('load_before', kern['load_average'])[0]:.1f} / {kern['load_average'][0]:.1f}).",
-                  "", "| kernel | seconds | ns per pair | exact | max abs error |", "|---|---|---|---|---|"]
+        lines += [
+            f"## Exact SAD kernels, {kern['n']} x {kern['n']} frames of {kern['pixels']} pixels",
+            "",
+            f"Patch-normalised synthetic frames (uint8); median of {kern['repeats']} runs; "
+            f"'exact' = bit-identical to `sad_matrix` with one thread (load "
+            f"{kern.get('load_before', kern['load_average'])[0]:.1f} / {kern['load_average'][0]:.1f}).",
+            "",
+            "| kernel | seconds | ns per pair | exact | max abs error |",
+            "|---|---|---|---|---|",
+        ]
         for name, k in kern["kernels"].items():
-            lines.append(f"| {name} | {k['median_s']:.3f} | {k.get('ns_per_pair', float('nan')):.0f} | "
-                         f"{'yes' if k['exact'] else 'no'} | {k['max_abs_error']:.2g} |")
+            lines.append(
+                f"| {name} | {k['median_s']:.3f} | {k.get('ns_per_pair', float('nan')):.0f} | "
+                f"{'yes' if k['exact'] else 'no'} | {k['max_abs_error']:.2g} |"
+            )
         lines.append("")
     (out / "seqslam_benchmark.md").write_text("\n".join(lines))
 
@@ -290,8 +355,13 @@ def write_report(rows: list[dict], command: str, kern: dict | None, before: dict
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[1000, 5000, 20000, 35768])
-    parser.add_argument("--repeats", type=int, nargs="+", default=None,
-                        help="repeats per size (one value for all, or one per size); default 7, 3, 3, 1")
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        nargs="+",
+        default=None,
+        help="repeats per size (one value for all, or one per size); default 7, 3, 3, 1",
+    )
     parser.add_argument("--no-kernels", action="store_true", help="skip the SAD kernel comparison")
     parser.add_argument("--before", help="a previous run's seqslam_benchmark.json to show beside this one")
     parser.add_argument("--before-label", default="the previous run", help="what --before ran")
@@ -310,20 +380,27 @@ def main() -> None:
         reps = reps * len(args.sizes)
     rows = []
     for n, rep in zip(args.sizes, reps):
-        proc = subprocess.run([sys.executable, __file__, "--worker", str(n), "--repeats", str(rep)],
-                              capture_output=True, text=True, check=False)
+        proc = subprocess.run(
+            [sys.executable, __file__, "--worker", str(n), "--repeats", str(rep)],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
         if proc.returncode != 0:
             sys.exit(f"benchmark for N={n} failed:\n{proc.stderr}")
         row = json.loads(proc.stdout.strip().splitlines()[-1])
         med = row["median_s"]
-        print(f"N={n}: difference {med['difference']:.3f} s, match {med['match']:.3f} s, "
-              f"peak RSS {row['peak_rss_mb']:.0f} MiB, load {row['load_average'][0]:.1f}",
-              flush=True)
+        print(
+            f"N={n}: difference {med['difference']:.3f} s, match {med['match']:.3f} s, "
+            f"peak RSS {row['peak_rss_mb']:.0f} MiB, load {row['load_average'][0]:.1f}",
+            flush=True,
+        )
         rows.append(row)
     kern = None
     if not args.no_kernels:
-        proc = subprocess.run([sys.executable, __file__, "--kernel-worker"], capture_output=True,
-                              text=True, check=False)
+        proc = subprocess.run(
+            [sys.executable, __file__, "--kernel-worker"], capture_output=True, text=True, check=False
+        )
         if proc.returncode != 0:
             sys.exit(f"kernel comparison failed:\n{proc.stderr}")
         kern = json.loads(proc.stdout.strip().splitlines()[-1])

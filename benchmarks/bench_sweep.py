@@ -26,19 +26,39 @@ from pathlib import Path
 
 PAIRS = [("summer", "fall"), ("summer", "winter"), ("fall", "winter")]
 METHODS = ["flynet+cann", "flynet+rnn"]
-QUALITY = ("auc_pr", "average_precision", "recall_at_1", "recall_at_5", "recall_at_10",
-           "recall_at_100_precision", "max_f1", "n_queries")
+QUALITY = (
+    "auc_pr",
+    "average_precision",
+    "recall_at_1",
+    "recall_at_5",
+    "recall_at_10",
+    "recall_at_100_precision",
+    "max_f1",
+    "n_queries",
+)
 
 
 def spec_text(seeds: str, methods: list[str], warmup_only: bool = False) -> str:
-    lines = ["[sweep]", f'name = "{"warm-up" if warmup_only else "bench"}"',
-             f'seeds = "{"0" if warmup_only else seeds}"', "repeats = 1", "warmup = 0", ""]
-    for m in (["flynet"] if warmup_only else methods):
+    lines = [
+        "[sweep]",
+        f'name = "{"warm-up" if warmup_only else "bench"}"',
+        f'seeds = "{"0" if warmup_only else seeds}"',
+        "repeats = 1",
+        "warmup = 0",
+        "",
+    ]
+    for m in ["flynet"] if warmup_only else methods:
         options = ["options = { epochs = 1 }"] if warmup_only else []
         lines += ["[[method]]", f'name = "{m}"', *options, ""]
     for ref, qry in PAIRS:
-        lines += ["[[pair]]", f'name = "{ref} → {qry}"', 'dataset = "nordland-100"',
-                  f'reference = "{ref}"', f'query = "{qry}"', ""]
+        lines += [
+            "[[pair]]",
+            f'name = "{ref} → {qry}"',
+            'dataset = "nordland-100"',
+            f'reference = "{ref}"',
+            f'query = "{qry}"',
+            "",
+        ]
     return "\n".join(lines)
 
 
@@ -49,8 +69,9 @@ def load() -> list[float]:
 def timed_sweep(exe: str, spec: Path, out: Path, extra: list[str], env: dict) -> dict:
     before = load()
     start = time.perf_counter()
-    proc = subprocess.run([exe, "sweep", str(spec), "--output", str(out), *extra], env=env,
-                          capture_output=True, text=True)
+    proc = subprocess.run(
+        [exe, "sweep", str(spec), "--output", str(out), *extra], env=env, capture_output=True, text=True
+    )
     wall = time.perf_counter() - start
     if proc.returncode != 0:
         sys.exit(f"sweep failed:\n{proc.stderr}\n{proc.stdout}")
@@ -58,10 +79,15 @@ def timed_sweep(exe: str, spec: Path, out: Path, extra: list[str], env: dict) ->
 
     results = pd.read_parquet(out / "results.parquet")
     per_cell = results[results.metric.isin(["extract_s", "match_s"])].groupby("key")["value"].sum()
-    return {"wall_s": wall, "cells": int(results["key"].nunique()), "load_before": before,
-            "load_after": load(),
-            "median_cell_s": float(per_cell.median()), "results": results,
-            "command": "vprbench sweep SPEC --output DIR " + " ".join(extra)}
+    return {
+        "wall_s": wall,
+        "cells": int(results["key"].nunique()),
+        "load_before": before,
+        "load_after": load(),
+        "median_cell_s": float(per_cell.median()),
+        "results": results,
+        "command": "vprbench sweep SPEC --output DIR " + " ".join(extra),
+    }
 
 
 def _spin(n: int) -> float:
@@ -108,8 +134,12 @@ def main() -> None:
         env = {**os.environ, "VPRBENCH_CACHE": str(tmp / "cache")}
         (tmp / "warm.toml").write_text(spec_text(args.seeds, METHODS, warmup_only=True))
         (tmp / "bench.toml").write_text(spec_text(args.seeds, METHODS))
-        subprocess.run([exe, "sweep", str(tmp / "warm.toml"), "--output", str(tmp / "warm")], env=env,
-                       check=True, capture_output=True)
+        subprocess.run(
+            [exe, "sweep", str(tmp / "warm.toml"), "--output", str(tmp / "warm")],
+            env=env,
+            check=True,
+            capture_output=True,
+        )
         uptime_before = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
         probe = free_cores_probe(args.workers)
         print(f"{args.workers} loops at once run {probe:.2f}x slower than one alone", flush=True)
@@ -138,72 +168,129 @@ def main() -> None:
     busy = max(r[k][0] for r in (seq, seq1, par) for k in ("load_before", "load_after"))
     loaded = busy > 0.5 * (cores or 1) + 0.5 or probe > 1.3
     verdict = "meets" if ratio <= 0.6 else "misses"
-    rows = [{"run": "sequential", "workers": 1, "cells": seq["cells"], "wall_s": round(seq["wall_s"], 2),
-             "median_cell_s": round(seq["median_cell_s"], 3), "timing_parallel": False,
-             "load_before": seq["load_before"], "load_after": seq["load_after"]},
-            {"run": "sequential, OMP/MKL/OpenBLAS threads = 1", "workers": 1, "cells": seq1["cells"],
-             "wall_s": round(seq1["wall_s"], 2), "median_cell_s": round(seq1["median_cell_s"], 3),
-             "timing_parallel": False, "load_before": seq1["load_before"], "load_after": seq1["load_after"]},
-            {"run": f"--workers {args.workers}", "workers": args.workers, "cells": par["cells"],
-             "wall_s": round(par["wall_s"], 2), "median_cell_s": round(par["median_cell_s"], 3),
-             "timing_parallel": True, "load_before": par["load_before"], "load_after": par["load_after"]}]
-    load_note = (f"The machine was loaded by other work (1-minute load average up to {busy:.1f} on "
-                 f"{cores} cores; free-core probe {probe:.2f}), so the wall times and their ratios are "
-                 "skewed; rerun on a quiet machine."
-                 if loaded else
-                 f"The machine was quiet (1-minute load average at most {busy:.1f} on {cores} cores).")
-    notes = [f"wall-time ratio (--workers {args.workers} / sequential): {ratio:.3f}; "
-             f"target <= 0.6: {verdict}",
-             f"against a sequential run with one BLAS/OpenMP/torch thread: {ratio1:.3f} (the parallel "
-             "gain alone, without the cost of oversubscribed threads)",
-             f"metrics identical between the two runs: {same}",
-             f"the parallel wall time includes starting and stopping the local Dask cluster "
-             f"({cluster_s:.1f} s measured apart); without it, against one thread: {ratio_cells:.3f}",
-             "median_cell_s of the parallel run is marked timing_parallel: its cells competed for cores",
-             load_note, f"{args.workers} pure-Python loops at once ran {probe:.2f}x slower than one alone "
-             "(1.0: as many free cores as workers)",
-             f"uptime before: {uptime_before}", f"uptime after: {uptime_after}"]
+    rows = [
+        {
+            "run": "sequential",
+            "workers": 1,
+            "cells": seq["cells"],
+            "wall_s": round(seq["wall_s"], 2),
+            "median_cell_s": round(seq["median_cell_s"], 3),
+            "timing_parallel": False,
+            "load_before": seq["load_before"],
+            "load_after": seq["load_after"],
+        },
+        {
+            "run": "sequential, OMP/MKL/OpenBLAS threads = 1",
+            "workers": 1,
+            "cells": seq1["cells"],
+            "wall_s": round(seq1["wall_s"], 2),
+            "median_cell_s": round(seq1["median_cell_s"], 3),
+            "timing_parallel": False,
+            "load_before": seq1["load_before"],
+            "load_after": seq1["load_after"],
+        },
+        {
+            "run": f"--workers {args.workers}",
+            "workers": args.workers,
+            "cells": par["cells"],
+            "wall_s": round(par["wall_s"], 2),
+            "median_cell_s": round(par["median_cell_s"], 3),
+            "timing_parallel": True,
+            "load_before": par["load_before"],
+            "load_after": par["load_after"],
+        },
+    ]
+    load_note = (
+        f"The machine was loaded by other work (1-minute load average up to {busy:.1f} on "
+        f"{cores} cores; free-core probe {probe:.2f}), so the wall times and their ratios are "
+        "skewed; rerun on a quiet machine."
+        if loaded
+        else f"The machine was quiet (1-minute load average at most {busy:.1f} on {cores} cores)."
+    )
+    notes = [
+        f"wall-time ratio (--workers {args.workers} / sequential): {ratio:.3f}; target <= 0.6: {verdict}",
+        f"against a sequential run with one BLAS/OpenMP/torch thread: {ratio1:.3f} (the parallel "
+        "gain alone, without the cost of oversubscribed threads)",
+        f"metrics identical between the two runs: {same}",
+        f"the parallel wall time includes starting and stopping the local Dask cluster "
+        f"({cluster_s:.1f} s measured apart); without it, against one thread: {ratio_cells:.3f}",
+        "median_cell_s of the parallel run is marked timing_parallel: its cells competed for cores",
+        load_note,
+        f"{args.workers} pure-Python loops at once ran {probe:.2f}x slower than one alone "
+        "(1.0: as many free cores as workers)",
+        f"uptime before: {uptime_before}",
+        f"uptime after: {uptime_after}",
+    ]
     command = f"python benchmarks/bench_sweep.py --workers {args.workers} --seeds {args.seeds}"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     p = provenance()
-    machine = {k: p.get(k) for k in ("cpu", "cpu_count", "platform", "python", "torch", "numpy", "vprbench",
-                                     "git_commit")}
-    doc = report_document("sweep_benchmark", command, {"ratio": round(ratio, 4), "target": 0.6,
-                                                      "ratio_vs_one_thread": round(ratio1, 4),
-                                                      "cluster_start_stop_s": round(cluster_s, 2),
-                                                      "free_cores_probe": round(probe, 3),
-                                                      "ratio_vs_one_thread_without_cluster_start":
-                                                          round(ratio_cells, 4),
-                                                      "identical_metrics": same, "runs": rows},
-                          machine=machine, notes=notes)
+    machine = {
+        k: p.get(k)
+        for k in ("cpu", "cpu_count", "platform", "python", "torch", "numpy", "vprbench", "git_commit")
+    }
+    doc = report_document(
+        "sweep_benchmark",
+        command,
+        {
+            "ratio": round(ratio, 4),
+            "target": 0.6,
+            "ratio_vs_one_thread": round(ratio1, 4),
+            "cluster_start_stop_s": round(cluster_s, 2),
+            "free_cores_probe": round(probe, 3),
+            "ratio_vs_one_thread_without_cluster_start": round(ratio_cells, 4),
+            "identical_metrics": same,
+            "runs": rows,
+        },
+        machine=machine,
+        notes=notes,
+    )
     (out / "sweep_benchmark.json").write_text(json.dumps(doc, indent=2) + "\n")
-    md = ["# Sweep benchmark: sequential vs a local Dask cluster", "",
-          f"A {seq['cells']}-cell sweep ({' and '.join(METHODS)} at paper defaults x nordland-100 "
-          f"{', '.join(f'{r} → {q}' for r, q in PAIRS)} x seeds {args.seeds}), run through the CLI into "
-          "fresh sweep folders after a warm-up that filled the image cache. Produced by:", "",
-          "```sh", command, "```", "",
-          "| run | workers | cells | wall s | median s per cell | load avg before | load avg after |",
-          "|---|---|---|---|---|---|---|"]
+    md = [
+        "# Sweep benchmark: sequential vs a local Dask cluster",
+        "",
+        f"A {seq['cells']}-cell sweep ({' and '.join(METHODS)} at paper defaults x nordland-100 "
+        f"{', '.join(f'{r} → {q}' for r, q in PAIRS)} x seeds {args.seeds}), run through the CLI into "
+        "fresh sweep folders after a warm-up that filled the image cache. Produced by:",
+        "",
+        "```sh",
+        command,
+        "```",
+        "",
+        "| run | workers | cells | wall s | median s per cell | load avg before | load avg after |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         mark = " ‡" if r["timing_parallel"] else ""
-        md.append(f"| {r['run']} | {r['workers']} | {r['cells']} | {r['wall_s']:.1f} | "
-                  f"{r['median_cell_s']:.3f}{mark} | {' / '.join(map(str, r['load_before']))} | "
-                  f"{' / '.join(map(str, r['load_after']))} |")
-    md += ["", f"**Wall-time ratio: {ratio:.3f}** (`--workers {args.workers}` / sequential; target <= 0.6 "
-           f"on 2 cores: {verdict}). Against the sequential run limited to one thread: {ratio1:.3f}, the "
-           "gain of running cells side by side alone: the rest of the first ratio is what unlimited "
-           "torch/OpenMP threads cost a sequential run when the cores are contended. Metrics identical "
-           f"in all three runs: {'yes' if same else 'NO'}.", "",
-           f"Starting and stopping the {args.workers}-worker local cluster takes {cluster_s:.1f} s (measured "
-           f"apart) and is inside the parallel wall time; without it the ratio against one thread is "
-           f"{ratio_cells:.3f}. The median cell computes for {seq1['median_cell_s']:.2f} s at one thread; "
-           "each worker also pays its own start-up (imports, plugins, the pair) on its first cell.", "",
-           "‡ timed while the cells ran two at once: each cell's own extract + match time competes for "
-           "cores and is not comparable with the sequential column.", "", load_note, "",
-           f"Free-core probe: {args.workers} pure-Python loops at once ran {probe:.2f}x slower than one "
-           f"alone (1.0 means {args.workers} free cores; 2.0 on 2 cores means other work held one).", "",
-           f"`uptime` before: `{uptime_before}`; after: `{uptime_after}`.", ""]
+        md.append(
+            f"| {r['run']} | {r['workers']} | {r['cells']} | {r['wall_s']:.1f} | "
+            f"{r['median_cell_s']:.3f}{mark} | {' / '.join(map(str, r['load_before']))} | "
+            f"{' / '.join(map(str, r['load_after']))} |"
+        )
+    md += [
+        "",
+        f"**Wall-time ratio: {ratio:.3f}** (`--workers {args.workers}` / sequential; target <= 0.6 "
+        f"on 2 cores: {verdict}). Against the sequential run limited to one thread: {ratio1:.3f}, the "
+        "gain of running cells side by side alone: the rest of the first ratio is what unlimited "
+        "torch/OpenMP threads cost a sequential run when the cores are contended. Metrics identical "
+        f"in all three runs: {'yes' if same else 'NO'}.",
+        "",
+        f"Starting and stopping the {args.workers}-worker local cluster takes {cluster_s:.1f} s (measured "
+        f"apart) and is inside the parallel wall time; without it the ratio against one thread is "
+        f"{ratio_cells:.3f}. The median cell computes for {seq1['median_cell_s']:.2f} s at one thread; "
+        "each worker also pays its own start-up (imports, plugins, the pair) on its first cell.",
+        "",
+        "‡ timed while the cells ran two at once: each cell's own extract + match time competes for "
+        "cores and is not comparable with the sequential column.",
+        "",
+        load_note,
+        "",
+        f"Free-core probe: {args.workers} pure-Python loops at once ran {probe:.2f}x slower than one "
+        f"alone (1.0 means {args.workers} free cores; 2.0 on 2 cores means other work held one).",
+        "",
+        f"`uptime` before: `{uptime_before}`; after: `{uptime_after}`.",
+        "",
+    ]
     (out / "sweep_benchmark.md").write_text("\n".join(md))
     print(f"ratio {ratio:.3f}; wrote {out / 'sweep_benchmark.md'}")
 

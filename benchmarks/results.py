@@ -23,9 +23,18 @@ METHODS = ["sad", "seqslam", "flynet", "flynet+seqslam", "flynet+rnn", "flynet+c
 def pairs(gardens: str) -> list[tuple[str, list[str]]]:
     gp = ["--dataset", "gardens-point", "--root", gardens]
     return [
-        ("nordland-100 summer → fall", ["--dataset", "nordland-100", "--reference", "summer", "--query", "fall"]),
-        ("nordland-100 summer → winter", ["--dataset", "nordland-100", "--reference", "summer", "--query", "winter"]),
-        ("gardens-point day_right → night_right", gp + ["--reference", "day_right", "--query", "night_right"]),
+        (
+            "nordland-100 summer → fall",
+            ["--dataset", "nordland-100", "--reference", "summer", "--query", "fall"],
+        ),
+        (
+            "nordland-100 summer → winter",
+            ["--dataset", "nordland-100", "--reference", "summer", "--query", "winter"],
+        ),
+        (
+            "gardens-point day_right → night_right",
+            gp + ["--reference", "day_right", "--query", "night_right"],
+        ),
         ("gardens-point day_left → night_right", gp + ["--reference", "day_left", "--query", "night_right"]),
         ("gardens-point day_left → day_right", gp + ["--reference", "day_left", "--query", "day_right"]),
     ]
@@ -42,8 +51,16 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for label, options in pairs(args.gardens):
             out = Path(tmp) / label.replace(" ", "_").replace("→", "to")
-            cmd = [exe, "compare", *sum((["--method", m] for m in args.methods), []), *options,
-                   "--warmup", "0", "--output", str(out)]
+            cmd = [
+                exe,
+                "compare",
+                *sum((["--method", m] for m in args.methods), []),
+                *options,
+                "--warmup",
+                "0",
+                "--output",
+                str(out),
+            ]
             shown = "vprbench " + " ".join(cmd[1:-2])
             commands.append(shown)
             print(shown, flush=True)
@@ -51,26 +68,45 @@ def main() -> None:
             for folder in sorted(p for p in out.iterdir() if (p / "metrics.json").is_file()):
                 m = json.loads((folder / "metrics.json").read_text())
                 results.setdefault(label, {})[m["method"]] = {
-                    k: m[k] for k in ("auc_pr", "recall_at_1", "recall_at_100_precision", "n_queries",
-                                      "n_unmatched")}
+                    k: m[k]
+                    for k in ("auc_pr", "recall_at_1", "recall_at_100_precision", "n_queries", "n_unmatched")
+                }
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     from vprbench.schema import report_document
 
-    (out_dir / "results.json").write_text(json.dumps(
-        report_document("results", "python benchmarks/results.py", results,
-                        notes=[f"ran: {c}" for c in commands]), indent=2) + "\n")
+    (out_dir / "results.json").write_text(
+        json.dumps(
+            report_document(
+                "results", "python benchmarks/results.py", results, notes=[f"ran: {c}" for c in commands]
+            ),
+            indent=2,
+        )
+        + "\n"
+    )
     labels = list(results)
-    lines = ["# Results: auc_pr / recall@1 / recall@100%precision", "",
-             "Each pair at its dataset's default tolerance (±2 frames); seed 0. Produced by "
-             "`python benchmarks/results.py`, which ran:", "", "```sh", *commands, "```", "",
-             "| method | " + " | ".join(labels) + " |", "|---" * (len(labels) + 1) + "|"]
+    lines = [
+        "# Results: auc_pr / recall@1 / recall@100%precision",
+        "",
+        "Each pair at its dataset's default tolerance (±2 frames); seed 0. Produced by "
+        "`python benchmarks/results.py`, which ran:",
+        "",
+        "```sh",
+        *commands,
+        "```",
+        "",
+        "| method | " + " | ".join(labels) + " |",
+        "|---" * (len(labels) + 1) + "|",
+    ]
     for method in args.methods:
         cells = []
         for label in labels:
             r = results[label].get(method)
-            cells.append("–" if r is None else
-                         f"{r['auc_pr']:.3f} / {r['recall_at_1']:.3f} / {r['recall_at_100_precision']:.3f}")
+            cells.append(
+                "–"
+                if r is None
+                else f"{r['auc_pr']:.3f} / {r['recall_at_1']:.3f} / {r['recall_at_100_precision']:.3f}"
+            )
         lines.append(f"| `{method}` | " + " | ".join(cells) + " |")
     (out_dir / "results.md").write_text("\n".join(lines) + "\n")
     print(f"wrote {out_dir / 'results.md'}")

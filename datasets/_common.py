@@ -27,8 +27,7 @@ def utm_zone(lon_deg: float) -> int:
     return int(math.floor((float(lon_deg) + 180.0) / 6.0)) % 60 + 1
 
 
-def latlon_to_utm(lat_deg: np.ndarray, lon_deg: np.ndarray, zone: int,
-                  south: bool = False) -> np.ndarray:
+def latlon_to_utm(lat_deg: np.ndarray, lon_deg: np.ndarray, zone: int, south: bool = False) -> np.ndarray:
     """WGS84 latitude/longitude (degrees) to UTM (easting, northing) metres in the given zone, N x 2.
 
     Pure numpy, Krueger's series to third order in n (Karney 2011): accurate to well under a
@@ -39,15 +38,15 @@ def latlon_to_utm(lat_deg: np.ndarray, lon_deg: np.ndarray, zone: int,
     lat = np.radians(np.asarray(lat_deg, dtype=np.float64))
     lon = np.radians(np.asarray(lon_deg, dtype=np.float64))
     n = _F / (2 - _F)
-    big_a = _A / (1 + n) * (1 + n ** 2 / 4 + n ** 4 / 64)
-    alpha = (n / 2 - 2 * n ** 2 / 3 + 5 * n ** 3 / 16, 13 * n ** 2 / 48 - 3 * n ** 3 / 5, 61 * n ** 3 / 240)
+    big_a = _A / (1 + n) * (1 + n**2 / 4 + n**4 / 64)
+    alpha = (n / 2 - 2 * n**2 / 3 + 5 * n**3 / 16, 13 * n**2 / 48 - 3 * n**3 / 5, 61 * n**3 / 240)
     lon0 = math.radians(zone * 6 - 183)
     c = 2 * math.sqrt(n) / (1 + n)
     sin_lat = np.sin(lat)
     t = np.sinh(np.arctanh(sin_lat) - c * np.arctanh(c * sin_lat))
     dlon = lon - lon0
     xi = np.arctan2(t, np.cos(dlon))
-    eta = np.arctanh(np.sin(dlon) / np.sqrt(1 + t ** 2))
+    eta = np.arctanh(np.sin(dlon) / np.sqrt(1 + t**2))
     east, north = eta.copy(), xi.copy()
     for j, a_j in enumerate(alpha, start=1):
         east += a_j * np.cos(2 * j * xi) * np.sinh(2 * j * eta)
@@ -69,11 +68,15 @@ class UTMGrid:
         lon = np.asarray(lon, dtype=np.float64)
         bad = ~(np.isfinite(lat) & np.isfinite(lon))
         if bad.any():
-            raise UserError(f"{where}: latitude/longitude {int(np.flatnonzero(bad)[0])} is not a number; "
-                            "fill in or remove that row")
+            raise UserError(
+                f"{where}: latitude/longitude {int(np.flatnonzero(bad)[0])} is not a number; "
+                "fill in or remove that row"
+            )
         if (np.abs(lat) > 90).any() or (np.abs(lon) > 180).any():
-            raise UserError(f"{where}: latitudes must lie in [-90, 90] and longitudes in [-180, 180] "
-                            "degrees; are the columns swapped or in metres?")
+            raise UserError(
+                f"{where}: latitudes must lie in [-90, 90] and longitudes in [-180, 180] "
+                "degrees; are the columns swapped or in metres?"
+            )
         if self.zone is None:
             self.zone = utm_zone(float(np.median(lon)))
             self.south = bool(np.median(lat) < 0)
@@ -82,8 +85,10 @@ class UTMGrid:
 
 # ---- image trees ----------------------------------------------------------------------------------
 
-def list_image_tree(folder: Path, role: str, strict: bool = False, recursive: bool = True,
-                    allowed: tuple[str, ...] = ()) -> list[Path]:
+
+def list_image_tree(
+    folder: Path, role: str, strict: bool = False, recursive: bool = True, allowed: tuple[str, ...] = ()
+) -> list[Path]:
     """Images under ``folder`` (in subfolders too when ``recursive``), natural order of relative paths.
 
     Non-image files are skipped with one warning, or refused with ``strict``; files named in
@@ -93,23 +98,31 @@ def list_image_tree(folder: Path, role: str, strict: bool = False, recursive: bo
         raise UserError(f"{role} folder {str(folder)!r} does not exist; give a folder of images")
     if not folder.is_dir():
         raise UserError(f"{role} {str(folder)!r} is a file; expected a folder of images")
-    files = [p for p in (folder.rglob("*") if recursive else folder.iterdir())
-             if p.is_file() and not p.name.startswith(".") and p.name not in allowed]
+    files = [
+        p
+        for p in (folder.rglob("*") if recursive else folder.iterdir())
+        if p.is_file() and not p.name.startswith(".") and p.name not in allowed
+    ]
     images = [p for p in files if p.suffix.lower() in IMAGE_SUFFIXES]
     others = sorted(str(p.relative_to(folder)) for p in files if p.suffix.lower() not in IMAGE_SUFFIXES)
     if others:
         listed = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
         if strict:
-            raise UserError(f"{role} folder {str(folder)!r} holds non-image files ({listed}); "
-                            "remove them or drop the strict option")
+            raise UserError(
+                f"{role} folder {str(folder)!r} holds non-image files ({listed}); "
+                "remove them or drop the strict option"
+            )
         warnings.warn(f"{role} folder {folder}: skipped {len(others)} non-image file(s): {listed}")
     if not images:
-        raise UserError(f"{role} folder {str(folder)!r} holds no images ({', '.join(IMAGE_SUFFIXES)}); "
-                        "point it at the folder that contains the frames")
+        raise UserError(
+            f"{role} folder {str(folder)!r} holds no images ({', '.join(IMAGE_SUFFIXES)}); "
+            "point it at the folder that contains the frames"
+        )
     return sorted(images, key=lambda p: natural_key(str(p.relative_to(folder))))
 
 
 # ---- example fixtures -----------------------------------------------------------------------------
+
 
 def place_image(place: int, variant: int = 0, size: tuple[int, int] = (32, 24), seed: int = 0) -> np.ndarray:
     """A tiny BGR image of ``place``: a seeded block pattern; ``variant`` > 0 changes its appearance
@@ -125,8 +138,14 @@ def place_image(place: int, variant: int = 0, size: tuple[int, int] = (32, 24), 
     return np.clip(image, 0, 255).astype(np.uint8)
 
 
-def write_images(folder: Path, names: Sequence[str], places: Sequence[int] | None = None,
-                 variant: int = 0, grey: bool = False, size: tuple[int, int] = (32, 24)) -> list[Path]:
+def write_images(
+    folder: Path,
+    names: Sequence[str],
+    places: Sequence[int] | None = None,
+    variant: int = 0,
+    grey: bool = False,
+    size: tuple[int, int] = (32, 24),
+) -> list[Path]:
     """Write one tiny image per name (place i for name i unless ``places`` says otherwise)."""
     import cv2
 
@@ -151,7 +170,9 @@ def read_csv_rows(path: Path, limit_bytes: int = 512 * 2**20) -> list[list[str]]
 
     try:
         if path.stat().st_size > limit_bytes:
-            raise UserError(f"{path} is larger than {limit_bytes // 2**20} MiB; is it really a positions file?")
+            raise UserError(
+                f"{path} is larger than {limit_bytes // 2**20} MiB; is it really a positions file?"
+            )
         data = path.read_bytes()
     except OSError as exc:
         raise UserError(f"cannot read {path}: {exc.strerror or exc}") from None
@@ -160,8 +181,10 @@ def read_csv_rows(path: Path, limit_bytes: int = 512 * 2**20) -> list[list[str]]
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise UserError(f"{path} is not UTF-8 text (byte {exc.start} cannot be read); save it as UTF-8, "
-                        "e.g. iconv -f latin1 -t utf-8") from None
+        raise UserError(
+            f"{path} is not UTF-8 text (byte {exc.start} cannot be read); save it as UTF-8, "
+            "e.g. iconv -f latin1 -t utf-8"
+        ) from None
     try:
         return list(csv.reader(io.StringIO(text, newline="")))
     except csv.Error as exc:

@@ -47,10 +47,16 @@ class Folders(Dataset):
     default_query = "query"
     default_tolerance = 25.0
     tolerance_unit = "metres"
-    options = {"positions": Option("positions.csv", "name of the positions file in each folder or the root"),
-               "strict": Option(False, "refuse a folder that holds non-image files instead of skipping them with a warning")}
-    needs = ("reference/ and query/ image folders with positions.csv (name,x,y metres or "
-             "name,lat,lon) in each folder or one ROOT/positions.csv naming folder/file")
+    options = {
+        "positions": Option("positions.csv", "name of the positions file in each folder or the root"),
+        "strict": Option(
+            False, "refuse a folder that holds non-image files instead of skipping them with a warning"
+        ),
+    }
+    needs = (
+        "reference/ and query/ image folders with positions.csv (name,x,y metres or "
+        "name,lat,lon) in each folder or one ROOT/positions.csv naming folder/file"
+    )
     root_folder = "folders"
 
     def setup_grid(self):
@@ -72,24 +78,31 @@ class Folders(Dataset):
         elif shared.is_file():
             csv_path, prefix = shared, f"{name}/"
         else:
-            raise UserError(f"folders: no positions for {name}/: expected {inside} or {shared} "
-                            "(a CSV name,x,y or name,lat,lon)")
-        files = list_image_tree(folder, role=f"folders {name}", strict=self.config["strict"],
-                                recursive=False, allowed=(csv_name,))
+            raise UserError(
+                f"folders: no positions for {name}/: expected {inside} or {shared} "
+                "(a CSV name,x,y or name,lat,lon)"
+            )
+        files = list_image_tree(
+            folder, role=f"folders {name}", strict=self.config["strict"], recursive=False, allowed=(csv_name,)
+        )
         table = read_positions(csv_path, self.setup_grid())
         positions = np.empty((len(files), 2))
         for i, path in enumerate(files):
             key = prefix + path.name
             if key not in table:
-                raise UserError(f"{csv_path}: no row for image {key!r} ({len(files)} images, "
-                                f"{len(table)} rows); add a row per image")
+                raise UserError(
+                    f"{csv_path}: no row for image {key!r} ({len(files)} images, "
+                    f"{len(table)} rows); add a row per image"
+                )
             positions[i] = table.pop(key)
         if prefix:
             table = {k: v for k, v in table.items() if k.startswith(prefix)}
         if table:
             extra = sorted(table)
-            warnings.warn(f"{csv_path}: ignored {len(extra)} row(s) for images not in {folder}: "
-                          f"{', '.join(extra[:3])}{' ...' if len(extra) > 3 else ''}")
+            warnings.warn(
+                f"{csv_path}: ignored {len(extra)} row(s) for images not in {folder}: "
+                f"{', '.join(extra[:3])}{' ...' if len(extra) > 3 else ''}"
+            )
         return Traverse(name=name, frames=[str(p) for p in files], positions=positions)
 
     @classmethod
@@ -133,8 +146,10 @@ def read_positions(path: Path, grid) -> dict[str, np.ndarray]:
     i_lat, i_lon = _column(header, LAT_NAMES), _column(header, LON_NAMES)
     geographic = i_x is None or i_y is None
     if i_name is None or (geographic and (i_lat is None or i_lon is None)):
-        raise UserError(f"{path}: header {','.join(header)!r} lacks the columns name,x,y (metres) or "
-                        "name,lat,lon (degrees)")
+        raise UserError(
+            f"{path}: header {','.join(header)!r} lacks the columns name,x,y (metres) or "
+            "name,lat,lon (degrees)"
+        )
     cols = (i_lat, i_lon) if geographic else (i_x, i_y)
     names, values = [], []
     for line_no, row in enumerate(rows[1:], start=2):
@@ -143,11 +158,15 @@ def read_positions(path: Path, grid) -> dict[str, np.ndarray]:
         try:
             a, b = (float(row[c]) for c in cols)
         except (ValueError, IndexError):
-            raise UserError(f"{path}:{line_no}: expected numbers in columns "
-                            f"{header[cols[0]]},{header[cols[1]]}, got {row}") from None
+            raise UserError(
+                f"{path}:{line_no}: expected numbers in columns "
+                f"{header[cols[0]]},{header[cols[1]]}, got {row}"
+            ) from None
         if not (np.isfinite(a) and np.isfinite(b)):
-            raise UserError(f"{path}:{line_no}: the position of {row[i_name]!r} is not a number ({a}, {b}); "
-                            "fill it in or remove the image")
+            raise UserError(
+                f"{path}:{line_no}: the position of {row[i_name]!r} is not a number ({a}, {b}); "
+                "fill it in or remove the image"
+            )
         names.append(row[i_name].strip())
         values.append((a, b))
     if len(set(names)) != len(names):

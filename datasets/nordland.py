@@ -68,14 +68,19 @@ class Nordland(Dataset):
     default_reference = "summer"
     default_query = "winter"
     default_tolerance = 20
-    options = {"start": Option(0, "first frame used", low=0),
-               "length": Option(1000, "frames used from start (0 = to the end)", low=0),
-               "step": Option(1, "use every step-th frame", low=1),
-               "strict": Option(False, "refuse a folder that holds non-image files instead of skipping them with a warning")}
-    needs = ("season folders spring/, summer/, fall/, winter/ (at least the two compared), each "
-             "with the same number of index-aligned frames")
+    options = {
+        "start": Option(0, "first frame used", low=0),
+        "length": Option(1000, "frames used from start (0 = to the end)", low=0),
+        "step": Option(1, "use every step-th frame", low=1),
+        "strict": Option(
+            False, "refuse a folder that holds non-image files instead of skipping them with a warning"
+        ),
+    }
+    needs = (
+        "season folders spring/, summer/, fall/, winter/ (at least the two compared), each "
+        "with the same number of index-aligned frames"
+    )
     root_folder = "nordland"
-
 
     @property
     def full_lengths(self) -> dict[str, int]:
@@ -86,15 +91,18 @@ class Nordland(Dataset):
         """Frame numbers chosen by start/length/step from a traverse of ``n_frames``."""
         start, length, step = self.config["start"], self.config["length"], self.config["step"]
         if start >= n_frames:
-            raise UserError(f"nordland: start={start}, but the traverses have {n_frames} frames "
-                            f"(0..{n_frames - 1}); choose a smaller start")
+            raise UserError(
+                f"nordland: start={start}, but the traverses have {n_frames} frames "
+                f"(0..{n_frames - 1}); choose a smaller start"
+            )
         if length == 0:
             return np.arange(start, n_frames, step)
         last = start + (length - 1) * step
         if last >= n_frames:
             raise UserError(
                 f"nordland: {length} places from frame {start} every {step} need frame {last}, but the "
-                f"traverses have {n_frames} frames; lower length, start or step (length=0: to the end)")
+                f"traverses have {n_frames} frames; lower length, start or step (length=0: to the end)"
+            )
         return np.arange(start, last + 1, step)
 
     def traverse(self, name: str) -> Traverse:
@@ -102,8 +110,10 @@ class Nordland(Dataset):
         folder = self.root / name
         if not folder.is_dir():
             present = [s for s in SEASONS if (self.root / s).is_dir()]
-            raise UserError(f"nordland: no folder {name}/ under {self.root} (found: "
-                            f"{', '.join(present) or 'none'}); {self.needs}")
+            raise UserError(
+                f"nordland: no folder {name}/ under {self.root} (found: "
+                f"{', '.join(present) or 'none'}); {self.needs}"
+            )
         full = Traverse.from_folder(folder, name=name, role=f"nordland {name}", strict=self.config["strict"])
         self.full_lengths[name] = len(full)
         return full.subset(self.selection(len(full)), name=name)
@@ -112,8 +122,10 @@ class Nordland(Dataset):
         lengths = {n: self.full_lengths[n] for n in (reference.name, query.name) if n in self.full_lengths}
         if len(set(lengths.values())) > 1:
             detail = ", ".join(f"{n}/ has {k}" for n, k in lengths.items())
-            raise UserError(f"nordland: seasons must be index-aligned with equal frame counts, but {detail}; "
-                            "give the complete season folders")
+            raise UserError(
+                f"nordland: seasons must be index-aligned with equal frame counts, but {detail}; "
+                "give the complete season folders"
+            )
         return super().ground_truth(reference, query, tolerance)
 
     @classmethod

@@ -24,13 +24,17 @@ PRESETS = {
 }
 POSITION_FILES = ("gps/ins.csv", "gps/gps.csv", "rtk.csv")
 #: Bayer pattern -> OpenCV conversion code name (OpenCV names a pattern by its second row)
-BAYER = {"gbrg": "COLOR_BayerGR2BGR", "rggb": "COLOR_BayerBG2BGR", "bggr": "COLOR_BayerRG2BGR",
-         "grbg": "COLOR_BayerGB2BGR"}
+BAYER = {
+    "gbrg": "COLOR_BayerGR2BGR",
+    "rggb": "COLOR_BayerBG2BGR",
+    "bggr": "COLOR_BayerRG2BGR",
+    "grbg": "COLOR_BayerGB2BGR",
+}
 
 
 @register_dataset
 class OxfordRobotCar(Dataset):
-    """Oxford RobotCar runs as downloaded: ``ROOT/<run>/stereo/centre/<timestamp>.png`` + ``ROOT/<run>/gps/ins.csv``.
+    """Oxford RobotCar runs as downloaded: ``ROOT/<run>/stereo/centre/<timestamp>.png`` + ``gps/ins.csv``.
 
     A traverse is one run folder, named by its run (``2014-12-16-18-44-24``) or by a preset of the
     FlyNet paper: ``overcast`` (reference) = ``2014-12-09-13-21-02``, ``day`` =
@@ -65,18 +69,26 @@ class OxfordRobotCar(Dataset):
     default_query = "night"
     default_tolerance = 50.0
     tolerance_unit = "metres"
-    options = {"camera": Option("stereo/centre", "camera folder inside each run"),
-               "positions": Option("auto", "position log inside each run (auto = gps/ins.csv, then the others)"),
-               "spacing": Option(0.0, "keep frames at least this many metres apart (0 = all)", low=0),
-               "start": Option(0, "first kept frame", low=0),
-               "length": Option(0, "kept frames from start (0 = to the end)", low=0),
-               "max_gap": Option(1.0, "largest time gap (s) bridged when interpolating positions",
-                                 low=1e-6, high=3600),
-               "bayer": Option("gbrg", "Bayer pattern of the raw images (none = already colour)",
-                               choices=(*BAYER, "none")),
-               "strict": Option(False, "refuse a folder that holds non-image files instead of skipping them with a warning")}
-    needs = ("a folder per run (e.g. 2014-12-09-13-21-02/) with stereo/centre/<timestamp>.png images "
-             "and gps/ins.csv, as the RobotCar downloads extract")
+    options = {
+        "camera": Option("stereo/centre", "camera folder inside each run"),
+        "positions": Option("auto", "position log inside each run (auto = gps/ins.csv, then the others)"),
+        "spacing": Option(0.0, "keep frames at least this many metres apart (0 = all)", low=0),
+        "start": Option(0, "first kept frame", low=0),
+        "length": Option(0, "kept frames from start (0 = to the end)", low=0),
+        "max_gap": Option(
+            1.0, "largest time gap (s) bridged when interpolating positions", low=1e-6, high=3600
+        ),
+        "bayer": Option(
+            "gbrg", "Bayer pattern of the raw images (none = already colour)", choices=(*BAYER, "none")
+        ),
+        "strict": Option(
+            False, "refuse a folder that holds non-image files instead of skipping them with a warning"
+        ),
+    }
+    needs = (
+        "a folder per run (e.g. 2014-12-09-13-21-02/) with stereo/centre/<timestamp>.png images "
+        "and gps/ins.csv, as the RobotCar downloads extract"
+    )
     root_folder = "oxford_robotcar"
 
     def setup_grid(self):
@@ -95,29 +107,39 @@ class OxfordRobotCar(Dataset):
         if name and "/" not in name and name not in (".", "..") and (self.root / name).is_dir():
             return
         runs = sorted(p.name for p in self.root.iterdir() if p.is_dir())
-        raise UserError(f"dataset {self.name!r} has no traverse {name!r}; choose a preset "
-                        f"({', '.join(PRESETS)}) or a run folder of {self.root}: {', '.join(runs) or '(none)'}")
+        raise UserError(
+            f"dataset {self.name!r} has no traverse {name!r}; choose a preset "
+            f"({', '.join(PRESETS)}) or a run folder of {self.root}: {', '.join(runs) or '(none)'}"
+        )
 
     def traverse(self, name: str) -> Traverse:
         self.check_traverse_name(name)
         run = self.run_folder(name)
         if not run.is_dir():
-            raise UserError(f"oxford-robotcar: traverse {name!r} is run {run.name}, not found under {self.root}; "
-                            f"extract that run there ({self.needs}) or name a run folder you have")
+            raise UserError(
+                f"oxford-robotcar: traverse {name!r} is run {run.name}, not found under {self.root}; "
+                f"extract that run there ({self.needs}) or name a run folder you have"
+            )
         full = self._full_traverse(name, run)
         keep = distance_subsample(full.positions, self.config["spacing"])
         start, length = self.config["start"], self.config["length"]
         if start >= len(keep):
-            raise UserError(f"oxford-robotcar {name}: start={start}, but only {len(keep)} frames are kept "
-                            f"(spacing={self.config['spacing']:g} m); choose a smaller start")
-        keep = keep[start:start + length] if length else keep[start:]
+            raise UserError(
+                f"oxford-robotcar {name}: start={start}, but only {len(keep)} frames are kept "
+                f"(spacing={self.config['spacing']:g} m); choose a smaller start"
+            )
+        keep = keep[start : start + length] if length else keep[start:]
         return full.subset(keep, name=name)
 
     def _full_traverse(self, name: str, run: Path) -> Traverse:
         from vprbench.datasets._common import list_image_tree
 
-        files = list_image_tree(run / self.config["camera"], role=f"oxford-robotcar {name} images",
-                                strict=self.config["strict"], recursive=False)
+        files = list_image_tree(
+            run / self.config["camera"],
+            role=f"oxford-robotcar {name} images",
+            strict=self.config["strict"],
+            recursive=False,
+        )
         stamps = image_timestamps(files)
         log = self._position_file(run)
         times, metres = read_position_log(log, self.setup_grid())
@@ -128,8 +150,14 @@ class OxfordRobotCar(Dataset):
             paths = [str(p) for p in files]
             loader = lambda i, _p=paths: demosaic(read_image(_p[i]), pattern)  # noqa: E731
             source_key = _files_key(paths, f"bayer={pattern}")
-        return Traverse(name=name, frames=[str(p) for p in files], loader=loader, positions=positions,
-                        timestamps=stamps / 1e6, source_key=source_key)
+        return Traverse(
+            name=name,
+            frames=[str(p) for p in files],
+            loader=loader,
+            positions=positions,
+            timestamps=stamps / 1e6,
+            source_key=source_key,
+        )
 
     def _position_file(self, run: Path) -> Path:
         choice = self.config["positions"]
@@ -137,8 +165,10 @@ class OxfordRobotCar(Dataset):
         for rel in candidates:
             if (run / rel).is_file():
                 return run / rel
-        raise UserError(f"oxford-robotcar: run {run.name} has no position log ({' or '.join(candidates)}); "
-                        "download the run's GPS/INS archive into it")
+        raise UserError(
+            f"oxford-robotcar: run {run.name} has no position log ({' or '.join(candidates)}); "
+            "download the run's GPS/INS archive into it"
+        )
 
     @classmethod
     def example(cls, workdir: Path) -> dict[str, Any]:
@@ -153,8 +183,10 @@ def image_timestamps(files: list[Path]) -> np.ndarray:
     """UNIX microseconds from ``<timestamp>.png`` file names (int64)."""
     bad = [p.name for p in files if not p.stem.isdigit()]
     if bad:
-        raise UserError(f"oxford-robotcar: image {bad[0]!r} is not named <timestamp>.png (UNIX microseconds), "
-                        f"as RobotCar's are ({len(bad)} such file(s)); remove or rename them")
+        raise UserError(
+            f"oxford-robotcar: image {bad[0]!r} is not named <timestamp>.png (UNIX microseconds), "
+            f"as RobotCar's are ({len(bad)} such file(s)); remove or rename them"
+        )
     return np.array([int(p.stem) for p in files], dtype=np.int64)
 
 
@@ -165,14 +197,20 @@ def read_position_log(path: Path, grid) -> tuple[np.ndarray, np.ndarray]:
     every = read_csv_rows(path)
     header = [h.strip().lower() for h in (every[0] if every else [])]
     rows = every[1:]
-    cols = {name: header.index(name) for name in ("timestamp", "easting", "northing", "latitude", "longitude")
-            if name in header}
+    cols = {
+        name: header.index(name)
+        for name in ("timestamp", "easting", "northing", "latitude", "longitude")
+        if name in header
+    }
     metric = "easting" in cols and "northing" in cols
     if "timestamp" not in cols or not (metric or ("latitude" in cols and "longitude" in cols)):
-        raise UserError(f"{path}: expected a header with timestamp and easting,northing or "
-                        f"latitude,longitude; got {','.join(header) or 'nothing'}")
-    wanted = [cols["timestamp"]] + ([cols["easting"], cols["northing"]] if metric
-                                    else [cols["latitude"], cols["longitude"]])
+        raise UserError(
+            f"{path}: expected a header with timestamp and easting,northing or "
+            f"latitude,longitude; got {','.join(header) or 'nothing'}"
+        )
+    wanted = [cols["timestamp"]] + (
+        [cols["easting"], cols["northing"]] if metric else [cols["latitude"], cols["longitude"]]
+    )
     values = np.full((len(rows), 3), np.nan)
     for i, row in enumerate(rows):
         try:
@@ -181,31 +219,35 @@ def read_position_log(path: Path, grid) -> tuple[np.ndarray, np.ndarray]:
             pass  # a missing row: the gap check decides whether an image needs it
     values = values[np.isfinite(values).all(axis=1)]
     if len(values) < 2:
-        raise UserError(f"{path}: fewer than two usable rows of timestamp and position; "
-                        "is the log complete?")
+        raise UserError(f"{path}: fewer than two usable rows of timestamp and position; is the log complete?")
     values = values[np.argsort(values[:, 0], kind="stable")]
     metres = values[:, 1:] if metric else grid.to_metres(values[:, 1], values[:, 2], str(path))
     return values[:, 0].astype(np.int64), np.asarray(metres, dtype=np.float64)
 
 
-def interpolate_positions(times: np.ndarray, metres: np.ndarray, stamps: np.ndarray, max_gap_s: float,
-                          where: str) -> np.ndarray:
+def interpolate_positions(
+    times: np.ndarray, metres: np.ndarray, stamps: np.ndarray, max_gap_s: float, where: str
+) -> np.ndarray:
     """Positions at ``stamps`` by linear interpolation; refuses stamps outside or in gaps of the log."""
     outside = (stamps < times[0]) | (stamps > times[-1])
     if outside.any():
         first = int(stamps[outside][0])
-        raise UserError(f"{where}: {int(outside.sum())} image(s) lie outside the log's time span "
-                        f"{times[0]}..{times[-1]} (first: {first}); use the log of this run or remove "
-                        "those images")
+        raise UserError(
+            f"{where}: {int(outside.sum())} image(s) lie outside the log's time span "
+            f"{times[0]}..{times[-1]} (first: {first}); use the log of this run or remove "
+            "those images"
+        )
     hi = np.clip(np.searchsorted(times, stamps, side="left"), 1, len(times) - 1)
     gap = (times[hi] - times[hi - 1]) / 1e6
     exact = times[hi - 1] == stamps
     bad = (gap > max_gap_s) & ~exact & (times[hi] != stamps)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        raise UserError(f"{where}: rows are missing around image {int(stamps[i])}: the log has a "
-                        f"{gap[i]:.2f} s gap there ({int(bad.sum())} image(s) in gaps over "
-                        f"max_gap={max_gap_s:g} s); use a complete log or raise max_gap")
+        raise UserError(
+            f"{where}: rows are missing around image {int(stamps[i])}: the log has a "
+            f"{gap[i]:.2f} s gap there ({int(bad.sum())} image(s) in gaps over "
+            f"max_gap={max_gap_s:g} s); use a complete log or raise max_gap"
+        )
     t = stamps.astype(np.float64)
     return np.stack([np.interp(t, times.astype(np.float64), metres[:, k]) for k in (0, 1)], axis=1)
 
@@ -255,5 +297,7 @@ def write_example_run(run: Path, t0_us: int, offset_m: float, variant: int, n: i
     with open(run / "gps" / "ins.csv", "w", newline="") as fh:
         out = csv.writer(fh)
         out.writerow(["timestamp", "ins_status", "northing", "easting", "utm_zone"])
-        out.writerows([int(t), "INS_SOLUTION_GOOD", f"{no:.3f}", f"{e:.3f}", "30U"]
-                      for t, e, no in zip(log_t, east, north))
+        out.writerows(
+            [int(t), "INS_SOLUTION_GOOD", f"{no:.3f}", f"{e:.3f}", "30U"]
+            for t, e, no in zip(log_t, east, north)
+        )

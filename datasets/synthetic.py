@@ -43,15 +43,18 @@ class Synthetic(Dataset):
     default_query = "query"
     default_tolerance = 2.0
     tolerance_unit = "metres"
-    options = {"n": Option(200, "places on the route (1 m apart)", low=2, high=1_000_000),
-               "seed": Option(0, "seed of the world, the query's speed and its changes (--seed sets it)",
-                              low=0, high=2**32 - 1),
-               "width": Option(128, "frame width in pixels", low=8, high=2048),
-               "height": Option(64, "frame height in pixels", low=8, high=2048),
-               "speed_jitter": Option(0.2, "relative variation of the query's speed", low=0, high=0.99),
-               "shift": Option(2.0, "largest lateral shift of the query camera (world columns)", low=0, high=64),
-               "change": Option(1.6, "strength of the query world's changes (0 = none)", low=0, high=100),
-               "noise": Option(10.0, "grey-level noise of the query camera (std)", low=0, high=255)}
+    options = {
+        "n": Option(200, "places on the route (1 m apart)", low=2, high=1_000_000),
+        "seed": Option(
+            0, "seed of the world, the query's speed and its changes (--seed sets it)", low=0, high=2**32 - 1
+        ),
+        "width": Option(128, "frame width in pixels", low=8, high=2048),
+        "height": Option(64, "frame height in pixels", low=8, high=2048),
+        "speed_jitter": Option(0.2, "relative variation of the query's speed", low=0, high=0.99),
+        "shift": Option(2.0, "largest lateral shift of the query camera (world columns)", low=0, high=64),
+        "change": Option(1.6, "strength of the query world's changes (0 = none)", low=0, high=100),
+        "noise": Option(10.0, "grey-level noise of the query camera (std)", low=0, high=255),
+    }
 
     @classmethod
     def example(cls, workdir) -> dict:
@@ -91,9 +94,15 @@ class Synthetic(Dataset):
             def loader(i: int) -> np.ndarray:
                 frame = render(self.query_world, pos[i, 0], pos[i, 1], c["width"], c["height"])
                 return change_appearance(frame, light[i], c["change"], c["noise"], seed=(c["seed"], 3, i))
+
         frames = [f"{key}/{i}" for i in range(c["n"])]
-        return Traverse(name=name, frames=frames, loader=loader,
-                        positions=np.stack([pos[:, 0], np.zeros(len(pos))], axis=1), source_key=key)
+        return Traverse(
+            name=name,
+            frames=frames,
+            loader=loader,
+            positions=np.stack([pos[:, 0], np.zeros(len(pos))], axis=1),
+            source_key=key,
+        )
 
 
 def smooth_noise(rng: np.random.Generator, n: int, period: int) -> np.ndarray:
@@ -120,11 +129,11 @@ def make_world(n_places: int, seed: int) -> np.ndarray:
     tops = rng.integers(2, WORLD_ROWS // 2 + 3, n_blocks)
     levels = rng.uniform(-90, 90, n_blocks)
     for s, w, t, v in zip(starts, widths, tops, levels):
-        world[t:WORLD_ROWS - 4, s:s + w] += v
+        world[t : WORLD_ROWS - 4, s : s + w] += v
     # poles
     for s in rng.integers(0, cols, max(1, cols // 30)):
-        world[1:WORLD_ROWS - 3, s] -= 100
-    world[WORLD_ROWS - 4:, :] = world[WORLD_ROWS - 4:, :] * 0.3 + 60  # road
+        world[1 : WORLD_ROWS - 3, s] -= 100
+    world[WORLD_ROWS - 4 :, :] = world[WORLD_ROWS - 4 :, :] * 0.3 + 60  # road
     world += 128
     return np.clip(world, 0, 255).astype(np.uint8)
 
@@ -142,12 +151,18 @@ def change_world(world: np.ndarray, seed: int, change: float) -> np.ndarray:
     along = np.stack([np.interp(np.arange(cols) / 6, np.arange(coarse.shape[1]), r) for r in coarse])
     out += change * 55.0 * _upsample_rows(along, np.arange(rows) / 4.0)
     n_blocks = max(1, cols // 30)
-    for s, w, t, v in zip(rng.integers(0, cols, n_blocks), rng.integers(4, 16, n_blocks),
-                          rng.integers(2, rows // 2 + 3, n_blocks), rng.uniform(-80, 80, n_blocks)):
-        out[t:rows - 4, s:s + w] += change * v
+    for s, w, t, v in zip(
+        rng.integers(0, cols, n_blocks),
+        rng.integers(4, 16, n_blocks),
+        rng.integers(2, rows // 2 + 3, n_blocks),
+        rng.uniform(-80, 80, n_blocks),
+    ):
+        out[t : rows - 4, s : s + w] += change * v
     n_cars = max(1, cols // 40)
-    for s, w, v in zip(rng.integers(0, cols, n_cars), rng.integers(4, 9, n_cars), rng.uniform(-90, 90, n_cars)):
-        out[rows - 7:rows - 3, s:s + w] = 128 + change * v
+    for s, w, v in zip(
+        rng.integers(0, cols, n_cars), rng.integers(4, 9, n_cars), rng.uniform(-90, 90, n_cars)
+    ):
+        out[rows - 7 : rows - 3, s : s + w] = 128 + change * v
     return np.clip(out, 0, 255).astype(np.uint8)
 
 
@@ -167,19 +182,21 @@ def render(world: np.ndarray, along_m: float, lateral: float, width: int, height
     x0 = along_m * COLS_PER_M + 4 + lateral
     # sub-pixel crop of the view window, then upsample
     matrix = np.array([[1.0, 0.0, -x0], [0.0, 1.0, 0.0]], dtype=np.float32)
-    crop = cv2.warpAffine(world, matrix, (VIEW, WORLD_ROWS), flags=cv2.INTER_LINEAR,
-                          borderMode=cv2.BORDER_REFLECT)
+    crop = cv2.warpAffine(
+        world, matrix, (VIEW, WORLD_ROWS), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT
+    )
     return cv2.resize(crop, (width, height), interpolation=cv2.INTER_CUBIC)
 
 
-def change_appearance(frame: np.ndarray, light: float, change: float, noise: float,
-                      seed: tuple) -> np.ndarray:
+def change_appearance(
+    frame: np.ndarray, light: float, change: float, noise: float, seed: tuple
+) -> np.ndarray:
     """Night-like change: darker, less contrast, gamma, blur and noise (0 = no change)."""
     import cv2
 
     img = frame.astype(np.float32) / 255.0
     gamma = 1.0 + 0.8 * change
-    img = img ** gamma
+    img = img**gamma
     img = 0.5 + (img - 0.5) * (1.0 - 0.35 * change)
     img = img * light * (1.0 - 0.3 * change)
     if change > 0:

@@ -14,7 +14,6 @@ from vprbench.options import Option
 from vprbench.registry import register_dataset
 from vprbench.traverse import Traverse
 
-
 #: a plain ASCII decimal number (no "1_0", "inf", "nan", spaces or Unicode digits)
 _NUMBER = re.compile(r"[+-]?[0-9]+(\.[0-9]*)?([eE][+-]?[0-9]{1,3})?")
 
@@ -27,11 +26,14 @@ def parse_utm_name(name: str) -> tuple[float, float]:
             raise ValueError
         east, north = float(fields[1]), float(fields[2])
     except ValueError:
-        raise UserError(f"image name {name!r} is not @UTM_east@UTM_north@...@.jpg (e.g. "
-                        "@0543256.96@4178749.25@10@S@...@.jpg); rename it or move it out of the folder") \
-            from None
+        raise UserError(
+            f"image name {name!r} is not @UTM_east@UTM_north@...@.jpg (e.g. "
+            "@0543256.96@4178749.25@10@S@...@.jpg); rename it or move it out of the folder"
+        ) from None
     if not (np.isfinite(east) and np.isfinite(north)):
-        raise UserError(f"image name {name!r}: UTM coordinates must be numbers, got {fields[1]!r}, {fields[2]!r}")
+        raise UserError(
+            f"image name {name!r}: UTM coordinates must be numbers, got {fields[1]!r}, {fields[2]!r}"
+        )
     return east, north
 
 
@@ -56,8 +58,12 @@ class UTMFolders(Dataset):
     default_query = "queries"
     default_tolerance = 25.0
     tolerance_unit = "metres"
-    options = {"split": Option("test", "images/<split>/ subfolder used when the traverses are not at the root"),
-               "strict": Option(False, "refuse a folder that holds non-image files instead of skipping them with a warning")}
+    options = {
+        "split": Option("test", "images/<split>/ subfolder used when the traverses are not at the root"),
+        "strict": Option(
+            False, "refuse a folder that holds non-image files instead of skipping them with a warning"
+        ),
+    }
     needs = "database/ and queries/ of @UTM_east@UTM_north@...@.jpg images (or images/<split>/...)"
     root_folder = "utm"
 
@@ -76,9 +82,11 @@ class UTMFolders(Dataset):
         seen: dict[str, Path] = {}
         for path in files:
             if path.name in seen:
-                raise UserError(f"utm-folders {name}: {path.name!r} appears twice "
-                                f"({seen[path.name].relative_to(folder)} and {path.relative_to(folder)}); "
-                                "remove the duplicate")
+                raise UserError(
+                    f"utm-folders {name}: {path.name!r} appears twice "
+                    f"({seen[path.name].relative_to(folder)} and {path.relative_to(folder)}); "
+                    "remove the duplicate"
+                )
             seen[path.name] = path
         positions = np.array([parse_utm_name(p.name) for p in files], dtype=np.float64)
         return Traverse(name=name, frames=[str(p) for p in files], positions=positions)
@@ -91,6 +99,9 @@ class UTMFolders(Dataset):
         root = workdir / "utm_folders"
         e0, n0 = 543256.0, 4178749.0
         write_images(root / "database", [f"@{e0 + 10 * i:.2f}@{n0:.2f}@10@S@@@@@@@@.jpg" for i in range(8)])
-        write_images(root / "queries", [f"@{e0 + 10 * i + 2:.2f}@{n0 + 1:.2f}@10@S@@@@@@@@.jpg"
-                                        for i in range(8)], variant=1)
+        write_images(
+            root / "queries",
+            [f"@{e0 + 10 * i + 2:.2f}@{n0 + 1:.2f}@10@S@@@@@@@@.jpg" for i in range(8)],
+            variant=1,
+        )
         return {"root": root}

@@ -50,17 +50,24 @@ class VPRTutorialFormat(Dataset):
     default_query = "query"
     default_tolerance = 0
     tolerance_unit = "file"
-    options = {"gt_file": Option("GT.npz", "ground-truth file in the root (GThard/GTsoft)"),
-               "soft": Option("off", "how soft ground truth counts", choices=tuple(SOFT_MODES)),
-               "strict": Option(False, "refuse a folder that holds non-image files instead of skipping them with a warning")}
-    needs = ("two image folders (reference/ and query/ unless named) and GT.npz with GThard and "
-             "GTsoft [references x queries], or GThard.npy (+ GTsoft.npy)")
+    options = {
+        "gt_file": Option("GT.npz", "ground-truth file in the root (GThard/GTsoft)"),
+        "soft": Option("off", "how soft ground truth counts", choices=tuple(SOFT_MODES)),
+        "strict": Option(
+            False, "refuse a folder that holds non-image files instead of skipping them with a warning"
+        ),
+    }
+    needs = (
+        "two image folders (reference/ and query/ unless named) and GT.npz with GThard and "
+        "GTsoft [references x queries], or GThard.npy (+ GTsoft.npy)"
+    )
     root_folder = "vpr_tutorial"
 
     def traverse(self, name: str) -> Traverse:
         self.check_traverse_name(name)
-        return Traverse.from_folder(self.root / name, name=name, role=f"vpr-tutorial-format {name}",
-                                    strict=self.config["strict"])
+        return Traverse.from_folder(
+            self.root / name, name=name, role=f"vpr-tutorial-format {name}", strict=self.config["strict"]
+        )
 
     def matrices(self, n_query: int, n_ref: int) -> tuple[np.ndarray, np.ndarray | None, str]:
         """(GThard, GTsoft or None, where from), read with the strict readers of vprbench.gtfiles."""
@@ -74,40 +81,50 @@ class VPRTutorialFormat(Dataset):
             if need_soft:
                 key, soft = read_npz_matrix(npz, n_query, n_ref, soft=True)
                 if key != "GTsoft":
-                    raise UserError(f"{npz} has no GTsoft, which soft={self.config['soft']} needs; "
-                                    "add it or use soft=off")
+                    raise UserError(
+                        f"{npz} has no GTsoft, which soft={self.config['soft']} needs; add it or use soft=off"
+                    )
             return hard, soft, npz.name
         hard, soft = self.root / "GThard.npy", self.root / "GTsoft.npy"
         if not hard.is_file():
-            raise UserError(f"vpr-tutorial-format: neither {npz.name} nor GThard.npy in {self.root}; "
-                            f"{self.needs}")
+            raise UserError(
+                f"vpr-tutorial-format: neither {npz.name} nor GThard.npy in {self.root}; {self.needs}"
+            )
         if need_soft and not soft.is_file():
-            raise UserError(f"vpr-tutorial-format: soft={self.config['soft']} needs GTsoft.npy beside "
-                            f"{hard.name} in {self.root}; add it or use soft=off")
+            raise UserError(
+                f"vpr-tutorial-format: soft={self.config['soft']} needs GTsoft.npy beside "
+                f"{hard.name} in {self.root}; add it or use soft=off"
+            )
         matrices = [read_plain_npy(p, n_query, n_ref) for p in ((hard, soft) if need_soft else (hard,))]
         if any(m.ndim != 2 for m in matrices):
-            raise UserError(f"vpr-tutorial-format: {hard.name}/{soft.name} must be boolean matrices "
-                            f"(references x queries), not index vectors")
+            raise UserError(
+                f"vpr-tutorial-format: {hard.name}/{soft.name} must be boolean matrices "
+                f"(references x queries), not index vectors"
+            )
         return matrices[0], matrices[1] if need_soft else None, "GThard.npy"
 
     def ground_truth(self, reference: Traverse, query: Traverse, tolerance: float) -> GroundTruth:
         if tolerance:
-            warnings.warn(f"{self.name}: --tolerance {tolerance:g} is ignored; the tolerance is in the "
-                          "ground-truth file")
+            warnings.warn(
+                f"{self.name}: --tolerance {tolerance:g} is ignored; the tolerance is in the "
+                "ground-truth file"
+            )
         n_q, n_r = len(query), len(reference)
         hard, soft, source = self.matrices(n_q, n_r)
         mode = self.config["soft"]
         if mode == "correct":
             hard, soft = _as_bool(hard, "GThard"), _as_bool(soft, "GTsoft")
             if hard.shape != soft.shape:
-                raise UserError(f"{source}: GThard is {hard.shape} but GTsoft {soft.shape}; "
-                                "they must have the same shape")
+                raise UserError(
+                    f"{source}: GThard is {hard.shape} but GTsoft {soft.shape}; they must have the same shape"
+                )
             return GroundTruth.from_matrix(hard | soft, n_q, n_r, f"{source}: GTsoft as correct")
         gt = GroundTruth.from_matrix(hard, n_q, n_r, f"{source}: GThard")
         if mode == "ignore":
             ignore = GroundTruth.from_matrix(soft, n_q, n_r, "GTsoft")
-            gt = GroundTruth(gt.indptr, gt.indices, gt.n_ref, f"{source}: GThard, soft-only ignored",
-                             ignore=ignore)
+            gt = GroundTruth(
+                gt.indptr, gt.indices, gt.n_ref, f"{source}: GThard, soft-only ignored", ignore=ignore
+            )
         return gt
 
     @classmethod
@@ -119,8 +136,9 @@ class VPRTutorialFormat(Dataset):
         write_images(root / "reference", [f"{i:03d}.jpg" for i in range(8)])
         write_images(root / "query", [f"{i:03d}.jpg" for i in range(8)], variant=1)
         idx = np.arange(8)
-        np.savez(root / "GT.npz", GThard=np.eye(8, dtype=bool),
-                 GTsoft=np.abs(idx[:, None] - idx[None, :]) <= 2)
+        np.savez(
+            root / "GT.npz", GThard=np.eye(8, dtype=bool), GTsoft=np.abs(idx[:, None] - idx[None, :]) <= 2
+        )
         return {"root": root}
 
 
@@ -129,4 +147,3 @@ def _as_bool(matrix: np.ndarray, source: str) -> np.ndarray:
     if m.dtype != bool and not np.isin(m, (0, 1)).all():
         raise UserError(f"{source}: ground-truth matrix must be boolean (0/1), got values of {m.dtype}")
     return m.astype(bool)
-

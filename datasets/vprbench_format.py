@@ -20,7 +20,7 @@ GT_FILE = "ground_truth_new.npy"
 
 @register_dataset
 class VPRBenchFormat(Dataset):
-    """A dataset folder as VPR-Bench ships them: ``ROOT/ref/``, ``ROOT/query/``, ``ROOT/ground_truth_new.npy``.
+    """A dataset folder as VPR-Bench ships it: ``ROOT/ref/``, ``ROOT/query/``, ``ROOT/ground_truth_new.npy``.
 
     Images are sorted naturally (VPR-Bench's ``0000000.jpg``, ... sort the same way). The ground
     truth is VPR-Bench's pickled object array of rows ``[query_index, [reference indices]]``, so the
@@ -41,24 +41,30 @@ class VPRBenchFormat(Dataset):
     default_query = "query"
     default_tolerance = 0
     tolerance_unit = "file"
-    options = {"gt_file": Option(GT_FILE, "ground-truth file in the root"),
-               "strict": Option(False, "refuse a folder that holds non-image files instead of skipping them with a warning")}
+    options = {
+        "gt_file": Option(GT_FILE, "ground-truth file in the root"),
+        "strict": Option(
+            False, "refuse a folder that holds non-image files instead of skipping them with a warning"
+        ),
+    }
     needs = f"a VPR-Bench dataset folder: ref/ and query/ of images and {GT_FILE}"
     root_folder = "vprbench"
 
     def traverse(self, name: str) -> Traverse:
         self.check_traverse_name(name)
-        return Traverse.from_folder(self.root / name, name=name, role=f"vprbench-format {name}",
-                                    strict=self.config["strict"])
+        return Traverse.from_folder(
+            self.root / name, name=name, role=f"vprbench-format {name}", strict=self.config["strict"]
+        )
 
     def ground_truth(self, reference: Traverse, query: Traverse, tolerance: float) -> GroundTruth:
         if tolerance:
-            warnings.warn(f"{self.name}: --tolerance {tolerance:g} is ignored; the tolerance is in the "
-                          "ground-truth file")
+            warnings.warn(
+                f"{self.name}: --tolerance {tolerance:g} is ignored; the tolerance is in the "
+                "ground-truth file"
+            )
         path = self.root / self.config["gt_file"]
         if not path.is_file():
-            raise UserError(f"vprbench-format: no ground-truth file {path.name} in {self.root}; "
-                            f"{self.needs}")
+            raise UserError(f"vprbench-format: no ground-truth file {path.name} in {self.root}; {self.needs}")
         return load_vprbench_ground_truth(path, len(query), len(reference))
 
     @classmethod
@@ -89,11 +95,14 @@ def load_vprbench_ground_truth(path: Path, n_query: int, n_ref: int) -> GroundTr
         raise UserError(
             f"{path.name}: every reference of query {q} ({min(raw[q])}..{max(raw[q])}) lies outside the "
             f"reference traverse (0..{n_ref - 1}): the file refers to images that do not exist; "
-            "give the ground truth of this folder")
+            "give the ground truth of this folder"
+        )
     dropped = sum(len(refs) for refs in raw) - int(kept.sum())
     if dropped:
-        warnings.warn(f"{path.name}: dropped {dropped} reference index(es) past the ends of the "
-                      f"{n_ref}-image reference traverse (VPR-Bench pads its tolerance band)")
+        warnings.warn(
+            f"{path.name}: dropped {dropped} reference index(es) past the ends of the "
+            f"{n_ref}-image reference traverse (VPR-Bench pads its tolerance band)"
+        )
     return gt
 
 

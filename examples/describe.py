@@ -37,7 +37,9 @@ def folder_images(folder: str) -> list[Path]:
 
 if __name__ == "__main__":
     if sys.argv[1] == "--list":
-        paths = [Path(line) for line in Path(sys.argv[2]).read_text(encoding="utf-8").split("\n") if line.strip()]
+        paths = [
+            Path(line) for line in Path(sys.argv[2]).read_text(encoding="utf-8").split("\n") if line.strip()
+        ]
         np.save(sys.argv[3], describe(paths))
     else:
         np.save("ref.npy", describe(folder_images(sys.argv[1])))

@@ -53,8 +53,10 @@ class CNN(Method):
     def check_config(self) -> None:
         o = self.opts
         if o.weights and not Path(o.weights).is_file():  # an empty one fails in setup
-            raise UserError(f"cnn: weights file {o.weights!r} (option 'weights') does not exist; "
-                            f"give a local torchvision {o.arch} state_dict (.pth)")
+            raise UserError(
+                f"cnn: weights file {o.weights!r} (option 'weights') does not exist; "
+                f"give a local torchvision {o.arch} state_dict (.pth)"
+            )
         backbones.check_layer(o.arch, o.layer)
 
     @functools.cached_property
@@ -73,8 +75,10 @@ class CNN(Method):
 
         o = self.opts
         with self.timer("network"):
-            feats = [torch.nn.functional.normalize(backbones.pool(m, o.pool, o.gem_p), dim=1).cpu()
-                     for m in backbones.feature_maps(self.network, images, o.batch, o.device)]
+            feats = [
+                torch.nn.functional.normalize(backbones.pool(m, o.pool, o.gem_p), dim=1).cpu()
+                for m in backbones.feature_maps(self.network, images, o.batch, o.device)
+            ]
         return torch.cat(feats).numpy().astype(np.float32)
 
     def match(self, reference_features, query_features) -> MatchResult:

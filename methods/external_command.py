@@ -62,8 +62,9 @@ class ExternalCommand(ExternalMethod):
     summary = "a user command writes descriptors per traverse (cached, timed as extraction)"
     options = {
         "command": Option("", "program and arguments; placeholders {images} (list file) and {out} (.npy)"),
-        "timeout": Option(3600.0, "seconds one run of the command may take before it is stopped",
-                          low=0.001, high=10**7),
+        "timeout": Option(
+            3600.0, "seconds one run of the command may take before it is stopped", low=0.001, high=10**7
+        ),
         "cache": Option(True, "reuse the descriptors of an earlier run of the same command and images"),
         **metric_option(),
         **shared_options(),
@@ -77,8 +78,10 @@ class ExternalCommand(ExternalMethod):
     def setup(self) -> None:
         super().setup()
         if not self.config["command"]:
-            raise UserError('external-command needs --set command="python mynet.py {images} {out}" '
-                            "(a program that writes one descriptor row per image to {out})")
+            raise UserError(
+                'external-command needs --set command="python mynet.py {images} {out}" '
+                "(a program that writes one descriptor row per image to {out})"
+            )
 
     def extract(self, images, traverse: Traverse, role: str) -> np.ndarray:
         command = self.config["command"]
@@ -101,15 +104,22 @@ class ExternalCommand(ExternalMethod):
                 done = run_command(argv, self.opts.timeout, work)
                 seconds = time.perf_counter() - start
             if done.returncode != 0:
-                raise UserError(f"external-command: {argv[0]!r} exited with status {done.returncode} on "
-                                f"the {role} traverse: {done.last_line}")
+                raise UserError(
+                    f"external-command: {argv[0]!r} exited with status {done.returncode} on "
+                    f"the {role} traverse: {done.last_line}"
+                )
             if not out.is_file():
-                raise UserError(f"external-command: the command finished but wrote no {{out}} file "
-                                f"({out.name}); it must save one row per image with numpy.save")
+                raise UserError(
+                    f"external-command: the command finished but wrote no {{out}} file "
+                    f"({out.name}); it must save one row per image with numpy.save"
+                )
             array = check_rows(load_array(str(out), "{out}"), len(traverse), what, where)
         if folder is not None:
-            save_entry(folder, array, {"command": command, "seconds": seconds, "n": len(traverse),
-                                       "traverse": traverse.name})
+            save_entry(
+                folder,
+                array,
+                {"command": command, "seconds": seconds, "n": len(traverse), "traverse": traverse.name},
+            )
         return array
 
     def match(self, reference_features, query_features) -> MatchResult:
@@ -123,7 +133,7 @@ class ExternalCommand(ExternalMethod):
 
 
 #: a tiny outside "network" for tests and the README: 32x16 grey thumbnails, mean-removed
-THUMBS_SCRIPT = '''\
+THUMBS_SCRIPT = """\
 import sys
 import cv2
 import numpy as np
@@ -135,4 +145,4 @@ for path in filter(None, paths):
     thumb = cv2.resize(image, (32, 16), interpolation=cv2.INTER_AREA).astype(np.float32)
     rows.append((thumb - thumb.mean()).ravel())
 np.save(sys.argv[2], np.stack(rows))
-'''
+"""

@@ -47,8 +47,9 @@ class ExternalDescriptors(ExternalMethod):
     def extract(self, images, traverse: Traverse, role: str) -> np.ndarray:
         key = "ref_descriptors" if role == "reference" else "query_descriptors"
         array = load_array(self.config[key], key)
-        return check_rows(array, len(traverse), f"{role} traverse {traverse.name!r}",
-                          f"{key} {self.config[key]!r}")
+        return check_rows(
+            array, len(traverse), f"{role} traverse {traverse.name!r}", f"{key} {self.config[key]!r}"
+        )
 
     def match(self, reference_features, query_features) -> MatchResult:
         return self.match_descriptors(reference_features, query_features)

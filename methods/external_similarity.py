@@ -46,12 +46,16 @@ class ExternalSimilarity(ExternalMethod):
         matrix = load_array(spec, "similarity")
         if self.config["transpose"]:
             matrix = matrix.T
-        elif (matrix.ndim == 2 and matrix.shape == (n_ref, n_query) and n_ref != n_query):
-            raise UserError(f"similarity {spec!r} is {n_ref} x {n_query} (reference x query); expected "
-                            f"{n_query} x {n_ref} (query x reference): pass --set transpose=true")
+        elif matrix.ndim == 2 and matrix.shape == (n_ref, n_query) and n_ref != n_query:
+            raise UserError(
+                f"similarity {spec!r} is {n_ref} x {n_query} (reference x query); expected "
+                f"{n_query} x {n_ref} (query x reference): pass --set transpose=true"
+            )
         if matrix.ndim == 2 and matrix.shape[0] == n_query and matrix.shape[1] != n_ref:
-            raise UserError(f"similarity {spec!r} has {matrix.shape[1]} columns but the reference has "
-                            f"{n_ref} images; expected shape {n_query} x {n_ref}")
+            raise UserError(
+                f"similarity {spec!r} has {matrix.shape[1]} columns but the reference has "
+                f"{n_ref} images; expected shape {n_query} x {n_ref}"
+            )
         matrix = check_rows(matrix, n_query, f"query traverse {traverse.name!r}", f"similarity {spec!r}")
         return matrix if self.config["higher_is_better"] else -matrix
 

@@ -73,10 +73,14 @@ class FlyNetSeqSLAM(FlyNet):
     summary = "FlyNet softmax scores through SeqSLAM sequence search (ds=20)"
     sequential = True
     front_end = "flynet"
-    options = {**FNA_OPTIONS, **TRAIN_OPTIONS,
-               "difference": Option("neglog", "SeqSLAM's difference from the softmax p: -log p or 1 - p",
-                                    choices=DIFFERENCES),
-               **seqslam_option_specs(ds=20)}
+    options = {
+        **FNA_OPTIONS,
+        **TRAIN_OPTIONS,
+        "difference": Option(
+            "neglog", "SeqSLAM's difference from the softmax p: -log p or 1 - p", choices=DIFFERENCES
+        ),
+        **seqslam_option_specs(ds=20),
+    }
 
     def check_config(self) -> None:
         super().check_config()

@@ -48,11 +48,17 @@ class FlyNetCANN(FlyNetSoftmax):
     summary = "FlyNet softmax scores filtered by a 1-D CANN (shift-and-copy movement)"
     sequential = True
     front_end = "flynet"
-    options = {**FNA_OPTIONS, **TRAIN_OPTIONS, **CANN_OPTIONS,
-               "confidence": Option("height", "the peak's activity, or its ratio to the best outside rwindow",
-                                    choices=CONFIDENCES),
-               "rwindow": Option(10, "confidence=ratio: rwindow//2 places either side of the peak left out",
-                                 low=0, high=1_000_000)}
+    options = {
+        **FNA_OPTIONS,
+        **TRAIN_OPTIONS,
+        **CANN_OPTIONS,
+        "confidence": Option(
+            "height", "the peak's activity, or its ratio to the best outside rwindow", choices=CONFIDENCES
+        ),
+        "rwindow": Option(
+            10, "confidence=ratio: rwindow//2 places either side of the peak left out", low=0, high=1_000_000
+        ),
+    }
 
     @classmethod
     def conformance_config(cls, workdir, pair) -> dict[str, Any]:
@@ -78,5 +84,10 @@ class FlyNetCANN(FlyNetSoftmax):
     def model_size(self, n_ref: int) -> dict[str, int]:
         n = self.opts.fna_units
         fixed = self.cann.fixed_weights(n_ref)
-        return {"params": n * n_ref + fixed, "layers": 3, "neurons": n + n_ref + n_ref + 2,
-                "trainable_params": n * n_ref, "fixed_params": fixed}
+        return {
+            "params": n * n_ref + fixed,
+            "layers": 3,
+            "neurons": n + n_ref + n_ref + 2,
+            "trainable_params": n * n_ref,
+            "fixed_params": fixed,
+        }

@@ -43,11 +43,15 @@ class FlyNetRNN(TorchMethod):
     summary = "FNA + FC + vanilla RNN(512) over a window of frames + FC softmax"
     sequential = True
     front_end = "flynet"
-    options = {**FNA_OPTIONS, **TRAIN_OPTIONS,
-               "fc_units": Option(0, "FC units between the FNA and the RNN (0 = one per reference place)",
-                                  low=0, high=100_000),
-               "rnn_units": Option(512, "hidden units of the vanilla RNN", low=1, high=16_384),
-               "window": Option(10, "frames per window (the query and those before it)", low=1, high=10_000)}
+    options = {
+        **FNA_OPTIONS,
+        **TRAIN_OPTIONS,
+        "fc_units": Option(
+            0, "FC units between the FNA and the RNN (0 = one per reference place)", low=0, high=100_000
+        ),
+        "rnn_units": Option(512, "hidden units of the vanilla RNN", low=1, high=16_384),
+        "window": Option(10, "frames per window (the query and those before it)", low=1, high=10_000),
+    }
     output_weight_key = "out.weight"
     model_kind = "flynet+rnn"
 
@@ -66,8 +70,9 @@ class FlyNetRNN(TorchMethod):
 
         n_ref = len(reference_features)
         o = self.opts
-        self._net = rnn_classifier(o.fna_units, self._fc_units(n_ref), o.rnn_units, n_ref, self.seed,
-                                   self.device)
+        self._net = rnn_classifier(
+            o.fna_units, self._fc_units(n_ref), o.rnn_units, n_ref, self.seed, self.device
+        )
         loaded = self.loaded_weights(n_ref)
         if loaded is not None:
             self._net.load_state_dict({k: torch.from_numpy(v) for k, v in loaded.items()})
@@ -95,5 +100,10 @@ class FlyNetRNN(TorchMethod):
     def model_size(self, n_ref: int) -> dict[str, int]:
         n, f, h = self.opts.fna_units, self._fc_units(n_ref), self.opts.rnn_units
         params = n * f + (f * h + h * h + 2 * h) + (h * n_ref + n_ref)
-        return {"params": params, "layers": 4, "neurons": n + f + h + n_ref,
-                "trainable_params": params, "fixed_params": 0}
+        return {
+            "params": params,
+            "layers": 4,
+            "neurons": n + f + h + n_ref,
+            "trainable_params": params,
+            "fixed_params": 0,
+        }

@@ -134,8 +134,8 @@ class MPF(Method):
     def match(self, reference_features, query_features) -> MatchResult:
         o = self.opts
         with self.timer("difference"):
-            distances = [mpf_processes.process_distance(p, query_features[p], reference_features[p])
-                         for p in self.processes]
+            pairs = [(p, query_features[p], reference_features[p]) for p in self.processes]
+            distances = [mpf_processes.process_distance(*pair) for pair in pairs]
         with self.timer("fusion"):
             fused = mpf_processes.fused_observations(distances, o.epsilon, o.obs_thresh, o.Rwindow)
         with self.timer("sequence"):

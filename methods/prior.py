@@ -70,5 +70,5 @@ def _nearest_refs(best: np.ndarray, n_ref: int, k: int) -> np.ndarray:
     out = np.full((len(best), k), -1, dtype=np.int64)
     for q in range(len(best)):  # k is small; the valid candidates keep their order
         valid = cand[q][(cand[q] >= 0) & (cand[q] < n_ref)][:k]
-        out[q, :valid.size] = valid
+        out[q, : valid.size] = valid
     return out

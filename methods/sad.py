@@ -31,10 +31,12 @@ class SAD(PatchNormalised, Method):
     seeded = False
     options = {
         **PATCH_NORMALISED_OPTIONS,
-        "confidence": Option("distance", "-best distance, or the ratio test outside rwindow",
-                             choices=("distance", "ratio")),
-        "rwindow": Option(10, "ratio test: skip rwindow // 2 references either side of the best",
-                          low=0, high=100_000),
+        "confidence": Option(
+            "distance", "-best distance, or the ratio test outside rwindow", choices=("distance", "ratio")
+        ),
+        "rwindow": Option(
+            10, "ratio test: skip rwindow // 2 references either side of the best", low=0, high=100_000
+        ),
     }
 
     def match(self, reference_features, query_features) -> MatchResult:

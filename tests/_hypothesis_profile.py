@@ -10,6 +10,11 @@ def load_profile() -> None:
     except ImportError:
         return
     settings.register_profile(
-        "vprbench", derandomize=True, database=None, deadline=None, print_blob=False,
-        suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+        "vprbench",
+        derandomize=True,
+        database=None,
+        deadline=None,
+        print_blob=False,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+    )
     settings.load_profile("vprbench")

@@ -32,9 +32,13 @@ def test_round_trip_and_damage_of_every_kind_is_rebuilt(cache_folder):
     np.testing.assert_array_equal(cache.read_entry(entry("a"), 5), array)
     assert cache.read_entry(entry("a"), 6) is None  # another frame count: not this traverse
     good = path.read_bytes()
-    damaged = {"flipped byte": good[:-7] + bytes([good[-7] ^ 1]) + good[-6:], "empty": b"",
-               "truncated": good[: len(good) // 2], "foreign file": b"\x93NUMPY" + good[6:],
-               "flipped digest": good[:10] + bytes([good[10] ^ 1]) + good[11:]}
+    damaged = {
+        "flipped byte": good[:-7] + bytes([good[-7] ^ 1]) + good[-6:],
+        "empty": b"",
+        "truncated": good[: len(good) // 2],
+        "foreign file": b"\x93NUMPY" + good[6:],
+        "flipped digest": good[:10] + bytes([good[10] ^ 1]) + good[11:],
+    }
     for what, data in damaged.items():
         path.write_bytes(data)
         with pytest.warns(UserWarning, match="damaged"):

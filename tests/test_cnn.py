@@ -64,8 +64,12 @@ def test_cnn_run_uses_the_loaded_weights(tiny_folders, resnet18_file, tmp_path):
     images = np.stack([pair.reference.load(i) for i in range(3)])
     import cv2
 
-    small = np.stack([cv2.resize(cv2.cvtColor(im, cv2.COLOR_GRAY2BGR), (64, 64), interpolation=cv2.INTER_AREA)
-                      for im in images])
+    small = np.stack(
+        [
+            cv2.resize(cv2.cvtColor(im, cv2.COLOR_GRAY2BGR), (64, 64), interpolation=cv2.INTER_AREA)
+            for im in images
+        ]
+    )
     feats = method.extract(small, pair.reference, "reference")
     assert feats.shape == (3, 512)
     np.testing.assert_allclose(np.linalg.norm(feats, axis=1), 1.0, rtol=1e-5)

@@ -12,6 +12,9 @@ import numpy as np
 import pytest
 
 from vprbench.dataset import folder_pair
+from vprbench.datasets._common import latlon_to_utm, utm_zone, write_images
+from vprbench.datasets.oxford import PRESETS, distance_subsample
+from vprbench.datasets.vprbench_format import write_vprbench_ground_truth
 from vprbench.errors import UserError
 from vprbench.evaluate import evaluate
 from vprbench.groundtruth import GroundTruth
@@ -19,10 +22,6 @@ from vprbench.images import Preprocess, load_traverse
 from vprbench.method import MatchResult
 from vprbench.registry import dataset_class, get_dataset
 from vprbench.runner import run_method
-
-from vprbench.datasets._common import latlon_to_utm, utm_zone, write_images
-from vprbench.datasets.oxford import PRESETS, distance_subsample
-from vprbench.datasets.vprbench_format import write_vprbench_ground_truth
 
 MINE = ("nordland", "oxford-robotcar", "vprbench-format", "vpr-tutorial-format", "utm-folders", "folders")
 
@@ -41,6 +40,7 @@ def result_from_best(best, n_ref, confidence=None) -> MatchResult:
 
 # ---- geodesy ---------------------------------------------------------------------------------------
 
+
 def test_latlon_to_utm_known_points():
     # central meridian: easting 500 km; northing = k0 x meridian arc (4 984 944.378 m to 45 deg)
     np.testing.assert_allclose(latlon_to_utm(45.0, -75.0, 18), [500000.0, 0.9996 * 4984944.378], atol=0.01)
@@ -54,6 +54,7 @@ def test_latlon_to_utm_known_points():
 
 
 # ---- list datasets / roots -------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("name", MINE)
 def test_describe_says_what_and_where(name):
@@ -80,23 +81,37 @@ def test_vprbench_data_is_searched(tmp_path, monkeypatch):
 
 # ---- nordland --------------------------------------------------------------------------------------
 
+
 def test_nordland_sections_subsamples_and_natural_sort(tmp_path):
     ds, root = example("nordland", tmp_path)
     pair = ds.pair()
     assert (pair.reference.name, pair.query.name) == ("summer", "winter")
     np.testing.assert_array_equal(pair.reference.original_index, [2, 4, 6, 8, 10, 12])
-    assert [Path(f).name for f in pair.query.frames] == ["2.png", "4.png", "6.png", "8.png", "10.png", "12.png"]
+    assert [Path(f).name for f in pair.query.frames] == [
+        "2.png",
+        "4.png",
+        "6.png",
+        "8.png",
+        "10.png",
+        "12.png",
+    ]
     # tolerance counts frames of the full traverse: 3 frames = the neighbouring place only at step 2
     gt = ds.pair(tolerance=3).ground_truth
     np.testing.assert_array_equal(gt.refs(2), [1, 2, 3])
     np.testing.assert_array_equal(ds.pair(tolerance=20).ground_truth.refs(0), np.arange(6))
     whole = get_dataset("nordland", root=root, length=0)
-    assert len(whole.traverse("spring")) == 14 and whole.pair().ground_truth.description == "frame tolerance 20"
+    assert (
+        len(whole.traverse("spring")) == 14 and whole.pair().ground_truth.description == "frame tolerance 20"
+    )
 
 
 def test_nordland_defaults_are_the_paper_protocol_and_refuse_short_folders(tmp_path):
     cls = dataset_class("nordland")
-    assert (cls.default_reference, cls.default_tolerance, cls.default_config["length"]) == ("summer", 20, 1000)
+    assert (cls.default_reference, cls.default_tolerance, cls.default_config["length"]) == (
+        "summer",
+        20,
+        1000,
+    )
     _, root = example("nordland", tmp_path)
     with pytest.raises(UserError, match="1000 places .* need frame 999.*length=0"):
         get_dataset("nordland", root=root).pair()
@@ -122,15 +137,33 @@ def test_nordland_paper_run_is_one_command(tmp_path, capsys):
     from test_cli import run_cli
 
     _, root = example("nordland", tmp_path)
-    code, out, err = run_cli(capsys, "run", "--method", "sad", "--dataset", "nordland", "--root", str(root),
-                             "--set", "length=5", "--set", "step=2", "--query", "fall", "--warmup", "0",
-                             "--output", str(tmp_path / "out"))
+    code, out, err = run_cli(
+        capsys,
+        "run",
+        "--method",
+        "sad",
+        "--dataset",
+        "nordland",
+        "--root",
+        str(root),
+        "--set",
+        "length=5",
+        "--set",
+        "step=2",
+        "--query",
+        "fall",
+        "--warmup",
+        "0",
+        "--output",
+        str(tmp_path / "out"),
+    )
     assert code == 0, err
     config = json.loads((tmp_path / "out" / "config.json").read_text())
     assert "length" in json.dumps(config) and (tmp_path / "out" / "metrics.json").is_file()
 
 
 # ---- oxford robotcar -------------------------------------------------------------------------------
+
 
 def test_oxford_presets_interpolation_and_distance_ground_truth(tmp_path):
     ds, root = example("oxford-robotcar", tmp_path)
@@ -142,7 +175,10 @@ def test_oxford_presets_interpolation_and_distance_ground_truth(tmp_path):
     np.testing.assert_allclose(qry.positions[:, 0] - ref.positions[:, 0], 1.0, atol=1e-6)
     np.testing.assert_array_equal(pair.ground_truth.refs(4), [4, 5])  # 1 m away each; 3 and 6 are 3 m
     assert ds.pair().ground_truth.description == "distance tolerance 50 m"
-    assert get_dataset("oxford-robotcar", root=root).pair("overcast", PRESETS["night"]).query.name == PRESETS["night"]
+    assert (
+        get_dataset("oxford-robotcar", root=root).pair("overcast", PRESETS["night"]).query.name
+        == PRESETS["night"]
+    )
 
 
 def test_oxford_subsampling_by_travelled_distance(tmp_path):
@@ -168,7 +204,9 @@ def test_oxford_lat_lon_log_is_converted_to_utm(tmp_path):
         out.writerow(["timestamp", "num_satellites", "latitude", "longitude"])
         out.writerows([t, 9, f"{a:.9f}", "-1.25"] for t, a in zip(stamps, lat))
     trav = get_dataset("oxford-robotcar", root=root).traverse("night")
-    np.testing.assert_allclose(trav.positions, latlon_to_utm(lat[1:-1], np.full(len(times), -1.25), 30), atol=1e-3)
+    np.testing.assert_allclose(
+        trav.positions, latlon_to_utm(lat[1:-1], np.full(len(times), -1.25), 30), atol=1e-3
+    )
 
 
 def _rewrite_log(run: Path, keep) -> None:
@@ -193,7 +231,9 @@ def test_oxford_refuses_images_outside_the_log_or_in_gaps(tmp_path):
     _, root = example("oxford-robotcar", tmp_path / "c")
     run = root / PRESETS["overcast"]
     # empty cells and NaN positions count as missing rows
-    _rewrite_log(run, lambda i, r: True if not 12 <= i <= 30 else r.__setitem__(3, "" if i % 2 else "nan") is None)
+    _rewrite_log(
+        run, lambda i, r: True if not 12 <= i <= 30 else r.__setitem__(3, "" if i % 2 else "nan") is None
+    )
     with pytest.raises(UserError, match="rows are missing"):
         get_dataset("oxford-robotcar", root=root).traverse("overcast")
 
@@ -227,6 +267,7 @@ def test_oxford_demosaics_raw_bayer_frames(tmp_path):
 
 # ---- vprbench-format -------------------------------------------------------------------------------
 
+
 def test_vprbench_format_drops_padding_with_a_warning(tmp_path):
     ds, root = example("vprbench-format", tmp_path)
     with pytest.warns(UserWarning, match="dropped 1 reference index"):
@@ -242,8 +283,14 @@ def test_vprbench_format_and_ground_truth_route_agree(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         a = run_method("sad", {}, ds.pair(), warmup=0)
-    b = run_method("sad", {}, folder_pair(root / "ref", root / "query", ground_truth=root / "ground_truth_new.npy",
-                                          clip_ground_truth=True), warmup=0)
+    b = run_method(
+        "sad",
+        {},
+        folder_pair(
+            root / "ref", root / "query", ground_truth=root / "ground_truth_new.npy", clip_ground_truth=True
+        ),
+        warmup=0,
+    )
     assert a.metrics == b.metrics
 
 
@@ -288,22 +335,57 @@ def test_vprbench_format_on_gardens_point_matches_the_cli_ground_truth_route(gar
     (root / "ref").symlink_to(gardens / "day_right")
     (root / "query").symlink_to(gardens / "night_right")
     (root / "ground_truth_new.npy").symlink_to(gardens / "vprbench_format" / "ground_truth_new.npy")
-    code, _, err = run_cli(capsys, "run", "--method", "sad", "--dataset", "vprbench-format", "--root", str(root),
-                           "--warmup", "0", "--output", str(tmp_path / "a"))
+    code, _, err = run_cli(
+        capsys,
+        "run",
+        "--method",
+        "sad",
+        "--dataset",
+        "vprbench-format",
+        "--root",
+        str(root),
+        "--warmup",
+        "0",
+        "--output",
+        str(tmp_path / "a"),
+    )
     assert code == 0, err
     assert "dropped 3 reference index(es)" in err  # rows 198 and 199 list 200 and 201
-    code, _, err = run_cli(capsys, "run", "--method", "sad", "--reference", str(root / "ref"), "--query",
-                           str(root / "query"), "--ground-truth", str(root / "ground_truth_new.npy"),
-                           "--clip-ground-truth", "--warmup", "0", "--output", str(tmp_path / "b"))
+    code, _, err = run_cli(
+        capsys,
+        "run",
+        "--method",
+        "sad",
+        "--reference",
+        str(root / "ref"),
+        "--query",
+        str(root / "query"),
+        "--ground-truth",
+        str(root / "ground_truth_new.npy"),
+        "--clip-ground-truth",
+        "--warmup",
+        "0",
+        "--output",
+        str(tmp_path / "b"),
+    )
     assert code == 0, err
     a, b = (json.loads((tmp_path / d / "metrics.json").read_text()) for d in "ab")
-    for key in ("auc_pr", "average_precision", "recall_at_1", "recall_at_5", "recall_at_10",
-                "recall_at_100_precision", "max_f1", "n_queries"):
+    for key in (
+        "auc_pr",
+        "average_precision",
+        "recall_at_1",
+        "recall_at_5",
+        "recall_at_10",
+        "recall_at_100_precision",
+        "max_f1",
+        "n_queries",
+    ):
         assert a[key] == b[key], key
     assert a["n_queries"] == 200
 
 
 # ---- vpr-tutorial-format ---------------------------------------------------------------------------
+
 
 def test_vpr_tutorial_hard_set_by_default(tmp_path):
     ds, root = example("vpr-tutorial-format", tmp_path)
@@ -362,6 +444,7 @@ def test_ground_truth_ignore_must_match_its_shape():
 
 # ---- utm-folders -----------------------------------------------------------------------------------
 
+
 def test_utm_folders_positions_and_25m_ground_truth(tmp_path):
     ds, root = example("utm-folders", tmp_path)
     pair = ds.pair()
@@ -397,6 +480,7 @@ def test_utm_folders_split_layout_subfolders_and_bad_names(tmp_path):
 
 # ---- folders + positions CSV -----------------------------------------------------------------------
 
+
 def test_folders_metres_and_lat_lon_share_one_grid(tmp_path):
     ds, root = example("folders", tmp_path)
     pair = ds.pair(tolerance=3)
@@ -426,7 +510,9 @@ def test_folders_bad_positions(tmp_path):
     _write_csv(csv_path, [["file", "a", "b"]] + [[n, i, 0] for i, n in enumerate(names)])
     with pytest.raises(UserError, match="lacks the columns name,x,y"):
         ds.pair()
-    _write_csv(csv_path, [["name", "x", "y"]] + [[n, i, 0] for i, n in enumerate(names)] + [["gone.png", 1, 1]])
+    _write_csv(
+        csv_path, [["name", "x", "y"]] + [[n, i, 0] for i, n in enumerate(names)] + [["gone.png", 1, 1]]
+    )
     with pytest.warns(UserWarning, match="ignored 1 row.*gone.png"):
         ds.pair()
     csv_path.unlink()  # falls back to ROOT/positions.csv, which has no reference/ rows
@@ -451,12 +537,18 @@ def test_folders_non_image_files_warn_or_are_refused(tmp_path):
 
 # ---- shared bad input ------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("name", MINE)
 def test_empty_or_missing_traverse_folder(name, tmp_path):
     ds, root = example(name, tmp_path)
-    folder = {"nordland": root / "winter", "oxford-robotcar": root / PRESETS["night"] / "stereo" / "centre",
-              "vprbench-format": root / "query", "vpr-tutorial-format": root / "query",
-              "utm-folders": root / "queries", "folders": root / "query"}[name]
+    folder = {
+        "nordland": root / "winter",
+        "oxford-robotcar": root / PRESETS["night"] / "stereo" / "centre",
+        "vprbench-format": root / "query",
+        "vpr-tutorial-format": root / "query",
+        "utm-folders": root / "queries",
+        "folders": root / "query",
+    }[name]
     for f in folder.iterdir():
         if f.suffix != ".csv":
             f.unlink()
@@ -473,8 +565,12 @@ def test_empty_or_missing_traverse_folder(name, tmp_path):
 def test_strict_option_refuses_non_images(name, tmp_path):
     cls = dataset_class(name)
     kwargs = cls.example(tmp_path)
-    folder = {"nordland": "summer", "vprbench-format": "ref", "vpr-tutorial-format": "reference",
-              "utm-folders": "database"}[name]
+    folder = {
+        "nordland": "summer",
+        "vprbench-format": "ref",
+        "vpr-tutorial-format": "reference",
+        "utm-folders": "database",
+    }[name]
     (Path(kwargs["root"]) / folder / "Thumbs.db").write_text("x")
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=".*dropped")
@@ -485,6 +581,7 @@ def test_strict_option_refuses_non_images(name, tmp_path):
 
 
 # ---- the preprocessed-image cache ------------------------------------------------------------------
+
 
 def test_cache_skips_decoding_and_touching_a_file_invalidates_it(tmp_path, monkeypatch):
     import vprbench.traverse as traverse_mod
@@ -518,6 +615,7 @@ def test_cache_covers_demosaiced_frames_and_mixed_sizes(tmp_path, monkeypatch):
     real = traverse_mod.read_image
     monkeypatch.setattr(traverse_mod, "read_image", lambda p: calls.append(p) or real(p))
     import vprbench.datasets.oxford as oxford_mod
+
     monkeypatch.setattr(oxford_mod, "read_image", traverse_mod.read_image)
     prep = Preprocess(width=16, height=8)
     load_traverse(trav, prep)

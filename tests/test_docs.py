@@ -20,13 +20,17 @@ def builtin(names, lookup):
 
 @pytest.mark.parametrize("name", builtin(list_methods(), method_class))
 def test_method_in_readme_tables(name):
-    assert re.search(rf"^\| `{re.escape(name)}` \|", README, re.M), f"README has no table row for method {name}"
+    assert re.search(rf"^\| `{re.escape(name)}` \|", README, re.M), (
+        f"README has no table row for method {name}"
+    )
     assert method_class(name).__doc__, f"method {name} has no docstring"
 
 
 @pytest.mark.parametrize("name", builtin(list_datasets(), dataset_class))
 def test_dataset_in_readme_tables(name):
-    assert re.search(rf"^\| `{re.escape(name)}` \|", README, re.M), f"README has no table row for dataset {name}"
+    assert re.search(rf"^\| `{re.escape(name)}` \|", README, re.M), (
+        f"README has no table row for dataset {name}"
+    )
     assert dataset_class(name).__doc__
 
 

@@ -3,14 +3,17 @@
 import numpy as np
 import pytest
 
-from vprbench.evaluate import evaluate, pr_curve, auc_pr, average_precision, max_f1, recall_at_100_precision
+from vprbench.evaluate import auc_pr, average_precision, evaluate, max_f1, pr_curve, recall_at_100_precision
 from vprbench.groundtruth import GroundTruth
 from vprbench.method import MatchResult
 
 
 def result(best, conf, topk=None):
-    return MatchResult(best=np.asarray(best), confidence=np.asarray(conf, dtype=float),
-                       topk=None if topk is None else np.asarray(topk))
+    return MatchResult(
+        best=np.asarray(best),
+        confidence=np.asarray(conf, dtype=float),
+        topk=None if topk is None else np.asarray(topk),
+    )
 
 
 def gt_identity(n, k=0):
@@ -29,7 +32,7 @@ def test_hand_computed_curve_and_metrics():
     assert m["average_precision"] == pytest.approx(0.25 * 1 + 0.25 * 2 / 3)
     assert m["recall_at_1"] == 0.5
     assert m["recall_at_100_precision"] == 0.25
-    assert m["max_f1"] == pytest.approx(max(2 * 1 * .25 / 1.25, 2 * (2 / 3) * .5 / (2 / 3 + .5)))
+    assert m["max_f1"] == pytest.approx(max(2 * 1 * 0.25 / 1.25, 2 * (2 / 3) * 0.5 / (2 / 3 + 0.5)))
     assert m["n_queries"] == 4
 
 
@@ -95,7 +98,9 @@ def test_matches_scikit_learn_precision_recall_curve():
     # AP of sklearn with rescaled recall is our average_precision
     from sklearn.metrics import average_precision_score
 
-    assert average_precision(curve) == pytest.approx(average_precision_score(correct, conf) * correct.sum() / n)
+    assert average_precision(curve) == pytest.approx(
+        average_precision_score(correct, conf) * correct.sum() / n
+    )
 
 
 def test_metric_helpers_edge_cases():

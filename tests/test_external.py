@@ -23,8 +23,16 @@ from vprbench.methods.external_command import THUMBS_SCRIPT
 from vprbench.registry import get_dataset, get_method
 from vprbench.runner import run_method
 
-METRICS = ("auc_pr", "average_precision", "recall_at_1", "recall_at_5", "recall_at_10",
-           "recall_at_100_precision", "max_f1", "n_queries")
+METRICS = (
+    "auc_pr",
+    "average_precision",
+    "recall_at_1",
+    "recall_at_5",
+    "recall_at_10",
+    "recall_at_100_precision",
+    "max_f1",
+    "n_queries",
+)
 
 
 @pytest.fixture(autouse=True)
@@ -50,8 +58,7 @@ def save(path: Path, array) -> str:
 def front_end(pair, interpolation: str):
     """The sad/seqslam front end as an outside tool would write it: patch-normalised 64x32, flat."""
     prep = Preprocess(width=64, height=32, interpolation=interpolation)
-    return [patch_normalise(load_traverse(t, prep)).reshape(len(t), -1)
-            for t in (pair.reference, pair.query)]
+    return [patch_normalise(load_traverse(t, prep)).reshape(len(t), -1) for t in (pair.reference, pair.query)]
 
 
 def builtin_features(pair, name: str):
@@ -59,14 +66,19 @@ def builtin_features(pair, name: str):
     method = get_method(name)
     method.setup()
     prep = method.preprocess()
-    return [np.asarray(method.extract(load_traverse(t, prep), t, role)).reshape(len(t), -1)
-            for t, role in ((pair.reference, "reference"), (pair.query, "query"))]
+    return [
+        np.asarray(method.extract(load_traverse(t, prep), t, role)).reshape(len(t), -1)
+        for t, role in ((pair.reference, "reference"), (pair.query, "query"))
+    ]
 
 
 def test_descriptors_from_outside_give_the_metrics_of_sad(nordland_pair, tmp_path):
     ref, query = builtin_features(nordland_pair, "sad")
-    config = {"ref_descriptors": save(tmp_path / "r.npy", ref),
-              "query_descriptors": save(tmp_path / "q.npy", query), "metric": "l1"}
+    config = {
+        "ref_descriptors": save(tmp_path / "r.npy", ref),
+        "query_descriptors": save(tmp_path / "q.npy", query),
+        "metric": "l1",
+    }
     outside = run_method("external-descriptors", config, nordland_pair, warmup=0)
     builtin = run_method("sad", {}, nordland_pair, warmup=0)
     assert {k: outside.metrics[k] for k in METRICS} == {k: builtin.metrics[k] for k in METRICS}
@@ -77,8 +89,12 @@ def test_descriptors_from_outside_give_the_metrics_of_sad(nordland_pair, tmp_pat
 
 def test_descriptors_with_seqslam_back_end_give_the_metrics_of_seqslam(nordland_pair, tmp_path):
     ref, query = builtin_features(nordland_pair, "seqslam")
-    config = {"ref_descriptors": save(tmp_path / "r.npy", ref),
-              "query_descriptors": save(tmp_path / "q.npy", query), "metric": "l1", "backend": "seqslam"}
+    config = {
+        "ref_descriptors": save(tmp_path / "r.npy", ref),
+        "query_descriptors": save(tmp_path / "q.npy", query),
+        "metric": "l1",
+        "backend": "seqslam",
+    }
     outside = run_method("external-descriptors", config, nordland_pair, warmup=0)
     builtin = run_method("seqslam", {}, nordland_pair, warmup=0)
     assert {k: outside.metrics[k] for k in METRICS} == {k: builtin.metrics[k] for k in METRICS}
@@ -89,8 +105,10 @@ def test_cosine_and_l2_scores(tiny_pair, tmp_path):
     rng = np.random.default_rng(1)
     ref = rng.normal(size=(12, 5))
     query = ref * rng.uniform(0.5, 3.0, size=(12, 1)) + rng.normal(scale=0.05, size=(12, 5))
-    files = {"ref_descriptors": save(tmp_path / "r.npy", ref),
-             "query_descriptors": save(tmp_path / "q.npy", query)}
+    files = {
+        "ref_descriptors": save(tmp_path / "r.npy", ref),
+        "query_descriptors": save(tmp_path / "q.npy", query),
+    }
     cos = run_method("external-descriptors", files, tiny_pair, warmup=0).result.scores
     rn = ref / np.linalg.norm(ref, axis=1, keepdims=True)
     qn = query / np.linalg.norm(query, axis=1, keepdims=True)
@@ -109,24 +127,33 @@ def test_npz_csv_and_keys(tiny_pair, tmp_path):
     res = run_method("external-descriptors", config, tiny_pair, warmup=0).result
     assert res.best.tolist()[:7] == list(range(7))
     with pytest.raises(UserError, match="holds arrays"):
-        run_method("external-descriptors", {**config, "ref_descriptors": str(tmp_path / "both.npz")},
-                   tiny_pair, warmup=0)
+        run_method(
+            "external-descriptors",
+            {**config, "ref_descriptors": str(tmp_path / "both.npz")},
+            tiny_pair,
+            warmup=0,
+        )
 
 
-@pytest.mark.parametrize("bad, message", [
-    (np.zeros((11, 4)), "has 11 rows but the reference traverse 'ref' has 12 images"),
-    (np.zeros((12, 3)), "dimensions differ: reference 3, query 4"),
-    (np.zeros(12), r"shape \(12,\); expected \(12, D\)"),
-    (np.where(np.arange(48).reshape(12, 4) == 21, np.nan, 1.0), r"1 row\(s\) hold NaN or inf \(rows 5\)"),
-    (np.array([None] * 12, dtype=object), "could not read"),
-])
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        (np.zeros((11, 4)), "has 11 rows but the reference traverse 'ref' has 12 images"),
+        (np.zeros((12, 3)), "dimensions differ: reference 3, query 4"),
+        (np.zeros(12), r"shape \(12,\); expected \(12, D\)"),
+        (np.where(np.arange(48).reshape(12, 4) == 21, np.nan, 1.0), r"1 row\(s\) hold NaN or inf \(rows 5\)"),
+        (np.array([None] * 12, dtype=object), "could not read"),
+    ],
+)
 def test_descriptor_errors_are_one_line_user_errors(tiny_pair, tmp_path, bad, message):
     if bad.dtype == object:
         np.save(tmp_path / "r.npy", bad, allow_pickle=True)
     else:
         save(tmp_path / "r.npy", bad)
-    config = {"ref_descriptors": str(tmp_path / "r.npy"),
-              "query_descriptors": save(tmp_path / "q.npy", np.ones((12, 4)))}
+    config = {
+        "ref_descriptors": str(tmp_path / "r.npy"),
+        "query_descriptors": save(tmp_path / "q.npy", np.ones((12, 4))),
+    }
     with pytest.raises(UserError, match=message) as err:
         run_method("external-descriptors", config, tiny_pair, warmup=0)
     assert "\n" not in str(err.value)
@@ -136,8 +163,14 @@ def test_missing_options_and_files_name_the_option(tiny_pair, tmp_path):
     with pytest.raises(UserError, match="ref_descriptors"):
         run_method("external-descriptors", {}, tiny_pair, warmup=0)
     with pytest.raises(UserError, match="query_descriptors: file .* does not exist"):
-        run_method("external-descriptors", {"ref_descriptors": save(tmp_path / "r.npy", np.ones((12, 2))),
-                                            "query_descriptors": str(tmp_path / "nope.npy")}, tiny_pair)
+        run_method(
+            "external-descriptors",
+            {
+                "ref_descriptors": save(tmp_path / "r.npy", np.ones((12, 2))),
+                "query_descriptors": str(tmp_path / "nope.npy"),
+            },
+            tiny_pair,
+        )
     with pytest.raises(UserError, match="metric.* must be one of"):
         get_method("external-descriptors", metric="hamming")
 
@@ -148,15 +181,22 @@ def test_similarity_file_orientation_and_distances(tiny_pair, tmp_path):
     res = run_method("external-similarity", {"similarity": save(tmp_path / "s.npy", sim)}, tiny_pair).result
     np.testing.assert_allclose(res.scores, sim, rtol=1e-6)
     assert (res.best == np.arange(12)).all()
-    dist = run_method("external-similarity", {"similarity": save(tmp_path / "d.npy", -sim),
-                                              "higher_is_better": False}, tiny_pair).result
+    dist = run_method(
+        "external-similarity",
+        {"similarity": save(tmp_path / "d.npy", -sim), "higher_is_better": False},
+        tiny_pair,
+    ).result
     assert (dist.best == np.arange(12)).all()
 
 
 def test_similarity_shape_errors(tiny_folders, tmp_path):
     pair = folder_pair(*tiny_folders, tolerance=0)
-    sub = type(pair)(pair.dataset, pair.reference, pair.query.subset(range(5)),
-                     pair.ground_truth.__class__.frame_tolerance(5, 12, 0, query_to_ref=np.arange(5)))
+    sub = type(pair)(
+        pair.dataset,
+        pair.reference,
+        pair.query.subset(range(5)),
+        pair.ground_truth.__class__.frame_tolerance(5, 12, 0, query_to_ref=np.arange(5)),
+    )
     ref_by_query = np.random.default_rng(0).uniform(size=(12, 5))
     with pytest.raises(UserError, match="reference x query.*transpose=true"):
         run_method("external-similarity", {"similarity": save(tmp_path / "t.npy", ref_by_query)}, sub)
@@ -168,11 +208,14 @@ def test_similarity_shape_errors(tiny_folders, tmp_path):
 
 # ---- external-command -------------------------------------------------------------------------
 
-COUNTING = THUMBS_SCRIPT + '''
+COUNTING = (
+    THUMBS_SCRIPT
+    + """
 import os
 with open(sys.argv[3], "a") as fh:  # the folder of the first image: which traverse this call saw
     fh.write(os.path.basename(os.path.dirname(next(filter(None, paths)))) + "\\n")
-'''
+"""
+)
 
 
 def counting_command(tmp_path: Path) -> tuple[str, Path]:
@@ -212,13 +255,18 @@ def test_command_on_in_memory_frames(tmp_path):
     assert run.result.best.shape == (12,) and calls.read_text().split() == ["frames", "frames"]
 
 
-@pytest.mark.parametrize("command, message", [
-    ("{python} -c 'import sys; sys.exit(\"no weights here\")' {out}",
-     "exited with status 1.*no weights here"),
-    ("{python} -c 'pass' {out}", "wrote no {out} file"),
-    ("{python} -c 'import numpy, sys; numpy.save(sys.argv[1], numpy.ones((3, 2)))' {out}", "has 3 rows"),
-    ("no-such-program-vprbench {out}", "not found"),
-])
+@pytest.mark.parametrize(
+    "command, message",
+    [
+        (
+            "{python} -c 'import sys; sys.exit(\"no weights here\")' {out}",
+            "exited with status 1.*no weights here",
+        ),
+        ("{python} -c 'pass' {out}", "wrote no {out} file"),
+        ("{python} -c 'import numpy, sys; numpy.save(sys.argv[1], numpy.ones((3, 2)))' {out}", "has 3 rows"),
+        ("no-such-program-vprbench {out}", "not found"),
+    ],
+)
 def test_command_failures_are_user_errors(tiny_pair, command, message):
     command = command.replace("{python}", sys.executable)
     with pytest.raises(UserError, match=message):
@@ -247,12 +295,30 @@ def test_cli_run_with_outside_descriptors(tmp_path, capsys, monkeypatch):
 
     ref, query = front_end(get_dataset("nordland-100").pair("summer", "fall"), "area")
     out = tmp_path / "run"
-    monkeypatch.setattr(sys, "argv", [
-        "vprbench", "run", "--method", "external-descriptors", "--dataset", "nordland-100",
-        "--reference", "summer", "--query", "fall",
-        "--set", f"ref_descriptors={save(tmp_path / 'r.npy', ref)}",
-        "--set", f"query_descriptors={save(tmp_path / 'q.npy', query)}", "--set", "metric=l1",
-        "--output", str(out)])
+    monkeypatch.setattr(
+        sys,
+        "argv",
+        [
+            "vprbench",
+            "run",
+            "--method",
+            "external-descriptors",
+            "--dataset",
+            "nordland-100",
+            "--reference",
+            "summer",
+            "--query",
+            "fall",
+            "--set",
+            f"ref_descriptors={save(tmp_path / 'r.npy', ref)}",
+            "--set",
+            f"query_descriptors={save(tmp_path / 'q.npy', query)}",
+            "--set",
+            "metric=l1",
+            "--output",
+            str(out),
+        ],
+    )
     try:
         cli.main()
     except SystemExit as exc:
@@ -298,14 +364,17 @@ def test_timeout_must_be_positive_and_finite(value):
     assert get_method("external-command").config["timeout"] == 3600.0
 
 
-@pytest.mark.parametrize("command, message", [
-    ("net {images} {out} {n}", "unknown placeholder {n}"),
-    ("net {images} {out} {role}", "unknown placeholder {role}"),
-    ("net {out:d}", r"placeholder {out:d} takes no format spec or conversion"),
-    ("net {n:>99999999999} {out}", "unknown placeholder {n}"),
-    ("net {images:>99999999999} {out}", "takes no format spec"),
-    ("net {out!r}", r"placeholder {out!r} takes no format spec"),
-])
+@pytest.mark.parametrize(
+    "command, message",
+    [
+        ("net {images} {out} {n}", "unknown placeholder {n}"),
+        ("net {images} {out} {role}", "unknown placeholder {role}"),
+        ("net {out:d}", r"placeholder {out:d} takes no format spec or conversion"),
+        ("net {n:>99999999999} {out}", "unknown placeholder {n}"),
+        ("net {images:>99999999999} {out}", "takes no format spec"),
+        ("net {out!r}", r"placeholder {out!r} takes no format spec"),
+    ],
+)
 def test_only_bare_images_and_out_are_placeholders(command, message):
     with pytest.raises(UserError, match=message) as err:
         get_method("external-command", command=command)
@@ -322,8 +391,10 @@ def test_literal_braces_reach_the_command(tiny_pair, tmp_path):
 
 def test_a_hanging_command_times_out_and_leaves_nothing_running(tiny_pair, tmp_path):
     pgid = tmp_path / "pgid"
-    command = (f"{sys.executable} -c 'import os, sys, time; "
-               f"open(sys.argv[1], \"w\").write(str(os.getpgrp())); time.sleep(60)' {pgid} {{out}}")
+    command = (
+        f"{sys.executable} -c 'import os, sys, time; "
+        f'open(sys.argv[1], "w").write(str(os.getpgrp())); time.sleep(60)\' {pgid} {{out}}'
+    )
     start = time.monotonic()
     with pytest.raises(UserError, match=r"external-command: command .*time.sleep.*timeout=1 s") as err:
         run_method("external-command", {"command": command, "timeout": 1}, tiny_pair, warmup=0)
@@ -341,9 +412,20 @@ def test_a_background_child_does_not_keep_vprbench_waiting(tiny_pair, tmp_path):
     assert (run.result.best == np.arange(12)).all() and time.monotonic() - start < 20
 
 
-ODD_NAMES = ["Image1²2.png", "with space.png", "quote'and\"double.png", "new\nline.png", "tab\tand\rcr.png",
-             "sep\u2028line.png", "trailing.png ", "ünï 画像.png", "{out}.png", "a{{b}}.png", "-dash.png",
-             "back\\slash.png"]
+ODD_NAMES = [
+    "Image1²2.png",
+    "with space.png",
+    "quote'and\"double.png",
+    "new\nline.png",
+    "tab\tand\rcr.png",
+    "sep\u2028line.png",
+    "trailing.png ",
+    "ünï 画像.png",
+    "{out}.png",
+    "a{{b}}.png",
+    "-dash.png",
+    "back\\slash.png",
+]
 
 
 def test_any_file_name_reaches_the_command(tiny_pair, tmp_path):
@@ -372,15 +454,36 @@ def test_sigterm_to_vprbench_stops_the_command(tiny_folders, tmp_path):
     """`vprbench run` with a sleeping command: SIGTERM ends vprbench, and the sleeper with it."""
     pgid = tmp_path / "pgid"
     sleeper = tmp_path / "sleeper.py"
-    sleeper.write_text("import os, subprocess, sys, time\n"
-                       "subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(120)'])\n"
-                       "open(sys.argv[1], 'w').write(str(os.getpgrp()))\ntime.sleep(120)\n")
+    sleeper.write_text(
+        "import os, subprocess, sys, time\n"
+        "subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(120)'])\n"
+        "open(sys.argv[1], 'w').write(str(os.getpgrp()))\ntime.sleep(120)\n"
+    )
     env = {**os.environ, "VPRBENCH_CACHE": str(tmp_path / "cache")}
     proc = subprocess.Popen(
-        [sys.executable, "-c", "from vprbench.cli import main; main()", "run", "--method", "external-command",
-         "--reference", str(tiny_folders[0]), "--query", str(tiny_folders[1]), "--tolerance", "0", "--set",
-         f"command={sys.executable} {sleeper} {pgid} {{out}}", "--output", str(tmp_path / "run")],
-        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        [
+            sys.executable,
+            "-c",
+            "from vprbench.cli import main; main()",
+            "run",
+            "--method",
+            "external-command",
+            "--reference",
+            str(tiny_folders[0]),
+            "--query",
+            str(tiny_folders[1]),
+            "--tolerance",
+            "0",
+            "--set",
+            f"command={sys.executable} {sleeper} {pgid} {{out}}",
+            "--output",
+            str(tmp_path / "run"),
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         deadline = time.monotonic() + 60
         while not (pgid.is_file() and pgid.read_text()) and time.monotonic() < deadline:

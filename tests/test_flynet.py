@@ -32,6 +32,7 @@ def run(method, ref_images, query_images, traverse=None):
 
 # ---- determinism, saving -----------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("name", ["flynet", "flynet+rnn"])
 def test_same_seed_same_scores_other_seed_other_model(name, summer):
     traverse, images = summer
@@ -66,6 +67,7 @@ def test_model_file_holds_the_fna_matrix_and_weights(summer, tmp_path):
 
 
 # ---- query = reference: every place recalled ---------------------------------------------------------
+
 
 def test_flynet_recalls_every_place_whose_code_is_unique(summer):
     traverse, images = summer
@@ -102,10 +104,16 @@ def test_sequence_methods_recall_every_place(name, seed, summer):
 
 # ---- model size and options --------------------------------------------------------------------------
 
+
 def test_model_sizes_match_table_one_for_1000_places():
     sizes = {name: get_method(name).model_size(1000) for name in FAMILY}
-    assert sizes["flynet"] == {"params": 64_000, "layers": 2, "neurons": 1064,
-                               "trainable_params": 64_000, "fixed_params": 0}
+    assert sizes["flynet"] == {
+        "params": 64_000,
+        "layers": 2,
+        "neurons": 1064,
+        "trainable_params": 64_000,
+        "fixed_params": 0,
+    }
     assert sizes["flynet+seqslam"]["params"] == 64_000
     rnn = sizes["flynet+rnn"]
     assert (rnn["layers"], rnn["neurons"]) == (4, 2576)
@@ -127,18 +135,25 @@ def test_rnn_windows_end_at_the_query_and_pad_with_the_first_frame():
     np.testing.assert_array_equal(windows[5], [2, 3, 4, 5])
 
 
-@pytest.mark.parametrize("name,option", [("flynet", {"device": "tpu"}), ("flynet", {"wta": 0}),
-                                         ("flynet", {"lr": 0}), ("flynet", {"epochs": -1}),
-                                         ("flynet", {"fna_fraction": 0.0004}),
-                                         ("flynet", {"interpolation": "bicubic"}),
-                                         ("flynet+cann", {"inhibition": 1.0}),
-                                         ("flynet+cann", {"confidence": "area"}),
-                                         ("flynet+cann", {"velocity": float("inf")}),
-                                         ("flynet+cann", {"radius": -1}),
-                                         ("flynet+rnn", {"window": 0}),
-                                         ("flynet+rnn", {"fc_units": -1}),
-                                         ("flynet+seqslam", {"difference": "l2"}),
-                                         ("flynet+seqslam", {"vmin": 1.5})])
+@pytest.mark.parametrize(
+    "name,option",
+    [
+        ("flynet", {"device": "tpu"}),
+        ("flynet", {"wta": 0}),
+        ("flynet", {"lr": 0}),
+        ("flynet", {"epochs": -1}),
+        ("flynet", {"fna_fraction": 0.0004}),
+        ("flynet", {"interpolation": "bicubic"}),
+        ("flynet+cann", {"inhibition": 1.0}),
+        ("flynet+cann", {"confidence": "area"}),
+        ("flynet+cann", {"velocity": float("inf")}),
+        ("flynet+cann", {"radius": -1}),
+        ("flynet+rnn", {"window": 0}),
+        ("flynet+rnn", {"fc_units": -1}),
+        ("flynet+seqslam", {"difference": "l2"}),
+        ("flynet+seqslam", {"vmin": 1.5}),
+    ],
+)
 def test_bad_options_are_user_errors(name, option):
     with pytest.raises(UserError):
         get_method(name, **option)
@@ -163,8 +178,9 @@ def test_flynet_seqslam_runs_the_back_end_at_ds_20():
 
     method = get_method("flynet+seqslam")
     assert method.config["ds"] == 20
-    assert {k: v for k, v in method.config.items() if k in SEQSLAM_DEFAULTS and k != "ds"} == \
-        {k: v for k, v in SEQSLAM_DEFAULTS.items() if k != "ds"}
+    assert {k: v for k, v in method.config.items() if k in SEQSLAM_DEFAULTS and k != "ds"} == {
+        k: v for k, v in SEQSLAM_DEFAULTS.items() if k != "ds"
+    }
 
 
 def test_cann_ratio_confidence_is_the_peak_over_the_second(summer):

@@ -61,16 +61,36 @@ def GET(i: int) -> bytes:
 
 def dtype(name: str, state: bytes | None = None) -> bytes:
     order = "|" if name.startswith("O") or name[-1] == "1" else "<"
-    state = state if state is not None else MARK + K(3) + U(order) + NONE * 3 + J(-1) + J(-1) + \
-        K(63 if name.startswith("O") else 0) + TUPLE
+    state = (
+        state
+        if state is not None
+        else MARK + K(3) + U(order) + NONE * 3 + J(-1) + J(-1) + K(63 if name.startswith("O") else 0) + TUPLE
+    )
     return G("numpy", "dtype") + U(name) + FALSE + TRUE + T3 + REDUCE + state + BUILD
 
 
 def reconstruct(shape: tuple[int, ...], dtype_ops: bytes, data: bytes) -> bytes:
     """Ops building ndarray(shape, dtype) from ``data`` (a list for object arrays, bytes otherwise)."""
     dims = b"".join(J(d) for d in shape)
-    return (G("numpy.core.multiarray", "_reconstruct") + G("numpy", "ndarray") + K(0) + T1 + B(b"b") + T3
-            + REDUCE + MARK + K(1) + MARK + dims + TUPLE + dtype_ops + FALSE + data + TUPLE + BUILD)
+    return (
+        G("numpy.core.multiarray", "_reconstruct")
+        + G("numpy", "ndarray")
+        + K(0)
+        + T1
+        + B(b"b")
+        + T3
+        + REDUCE
+        + MARK
+        + K(1)
+        + MARK
+        + dims
+        + TUPLE
+        + dtype_ops
+        + FALSE
+        + data
+        + TUPLE
+        + BUILD
+    )
 
 
 def int_array(values: list[int], name: str = "i8") -> bytes:
@@ -109,6 +129,7 @@ def refused(path: Path, n_query: int = 3, n_ref: int = 3, match: str = "", echo:
 
 # ---- the assembler builds what numpy reads, and what the reader reads -----------------------------
 
+
 def test_assembled_pickle_is_read_like_numpy_reads_it(tmp_path):
     payload = rows_pickle([(K(0), int_array([0, 1])), (K(1), int_list([1, 2])), (K(2), int_array([2], "u2"))])
     path = write_npy(tmp_path / "gt.npy", payload, (3, 2))
@@ -120,6 +141,7 @@ def test_assembled_pickle_is_read_like_numpy_reads_it(tmp_path):
 
 # ---- the attacks of issue 12 ---------------------------------------------------------------------
 
+
 def _field_dtype_state(offset: int, with_dict: bool) -> bytes:
     names = MARK + U("a") + TUPLE
     field = MARK + dtype("i8") + J(offset) + TUPLE
@@ -129,24 +151,44 @@ def _field_dtype_state(offset: int, with_dict: bool) -> bytes:
 
 @pytest.mark.parametrize("with_dict", [True, False])
 def test_dtype_with_a_field_past_its_itemsize_is_refused_without_echoing_memory(tmp_path, with_dict):
-    evil_dtype = G("numpy", "dtype") + U("V8") + FALSE + TRUE + T3 + REDUCE + \
-        _field_dtype_state(1 << 20, with_dict) + BUILD
+    evil_dtype = (
+        G("numpy", "dtype")
+        + U("V8")
+        + FALSE
+        + TRUE
+        + T3
+        + REDUCE
+        + _field_dtype_state(1 << 20, with_dict)
+        + BUILD
+    )
     evil_array = reconstruct((1,), evil_dtype, B(b"\x00" * 8))
     path = write_npy(tmp_path / "gt.npy", rows_pickle([(K(0), evil_array)]), (1, 2))
     msg = refused(path, 1, 1, "refused ground-truth file")
     assert "dict" in msg or "dtype" in msg
     # the same field trick on an accepted integer name
-    evil_dtype = G("numpy", "dtype") + U("i8") + FALSE + TRUE + T3 + REDUCE + \
-        _field_dtype_state(1 << 20, with_dict) + BUILD
-    path = write_npy(tmp_path / "gt2.npy", rows_pickle([(K(0), reconstruct((1,), evil_dtype, B(b"\0" * 8)))]),
-                     (1, 2))
+    evil_dtype = (
+        G("numpy", "dtype")
+        + U("i8")
+        + FALSE
+        + TRUE
+        + T3
+        + REDUCE
+        + _field_dtype_state(1 << 20, with_dict)
+        + BUILD
+    )
+    path = write_npy(
+        tmp_path / "gt2.npy", rows_pickle([(K(0), reconstruct((1,), evil_dtype, B(b"\0" * 8)))]), (1, 2)
+    )
     refused(path, 1, 1, "refused ground-truth file")
 
 
 def test_dtype_with_its_own_itemsize_or_unknown_name_is_refused(tmp_path):
     state = MARK + K(3) + U("<") + NONE * 3 + J(4096) + J(-1) + K(0) + TUPLE
-    path = write_npy(tmp_path / "gt.npy", rows_pickle([(K(0), reconstruct((1,), dtype("i8", state),
-                                                                          B(b"\0" * 8)))]), (1, 2))
+    path = write_npy(
+        tmp_path / "gt.npy",
+        rows_pickle([(K(0), reconstruct((1,), dtype("i8", state), B(b"\0" * 8)))]),
+        (1, 2),
+    )
     refused(path, 1, 1, "item size")
     for name in ("V8", "f8", "S8", "i8,i8", "b1", "M8[s]"):
         row = (K(0), reconstruct((1,), dtype(name), B(b"\0" * 8)))
@@ -156,14 +198,15 @@ def test_dtype_with_its_own_itemsize_or_unknown_name_is_refused(tmp_path):
 
 def test_payload_size_must_match_shape_exactly(tmp_path):
     for raw in (b"\0" * 7, b"\0" * 9, b""):
-        path = write_npy(tmp_path / "gt.npy", rows_pickle([(K(0), reconstruct((1,), dtype("i8"), B(raw)))]),
-                         (1, 2))
+        path = write_npy(
+            tmp_path / "gt.npy", rows_pickle([(K(0), reconstruct((1,), dtype("i8"), B(raw)))]), (1, 2)
+        )
         refused(path, 1, 1, "needs 8 bytes")
 
 
 def test_memo_bomb_of_the_issue_is_capped_fast(tmp_path):
     """One memoised list of 10**6 ints referenced 200 times (4.9 MB): refused in seconds, not 152 s."""
-    chunks = (MARK + b"".join(J(v) for v in range(s, s + 1000)) + APPENDS for s in range(0, 10 ** 6, 1000))
+    chunks = (MARK + b"".join(J(v) for v in range(s, s + 1000)) + APPENDS for s in range(0, 10**6, 1000))
     big = EMPTY_LIST + PUT(0) + b"".join(chunks)
     rows = [(K(0), big)] + [(K(q), GET(0)) for q in range(1, 200)]
     path = write_npy(tmp_path / "bomb.npy", rows_pickle(rows), (200, 2))
@@ -178,8 +221,13 @@ def test_small_memo_bomb_with_low_cap_finishes_small(tmp_path):
     inner = EMPTY_LIST + PUT(0) + MARK + b"".join(K(v) for v in range(100)) + APPENDS
     layer = EMPTY_LIST + PUT(1) + MARK + GET(0) * 100 + APPENDS  # 10**4, then 10**6, ... by reference
     outer = EMPTY_LIST + MARK + GET(1) * 100 + APPENDS
-    payload = b"\x80\x02" + reconstruct((1, 2), dtype("O8"), EMPTY_LIST + MARK + K(0) + inner + b"0" + layer
-                                        + b"0" + outer + APPENDS) + STOP
+    payload = (
+        b"\x80\x02"
+        + reconstruct(
+            (1, 2), dtype("O8"), EMPTY_LIST + MARK + K(0) + inner + b"0" + layer + b"0" + outer + APPENDS
+        )
+        + STOP
+    )
     tracemalloc.start()
     try:
         with pytest.raises(Refused, match="more than 100000 elements"):
@@ -187,7 +235,7 @@ def test_small_memo_bomb_with_low_cap_finishes_small(tmp_path):
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
-    assert peak < 20 * 2 ** 20
+    assert peak < 20 * 2**20
 
 
 def test_changing_a_list_after_sharing_it_is_refused():
@@ -214,10 +262,21 @@ def test_deep_nesting_is_refused(tmp_path, kind):
     assert time.perf_counter() - start < 10
 
 
-@pytest.mark.parametrize("module,name", [("os", "system"), ("posix", "system"), ("builtins", "eval"),
-                                         ("builtins", "exec"), ("subprocess", "Popen"), ("numpy", "load"),
-                                         ("numpy.lib.npyio", "load"), ("pickle", "loads"),
-                                         ("__builtin__", "getattr"), ("copy_reg", "_reconstructor")])
+@pytest.mark.parametrize(
+    "module,name",
+    [
+        ("os", "system"),
+        ("posix", "system"),
+        ("builtins", "eval"),
+        ("builtins", "exec"),
+        ("subprocess", "Popen"),
+        ("numpy", "load"),
+        ("numpy.lib.npyio", "load"),
+        ("pickle", "loads"),
+        ("__builtin__", "getattr"),
+        ("copy_reg", "_reconstructor"),
+    ],
+)
 def test_globals_outside_the_allowed_names_are_refused(tmp_path, module, name):
     marker = tmp_path / "pwned"
     call = G(module, name) + MARK + U(f"touch {marker}") + TUPLE + REDUCE
@@ -232,8 +291,13 @@ def test_globals_outside_the_allowed_names_are_refused(tmp_path, module, name):
 def test_allowed_names_called_the_wrong_way_are_refused(tmp_path):
     cases = {
         "ndarray": G("numpy", "ndarray") + MARK + K(3) + TUPLE + REDUCE,
-        "reconstruct of a global": G("numpy.core.multiarray", "_reconstruct") + G("numpy", "dtype")
-        + K(0) + T1 + B(b"b") + T3 + REDUCE,
+        "reconstruct of a global": G("numpy.core.multiarray", "_reconstruct")
+        + G("numpy", "dtype")
+        + K(0)
+        + T1
+        + B(b"b")
+        + T3
+        + REDUCE,
         "codecs": G("_codecs", "encode") + U("x") + U("rot13") + T2 + REDUCE,
         "build on int": K(1) + MARK + TUPLE + BUILD,
         "newobj": G("numpy", "dtype") + MARK + TUPLE + b"\x81",
@@ -248,22 +312,23 @@ def test_allowed_names_called_the_wrong_way_are_refused(tmp_path):
         refused(path, 1, 1, "refused ground-truth file")
 
 
-@pytest.mark.parametrize("ops", [LONG1(2 ** 63), LONG1(2 ** 64 + 5), LONG1(-(2 ** 63) - 1), LONG1(2 ** 900),
-                                 b"L" + b"9" * 5000 + b"L\n"])
+@pytest.mark.parametrize(
+    "ops", [LONG1(2**63), LONG1(2**64 + 5), LONG1(-(2**63) - 1), LONG1(2**900), b"L" + b"9" * 5000 + b"L\n"]
+)
 def test_indices_beyond_64_bits_in_the_pickle(tmp_path, ops):
     path = write_npy(tmp_path / "big.npy", rows_pickle([(K(0), EMPTY_LIST + ops + APPEND)]), (1, 2))
     refused(path, 1, 1, "64 bits|malformed")
 
 
 def test_uint64_indices_from_two_to_the_63(tmp_path):
-    raw = np.array([2 ** 63], dtype="<u8").tobytes()
+    raw = np.array([2**63], dtype="<u8").tobytes()
     row = (K(0), reconstruct((1,), dtype("u8"), B(raw)))
     path = write_npy(tmp_path / "u.npy", rows_pickle([row]), (1, 2))
     refused(path, 1, 1, "64 bits")
     scalar = G("numpy.core.multiarray", "scalar") + dtype("u8") + B(raw) + T2 + REDUCE
     path = write_npy(tmp_path / "s.npy", rows_pickle([(scalar, int_list([0]))]), (1, 2))
     refused(path, 1, 1, "64 bits")
-    np.save(tmp_path / "v.npy", np.array([2 ** 63], dtype=np.uint64))
+    np.save(tmp_path / "v.npy", np.array([2**63], dtype=np.uint64))
     refused(tmp_path / "v.npy", 1, 1, "2\\*\\*63")
 
 
@@ -275,16 +340,19 @@ def test_numpy_scalars_as_query_indices_are_read(tmp_path):
     refused(write_npy(tmp_path / "b.npy", rows_pickle([(bad, int_list([1]))]), (1, 2)), 3, 3, "scalar")
 
 
-@pytest.mark.parametrize("query,refs,match", [
-    (K(0), int_array([0, 1]), None),  # control: a valid row
-    (K(0), reconstruct((2, 1), dtype("i8"), B(b"\0" * 16)), "shape \\(2, 1\\)"),
-    (K(0), U("0 1"), "a string"),
-    (K(0), NONE, "None"),
-    (K(0), EMPTY_LIST + EMPTY_LIST + APPEND, "holds a list"),
-    (TRUE, int_list([0]), "query index is a bool"),
-    (EMPTY_LIST, int_list([0]), "query index is a list"),
-    (U("0"), int_list([0]), "query index is a string"),
-])
+@pytest.mark.parametrize(
+    "query,refs,match",
+    [
+        (K(0), int_array([0, 1]), None),  # control: a valid row
+        (K(0), reconstruct((2, 1), dtype("i8"), B(b"\0" * 16)), "shape \\(2, 1\\)"),
+        (K(0), U("0 1"), "a string"),
+        (K(0), NONE, "None"),
+        (K(0), EMPTY_LIST + EMPTY_LIST + APPEND, "holds a list"),
+        (TRUE, int_list([0]), "query index is a bool"),
+        (EMPTY_LIST, int_list([0]), "query index is a list"),
+        (U("0"), int_list([0]), "query index is a string"),
+    ],
+)
 def test_rows_of_the_wrong_type(tmp_path, query, refs, match):
     path = write_npy(tmp_path / "rows.npy", rows_pickle([(query, refs)]), (1, 2))
     if match is None:
@@ -294,8 +362,11 @@ def test_rows_of_the_wrong_type(tmp_path, query, refs, match):
 
 
 def test_rows_of_the_wrong_shape(tmp_path):
-    three = b"\x80\x02" + reconstruct((1, 3), dtype("O8"), EMPTY_LIST + MARK + K(0) + int_list([0]) + K(5)
-                                      + APPENDS) + STOP
+    three = (
+        b"\x80\x02"
+        + reconstruct((1, 3), dtype("O8"), EMPTY_LIST + MARK + K(0) + int_list([0]) + K(5) + APPENDS)
+        + STOP
+    )
     refused(write_npy(tmp_path / "a.npy", three, (1, 3)), 1, 1, "shape \\(1, 3\\)")
     row = EMPTY_LIST + MARK + K(0) + int_list([0]) + K(1) + APPENDS  # a 1-D array of 3-item rows
     flat = b"\x80\x02" + reconstruct((1,), dtype("O8"), EMPTY_LIST + row + APPEND) + STOP
@@ -309,14 +380,22 @@ def test_rows_of_the_wrong_shape(tmp_path):
 
 def test_truncated_trailing_and_empty_pickles(tmp_path):
     good = rows_pickle([(K(0), int_list([0]))])
-    for name, payload in {"trunc": good[:-5], "trail": good + b"junk", "empty": b"", "nostop": good[:-1],
-                          "garbage": b"\xff\xfe\xfd"}.items():
+    for name, payload in {
+        "trunc": good[:-5],
+        "trail": good + b"junk",
+        "empty": b"",
+        "nostop": good[:-1],
+        "garbage": b"\xff\xfe\xfd",
+    }.items():
         refused(write_npy(tmp_path / f"{name}.npy", payload, (1, 2)), 1, 1, "refused ground-truth file")
 
 
 def test_a_top_level_value_other_than_an_object_array(tmp_path):
-    for payload in (b"\x80\x02" + int_list([0, 1]) + STOP, b"\x80\x02K\x05.",
-                    b"\x80\x02" + int_array([1]) + STOP):
+    for payload in (
+        b"\x80\x02" + int_list([0, 1]) + STOP,
+        b"\x80\x02K\x05.",
+        b"\x80\x02" + int_array([1]) + STOP,
+    ):
         refused(write_npy(tmp_path / "x.npy", payload, (1, 2)), 1, 1, "not an object array of rows")
 
 
@@ -333,25 +412,32 @@ def test_pickle_larger_than_the_byte_cap():
 
 # ---- .npy headers and boolean matrices ------------------------------------------------------------
 
+
 def _npy_with_header(path: Path, header: str, body: bytes = b"") -> Path:
     raw = header.encode("latin-1")
     path.write_bytes(b"\x93NUMPY\x01\x00" + struct.pack("<H", len(raw)) + raw + body)
     return path
 
 
-@pytest.mark.parametrize("header,match", [
-    ("{'descr': [('a', '<i8'), ('b', '|b1')], 'fortran_order': False, 'shape': (3, 3)}", "structured"),
-    ("{'descr': '<f16', 'fortran_order': False, 'shape': (3, 3)}", "f16"),
-    ("{'descr': '|V8', 'fortran_order': False, 'shape': (3, 3)}", "V8"),
-    ("{'descr': '|b1', 'fortran_order': False, 'shape': (3, 3, 3)}", "shape \\(3, 3, 3\\)"),
-    ("{'descr': '|b1', 'fortran_order': False, 'shape': (3000000000, 3000000000)}", "shape"),
-    ("{'descr': '|b1', 'fortran_order': 'yes', 'shape': (3, 3)}", "fortran_order"),
-    ("{'descr': '|b1', 'fortran_order': False, 'shape': (-3, 3)}", "shape"),
-    ("{'descr': '|b1', 'fortran_order': False, 'shape': (3, 3), 'x': 1}", "exactly"),
-    ("{'descr': '|b1', 'fortran_order': False, 'shape': " + "(" * 300 + ")" * 300 + "}", "unreadable|shape"),
-    ("__import__('os').system('true')", "unreadable"),
-    ("{'descr': '|b1', 'fortran_order': False, 'shape': (3, 3)}", "truncated"),
-])
+@pytest.mark.parametrize(
+    "header,match",
+    [
+        ("{'descr': [('a', '<i8'), ('b', '|b1')], 'fortran_order': False, 'shape': (3, 3)}", "structured"),
+        ("{'descr': '<f16', 'fortran_order': False, 'shape': (3, 3)}", "f16"),
+        ("{'descr': '|V8', 'fortran_order': False, 'shape': (3, 3)}", "V8"),
+        ("{'descr': '|b1', 'fortran_order': False, 'shape': (3, 3, 3)}", "shape \\(3, 3, 3\\)"),
+        ("{'descr': '|b1', 'fortran_order': False, 'shape': (3000000000, 3000000000)}", "shape"),
+        ("{'descr': '|b1', 'fortran_order': 'yes', 'shape': (3, 3)}", "fortran_order"),
+        ("{'descr': '|b1', 'fortran_order': False, 'shape': (-3, 3)}", "shape"),
+        ("{'descr': '|b1', 'fortran_order': False, 'shape': (3, 3), 'x': 1}", "exactly"),
+        (
+            "{'descr': '|b1', 'fortran_order': False, 'shape': " + "(" * 300 + ")" * 300 + "}",
+            "unreadable|shape",
+        ),
+        ("__import__('os').system('true')", "unreadable"),
+        ("{'descr': '|b1', 'fortran_order': False, 'shape': (3, 3)}", "truncated"),
+    ],
+)
 def test_bad_npy_headers(tmp_path, header, match):
     refused(_npy_with_header(tmp_path / "m.npy", header), 3, 3, match)
 
@@ -385,7 +471,7 @@ def test_npz_that_is_not_a_zip_or_holds_the_wrong_thing(tmp_path):
     np.savez(tmp_path / "c.npz", GThard=np.array([[{"a": 1}]], dtype=object))
     refused(tmp_path / "c.npz", 3, 4, "pickled objects|shape")
     with zipfile.ZipFile(tmp_path / "d.npz", "w", zipfile.ZIP_DEFLATED) as zf:  # a small zip bomb
-        zf.writestr("GThard.npy", b"\0" * (50 * 2 ** 20))
+        zf.writestr("GThard.npy", b"\0" * (50 * 2**20))
     start = time.perf_counter()
     refused(tmp_path / "d.npz", 3, 4, "larger than a matrix")
     assert time.perf_counter() - start < 5
@@ -395,50 +481,58 @@ def test_npz_that_is_not_a_zip_or_holds_the_wrong_thing(tmp_path):
 
 # ---- CSV --------------------------------------------------------------------------------------------
 
+
 def _csv(tmp_path: Path, text: str | bytes) -> Path:
     path = tmp_path / "gt.csv"
     path.write_bytes(text.encode() if isinstance(text, str) else text)
     return path
 
 
-@pytest.mark.parametrize("text,match", [
-    ("0,1_0\n", "digit separator"),
-    ("0,\u0661\u0662\n", "non-ASCII digits"),
-    ("0,\uff11\n", "non-ASCII digits"),
-    ("0,1.0\n", "not a decimal integer"),
-    ("0,1e3\n", "not a decimal integer"),
-    ("0,-1\n", "sign"),
-    ("+0,1\n", "sign"),
-    ("0,99999999999999999999\n", "larger than 2\\*\\*63"),
-    ("0,9223372036854775808\n", "larger than 2\\*\\*63"),
-    ("0," + "9" * 5000 + "\n", "larger than|not a decimal"),
-    ("0,0\n0,1\n", "query 0 appears again \\(first on line 1\\)"),
-    ("foo,bar\n0,0\n", "gt.csv':1: 'foo'.*header of names"),
-    ("x,y\n0,0\n", "gt.csv':1"),
-    ("0,0\nquery_index,ref_index\n", "gt.csv':2"),
-    ("0,0\n5,0\n", "query 5 out of range"),
-    ("0,0\n1,7\n", "names reference 7"),
-    ("0\n1\n", "no query with a true reference"),
-    ("query_index,ref_index\n", "no query with a true reference"),
-    ("", "no query with a true reference"),
-    (b"0,0\n\x00\x01\x02", "binary"),
-    (b"0,\xe9\n", "not UTF-8"),
-    (b"\x89PNG\r\n\x1a\n\x00\x00", "binary"),
-])
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        ("0,1_0\n", "digit separator"),
+        ("0,\u0661\u0662\n", "non-ASCII digits"),
+        ("0,\uff11\n", "non-ASCII digits"),
+        ("0,1.0\n", "not a decimal integer"),
+        ("0,1e3\n", "not a decimal integer"),
+        ("0,-1\n", "sign"),
+        ("+0,1\n", "sign"),
+        ("0,99999999999999999999\n", "larger than 2\\*\\*63"),
+        ("0,9223372036854775808\n", "larger than 2\\*\\*63"),
+        ("0," + "9" * 5000 + "\n", "larger than|not a decimal"),
+        ("0,0\n0,1\n", "query 0 appears again \\(first on line 1\\)"),
+        ("foo,bar\n0,0\n", "gt.csv':1: 'foo'.*header of names"),
+        ("x,y\n0,0\n", "gt.csv':1"),
+        ("0,0\nquery_index,ref_index\n", "gt.csv':2"),
+        ("0,0\n5,0\n", "query 5 out of range"),
+        ("0,0\n1,7\n", "names reference 7"),
+        ("0\n1\n", "no query with a true reference"),
+        ("query_index,ref_index\n", "no query with a true reference"),
+        ("", "no query with a true reference"),
+        (b"0,0\n\x00\x01\x02", "binary"),
+        (b"0,\xe9\n", "not UTF-8"),
+        (b"\x89PNG\r\n\x1a\n\x00\x00", "binary"),
+    ],
+)
 def test_csv_is_parsed_strictly(tmp_path, text, match):
     refused(_csv(tmp_path, text), 3, 4, match, echo=True)  # a CSV token may be shown
 
 
 def test_csv_forms_that_are_accepted(tmp_path):
-    for text in ("query_index,ref_index\n0,0 1\n1,2;3\n", "\ufeffquery,refs\r\n0,0,1\r\n1,3,2\r\n",
-                 "# made by hand\nq ref\n\n0 1 0\n1\t2\t3\n2\n",
-                 '"query_index","ref_index"\n"0","0 1"\n1,2,3\n',
-                 "1,3,2,2\n0,1,0,001\n0000002\n"):
+    for text in (
+        "query_index,ref_index\n0,0 1\n1,2;3\n",
+        "\ufeffquery,refs\r\n0,0,1\r\n1,3,2\r\n",
+        "# made by hand\nq ref\n\n0 1 0\n1\t2\t3\n2\n",
+        '"query_index","ref_index"\n"0","0 1"\n1,2,3\n',
+        "1,3,2,2\n0,1,0,001\n0000002\n",
+    ):
         gt = load_ground_truth(_csv(tmp_path, text), 3, 4)
         assert [gt.refs(q).tolist() for q in range(3)] == [[0, 1], [2, 3], []], text
 
 
 # ---- no true reference ----------------------------------------------------------------------------
+
 
 def test_no_true_reference_after_dropping_padding(tmp_path):
     rows = [(K(0), int_list([5, 6])), (K(1), int_list([7]))]
@@ -462,16 +556,29 @@ def test_cli_exits_with_one_line_on_ground_truth_without_positives(tiny_folders,
 
     ref, query = tiny_folders
     (tmp_path / "gt.csv").write_text("".join(f"{q}\n" for q in range(12)))
-    code, out, err = run_cli(capsys, "run", "--method", "sad", "--reference", str(ref), "--query", str(query),
-                             "--ground-truth", str(tmp_path / "gt.csv"), "--warmup", "0",
-                             "--output", str(tmp_path / "out"))
+    code, out, err = run_cli(
+        capsys,
+        "run",
+        "--method",
+        "sad",
+        "--reference",
+        str(ref),
+        "--query",
+        str(query),
+        "--ground-truth",
+        str(tmp_path / "gt.csv"),
+        "--warmup",
+        "0",
+        "--output",
+        str(tmp_path / "out"),
+    )
     assert code != 0 and "Traceback" not in err + out
     assert "no query with a true reference" in err
     assert not (tmp_path / "out" / "metrics.json").exists()
 
 
 def test_from_sets_refuses_values_that_are_not_indices():
-    for bad in ([True], [1.5], ["1"], [2 ** 63]):
+    for bad in ([True], [1.5], ["1"], [2**63]):
         with pytest.raises(UserError, match="query 0"):
             GroundTruth.from_sets([bad], 3)
 

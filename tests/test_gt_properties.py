@@ -45,8 +45,11 @@ def vprbench_arrays(draw, sets: list[list[int]]):
     rows = []
     for q in queries:
         refs = sets[q]
-        form = draw(st.sampled_from(["list", "tuple", "array", "int"] if len(refs) == 1 else
-                                    ["list", "tuple", "array"]))
+        form = draw(
+            st.sampled_from(
+                ["list", "tuple", "array", "int"] if len(refs) == 1 else ["list", "tuple", "array"]
+            )
+        )
         if form == "array":
             dtype = draw(st.sampled_from([d for d in INT_DTYPES if not refs or max(refs) < 100]))
             value = np.array(refs, dtype=dtype)
@@ -120,11 +123,11 @@ def _mutate(raw: bytes, edits) -> bytes:
         elif kind == "insert":
             buf[pos:pos] = blob
         elif kind == "delete":
-            del buf[pos:pos + n]
+            del buf[pos : pos + n]
         elif kind == "truncate":
             del buf[pos:]
         elif kind == "duplicate":
-            buf[pos:pos] = buf[pos:pos + n]
+            buf[pos:pos] = buf[pos : pos + n]
     return bytes(buf)
 
 
@@ -151,8 +154,11 @@ def test_mutated_vprbench_files_only_give_user_errors(tmp_path, gt, data, protoc
     _load_or_user_error(path, n_query, n_ref)
 
 
-_OPCODES = [bytes([c]) for c in b"IJKMLSTUBC\x8e\x96\x97\x98NV\x8cX\x8d\x88\x89FG]al)t\x85\x86\x87}ds"
-                                 b"u\x8f\x90\x91012(ehgjpqr\x94c\x93Rbio\x81\x92\x82\x83\x84\x80\x95PQ."]
+_OPCODES = [
+    bytes([c])
+    for c in b"IJKMLSTUBC\x8e\x96\x97\x98NV\x8cX\x8d\x88\x89FG]al)t\x85\x86\x87}ds"
+    b"u\x8f\x90\x91012(ehgjpqr\x94c\x93Rbio\x81\x92\x82\x83\x84\x80\x95PQ."
+]
 
 
 @settings(max_examples=150)
@@ -167,7 +173,7 @@ def test_opcode_substitutions_only_give_user_errors(tmp_path, gt, data, protocol
         op = data.draw(st.sampled_from(_OPCODES))
         action = data.draw(st.sampled_from(["replace", "insert", "drop"]))
         if action == "replace":
-            raw[pos:pos + 1] = op
+            raw[pos : pos + 1] = op
         elif action == "insert":
             raw[pos:pos] = op
         else:
@@ -179,14 +185,25 @@ def test_opcode_substitutions_only_give_user_errors(tmp_path, gt, data, protocol
 
 # ---- CSV --------------------------------------------------------------------------------------------
 
+
 @settings(max_examples=120)
 @given(gt=ground_truths(), data=st.data())
 def test_csv_round_trip_in_any_accepted_layout(tmp_path, gt, data):
     n_query, n_ref, sets = gt
     sep = data.draw(st.sampled_from([",", ";", " ", "\t", ", ", " ; "]))
     newline = data.draw(st.sampled_from(["\n", "\r\n"]))
-    header = data.draw(st.sampled_from([None, "query_index,ref_index", "query,refs", "q ref",
-                                        "query_id;db_index", "Query_Index,Ref_Index_1,Ref_Index_2"]))
+    header = data.draw(
+        st.sampled_from(
+            [
+                None,
+                "query_index,ref_index",
+                "query,refs",
+                "q ref",
+                "query_id;db_index",
+                "Query_Index,Ref_Index_1,Ref_Index_2",
+            ]
+        )
+    )
     order = data.draw(st.permutations(range(n_query)))
     lines = [header] if header else []
     for q in order:
@@ -202,10 +219,36 @@ def test_csv_round_trip_in_any_accepted_layout(tmp_path, gt, data):
 
 
 @settings(max_examples=120)
-@given(text=st.one_of(st.text(max_size=80), st.binary(max_size=80),
-                      st.lists(st.sampled_from(["0", "1", "2", ",", " ", "\n", "_", "-", ".", "\u0663", "#",
-                                                "query_index", "ref", "9" * 20, '"', "\x00", "\r"]),
-                               max_size=30).map("".join)))
+@given(
+    text=st.one_of(
+        st.text(max_size=80),
+        st.binary(max_size=80),
+        st.lists(
+            st.sampled_from(
+                [
+                    "0",
+                    "1",
+                    "2",
+                    ",",
+                    " ",
+                    "\n",
+                    "_",
+                    "-",
+                    ".",
+                    "\u0663",
+                    "#",
+                    "query_index",
+                    "ref",
+                    "9" * 20,
+                    '"',
+                    "\x00",
+                    "\r",
+                ]
+            ),
+            max_size=30,
+        ).map("".join),
+    )
+)
 def test_arbitrary_csv_only_gives_user_errors(tmp_path, text):
     path = tmp_path / "gt.csv"
     path.write_bytes(text.encode("utf-8", "surrogatepass") if isinstance(text, str) else text)
@@ -213,8 +256,13 @@ def test_arbitrary_csv_only_gives_user_errors(tmp_path, text):
 
 
 @settings(max_examples=60)
-@given(values=st.lists(st.text(alphabet=st.characters(categories=["Nd", "No", "Pc", "Pd", "Po"]), min_size=1,
-                                max_size=4), min_size=1, max_size=4))
+@given(
+    values=st.lists(
+        st.text(alphabet=st.characters(categories=["Nd", "No", "Pc", "Pd", "Po"]), min_size=1, max_size=4),
+        min_size=1,
+        max_size=4,
+    )
+)
 def test_csv_accepts_only_ascii_decimal_tokens(tmp_path, values):
     path = tmp_path / "gt.csv"
     path.write_text("0," + ",".join(values) + "\n", encoding="utf-8")
@@ -228,6 +276,7 @@ def test_csv_accepts_only_ascii_decimal_tokens(tmp_path, values):
 
 # ---- evaluator invariants ---------------------------------------------------------------------------
 
+
 @st.composite
 def scored_pairs(draw, distinct: bool):
     n_query, n_ref, sets = draw(ground_truths(max_n=16))
@@ -235,8 +284,14 @@ def scored_pairs(draw, distinct: bool):
     if distinct:  # no ties anywhere: argmax and top-k agree on the order
         scores = np.asarray(draw(st.permutations(range(n_query * n_ref))), dtype=np.float64)
     else:
-        scores = np.asarray(draw(st.lists(st.sampled_from([0.0, 0.25, 0.5, 1.0]), min_size=n_query * n_ref,
-                                          max_size=n_query * n_ref)), dtype=np.float64)
+        scores = np.asarray(
+            draw(
+                st.lists(
+                    st.sampled_from([0.0, 0.25, 0.5, 1.0]), min_size=n_query * n_ref, max_size=n_query * n_ref
+                )
+            ),
+            dtype=np.float64,
+        )
     unmatched = np.asarray(draw(st.lists(st.booleans(), min_size=n_query, max_size=n_query)))
     return sets, n_ref, scores.reshape(n_query, n_ref), unmatched
 
@@ -246,8 +301,15 @@ def _metrics(sets, n_ref, scores, unmatched):
     return evaluate(MatchResult.from_scores(scores, valid=~unmatched), gt)[0]
 
 
-BOUNDED = ("auc_pr", "average_precision", "recall_at_1", "recall_at_5", "recall_at_10",
-           "recall_at_100_precision", "max_f1")
+BOUNDED = (
+    "auc_pr",
+    "average_precision",
+    "recall_at_1",
+    "recall_at_5",
+    "recall_at_10",
+    "recall_at_100_precision",
+    "max_f1",
+)
 
 
 @settings(max_examples=120)

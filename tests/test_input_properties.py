@@ -12,12 +12,11 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vprbench.errors import UserError
-from vprbench.traverse import list_images, natural_key
-
 from vprbench.datasets._common import UTMGrid
 from vprbench.datasets.folders import read_positions
 from vprbench.datasets.utm_folders import parse_utm_name
+from vprbench.errors import UserError
+from vprbench.traverse import list_images, natural_key
 
 NAME_CHARS = st.characters(blacklist_categories=("Cs",), blacklist_characters="/\0")
 
@@ -34,7 +33,11 @@ def test_utm_names_parse_or_give_one_line(name):
 
 
 @settings(max_examples=100)
-@given(st.floats(-1e7, 1e7, allow_nan=False), st.floats(-1e7, 1e7, allow_nan=False), st.text(NAME_CHARS, max_size=10))
+@given(
+    st.floats(-1e7, 1e7, allow_nan=False),
+    st.floats(-1e7, 1e7, allow_nan=False),
+    st.text(NAME_CHARS, max_size=10),
+)
 def test_utm_names_round_trip(east, north, rest):
     name = f"@{east:.2f}@{north:.2f}@{rest.replace('@', '')}@.jpg"
     assert parse_utm_name(name) == (float(f"{east:.2f}"), float(f"{north:.2f}"))

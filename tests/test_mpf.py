@@ -31,8 +31,15 @@ def test_with_cnn_processes_and_random_weights(tiny_folders, tmp_path):
     """RANDOMLY INITIALISED resnet18 weights: exercises the four-process path, not its accuracy."""
     weights = save_random_weights("resnet18", tmp_path / "r18.pth")
     pair = folder_pair(tiny_folders[0], tiny_folders[0], tolerance=0)
-    config = {"weights": str(weights), "arch": "resnet18", "cnn_size": 64, "hog_width": 64,
-              "hog_height": 32, "hog_cell": 16, "Rwindow": 1}
+    config = {
+        "weights": str(weights),
+        "arch": "resnet18",
+        "cnn_size": 64,
+        "hog_width": 64,
+        "hog_height": 32,
+        "hog_cell": 16,
+        "Rwindow": 1,
+    }
     run = run_method("mpf", config, pair, warmup=0)
     assert run.method.processes == ("cnn", "cnnd", "hog", "sad")
     matched = run.result.best >= 0

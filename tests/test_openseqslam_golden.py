@@ -16,13 +16,17 @@ import pytest
 from conftest import SHARED_DATA
 
 GOLDEN = SHARED_DATA.parent / "reference" / "openseqslam"
-PAIRS = {"gp_dr_nr": ("gp_day_right", "gp_night_right"), "gp_dl_dr": ("gp_day_left", "gp_day_right"),
-         "nl_su_wi": ("nl_summer", "nl_winter")}
+PAIRS = {
+    "gp_dr_nr": ("gp_day_right", "gp_night_right"),
+    "gp_dl_dr": ("gp_day_left", "gp_day_right"),
+    "nl_su_wi": ("nl_summer", "nl_winter"),
+}
 RATIO_RTOL = 1e-5  # OpenSeqSLAM works in single precision (the fixtures' README)
 
 pytestmark = pytest.mark.skipif(
     not (GOLDEN / "inputs").is_dir(),
-    reason=f"OpenSeqSLAM golden fixtures not found at {GOLDEN} (../shared/reference beside the repository)")
+    reason=f"OpenSeqSLAM golden fixtures not found at {GOLDEN} (../shared/reference beside the repository)",
+)
 
 
 def read_png(path: Path) -> np.ndarray:
@@ -68,8 +72,7 @@ def check_against_openseqslam(result, pair: str, ds: int) -> None:
     matched = ref >= 0
     assert np.isneginf(result.confidence[~matched]).all()
     got = 1.0 - result.confidence[matched]  # seqslam's confidence is 1 - OpenSeqSLAM's ratio
-    np.testing.assert_allclose(got, ratio[matched], rtol=RATIO_RTOL, atol=0,
-                               err_msg=f"{pair} ds={ds}: ratio")
+    np.testing.assert_allclose(got, ratio[matched], rtol=RATIO_RTOL, atol=0, err_msg=f"{pair} ds={ds}: ratio")
 
 
 @pytest.mark.parametrize("ds", [10, 11, 20])
@@ -114,8 +117,9 @@ def test_difference_and_enhanced_matrices():
     golden_D = np.load(GOLDEN / "openseqslam_gp_dr_nr_D.npy")  # [reference, query]
     np.testing.assert_array_equal((sad / n_images).astype(np.float32).T, golden_D)
     E = enhance(D, 10)
-    np.testing.assert_allclose((E - E.min()).T, np.load(GOLDEN / "openseqslam_gp_dr_nr_DD.npy"),
-                               rtol=0, atol=1e-4)
+    np.testing.assert_allclose(
+        (E - E.min()).T, np.load(GOLDEN / "openseqslam_gp_dr_nr_DD.npy"), rtol=0, atol=1e-4
+    )
 
 
 def test_front_end_makes_the_expected_64x32():

@@ -34,8 +34,11 @@ def folder_args(tiny_folders, tolerance: str = "1") -> list[str]:
 
 def no_hidden(folder: Path) -> list[str]:
     """Hidden temporary leftovers (``.NAME.tmp-*``, ``.NAME.old-*``, probes) in ``folder``."""
-    return [p.name for p in folder.iterdir()
-            if p.name.startswith(".") and any(s in p.name for s in (".tmp-", ".old-", "probe"))]
+    return [
+        p.name
+        for p in folder.iterdir()
+        if p.name.startswith(".") and any(s in p.name for s in (".tmp-", ".old-", "probe"))
+    ]
 
 
 @pytest.fixture
@@ -57,6 +60,7 @@ def dead_pid() -> int:
 
 # ---- the marker and --force ---------------------------------------------------------------------
 
+
 def test_every_result_folder_carries_the_marker(capsys, tmp_path, tiny_folders):
     run = tmp_path / "run"
     assert run_cli(capsys, "run", *folder_args(tiny_folders), "--output", str(run))[0] == 0
@@ -66,8 +70,9 @@ def test_every_result_folder_carries_the_marker(capsys, tmp_path, tiny_folders):
     newest = max(p.stat().st_mtime_ns for p in run.iterdir())
     assert (run / MARKER).stat().st_mtime_ns == newest
     cmp = tmp_path / "cmp"
-    code, _, err = run_cli(capsys, "compare", "--method", "sad", *folder_args(tiny_folders),
-                           "--output", str(cmp))
+    code, _, err = run_cli(
+        capsys, "compare", "--method", "sad", *folder_args(tiny_folders), "--output", str(cmp)
+    )
     assert code == 0, err
     assert json.loads((cmp / MARKER).read_text())["kind"] == "compare"
     assert json.loads((cmp / "sad" / MARKER).read_text())["kind"] == "run"
@@ -99,8 +104,10 @@ def test_an_empty_existing_folder_may_take_the_result(capsys, tmp_path, tiny_fol
     assert (empty / "metrics.json").is_file() and output.is_result(empty)
 
 
-@pytest.mark.parametrize("where", ["reference", "inside-reference", "parent-of-reference",
-                                   "reference-through-link", "ground-truth-holder"])
+@pytest.mark.parametrize(
+    "where",
+    ["reference", "inside-reference", "parent-of-reference", "reference-through-link", "ground-truth-holder"],
+)
 def test_force_never_touches_an_input(capsys, tmp_path, tiny_folders, where, no_compute):
     ref, qry = tiny_folders
     args = ["--reference", str(ref), "--query", str(qry), "--tolerance", "1"]
@@ -135,17 +142,38 @@ def test_results_are_not_nested_in_results(capsys, tmp_path, tiny_folders, no_co
     assert_user_error(code, err, "inside the vprbench result folder")
 
 
-@pytest.mark.parametrize("case", ["dot", "dotdot", "cwd-by-path", "parent-is-file", "grandparent-is-file",
-                                  "is-file", "symlink", "long-name", "empty"])
-def test_bad_output_locations_are_refused_before_any_work(capsys, tmp_path, tiny_folders, monkeypatch,
-                                                         case, no_compute):
+@pytest.mark.parametrize(
+    "case",
+    [
+        "dot",
+        "dotdot",
+        "cwd-by-path",
+        "parent-is-file",
+        "grandparent-is-file",
+        "is-file",
+        "symlink",
+        "long-name",
+        "empty",
+    ],
+)
+def test_bad_output_locations_are_refused_before_any_work(
+    capsys, tmp_path, tiny_folders, monkeypatch, case, no_compute
+):
     work = tmp_path / "work"
     work.mkdir()
     monkeypatch.chdir(work)
     (work / "afile").write_text("x")
-    out = {"dot": ".", "dotdot": "..", "cwd-by-path": str(work), "parent-is-file": "afile/run",
-           "grandparent-is-file": "afile/a/b", "is-file": "afile", "symlink": "link",
-           "long-name": "x" * 230, "empty": ""}[case]
+    out = {
+        "dot": ".",
+        "dotdot": "..",
+        "cwd-by-path": str(work),
+        "parent-is-file": "afile/run",
+        "grandparent-is-file": "afile/a/b",
+        "is-file": "afile",
+        "symlink": "link",
+        "long-name": "x" * 230,
+        "empty": "",
+    }[case]
     if case == "symlink":
         (work / "elsewhere").mkdir()
         (work / "link").symlink_to(work / "elsewhere")
@@ -156,8 +184,9 @@ def test_bad_output_locations_are_refused_before_any_work(capsys, tmp_path, tiny
     assert no_hidden(work) == [] and no_hidden(tmp_path) == []
 
 
-def test_an_unwritable_parent_is_refused_before_any_work(capsys, tmp_path, tiny_folders, monkeypatch,
-                                                         no_compute):
+def test_an_unwritable_parent_is_refused_before_any_work(
+    capsys, tmp_path, tiny_folders, monkeypatch, no_compute
+):
     real_mkdtemp = tempfile.mkdtemp
 
     def read_only(*args, **kwargs):
@@ -174,9 +203,11 @@ def test_an_unwritable_parent_is_refused_before_any_work(capsys, tmp_path, tiny_
 
 # ---- I/O errors while writing ---------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("code_", [errno.ENOSPC, errno.EROFS, errno.EACCES])
-def test_io_errors_while_writing_are_one_line_and_leave_nothing(capsys, tmp_path, tiny_folders, monkeypatch,
-                                                                code_):
+def test_io_errors_while_writing_are_one_line_and_leave_nothing(
+    capsys, tmp_path, tiny_folders, monkeypatch, code_
+):
     def fail(path, *args, **kwargs):
         raise OSError(code_, os.strerror(code_), str(path))
 
@@ -193,8 +224,12 @@ def _mount_tmpfs(folder: Path, size: str) -> bool:
     folder.mkdir(exist_ok=True)
     if os.geteuid() != 0 or not sys.platform.startswith("linux"):
         return False
-    return subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(folder)],
-                          capture_output=True).returncode == 0
+    return (
+        subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(folder)], capture_output=True
+        ).returncode
+        == 0
+    )
 
 
 @pytest.fixture
@@ -215,8 +250,9 @@ def test_a_full_disk_gives_one_line_and_no_leftovers(capsys, tiny_folders, tiny_
     usage = namedtuple("usage", "total used free")
     monkeypatch.setattr(shutil, "disk_usage", lambda path: usage(2**40, 0, 2**40))
     args = ["--method", "sad"] if command == "compare" else []
-    code, _, err = run_cli(capsys, command, *args, *folder_args(tiny_folders),
-                           "--output", str(tiny_disk / "r"))
+    code, _, err = run_cli(
+        capsys, command, *args, *folder_args(tiny_folders), "--output", str(tiny_disk / "r")
+    )
     assert_user_error(code, err, "no space left", "nothing was written")
     assert list(tiny_disk.iterdir()) == []
 
@@ -234,6 +270,7 @@ def test_a_read_only_file_system_is_refused_up_front(capsys, tiny_folders, tiny_
 
 
 # ---- no-replace renames and concurrent runs -------------------------------------------------------
+
 
 @pytest.mark.parametrize("fallback", [False, True])
 def test_rename_noreplace_never_replaces(tmp_path, monkeypatch, fallback):
@@ -283,10 +320,22 @@ def test_two_real_runs_into_one_output(tmp_path):
     if not VPRBENCH.exists():
         pytest.skip(f"console script not found at {VPRBENCH}")
     out = tmp_path / "shared"
-    cmd = [str(VPRBENCH), "run", "--dataset", "synthetic", "--set", "n=30", "--warmup", "0",
-           "--output", str(out)]
-    procs = [subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-             for _ in range(2)]
+    cmd = [
+        str(VPRBENCH),
+        "run",
+        "--dataset",
+        "synthetic",
+        "--set",
+        "n=30",
+        "--warmup",
+        "0",
+        "--output",
+        str(out),
+    ]
+    procs = [
+        subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        for _ in range(2)
+    ]
     results = [(p.wait(timeout=300), p.stdout.read(), p.stderr.read()) for p in procs]
     codes = sorted(code for code, _, _ in results)
     assert codes == [0, 2], results
@@ -302,10 +351,24 @@ def test_two_real_runs_into_one_output(tmp_path):
 
 # ---- signals and leftovers of killed runs ---------------------------------------------------------
 
+
 def _start_long_compare(tmp_path: Path, name: str) -> tuple[subprocess.Popen, Path]:
     out = tmp_path / name
-    cmd = [str(VPRBENCH), "compare", "--method", "sad", "--dataset", "synthetic", "--set", "n=3000",
-           "--no-cache", "--warmup", "0", "--output", str(out)]
+    cmd = [
+        str(VPRBENCH),
+        "compare",
+        "--method",
+        "sad",
+        "--dataset",
+        "synthetic",
+        "--set",
+        "n=3000",
+        "--no-cache",
+        "--warmup",
+        "0",
+        "--output",
+        str(out),
+    ]
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not any(p.name.startswith(f".{name}.tmp-") for p in tmp_path.iterdir()):
@@ -389,6 +452,7 @@ def test_an_interrupt_inside_the_block_removes_the_temporary_folder(tmp_path):
 
 # ---- single files: save_model, report --output ----------------------------------------------------
 
+
 def _npz_writer(fh):
     meta = json.dumps({"written_by": "vprbench", "method": "flynet"})
     np.savez(fh, fna_index=np.zeros(3), meta=np.array(meta))
@@ -447,17 +511,20 @@ def test_save_model_follows_the_output_rules(capsys, tmp_path, tiny_folders, no_
     mine = tmp_path / "mine.npz"
     mine.write_bytes(b"a user's file")
     base = ["run", "--method", "flynet", *folder_args(tiny_folders), "--output", str(tmp_path / "new")]
-    cases = [(str(run / "config.json"), "inside the vprbench result folder"),
-             (str(mine), "exists"),
-             (str(tiny_folders[0] / "m.npz"), "input --reference"),
-             (str(tmp_path / "new" / "m.npz"), "inside --output"),
-             (str(tmp_path), "is a folder")]
+    cases = [
+        (str(run / "config.json"), "inside the vprbench result folder"),
+        (str(mine), "exists"),
+        (str(tiny_folders[0] / "m.npz"), "input --reference"),
+        (str(tmp_path / "new" / "m.npz"), "inside --output"),
+        (str(tmp_path), "is a folder"),
+    ]
     for path, needle in cases:
         code, _, err = run_cli(capsys, *base, "--set", f"save_model={path}", "--force")
         assert_user_error(code, err, "save_model", needle)
     assert (run / "config.json").read_text() == "{}" and mine.read_bytes() == b"a user's file"
-    code, _, err = run_cli(capsys, *base, "--set", f"save_model={mine}", "--set", f"load_model={mine}",
-                           "--force")
+    code, _, err = run_cli(
+        capsys, *base, "--set", f"save_model={mine}", "--set", f"load_model={mine}", "--force"
+    )
     assert_user_error(code, err, "input")
 
 
@@ -476,21 +543,26 @@ def test_report_output_follows_the_rules(capsys, tmp_path, tiny_folders):
         assert run_cli(capsys, "report", str(run), "--format", fmt, "--output", str(target))[0] == 0
         code, _, err = run_cli(capsys, "report", str(run), "--format", fmt, "--output", str(target))
         assert_user_error(code, err, "exists", "--force")
-        code, _, err = run_cli(capsys, "report", str(run), "--format", fmt, "--output", str(target),
-                               "--force")
+        code, _, err = run_cli(
+            capsys, "report", str(run), "--format", fmt, "--output", str(target), "--force"
+        )
         assert code == 0, err
     assert no_hidden(tmp_path) == []
 
 
 # ---- command-line inputs --------------------------------------------------------------------------
 
-@pytest.mark.parametrize("value, needle", [("1.9", "whole frames"), ("nan", "finite"), ("inf", "finite"),
-                                           ("-1", ">= 0"), ("1e12", "too large")])
+
+@pytest.mark.parametrize(
+    "value, needle",
+    [("1.9", "whole frames"), ("nan", "finite"), ("inf", "finite"), ("-1", ">= 0"), ("1e12", "too large")],
+)
 def test_frame_tolerances(capsys, tmp_path, tiny_folders, value, needle, no_compute):
     code, _, err = run_cli(capsys, "run", *folder_args(tiny_folders, value), "--output", str(tmp_path / "o"))
     assert_user_error(code, err, "--tolerance", needle)
-    code, _, err = run_cli(capsys, "run", "--dataset", "nordland-100", "--tolerance", value,
-                           "--output", str(tmp_path / "o"))
+    code, _, err = run_cli(
+        capsys, "run", "--dataset", "nordland-100", "--tolerance", value, "--output", str(tmp_path / "o")
+    )
     assert_user_error(code, err, "--tolerance")
 
 
@@ -515,20 +587,54 @@ def test_seeds_outside_the_range(capsys, tmp_path, seed, no_compute):
 def test_method_option_typos(capsys, tmp_path, no_compute):
     code, _, err = run_cli(capsys, "run", *SMALL, "--set", "method.widht=32", "--output", str(tmp_path / "o"))
     assert_user_error(code, err, "method.widht", "method.width")
-    code, _, err = run_cli(capsys, "compare", "--method", "sad", "--method", "seqslam", *SMALL,
-                           "--set", "method.dss=3", "--output", str(tmp_path / "o"))
+    code, _, err = run_cli(
+        capsys,
+        "compare",
+        "--method",
+        "sad",
+        "--method",
+        "seqslam",
+        *SMALL,
+        "--set",
+        "method.dss=3",
+        "--output",
+        str(tmp_path / "o"),
+    )
     assert_user_error(code, err, "method.dss", "compared methods", "method.ds")
 
 
 def test_a_method_key_of_one_compared_method_is_fine(capsys, tmp_path):
-    code, _, err = run_cli(capsys, "compare", "--method", "sad", "--method", "seqslam", *SMALL,
-                           "--set", "method.ds=5", "--output", str(tmp_path / "o"))
+    code, _, err = run_cli(
+        capsys,
+        "compare",
+        "--method",
+        "sad",
+        "--method",
+        "seqslam",
+        *SMALL,
+        "--set",
+        "method.ds=5",
+        "--output",
+        str(tmp_path / "o"),
+    )
     assert code == 0, err
 
 
-@pytest.mark.parametrize("content", [b"{not json", b"[1, 2]", b'"text"', b"[" * 100000 + b"]" * 100000,
-                                     b'{"auc_pr": {"a": 1}}', b'{"timing": [1]}', b'{"model": "x"}',
-                                     b"\xff\xfe\x00", b"", b'{"n_queries": 1' + b"0" * 5000 + b"}"])
+@pytest.mark.parametrize(
+    "content",
+    [
+        b"{not json",
+        b"[1, 2]",
+        b'"text"',
+        b"[" * 100000 + b"]" * 100000,
+        b'{"auc_pr": {"a": 1}}',
+        b'{"timing": [1]}',
+        b'{"model": "x"}',
+        b"\xff\xfe\x00",
+        b"",
+        b'{"n_queries": 1' + b"0" * 5000 + b"}",
+    ],
+)
 def test_report_on_malformed_metrics(capsys, tmp_path, content):
     run = tmp_path / "run"
     run.mkdir()

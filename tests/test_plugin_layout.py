@@ -46,7 +46,7 @@ class MeanGrey(Method):
         return MatchResult.from_scores(scores)
 '''
 
-RUN_CHECKS = '''
+RUN_CHECKS = """
 import json, sys
 import vprbench.methods
 vprbench.methods.__path__[:] = [sys.argv[1]]
@@ -56,19 +56,24 @@ names = list_methods()
 results = run_checks([sys.argv[2]]) if sys.argv[2] in names else []
 print(json.dumps({"names": names, "failed": [[r.check, r.error] for r in results if not r.passed],
                   "n": len(results)}))
-'''
+"""
 
 
 def _scratch_methods(tmp_path: Path) -> Path:
     scratch = tmp_path / "methods"
-    shutil.copytree(Path(vprbench.methods.__path__[0]), scratch,
-                    ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(Path(vprbench.methods.__path__[0]), scratch, ignore=shutil.ignore_patterns("__pycache__"))
     return scratch
 
 
 def _python(code: str, *args: str, env: dict | None = None, cwd: Path | None = None):
-    return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,
-                          env={**os.environ, **(env or {})}, cwd=cwd, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-c", code, *args],
+        capture_output=True,
+        text=True,
+        env={**os.environ, **(env or {})},
+        cwd=cwd,
+        timeout=600,
+    )
 
 
 def test_a_file_dropped_into_methods_is_registered_and_passes_conformance(tmp_path):
@@ -94,7 +99,8 @@ def test_a_third_party_package_runs_the_conformance_suite_on_itself(tmp_path):
     pkg = tmp_path / "toyplug"
     (pkg / "toyplug").mkdir(parents=True)
     (pkg / "tests").mkdir()
-    (pkg / "pyproject.toml").write_text(textwrap.dedent('''
+    (pkg / "pyproject.toml").write_text(
+        textwrap.dedent("""
         [build-system]
         requires = ["setuptools>=61"]
         build-backend = "setuptools.build_meta"
@@ -108,9 +114,11 @@ def test_a_third_party_package_runs_the_conformance_suite_on_itself(tmp_path):
 
         [tool.setuptools]
         packages = ["toyplug"]
-    '''))
+    """)
+    )
     (pkg / "toyplug" / "__init__.py").write_text(NEW_METHOD.replace("scratch-mean-grey", "toy-mean-grey"))
-    (pkg / "tests" / "test_toy.py").write_text(textwrap.dedent('''
+    (pkg / "tests" / "test_toy.py").write_text(
+        textwrap.dedent("""
         from vprbench.registry import list_methods
         from vprbench.testing import conformance_test
 
@@ -118,13 +126,35 @@ def test_a_third_party_package_runs_the_conformance_suite_on_itself(tmp_path):
             assert "toy-mean-grey" in list_methods()
 
         test_conformance = conformance_test(methods=["toy-mean-grey"])
-    '''))
+    """)
+    )
     site = tmp_path / "site"
-    install = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
-                              "--target", str(site), str(pkg)], capture_output=True, text=True, timeout=600)
+    install = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--no-deps",
+            "--no-build-isolation",
+            "--target",
+            str(site),
+            str(pkg),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert install.returncode == 0, install.stderr
     env = {**os.environ, "PYTHONPATH": str(site)}
-    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(pkg / "tests")],
-                          capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(pkg / "tests")],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stdout[-3000:]
     assert "6 passed" in proc.stdout  # the entry-point test and the five method checks

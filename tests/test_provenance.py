@@ -16,7 +16,9 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def _git(cwd: Path, *args: str) -> str:
-    return subprocess.run(["git", "-C", str(cwd), *args], capture_output=True, text=True, check=True).stdout.strip()
+    return subprocess.run(
+        ["git", "-C", str(cwd), *args], capture_output=True, text=True, check=True
+    ).stdout.strip()
 
 
 def test_checkout_commit_when_run_from_the_source_tree():
@@ -36,16 +38,39 @@ def test_installed_inside_a_foreign_git_repository_reports_vprbench_not_the_host
     _git(host, "init", "-q")
     (host / "a.txt").write_text("x")
     _git(host, "add", "a.txt")
-    subprocess.run(["git", "-C", str(host), "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "host"],
-                   check=True)
+    subprocess.run(
+        ["git", "-C", str(host), "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "host"],
+        check=True,
+    )
     host_commit = _git(host, "rev-parse", "HEAD")
     site = host / "site"
-    install = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
-                              "--target", str(site), str(REPO)], capture_output=True, text=True, timeout=600)
+    install = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--no-deps",
+            "--no-build-isolation",
+            "--target",
+            str(site),
+            str(REPO),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert install.returncode == 0, install.stderr[-2000:]
     code = "import json, vprbench.provenance as p; print(json.dumps(p.provenance()))"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=host, timeout=120,
-                         env={**os.environ, "PYTHONPATH": str(site)})
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=host,
+        timeout=120,
+        env={**os.environ, "PYTHONPATH": str(site)},
+    )
     assert out.returncode == 0, out.stderr
     prov = json.loads(out.stdout)
     assert prov["git_commit"] != host_commit and not str(prov["git_commit"]).startswith(host_commit)

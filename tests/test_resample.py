@@ -19,14 +19,17 @@ def toy_pair(n=20, tolerance=1):
     return DatasetPair("toy", ref, qry, GroundTruth.frame_tolerance(n, n, tolerance))
 
 
-@pytest.mark.parametrize("options, expected", [
-    ({"speed": 2.0}, [0, 2, 4, 6, 8]),
-    ({"speed": 0.5}, [0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6, 7, 7, 8, 8, 9]),
-    ({"speed": 1.5}, [0, 1, 3, 4, 6, 7, 9]),
-    ({"offset": 7}, [7, 8, 9]),
-    ({"offset": 2, "speed": 3.0}, [2, 5, 8]),
-    ({"reverse": True}, [9, 8, 7, 6, 5, 4, 3, 2, 1, 0]),
-])
+@pytest.mark.parametrize(
+    "options, expected",
+    [
+        ({"speed": 2.0}, [0, 2, 4, 6, 8]),
+        ({"speed": 0.5}, [0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6, 7, 7, 8, 8, 9]),
+        ({"speed": 1.5}, [0, 1, 3, 4, 6, 7, 9]),
+        ({"offset": 7}, [7, 8, 9]),
+        ({"offset": 2, "speed": 3.0}, [2, 5, 8]),
+        ({"reverse": True}, [9, 8, 7, 6, 5, 4, 3, 2, 1, 0]),
+    ],
+)
 def test_indices(options, expected):
     assert query_indices(10, options).tolist() == expected
 
@@ -104,8 +107,15 @@ def test_robustness_report(tmp_path, nordland):
     small = DatasetPair(nordland.dataset, nordland.reference, nordland.query, nordland.ground_truth)
     result = run_robustness(names, {}, small, seed=0, repeats=1, warmup=0, use_cache=True)
     table = result.table
-    assert set(table["condition"]) == {"original", "speed 0.5", "speed 1.5", "speed 2", "offset 25",
-                                       "pauses", "reverse"}
+    assert set(table["condition"]) == {
+        "original",
+        "speed 0.5",
+        "speed 1.5",
+        "speed 2",
+        "offset 25",
+        "pauses",
+        "reverse",
+    }
     auc = table[table.metric == "auc_pr"].set_index(["condition", "name"])["value"]
     assert auc[("original", "prior")] > 0.95 and auc[("reverse", "prior")] < 0.1
     assert auc[("reverse", "sad")] == pytest.approx(auc[("original", "sad")])  # order does not matter

@@ -17,8 +17,9 @@ REPORTS = Path(__file__).resolve().parents[1] / "reports"
 
 def test_run_and_compare_files_carry_the_schema_version(tmp_path):
     out = tmp_path / "cmp"
-    result = CliRunner().invoke(cli, ["compare", "--method", "sad", "--method", "prior", "--warmup", "0",
-                                      "--output", str(out)])
+    result = CliRunner().invoke(
+        cli, ["compare", "--method", "sad", "--method", "prior", "--warmup", "0", "--output", str(out)]
+    )
     assert result.exit_code == 0, result.output
     for run in ("sad", "prior"):
         folder = next(p for p in out.iterdir() if p.is_dir() and p.name.startswith(run))

@@ -26,9 +26,21 @@ from vprbench.errors import UserError
 from vprbench.registry import get_method
 
 
-def loop_seqslam(D, ds=10, vmin=0.8, vmax=1.2, vstep=0.1, R=10, Rwindow=10, search="centred",
-                 rounding="floor", ratio_window="inclusive", enhance_window="inclusive",
-                 vgrid="moves", even_ds=True):
+def loop_seqslam(
+    D,
+    ds=10,
+    vmin=0.8,
+    vmax=1.2,
+    vstep=0.1,
+    R=10,
+    Rwindow=10,
+    search="centred",
+    rounding="floor",
+    ratio_window="inclusive",
+    enhance_window="inclusive",
+    vgrid="moves",
+    even_ds=True,
+):
     """The back end's definition as plain loops (MATLAB layout: rows = references), 0-based.
 
     A restatement of seqsearch's docstring written independently of its vectorised code, not
@@ -41,7 +53,7 @@ def loop_seqslam(D, ds=10, vmin=0.8, vmax=1.2, vstep=0.1, R=10, Rwindow=10, sear
     for i in range(n_ref):
         a = max(0, i - R // 2)
         b = min(n_ref - 1, i + R // 2 if enhance_window == "inclusive" else i - R // 2 + R - 1)
-        window = M[a:b + 1]
+        window = M[a : b + 1]
         E[i] = (M[i] - window.mean(axis=0)) / window.std(axis=0, ddof=1)
     E -= E.min()
     if vgrid == "moves":  # MATLAB's vmin*ds : vmax*ds, then / ds
@@ -100,17 +112,20 @@ def line_difference(n_q, n_r, slope=1.0, seed=0, noise=1.0):
     return D
 
 
-@pytest.mark.parametrize("opts", [
-    {},
-    {"ds": 7},  # run as 8
-    {"ds": 11, "vmax": 1.3},
-    {"ds": 7, "even_ds": False, "vgrid": "vstep"},
-    {"ds": 4, "R": 6, "Rwindow": 6},
-    {"search": "backward"},
-    {"ratio_window": "half-open", "enhance_window": "half-open"},
-    {"ds": 12, "vgrid": "whole-moves", "ratio_window": "half-open"},  # pySeqSLAM
-    {"rounding": "round", "ds": 9, "vmax": 1.3, "vgrid": "vstep", "even_ds": False},
-])
+@pytest.mark.parametrize(
+    "opts",
+    [
+        {},
+        {"ds": 7},  # run as 8
+        {"ds": 11, "vmax": 1.3},
+        {"ds": 7, "even_ds": False, "vgrid": "vstep"},
+        {"ds": 4, "R": 6, "Rwindow": 6},
+        {"search": "backward"},
+        {"ratio_window": "half-open", "enhance_window": "half-open"},
+        {"ds": 12, "vgrid": "whole-moves", "ratio_window": "half-open"},  # pySeqSLAM
+        {"rounding": "round", "ds": 9, "vmax": 1.3, "vgrid": "vstep", "even_ds": False},
+    ],
+)
 def test_matches_plain_loop_reference(opts):
     D = line_difference(45, 55, slope=1.1, seed=3)
     best, rho = loop_seqslam(D, **opts)
@@ -263,8 +278,11 @@ def test_sad_kernel_is_exact(shape):
     r = rng.integers(0, 256, shape, dtype=np.uint8)
     q[:3] = r[:3]  # ties and zero distances
     q[3] = 0
-    naive = np.abs(q.reshape(len(q), -1)[:, None].astype(np.int64)
-                   - r.reshape(len(r), -1)[None].astype(np.int64)).mean(axis=2).astype(np.float32)
+    naive = (
+        np.abs(q.reshape(len(q), -1)[:, None].astype(np.int64) - r.reshape(len(r), -1)[None].astype(np.int64))
+        .mean(axis=2)
+        .astype(np.float32)
+    )
     out = sad_matrix(q, r, block=5)
     np.testing.assert_array_equal(sad_matrix(q, r, threads=1), sad_matrix(q, r, threads=3))
     assert out.dtype == np.float32 and out.shape == (len(q), len(r))

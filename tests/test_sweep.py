@@ -67,6 +67,7 @@ options = { n = 30 }
 
 # ---- the spec -----------------------------------------------------------------------------------
 
+
 def test_seeds_parse() -> None:
     assert parse_seeds("0-4") == [0, 1, 2, 3, 4]
     assert parse_seeds("0,2, 5-6") == [0, 2, 5, 6]
@@ -78,7 +79,10 @@ def test_seeds_parse() -> None:
 
 
 def test_grid_variants_labels_and_unseeded_cells(tmp_path: Path) -> None:
-    spec = load_spec(write_spec(tmp_path, """
+    spec = load_spec(
+        write_spec(
+            tmp_path,
+            """
         [sweep]
         seeds = [0, 1, 2]
         [[method]]
@@ -91,11 +95,15 @@ def test_grid_variants_labels_and_unseeded_cells(tmp_path: Path) -> None:
         dataset = "synthetic"
         options = { n = 50 }
         grid = { speed = [1.0, 2.0] }
-    """))
+    """,
+        )
+    )
     labels = [m.label for m in spec.methods]
     assert labels == ["sad[width=32]", "sad[width=48]", "flynet[epochs=5]", "flynet[epochs=7,lr=0.01]"]
-    assert [p.name for p in spec.pairs] == ["synthetic:reference->query[n=50,speed=1]",
-                                            "synthetic:reference->query[n=50,speed=2]"]
+    assert [p.name for p in spec.pairs] == [
+        "synthetic:reference->query[n=50,speed=1]",
+        "synthetic:reference->query[n=50,speed=2]",
+    ]
     cells = spec.cells()
     # sad is unseeded: once per pair; flynet: once per pair and seed
     assert len(cells) == 2 * 2 * 1 + 2 * 2 * 3
@@ -117,15 +125,20 @@ def test_keys_are_stable_and_follow_the_resolved_config(tmp_path: Path) -> None:
     assert not {c.key for c in changed if c.method.name == "flynet"} & {c.key for c in a}
 
 
-@pytest.mark.parametrize("text, needle", [
-    ("[[method]]\nname = 'nope'\n[[pair]]\ndataset = 'synthetic'\n", "registered method"),
-    ("[[method]]\nname = 'sad'\noptions = { nope = 1 }\n[[pair]]\ndataset = 'synthetic'\n",
-     "no option 'nope'"),
-    ("[[method]]\nname = 'sad'\n[[pair]]\ndataset = 'synthetic'\nspeed = 2\n", "unknown key 'speed'"),
-    ("[[method]]\nname = 'sad'\n", "names no pair"),
-    ("[sweep]\nseeds = '3-1'\n[[method]]\nname = 'sad'\n[[pair]]\n", "backwards"),
-    ("[[method]\nname = 'sad'\n", "not valid TOML"),
-])
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ("[[method]]\nname = 'nope'\n[[pair]]\ndataset = 'synthetic'\n", "registered method"),
+        (
+            "[[method]]\nname = 'sad'\noptions = { nope = 1 }\n[[pair]]\ndataset = 'synthetic'\n",
+            "no option 'nope'",
+        ),
+        ("[[method]]\nname = 'sad'\n[[pair]]\ndataset = 'synthetic'\nspeed = 2\n", "unknown key 'speed'"),
+        ("[[method]]\nname = 'sad'\n", "names no pair"),
+        ("[sweep]\nseeds = '3-1'\n[[method]]\nname = 'sad'\n[[pair]]\n", "backwards"),
+        ("[[method]\nname = 'sad'\n", "not valid TOML"),
+    ],
+)
 def test_spec_mistakes_are_one_line(tmp_path: Path, capsys, text: str, needle: str) -> None:
     code, _, err = run_cli(capsys, "sweep", str(write_spec(tmp_path, text)), "--output", str(tmp_path / "o"))
     one_line_error(code, err, needle)
@@ -136,13 +149,16 @@ def test_memory_refusal_before_anything_is_built(tmp_path: Path, capsys, monkeyp
     from vprbench.sweep import engine
 
     monkeypatch.setattr(engine, "mem_available", lambda: 2 * 2**30)  # a 2 GiB machine
-    spec = write_spec(tmp_path, """
+    spec = write_spec(
+        tmp_path,
+        """
         [[method]]
         name = "sad"
         [[pair]]
         dataset = "synthetic"
         options = { n = 1000000 }
-    """)
+    """,
+    )
     monkeypatch.setattr(engine, "resolve_sizes", lambda spec: pytest.fail("resolved a pair too big to fit"))
     code, _, err = run_cli(capsys, "sweep", str(spec), "--output", str(tmp_path / "o"))
     one_line_error(code, err, "needs about", "GiB of memory", "2.0 GiB")
@@ -159,8 +175,16 @@ def test_memory_refusal_before_anything_is_built(tmp_path: Path, capsys, monkeyp
 
 def test_results_spec_plans_every_method_pair_and_seed() -> None:
     spec = load_spec(REPO / "benchmarks" / "sweep_results.toml")
-    assert [m.name for m in spec.methods] == ["sad", "seqslam", "flynet", "flynet+seqslam", "flynet+rnn",
-                                              "flynet+cann", "mpf", "prior"]
+    assert [m.name for m in spec.methods] == [
+        "sad",
+        "seqslam",
+        "flynet",
+        "flynet+seqslam",
+        "flynet+rnn",
+        "flynet+cann",
+        "mpf",
+        "prior",
+    ]
     assert len(spec.pairs) == 5 and spec.seeds == [0, 1, 2, 3, 4]
     seeded = sum(m.seeded for m in spec.methods)
     assert len(spec.cells()) == 5 * (5 * seeded + (len(spec.methods) - seeded))
@@ -168,6 +192,7 @@ def test_results_spec_plans_every_method_pair_and_seed() -> None:
 
 
 # ---- running, resuming, failing -----------------------------------------------------------------
+
 
 def snapshot(folder: Path) -> dict[str, int]:
     return {str(p.relative_to(folder)): p.stat().st_mtime_ns for p in folder.rglob("*") if p.is_file()}
@@ -187,8 +212,17 @@ def test_sweep_writes_run_folders_tables_and_reports_then_resumes(tmp_path: Path
         assert json.loads((folder / "cell.json").read_text())["status"] == "ok"
         assert json.loads((folder / "config.json").read_text())["parallel"]["workers"] == 1
     results = pd.read_parquet(out / "results.parquet")
-    assert set(results.columns) >= {"method_label", "options", "dataset", "pair", "seed", "metric", "value",
-                                    "vprbench_version", "schema_version"}
+    assert set(results.columns) >= {
+        "method_label",
+        "options",
+        "dataset",
+        "pair",
+        "seed",
+        "metric",
+        "value",
+        "vprbench_version",
+        "schema_version",
+    }
     assert results.groupby(["key", "metric"]).size().max() == 1
     assert results["key"].nunique() == 3
     assert pd.read_csv(out / "results.csv").shape[0] == results.shape[0]
@@ -219,8 +253,25 @@ def test_sweep_writes_run_folders_tables_and_reports_then_resumes(tmp_path: Path
 
 def test_compare_with_seeds_runs_through_the_sweep_engine_and_resumes(tmp_path: Path, capsys) -> None:
     out = tmp_path / "cmp"
-    args = ["compare", "--method", "sad", "--method", "flynet", "--dataset", "synthetic", "--set", "n=30",
-            "--set", "epochs=5", "--seeds", "0-1", "--warmup", "0", "--output", str(out)]
+    args = [
+        "compare",
+        "--method",
+        "sad",
+        "--method",
+        "flynet",
+        "--dataset",
+        "synthetic",
+        "--set",
+        "n=30",
+        "--set",
+        "epochs=5",
+        "--seeds",
+        "0-1",
+        "--warmup",
+        "0",
+        "--output",
+        str(out),
+    ]
     code, stdout, err = run_cli(capsys, *args)
     assert code == 0, err
     summary = pd.read_csv(out / "summary.csv")
@@ -228,8 +279,9 @@ def test_compare_with_seeds_runs_through_the_sweep_engine_and_resumes(tmp_path: 
     assert n == {"sad": 1, "flynet[epochs=5]": 2}
     # the same cells as a spec that says the same
     spec = load_spec(write_spec(tmp_path, FAST))
-    assert {c.key for c in spec.cells()} == {json.loads(p.read_text())["key"]
-                                             for p in (out / "cells").glob("*/cell.json")}
+    assert {c.key for c in spec.cells()} == {
+        json.loads(p.read_text())["key"] for p in (out / "cells").glob("*/cell.json")
+    }
     before = snapshot(out / "cells")
     code, _, err = run_cli(capsys, *args)
     assert code == 0 and "3 complete, 0 to run" in err and snapshot(out / "cells") == before
@@ -255,7 +307,9 @@ def test_spec_changes_add_and_drop_cells_without_recomputing(tmp_path: Path, cap
 
 def test_a_raising_cell_is_recorded_and_retried(tmp_path: Path, capsys) -> None:
     sim = tmp_path / "sim.npy"
-    spec = write_spec(tmp_path, f"""
+    spec = write_spec(
+        tmp_path,
+        f"""
         [[method]]
         name = "sad"
         [[method]]
@@ -264,7 +318,8 @@ def test_a_raising_cell_is_recorded_and_retried(tmp_path: Path, capsys) -> None:
         [[pair]]
         dataset = "synthetic"
         options = {{ n = 20 }}
-    """)
+    """,
+    )
     out = tmp_path / "sweep"
     code, _, err = run_cli(capsys, "sweep", str(spec), "--output", str(out))
     one_line_error(code, err, "1 cell(s) failed", "--retry-failed")

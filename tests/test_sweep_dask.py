@@ -46,13 +46,27 @@ name = "synthetic-fast"
 dataset = "synthetic"
 options = { n = 40, speed = 2.0 }
 """
-QUALITY = ("auc_pr", "average_precision", "recall_at_1", "recall_at_5", "recall_at_10",
-           "recall_at_100_precision", "max_f1", "n_queries", "n_unmatched", "params")
+QUALITY = (
+    "auc_pr",
+    "average_precision",
+    "recall_at_1",
+    "recall_at_5",
+    "recall_at_10",
+    "recall_at_100_precision",
+    "max_f1",
+    "n_queries",
+    "n_unmatched",
+    "params",
+)
 
 
 def sweep(spec: Path, out: Path, *extra: str, timeout: float = 600) -> subprocess.CompletedProcess:
-    proc = subprocess.run([str(BIN / "vprbench"), "sweep", str(spec), "--output", str(out), *extra],
-                          capture_output=True, text=True, timeout=timeout)
+    proc = subprocess.run(
+        [str(BIN / "vprbench"), "sweep", str(spec), "--output", str(out), *extra],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
     assert proc.returncode == 0, proc.stderr + proc.stdout
     return proc
 
@@ -118,9 +132,24 @@ def test_existing_cluster_through_scheduler_matches_sequential(sequential, tmp_p
     procs: list[subprocess.Popen] = []
     logs = [open(tmp_path / f"dask-{i}.log", "w") for i in range(3)]
     try:
-        procs.append(subprocess.Popen(
-            [str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-             "--scheduler-file", str(scheduler_file)], stdout=logs[0], stderr=subprocess.STDOUT, env=env))
+        procs.append(
+            subprocess.Popen(
+                [
+                    str(BIN / "dask"),
+                    "scheduler",
+                    "--host",
+                    "127.0.0.1",
+                    "--port",
+                    "0",
+                    "--no-dashboard",
+                    "--scheduler-file",
+                    str(scheduler_file),
+                ],
+                stdout=logs[0],
+                stderr=subprocess.STDOUT,
+                env=env,
+            )
+        )
         deadline = time.monotonic() + 60
         while not scheduler_file.is_file() or not scheduler_file.read_text().strip():
             log = (tmp_path / "dask-0.log").read_text()
@@ -129,10 +158,29 @@ def test_existing_cluster_through_scheduler_matches_sequential(sequential, tmp_p
         address = json.loads(scheduler_file.read_text())["address"]
         assert address.startswith("tcp://127.0.0.1:")
         for i in (1, 2):
-            procs.append(subprocess.Popen(
-                [str(BIN / "dask"), "worker", address, "--nthreads", "1", "--nworkers", "1", "--host",
-                 "127.0.0.1", "--no-dashboard", "--name", f"w{i}", "--death-timeout", "60"],
-                stdout=logs[i], stderr=subprocess.STDOUT, env=env))
+            procs.append(
+                subprocess.Popen(
+                    [
+                        str(BIN / "dask"),
+                        "worker",
+                        address,
+                        "--nthreads",
+                        "1",
+                        "--nworkers",
+                        "1",
+                        "--host",
+                        "127.0.0.1",
+                        "--no-dashboard",
+                        "--name",
+                        f"w{i}",
+                        "--death-timeout",
+                        "60",
+                    ],
+                    stdout=logs[i],
+                    stderr=subprocess.STDOUT,
+                    env=env,
+                )
+            )
         from distributed import Client
 
         with Client(address, timeout="60s") as client:

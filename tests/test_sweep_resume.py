@@ -42,8 +42,12 @@ def complete(out: Path) -> list[Path]:
 
 
 def files(folders: list[Path]) -> dict[str, tuple[int, int]]:
-    return {str(f): (f.stat().st_mtime_ns, f.stat().st_ino) for folder in folders for f in folder.rglob("*")
-            if f.is_file()}
+    return {
+        str(f): (f.stat().st_mtime_ns, f.stat().st_ino)
+        for folder in folders
+        for f in folder.rglob("*")
+        if f.is_file()
+    }
 
 
 @pytest.mark.parametrize("extra", [[], ["--workers", "2"]], ids=["sequential", "workers-2"])
@@ -77,8 +81,11 @@ def test_sigkill_midway_then_rerun(tmp_path: Path, extra: list[str]) -> None:
     after = files(kept)
     assert after == before  # same files, same mtimes, not rewritten
     assert len(complete(out)) == N_CELLS
-    leftovers = [p.name for p in list((out / "cells").iterdir()) + list(out.iterdir())
-                 if p.name.startswith(".") and p.name != ".lock"]
+    leftovers = [
+        p.name
+        for p in list((out / "cells").iterdir()) + list(out.iterdir())
+        if p.name.startswith(".") and p.name != ".lock"
+    ]
     assert leftovers == []
     results = pd.read_parquet(out / "results.parquet")
     per_cell = results.groupby(["key", "metric"]).size()

@@ -108,17 +108,18 @@ def read_entry(key: str, n_frames: int) -> np.ndarray | None:
 
 def _decode(data: bytearray) -> np.ndarray:
     """The array of one entry's bytes, checked; ``ValueError`` says what is wrong."""
-    if len(data) < len(MAGIC) + _DIGEST or data[:len(MAGIC)] != MAGIC:
+    if len(data) < len(MAGIC) + _DIGEST or data[: len(MAGIC)] != MAGIC:
         raise ValueError("not a vprbench cache entry" if data else "empty file")
-    digest = bytes(data[len(MAGIC):len(MAGIC) + _DIGEST])
+    digest = bytes(data[len(MAGIC) : len(MAGIC) + _DIGEST])
     start = len(MAGIC) + _DIGEST
     if hashlib.blake2b(memoryview(data)[start:], digest_size=_DIGEST).digest() != digest:
         raise ValueError("checksum mismatch")
-    head = io.BytesIO(bytes(memoryview(data)[start:start + 65536]))
+    head = io.BytesIO(bytes(memoryview(data)[start : start + 65536]))
     try:
         version = np.lib.format.read_magic(head)
-        reader = {(1, 0): np.lib.format.read_array_header_1_0,
-                  (2, 0): np.lib.format.read_array_header_2_0}[version]
+        reader = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}[
+            version
+        ]
         shape, fortran, dtype = reader(head)
     except Exception as exc:
         raise ValueError(f"bad header: {exc}") from None
@@ -228,10 +229,17 @@ def cache_info() -> dict[str, Any]:
     files = entries()
     sizes = [p.stat().st_size for p in files if p.exists()]
     command = cache_dir() / "external-command"
-    command_bytes = sum(f.stat().st_size for f in command.rglob("*") if f.is_file()) if command.is_dir() else 0
-    return {"folder": str(cache_dir()), "entries": len(sizes), "bytes": int(sum(sizes)),
-            "external_command_entries": len(list(command.iterdir())) if command.is_dir() else 0,
-            "external_command_bytes": int(command_bytes), "max_bytes": max_bytes()}
+    command_bytes = (
+        sum(f.stat().st_size for f in command.rglob("*") if f.is_file()) if command.is_dir() else 0
+    )
+    return {
+        "folder": str(cache_dir()),
+        "entries": len(sizes),
+        "bytes": int(sum(sizes)),
+        "external_command_entries": len(list(command.iterdir())) if command.is_dir() else 0,
+        "external_command_bytes": int(command_bytes),
+        "max_bytes": max_bytes(),
+    }
 
 
 def clear_cache() -> int:

@@ -29,8 +29,10 @@ def cache_info_cmd(as_json: bool) -> None:
     cap = _mib(info["max_bytes"]) if info["max_bytes"] else "none"
     click.echo(f"cache folder: {info['folder']}")
     click.echo(f"  preprocessed traverses: {info['entries']} entries, {_mib(info['bytes'])} (cap {cap})")
-    click.echo(f"  external-command outputs: {info['external_command_entries']} entries, "
-               f"{_mib(info['external_command_bytes'])}")
+    click.echo(
+        f"  external-command outputs: {info['external_command_entries']} entries, "
+        f"{_mib(info['external_command_bytes'])}"
+    )
 
 
 @cache_cmd.command("clear")

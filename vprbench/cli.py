@@ -27,22 +27,52 @@ def dataset_options(func: Callable) -> Callable:
         click.option("--root", type=click.Path(file_okay=False), help="Folder of a dataset's files."),
         click.option("--reference", help="Traverse name of --dataset, or a folder of images."),
         click.option("--query", help="Traverse name of --dataset, or a folder of images."),
-        click.option("--tolerance", type=float,
-                     help="Correct within K frames (index-aligned) or metres (positioned datasets)."),
-        click.option("--ground-truth", "ground_truth", type=click.Path(),
-                     help="Ground-truth file: VPR-Bench .npy, boolean .npy/.npz matrix, or CSV."),
-        click.option("--clip-ground-truth", is_flag=True,
-                     help="Drop ground-truth indices past the ends of the traverse instead of failing."),
-        click.option("--set", "set_options", multiple=True, metavar="KEY=VALUE",
-                     help="Method or dataset option, e.g. --set method.ds=20 --set dataset.n=500."),
-        click.option("--seed", type=int, default=0, show_default=True,
-                     help="Seed of every random choice: the method's, the dataset's (e.g. synthetic's "
-                          "world) and the query resampling's, unless set apart with --set dataset.seed=..."),
+        click.option(
+            "--tolerance",
+            type=float,
+            help="Correct within K frames (index-aligned) or metres (positioned datasets).",
+        ),
+        click.option(
+            "--ground-truth",
+            "ground_truth",
+            type=click.Path(),
+            help="Ground-truth file: VPR-Bench .npy, boolean .npy/.npz matrix, or CSV.",
+        ),
+        click.option(
+            "--clip-ground-truth",
+            is_flag=True,
+            help="Drop ground-truth indices past the ends of the traverse instead of failing.",
+        ),
+        click.option(
+            "--set",
+            "set_options",
+            multiple=True,
+            metavar="KEY=VALUE",
+            help="Method or dataset option, e.g. --set method.ds=20 --set dataset.n=500.",
+        ),
+        click.option(
+            "--seed",
+            type=int,
+            default=0,
+            show_default=True,
+            help="Seed of every random choice: the method's, the dataset's (e.g. synthetic's "
+            "world) and the query resampling's, unless set apart with --set dataset.seed=...",
+        ),
         click.option("--device", default=None, help="cpu (default) or cuda, for methods that use torch."),
-        click.option("--repeats", type=click.IntRange(min=1), default=1, show_default=True,
-                     help="Timed runs; timings are medians over them."),
-        click.option("--warmup", type=click.IntRange(min=0), default=1, show_default=True,
-                     help="Untimed runs before the timed ones."),
+        click.option(
+            "--repeats",
+            type=click.IntRange(min=1),
+            default=1,
+            show_default=True,
+            help="Timed runs; timings are medians over them.",
+        ),
+        click.option(
+            "--warmup",
+            type=click.IntRange(min=0),
+            default=1,
+            show_default=True,
+            help="Untimed runs before the timed ones.",
+        ),
         click.option("--no-cache", is_flag=True, help="Decode images again instead of using the cache."),
         click.option("--output", type=click.Path(), help="Folder for the results (default: runs/...)."),
         click.option("--force", is_flag=True, help="Replace an existing result folder."),
@@ -85,43 +115,107 @@ def cli() -> None:
 @click.option("--method", "method_name", default="sad", show_default=True, help="Method name.")
 @dataset_options
 @handle_errors
-def run_cmd(method_name, dataset_name, root, reference, query, tolerance, ground_truth,
-            clip_ground_truth, set_options, seed, device, repeats, warmup, no_cache, output, force):
+def run_cmd(
+    method_name,
+    dataset_name,
+    root,
+    reference,
+    query,
+    tolerance,
+    ground_truth,
+    clip_ground_truth,
+    set_options,
+    seed,
+    device,
+    repeats,
+    warmup,
+    no_cache,
+    output,
+    force,
+):
     """Run one method on one pair and write its run folder."""
     from .output import write_policy, write_run
     from .runner import run_method
 
     _check_run_settings(seed, tolerance)
     out = _output_path(output, method_name)
-    configs, pair, inputs, seen = _prepare(out, force, [method_name], set_options, device, dataset_name,
-                                           root, reference, query, tolerance, ground_truth,
-                                           clip_ground_truth, seed=seed)
+    configs, pair, inputs, seen = _prepare(
+        out,
+        force,
+        [method_name],
+        set_options,
+        device,
+        dataset_name,
+        root,
+        reference,
+        query,
+        tolerance,
+        ground_truth,
+        clip_ground_truth,
+        seed=seed,
+    )
     progress, factory = progress_factory()
     with write_policy(force, inputs, [out]):
-        with (progress or nullcontext()):
-            run = run_method(method_name, configs[method_name], pair, seed=seed, repeats=repeats,
-                             warmup=warmup, use_cache=not no_cache, progress=factory)
+        with progress or nullcontext():
+            run = run_method(
+                method_name,
+                configs[method_name],
+                pair,
+                seed=seed,
+                repeats=repeats,
+                warmup=warmup,
+                use_cache=not no_cache,
+                progress=factory,
+            )
         write_run(run, out, force=force, inputs=inputs, seen=seen)
     from rich.markup import escape
 
     console = make_console()
-    console.print(metrics_table([metrics_row(run)], f"{pair.label}  ({run.metrics['n_queries']} queries, "
-                                             f"{pair.ground_truth.description})"))
+    console.print(
+        metrics_table(
+            [metrics_row(run)],
+            f"{pair.label}  ({run.metrics['n_queries']} queries, {pair.ground_truth.description})",
+        )
+    )
     console.print(escape(f"wrote {out}/"))
 
 
 @cli.command("compare")
-@click.option("--method", "method_names", multiple=True,
-              help="Method to compare (repeatable; default: every built-in method).")
-@click.option("--robustness", is_flag=True,
-              help="Also run every method under the standard query resamplings (speeds, offset, "
-                   "pauses, reverse), with front ends and the prior control added.")
+@click.option(
+    "--method",
+    "method_names",
+    multiple=True,
+    help="Method to compare (repeatable; default: every built-in method).",
+)
+@click.option(
+    "--robustness",
+    is_flag=True,
+    help="Also run every method under the standard query resamplings (speeds, offset, "
+    "pauses, reverse), with front ends and the prior control added.",
+)
 @dataset_options
 @sweep_options  # --seeds, --workers, --scheduler, --bootstrap: through the sweep engine (sweep_cli)
 @handle_errors
-def compare_cmd(method_names, robustness, dataset_name, root, reference, query, tolerance, ground_truth,
-                clip_ground_truth, set_options, seed, device, repeats, warmup, no_cache, output, force,
-                **sweep):
+def compare_cmd(
+    method_names,
+    robustness,
+    dataset_name,
+    root,
+    reference,
+    query,
+    tolerance,
+    ground_truth,
+    clip_ground_truth,
+    set_options,
+    seed,
+    device,
+    repeats,
+    warmup,
+    no_cache,
+    output,
+    force,
+    **sweep,
+):
     """Run several methods on one pair: a run folder each, summary.csv and report.md."""
     from .output import atomic_folder, write_policy, write_run_files
     from .plots import plot_pr_curves
@@ -130,7 +224,9 @@ def compare_cmd(method_names, robustness, dataset_name, root, reference, query, 
     from .runner import run_method
 
     _check_run_settings(seed, tolerance)
-    names = list(dict.fromkeys(method_names)) or [n for n in list_methods() if method_class(n).in_default_compare]
+    names = list(dict.fromkeys(method_names)) or [
+        n for n in list_methods() if method_class(n).in_default_compare
+    ]
     if robustness:
         from .robustness import method_set
 
@@ -139,29 +235,67 @@ def compare_cmd(method_names, robustness, dataset_name, root, reference, query, 
         from .sweep_cli import compare_sweep
 
         if robustness:
-            raise UserError("--robustness does not combine with --seeds/--workers/--scheduler; "
-                            "use a sweep spec with a pair per resampling (vprbench sweep)")
-        return compare_sweep(names, dataset_name=dataset_name, root=root, reference=reference,
-                             query=query, tolerance=tolerance, ground_truth=ground_truth,
-                             clip_ground_truth=clip_ground_truth, set_options=set_options, seed=seed,
-                             device=device, repeats=repeats, warmup=warmup, no_cache=no_cache,
-                             output=_output_path(output, "compare"), force=force, **sweep)
+            raise UserError(
+                "--robustness does not combine with --seeds/--workers/--scheduler; "
+                "use a sweep spec with a pair per resampling (vprbench sweep)"
+            )
+        return compare_sweep(
+            names,
+            dataset_name=dataset_name,
+            root=root,
+            reference=reference,
+            query=query,
+            tolerance=tolerance,
+            ground_truth=ground_truth,
+            clip_ground_truth=clip_ground_truth,
+            set_options=set_options,
+            seed=seed,
+            device=device,
+            repeats=repeats,
+            warmup=warmup,
+            no_cache=no_cache,
+            output=_output_path(output, "compare"),
+            force=force,
+            **sweep,
+        )
     out = _output_path(output, "compare")
-    configs, pair, inputs, seen = _prepare(out, force, names, set_options, device, dataset_name, root,
-                                           reference, query, tolerance, ground_truth, clip_ground_truth,
-                                     runs=len(names) * (7 if robustness else 1) + 1,
-                                     query_factor=2 if robustness else 1, seed=seed)
+    configs, pair, inputs, seen = _prepare(
+        out,
+        force,
+        names,
+        set_options,
+        device,
+        dataset_name,
+        root,
+        reference,
+        query,
+        tolerance,
+        ground_truth,
+        clip_ground_truth,
+        runs=len(names) * (7 if robustness else 1) + 1,
+        query_factor=2 if robustness else 1,
+        seed=seed,
+    )
     if robustness:
         with write_policy(force, inputs, [out]):
-            return _robustness(names, configs, pair, seed, repeats, warmup, no_cache, out, force,
-                               inputs, seen)
+            return _robustness(
+                names, configs, pair, seed, repeats, warmup, no_cache, out, force, inputs, seen
+            )
     progress, factory = progress_factory()
     runs = []
     with write_policy(force, inputs, [out]), atomic_folder(out, force, "compare", inputs, seen) as tmp:
-        with (progress or nullcontext()):
+        with progress or nullcontext():
             for name in names:
-                run = run_method(name, configs[name], pair, seed=seed, repeats=repeats, warmup=warmup,
-                                 use_cache=not no_cache, progress=factory)
+                run = run_method(
+                    name,
+                    configs[name],
+                    pair,
+                    seed=seed,
+                    repeats=repeats,
+                    warmup=warmup,
+                    use_cache=not no_cache,
+                    progress=factory,
+                )
                 folder = tmp / _safe(run.method.label)
                 folder.mkdir()
                 write_run_files(run, folder)
@@ -173,11 +307,14 @@ def compare_cmd(method_names, robustness, dataset_name, root, reference, query, 
         (tmp / "report.md").write_text(
             f"# vprbench compare: {pair.label}\n\n"
             f"{len(pair.query)} queries against {len(pair.reference)} references; ground truth: "
-            f"{pair.ground_truth.description}; seed {seed}, {repeats} timed repeat(s) after {warmup} warm-up.\n\n"
-            + markdown_table(wide) + "\n![PR curves](pr_curves.png)\n")
+            f"{pair.ground_truth.description}; seed {seed}, {repeats} timed repeat(s) after {warmup} "
+            "warm-up.\n\n" + markdown_table(wide) + "\n![PR curves](pr_curves.png)\n"
+        )
     from rich.markup import escape
 
-    make_console().print(metrics_table([metrics_row(r) for r, _ in runs], f"{pair.label}  ({pair.ground_truth.description})"))
+    make_console().print(
+        metrics_table([metrics_row(r) for r, _ in runs], f"{pair.label}  ({pair.ground_truth.description})")
+    )
     make_console().print(escape(f"wrote {out}/ (report.md, summary.csv, one folder per method)"))
 
 
@@ -190,14 +327,16 @@ def _robustness(names, configs, pair, seed, repeats, warmup, no_cache, out, forc
 
     progress, factory = progress_factory()
     with atomic_folder(out, force, "robustness", inputs, seen) as tmp:
+
         def keep(condition: str, run) -> None:
             folder = tmp / "runs" / _safe(condition) / _safe(run.method.label)
             folder.mkdir(parents=True)
             write_run_files(run, folder)
 
-        with (progress or nullcontext()):
-            result = run_robustness(names, configs, pair, seed, repeats, warmup, not no_cache,
-                                    progress=factory, on_run=keep)
+        with progress or nullcontext():
+            result = run_robustness(
+                names, configs, pair, seed, repeats, warmup, not no_cache, progress=factory, on_run=keep
+            )
         full = result.table
         import pandas as pd
 
@@ -264,14 +403,18 @@ def main() -> None:
     except (click.exceptions.Abort, KeyboardInterrupt) as exc:
         if isinstance(exc.__context__, EOFError):  # click turns EOFError into Abort
             text = " ".join(str(exc.__context__).split())[:300] or "unexpected end of a file"
-            click.echo(f"error: {text}; a file is truncated or empty: check the inputs and the cache "
-                       "(vprbench --no-cache)", err=True)
+            click.echo(
+                f"error: {text}; a file is truncated or empty: check the inputs and the cache "
+                "(vprbench --no-cache)",
+                err=True,
+            )
             sys.exit(2)
         click.echo("interrupted; no unfinished result was left behind", err=True)
         sys.exit(130)
     except Stopped as exc:
-        click.echo(f"stopped by {signal.Signals(exc.signum).name}; no unfinished result was left behind",
-                   err=True)
+        click.echo(
+            f"stopped by {signal.Signals(exc.signum).name}; no unfinished result was left behind", err=True
+        )
         sys.exit(128 + exc.signum)
     except UserError as exc:
         click.echo(f"error: {exc}", err=True)
@@ -287,8 +430,11 @@ def main() -> None:
         if os.environ.get("VPRBENCH_DEBUG"):
             raise
         text = " ".join(str(exc).split())[:300]
-        click.echo(f"error: internal error ({type(exc).__name__}: {text}); please report it "
-                   "(VPRBENCH_DEBUG=1 shows the traceback)", err=True)
+        click.echo(
+            f"error: internal error ({type(exc).__name__}: {text}); please report it "
+            "(VPRBENCH_DEBUG=1 shows the traceback)",
+            err=True,
+        )
         sys.exit(1)
     finally:
         for sig, handler in previous.items():

@@ -47,17 +47,34 @@ def list_cmd(kind: str, as_json: bool) -> None:
         for col in ("name", "traverses", "default pair", "tolerance", "needs / looks in"):
             table.add_column(col)
         for d in data["datasets"]:
-            table.add_row(*map(escape, (d["name"], ", ".join(d["traverses"]), " -> ".join(d["default_pair"]),
-                                        "in file" if d["tolerance_unit"] == "file" else f"{d['tolerance']:g} {d['tolerance_unit']}",
-                                        d["needs"] if d["looks_in"] == "built in"
-                                        else f"{d['needs']} (looks in {d['looks_in']})")))
+            table.add_row(
+                *map(
+                    escape,
+                    (
+                        d["name"],
+                        ", ".join(d["traverses"]),
+                        " -> ".join(d["default_pair"]),
+                        "in file"
+                        if d["tolerance_unit"] == "file"
+                        else f"{d['tolerance']:g} {d['tolerance_unit']}",
+                        d["needs"]
+                        if d["looks_in"] == "built in"
+                        else f"{d['needs']} (looks in {d['looks_in']})",
+                    ),
+                )
+            )
         console.print(table)
 
 
 @click.command("info")
 @click.argument("name")
-@click.option("--n-ref", type=int, default=1000, show_default=True,
-              help="Number of reference places for the model size.")
+@click.option(
+    "--n-ref",
+    type=int,
+    default=1000,
+    show_default=True,
+    help="Number of reference places for the model size.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 @handle_errors
 def info_cmd(name: str, n_ref: int, as_json: bool) -> None:
@@ -71,8 +88,10 @@ def info_cmd(name: str, n_ref: int, as_json: bool) -> None:
     elif name in list_datasets():
         data = dataset_class(name).describe()
     else:
-        raise UserError(f"no method or dataset {name!r}; methods: {', '.join(list_methods())}; "
-                        f"datasets: {', '.join(list_datasets())}")
+        raise UserError(
+            f"no method or dataset {name!r}; methods: {', '.join(list_methods())}; "
+            f"datasets: {', '.join(list_datasets())}"
+        )
     if as_json:
         click.echo(json.dumps(data, indent=2))
         return
@@ -103,13 +122,17 @@ def check_cmd(names: tuple[str, ...]) -> None:
     datasets = [n for pattern in names for n in list_datasets(pattern)]
     unknown = [n for n in names if not list_methods(n) and not list_datasets(n)]
     if unknown:
-        raise UserError(f"no method or dataset {unknown[0]!r}; methods: {', '.join(list_methods())}; "
-                        f"datasets: {', '.join(list_datasets())}")
+        raise UserError(
+            f"no method or dataset {unknown[0]!r}; methods: {', '.join(list_methods())}; "
+            f"datasets: {', '.join(list_datasets())}"
+        )
 
     def show(result) -> None:
         mark = "ok  " if result.passed else "FAIL"
-        click.echo(f"{mark} {result.kind} {result.name}: {result.check}"
-                   + ("" if result.passed else f"\n     {result.error}"))
+        click.echo(
+            f"{mark} {result.kind} {result.name}: {result.check}"
+            + ("" if result.passed else f"\n     {result.error}")
+        )
 
     results = run_checks(list(dict.fromkeys(methods)), list(dict.fromkeys(datasets)), on_result=show)
     failed = sum(not r.passed for r in results)

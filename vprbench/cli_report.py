@@ -14,8 +14,9 @@ from .errors import UserError
 
 @click.command("report")
 @click.argument("run_dirs", nargs=-1, required=True, type=click.Path())
-@click.option("--format", "fmt", type=click.Choice(["markdown", "csv", "json"]), default="markdown",
-              show_default=True)
+@click.option(
+    "--format", "fmt", type=click.Choice(["markdown", "csv", "json"]), default="markdown", show_default=True
+)
 @click.option("--output", type=click.Path(dir_okay=False), help="Write to this file instead of stdout.")
 @click.option("--force", is_flag=True, help="Replace an existing --output file (one vprbench wrote).")
 @handle_errors
@@ -33,8 +34,9 @@ def report_cmd(run_dirs, fmt, output, force) -> None:
             else:
                 folders.append(d)
         except OSError as exc:
-            raise UserError(f"cannot read run folder {str(d)!r} ({exc.strerror or exc}); "
-                            "check its permissions") from None
+            raise UserError(
+                f"cannot read run folder {str(d)!r} ({exc.strerror or exc}); check its permissions"
+            ) from None
     if output:
         inputs = [("run folder", d) for d in run_dirs]
         check_new_file(output, force, inputs, recognise=_is_report_file, what="--output")
@@ -43,8 +45,9 @@ def report_cmd(run_dirs, fmt, output, force) -> None:
     sweep_dir = len(run_dirs) == 1 and is_sweep_folder(run_dirs[0])
     text = render_sweep(run_dirs[0], fmt) if sweep_dir else render(folders, fmt)
     if output:
-        write_text_atomic(output, text, force=force, inputs=inputs, recognise=_is_report_file,
-                          what="--output")
+        write_text_atomic(
+            output, text, force=force, inputs=inputs, recognise=_is_report_file, what="--output"
+        )
         click.echo(f"wrote {output}")
     else:
         click.echo(text, nl=False)
@@ -63,5 +66,6 @@ def _is_report_file(path: Path) -> bool:
         data = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, ValueError, RecursionError):
         return False
-    return isinstance(data, list) and all(isinstance(r, dict) and {"dataset", "method", "run"} <= set(r)
-                                          for r in data)
+    return isinstance(data, list) and all(
+        isinstance(r, dict) and {"dataset", "method", "run"} <= set(r) for r in data
+    )

@@ -111,8 +111,9 @@ def split_set_options(
         if scope == "method":
             if key not in method_defaults:
                 valid = ", ".join(f"method.{k}" for k in sorted(method_defaults)) or "(none)"
-                raise UserError(f"--set method.{key}=...: no option {key!r} in {methods}; "
-                                f"valid method options: {valid}")
+                raise UserError(
+                    f"--set method.{key}=...: no option {key!r} in {methods}; valid method options: {valid}"
+                )
             method[key] = value
         elif scope == "dataset":
             dataset[key] = value
@@ -124,10 +125,13 @@ def split_set_options(
                     f"write method.{key}= or dataset.{key}="
                 )
             if not (in_method or in_dataset):
-                valid = ", ".join(
-                    [f"method.{k}" for k in sorted(method_defaults)]
-                    + [f"dataset.{k}" for k in sorted(dataset_defaults)]
-                ) or "(none)"
+                valid = (
+                    ", ".join(
+                        [f"method.{k}" for k in sorted(method_defaults)]
+                        + [f"dataset.{k}" for k in sorted(dataset_defaults)]
+                    )
+                    or "(none)"
+                )
                 raise UserError(f"--set {key}=...: no such option; valid options: {valid}")
             (method if in_method else dataset)[key] = value
     return method, dataset

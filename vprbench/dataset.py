@@ -21,9 +21,9 @@ class Dataset:
     Subclasses set ``name``, ``summary``, ``traverses`` (names), ``default_reference`` and
     ``default_query``, ``default_tolerance`` (frames, or metres where ``tolerance_unit`` says so)
     and implement :meth:`traverse`. ``tolerance_unit`` is "frames", "metres", or "file" for datasets
-    whose ground-truth file fixes the correct references. Index-aligned datasets need nothing else; others override
-    :meth:`ground_truth`. ``needs`` says in words what must be on disk, ``root_folder`` the folder
-    name looked for under ``$VPRBENCH_DATA`` when no ``--root`` is given.
+    whose ground-truth file fixes the correct references. Index-aligned datasets need nothing else;
+    others override :meth:`ground_truth`. ``needs`` says in words what must be on disk,
+    ``root_folder`` the folder name looked for under ``$VPRBENCH_DATA`` when no ``--root`` is given.
     """
 
     name: ClassVar[str] = ""
@@ -84,8 +84,10 @@ class Dataset:
             if name and "/" not in name and name not in (".", "..") and (root / name).is_dir():
                 return
             folders = sorted(p.name for p in root.iterdir() if p.is_dir())
-            raise UserError(f"dataset {self.name!r} has no traverse {name!r}; choose a folder of {root}: "
-                            f"{', '.join(folders) or '(none)'}")
+            raise UserError(
+                f"dataset {self.name!r} has no traverse {name!r}; choose a folder of {root}: "
+                f"{', '.join(folders) or '(none)'}"
+            )
         if name not in self.traverses:
             raise UserError(
                 f"dataset {self.name!r} has no traverse {name!r}; choose one of: {', '.join(self.traverses)}"
@@ -102,8 +104,11 @@ class Dataset:
             return GroundTruth.distance_tolerance(query.positions, reference.positions, tolerance)
         if np.unique(reference.original_index).size != len(reference):
             raise UserError("a frame tolerance needs a reference without repeated frames")
-        if len(reference) == len(query) and (reference.original_index == query.original_index).all() \
-                and (reference.original_index == np.arange(len(reference))).all():
+        if (
+            len(reference) == len(query)
+            and (reference.original_index == query.original_index).all()
+            and (reference.original_index == np.arange(len(reference))).all()
+        ):
             return GroundTruth.frame_tolerance(len(query), len(reference), int(tolerance))
         # resampled or cut traverses: tolerance on original indices, mapped back to positions
         order = np.argsort(reference.original_index, kind="stable")
@@ -113,8 +118,9 @@ class Dataset:
         sets = [order[a:b] for a, b in zip(lo, hi)]
         return GroundTruth.from_sets(sets, len(reference), f"frame tolerance {int(tolerance)}")
 
-    def pair(self, reference: str | None = None, query: str | None = None,
-             tolerance: float | None = None) -> DatasetPair:
+    def pair(
+        self, reference: str | None = None, query: str | None = None, tolerance: float | None = None
+    ) -> DatasetPair:
         """The reference-query pair (defaults: the dataset's default pair and tolerance)."""
         reference = reference or self.default_reference
         query = query or self.default_query
@@ -127,10 +133,21 @@ class Dataset:
             tol = check_tolerance(tol, self.tolerance_unit)
         ref, qry = self.traverse(reference), self.traverse(query)
         gt = self.ground_truth(ref, qry, tol)
-        return DatasetPair(self.label, ref, qry, gt, config={
-            "dataset": self.name, "options": dict(self.config), "reference": reference, "query": query,
-            "tolerance": tol, "tolerance_unit": self.tolerance_unit, "ground_truth": gt.description,
-        })
+        return DatasetPair(
+            self.label,
+            ref,
+            qry,
+            gt,
+            config={
+                "dataset": self.name,
+                "options": dict(self.config),
+                "reference": reference,
+                "query": query,
+                "tolerance": tol,
+                "tolerance_unit": self.tolerance_unit,
+                "ground_truth": gt.description,
+            },
+        )
 
     @classmethod
     def example(cls, workdir: Path) -> dict[str, Any] | None:
@@ -142,31 +159,53 @@ class Dataset:
     @classmethod
     def describe(cls) -> dict[str, Any]:
         doc = (cls.__doc__ or "").strip()
-        return {"name": cls.name, "summary": cls.summary or doc.split("\n")[0],
-                "traverses": list(cls.traverses), "default_pair": [cls.default_reference, cls.default_query],
-                "tolerance": cls.default_tolerance, "tolerance_unit": cls.tolerance_unit,
-                "defaults": dict(cls.default_config),
-                "options": {key: spec.describe() for key, spec in cls.options.items()}, "needs": cls.needs,
-                "looks_in": (f"--root DIR, then $VPRBENCH_DATA/{cls.root_folder}" if cls.root_folder
-                             else "built in"),
-                "doc": doc}
+        return {
+            "name": cls.name,
+            "summary": cls.summary or doc.split("\n")[0],
+            "traverses": list(cls.traverses),
+            "default_pair": [cls.default_reference, cls.default_query],
+            "tolerance": cls.default_tolerance,
+            "tolerance_unit": cls.tolerance_unit,
+            "defaults": dict(cls.default_config),
+            "options": {key: spec.describe() for key, spec in cls.options.items()},
+            "needs": cls.needs,
+            "looks_in": (
+                f"--root DIR, then $VPRBENCH_DATA/{cls.root_folder}" if cls.root_folder else "built in"
+            ),
+            "doc": doc,
+        }
 
 
-def folder_pair(reference: str | Path, query: str | Path, tolerance: int | None = None,
-                ground_truth: str | Path | None = None, clip_ground_truth: bool = False) -> DatasetPair:
+def folder_pair(
+    reference: str | Path,
+    query: str | Path,
+    tolerance: int | None = None,
+    ground_truth: str | Path | None = None,
+    clip_ground_truth: bool = False,
+) -> DatasetPair:
     """A pair from two image folders, with an index-aligned frame tolerance or a ground-truth file."""
     ref = Traverse.from_folder(reference, role="reference")
     qry = Traverse.from_folder(query, role="query")
     if ground_truth is not None:
         from .groundtruth import load_ground_truth
 
-        gt = load_ground_truth(ground_truth, len(qry), len(ref),
-                               out_of_range="drop" if clip_ground_truth else "error")
+        gt = load_ground_truth(
+            ground_truth, len(qry), len(ref), out_of_range="drop" if clip_ground_truth else "error"
+        )
     else:
         gt = GroundTruth.frame_tolerance(len(qry), len(ref), 0 if tolerance is None else int(tolerance))
-    return DatasetPair("folders", ref, qry, gt, config={
-        "dataset": "folders", "reference": str(reference), "query": str(query),
-        "tolerance": tolerance, "tolerance_unit": "frames",
-        "ground_truth_file": None if ground_truth is None else str(ground_truth),
-        "ground_truth": gt.description,
-    })
+    return DatasetPair(
+        "folders",
+        ref,
+        qry,
+        gt,
+        config={
+            "dataset": "folders",
+            "reference": str(reference),
+            "query": str(query),
+            "tolerance": tolerance,
+            "tolerance_unit": "frames",
+            "ground_truth_file": None if ground_truth is None else str(ground_truth),
+            "ground_truth": gt.description,
+        },
+    )

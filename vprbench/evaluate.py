@@ -19,8 +19,16 @@ import numpy as np
 from .groundtruth import GroundTruth
 from .method import MatchResult
 
-METRIC_KEYS = ("auc_pr", "average_precision", "recall_at_1", "recall_at_5", "recall_at_10",
-               "recall_at_100_precision", "max_f1", "n_queries")
+METRIC_KEYS = (
+    "auc_pr",
+    "average_precision",
+    "recall_at_1",
+    "recall_at_5",
+    "recall_at_10",
+    "recall_at_100_precision",
+    "max_f1",
+    "n_queries",
+)
 
 
 @dataclass
@@ -48,8 +56,9 @@ def pr_curve(correct: np.ndarray, confidence: np.ndarray, n_pos: int) -> PRCurve
     accepted = (last + 1).astype(np.float64)
     precision = tp / accepted
     recall = tp / n_pos if n_pos else np.zeros_like(tp)
-    return PRCurve(threshold=np.r_[np.inf, conf_sorted[last]], precision=np.r_[1.0, precision],
-                   recall=np.r_[0.0, recall])
+    return PRCurve(
+        threshold=np.r_[np.inf, conf_sorted[last]], precision=np.r_[1.0, precision], recall=np.r_[0.0, recall]
+    )
 
 
 def auc_pr(curve: PRCurve) -> float:

@@ -22,15 +22,23 @@ class GroundTruth:
     VPR_Tutorial's GTsoft: a best match in it but not in the correct set leaves precision alone.
     """
 
-    def __init__(self, indptr: np.ndarray, indices: np.ndarray, n_ref: int, description: str,
-                 ignore: "GroundTruth | None" = None) -> None:
+    def __init__(
+        self,
+        indptr: np.ndarray,
+        indices: np.ndarray,
+        n_ref: int,
+        description: str,
+        ignore: "GroundTruth | None" = None,
+    ) -> None:
         self.indptr = np.asarray(indptr, dtype=np.int64)
         self.indices = np.asarray(indices, dtype=np.int64)
         self.n_ref = int(n_ref)
         self.description = description
         if ignore is not None and (ignore.n_query != self.n_query or ignore.n_ref != self.n_ref):
-            raise UserError(f"ignore set is {ignore.n_query} x {ignore.n_ref}, ground truth "
-                            f"{self.n_query} x {self.n_ref}; give both for the same pair")
+            raise UserError(
+                f"ignore set is {ignore.n_query} x {ignore.n_ref}, ground truth "
+                f"{self.n_query} x {self.n_ref}; give both for the same pair"
+            )
         self.ignore = ignore
 
     @property
@@ -39,7 +47,7 @@ class GroundTruth:
 
     def refs(self, query: int) -> np.ndarray:
         """Sorted correct reference indices of one query."""
-        return self.indices[self.indptr[query]:self.indptr[query + 1]]
+        return self.indices[self.indptr[query] : self.indptr[query + 1]]
 
     @property
     def has_positive(self) -> np.ndarray:
@@ -52,7 +60,8 @@ class GroundTruth:
             raise UserError(
                 f"the ground truth ({self.description}) leaves no query with a true reference "
                 f"({self.n_query} queries, {self.n_ref} references): every metric would be 0; check "
-                "the tolerance, the positions or the ground-truth file of this pair")
+                "the tolerance, the positions or the ground-truth file of this pair"
+            )
 
     def contains(self, queries: np.ndarray, refs: np.ndarray) -> np.ndarray:
         """Elementwise: is ``refs[i]`` correct for ``queries[i]``? (-1 refs are never correct)."""
@@ -65,8 +74,11 @@ class GroundTruth:
         keys += self.indices
         probe = flat_q * self.n_ref + flat_r
         pos = np.searchsorted(keys, probe)
-        found = (pos < keys.size) & (keys[np.minimum(pos, keys.size - 1)] == probe) if keys.size else \
-            np.zeros(probe.shape, dtype=bool)
+        found = (
+            (pos < keys.size) & (keys[np.minimum(pos, keys.size - 1)] == probe)
+            if keys.size
+            else np.zeros(probe.shape, dtype=bool)
+        )
         out.ravel()[:] = found & (flat_r >= 0) & (flat_r < self.n_ref)
         return out
 
@@ -80,8 +92,13 @@ class GroundTruth:
     # ---- constructors -------------------------------------------------------------------------
 
     @classmethod
-    def from_sets(cls, sets: Sequence[Iterable[int]], n_ref: int, description: str = "explicit sets",
-                  out_of_range: str = "error") -> "GroundTruth":
+    def from_sets(
+        cls,
+        sets: Sequence[Iterable[int]],
+        n_ref: int,
+        description: str = "explicit sets",
+        out_of_range: str = "error",
+    ) -> "GroundTruth":
         """From one iterable of reference indices per query.
 
         ``out_of_range='drop'`` drops indices outside ``0..n_ref-1`` (VPR-Bench files pad their
@@ -104,8 +121,9 @@ class GroundTruth:
         return cls(np.asarray(indptr), indices, n_ref, description)
 
     @classmethod
-    def frame_tolerance(cls, n_query: int, n_ref: int, tolerance: int,
-                        query_to_ref: np.ndarray | None = None) -> "GroundTruth":
+    def frame_tolerance(
+        cls, n_query: int, n_ref: int, tolerance: int, query_to_ref: np.ndarray | None = None
+    ) -> "GroundTruth":
         """Index-aligned traverses: ref r is correct for query q when |r - aligned(q)| <= tolerance.
 
         ``query_to_ref`` gives the aligned reference index of each query (identity by default);
@@ -130,8 +148,9 @@ class GroundTruth:
         return cls(indptr, indices, n_ref, f"frame tolerance {tolerance}")
 
     @classmethod
-    def distance_tolerance(cls, query_positions: np.ndarray, ref_positions: np.ndarray,
-                           metres: float) -> "GroundTruth":
+    def distance_tolerance(
+        cls, query_positions: np.ndarray, ref_positions: np.ndarray, metres: float
+    ) -> "GroundTruth":
         """Positions known (metres): ref r is correct when it lies within ``metres`` of the query."""
         from scipy.spatial import cKDTree
 
@@ -147,13 +166,15 @@ class GroundTruth:
         return gt
 
     @classmethod
-    def from_matrix(cls, matrix: np.ndarray, n_query: int, n_ref: int,
-                    description: str = "boolean matrix") -> "GroundTruth":
+    def from_matrix(
+        cls, matrix: np.ndarray, n_query: int, n_ref: int, description: str = "boolean matrix"
+    ) -> "GroundTruth":
         """From a boolean matrix: (n_ref, n_query) as VPR_Tutorial's GThard, or (n_query, n_ref)."""
         m = np.asarray(matrix)
         if m.ndim != 2 or m.dtype.fields is not None or m.dtype.kind not in "biuf":
-            raise UserError(f"ground-truth matrix must be a 2-D boolean (0/1) array, got {m.ndim}-D "
-                            f"{m.dtype.str} data")
+            raise UserError(
+                f"ground-truth matrix must be a 2-D boolean (0/1) array, got {m.ndim}-D {m.dtype.str} data"
+            )
         if m.shape not in ((n_ref, n_query), (n_query, n_ref)):
             raise UserError(
                 f"ground-truth matrix has shape {m.shape}; expected ({n_ref}, {n_query}) "
@@ -176,15 +197,18 @@ def _index_array(refs: Iterable[int], query: int) -> np.ndarray:
         return refs
     values = list(refs)
     if not all(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in values):
-        raise UserError(f"ground truth for query {query}: expected integer reference indices, got "
-                        f"{sorted({type(v).__name__ for v in values})[:3]}")
-    if any(not -(2 ** 63) <= int(v) < 2 ** 63 for v in values):
+        raise UserError(
+            f"ground truth for query {query}: expected integer reference indices, got "
+            f"{sorted({type(v).__name__ for v in values})[:3]}"
+        )
+    if any(not -(2**63) <= int(v) < 2**63 for v in values):
         raise UserError(f"ground truth for query {query} holds an index that does not fit in 64 bits")
     return np.asarray([int(v) for v in values], dtype=np.int64)
 
 
 # ---- files ----------------------------------------------------------------------------------------
 # The readers live in gtfiles (and the pickle interpreter in gtpickle); these names stay for callers.
+
 
 def _npy_dtype(path: Path) -> np.dtype:
     return npy_dtype(Path(path))
@@ -201,18 +225,23 @@ def _sets_from_rows(rows: Sequence[tuple[int, np.ndarray]], n_query: int, path: 
     seen: dict[int, int] = {}
     for i, (q, refs) in enumerate(rows):
         if not 0 <= q < n_query:
-            raise UserError(f"ground-truth file {where(path)} names query {q}, but the query traverse has "
-                            f"{n_query} images (0..{n_query - 1}); give the ground truth of this pair")
+            raise UserError(
+                f"ground-truth file {where(path)} names query {q}, but the query traverse has "
+                f"{n_query} images (0..{n_query - 1}); give the ground truth of this pair"
+            )
         if q in seen:
-            raise UserError(f"ground-truth file {where(path)}: rows {seen[q]} and {i} both name query {q}; "
-                            "give one row per query")
+            raise UserError(
+                f"ground-truth file {where(path)}: rows {seen[q]} and {i} both name query {q}; "
+                "give one row per query"
+            )
         seen[q] = i
         sets[q] = refs
     return sets
 
 
-def load_ground_truth(path: str | Path, n_query: int, n_ref: int,
-                      out_of_range: str = "error", soft: bool = False) -> GroundTruth:
+def load_ground_truth(
+    path: str | Path, n_query: int, n_ref: int, out_of_range: str = "error", soft: bool = False
+) -> GroundTruth:
     """Read ground truth from a VPR-Bench ``.npy``, a boolean ``.npy``/``.npz`` matrix, or a CSV.
 
     CSV rows are ``query_index,ref_index[,ref_index...]``, one row per query (a header of names is
@@ -229,13 +258,16 @@ def load_ground_truth(path: str | Path, n_query: int, n_ref: int,
             raise
         raise UserError(f"ground-truth file {where(path)}: {exc}") from None
     except OSError as exc:
-        raise UserError(f"could not read ground-truth file {where(path)}: {exc.strerror or 'I/O error'}") \
-            from None
+        raise UserError(
+            f"could not read ground-truth file {where(path)}: {exc.strerror or 'I/O error'}"
+        ) from None
     if not gt.has_positive.any():
         dropped = " once indices outside the reference traverse are dropped" if out_of_range == "drop" else ""
-        raise UserError(f"ground-truth file {where(path)} leaves no query with a true reference{dropped} "
-                        f"({n_query} queries, {n_ref} references): every metric would be 0; "
-                        "give the ground truth of this pair")
+        raise UserError(
+            f"ground-truth file {where(path)} leaves no query with a true reference{dropped} "
+            f"({n_query} queries, {n_ref} references): every metric would be 0; "
+            "give the ground truth of this pair"
+        )
     return gt
 
 
@@ -251,14 +283,19 @@ def _load(path: Path, n_query: int, n_ref: int, out_of_range: str, soft: bool) -
             if arr.ndim == 2:
                 gt = GroundTruth.from_matrix(arr, n_query, n_ref, label)
             else:
-                gt = GroundTruth.from_sets([arr[q:q + 1] if arr[q] >= 0 else arr[:0] for q in range(n_query)],
-                                           n_ref, label, out_of_range=out_of_range)
+                gt = GroundTruth.from_sets(
+                    [arr[q : q + 1] if arr[q] >= 0 else arr[:0] for q in range(n_query)],
+                    n_ref,
+                    label,
+                    out_of_range=out_of_range,
+                )
     elif suffix == ".npz":
         key, matrix = read_npz_matrix(path, n_query, n_ref, soft)
         gt = GroundTruth.from_matrix(matrix, n_query, n_ref, f"{label}:{key}")
     elif suffix == ".csv":
         gt = GroundTruth.from_sets(read_csv_sets(path, n_query), n_ref, label, out_of_range=out_of_range)
     else:
-        raise UserError(f"ground-truth file {where(path)}: expected .npy, .npz or .csv, "
-                        f"got {suffix[:20] or 'no suffix'}")
+        raise UserError(
+            f"ground-truth file {where(path)}: expected .npy, .npz or .csv, got {suffix[:20] or 'no suffix'}"
+        )
     return gt

@@ -22,15 +22,28 @@ import numpy as np
 from .errors import UserError
 from .gtpickle import DEFAULT_LIMITS, Array, Limits, Refused, describe, parse_object_array
 
-MAX_TEXT_BYTES = 256 * 2 ** 20
+MAX_TEXT_BYTES = 256 * 2**20
 _MAX_HEADER = 10_000
 _DESCR = re.compile(r"[<>|=]?(b1|[iu][1248]|f[48]|O[48]?)")
 _INT_TOKEN = re.compile(r"[0-9]{1,19}")
 _HEADER_QUERY = re.compile(r"q(uery)?([ _-]?(index|idx|id|ids|no|number))?", re.IGNORECASE)
-_HEADER_REF = re.compile(r"(r|ref(erence)?s?|db|database|positives?|matche?s?|gt|ground[ _-]?truth)"
-                         r"([ _-]?(index|indices|idx|ids?|no|number))?([ _-]?[0-9]+)?", re.IGNORECASE)
-_ZIP_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, OSError, EOFError, ValueError,
-               NotImplementedError, RuntimeError, KeyError, struct.error)
+_HEADER_REF = re.compile(
+    r"(r|ref(erence)?s?|db|database|positives?|matche?s?|gt|ground[ _-]?truth)"
+    r"([ _-]?(index|indices|idx|ids?|no|number))?([ _-]?[0-9]+)?",
+    re.IGNORECASE,
+)
+_ZIP_ERRORS = (
+    zipfile.BadZipFile,
+    zipfile.LargeZipFile,
+    zlib.error,
+    OSError,
+    EOFError,
+    ValueError,
+    NotImplementedError,
+    RuntimeError,
+    KeyError,
+    struct.error,
+)
 
 
 def where(path: Path) -> str:
@@ -41,8 +54,10 @@ def where(path: Path) -> str:
 def _read_exact(fh: BinaryIO, n: int, label: str, what: str) -> bytes:
     data = fh.read(n)
     if len(data) != n:
-        raise UserError(f"{label} is truncated: its {what} needs {n} bytes, the file has {len(data)}; "
-                        "write the file again")
+        raise UserError(
+            f"{label} is truncated: its {what} needs {n} bytes, the file has {len(data)}; "
+            "write the file again"
+        )
     return data
 
 
@@ -70,15 +85,20 @@ def read_npy_header(fh: BinaryIO, label: str) -> tuple[tuple[int, ...], bool, np
     if not isinstance(header, dict) or set(header) != {"descr", "fortran_order", "shape"}:
         raise UserError(f"{label} has a .npy header without exactly descr, fortran_order and shape")
     shape, fortran, descr = header["shape"], header["fortran_order"], header["descr"]
-    if not isinstance(shape, tuple) or len(shape) > 8 or not all(
-            type(d) is int and 0 <= d < 2 ** 63 for d in shape):
+    if (
+        not isinstance(shape, tuple)
+        or len(shape) > 8
+        or not all(type(d) is int and 0 <= d < 2**63 for d in shape)
+    ):
         raise UserError(f"{label} has an invalid shape in its .npy header")
     if not isinstance(fortran, bool):
         raise UserError(f"{label} has an invalid fortran_order in its .npy header")
     if not isinstance(descr, str) or not _DESCR.fullmatch(descr):
         shown = descr if isinstance(descr, str) and len(descr) < 20 else "a structured or other type"
-        raise UserError(f"{label} holds {shown!s} data; expected a boolean matrix, integer indices or "
-                        "VPR-Bench's object array of rows")
+        raise UserError(
+            f"{label} holds {shown!s} data; expected a boolean matrix, integer indices or "
+            "VPR-Bench's object array of rows"
+        )
     return shape, fortran, np.dtype(descr)
 
 
@@ -102,11 +122,14 @@ def read_vprbench_rows(path: Path, limits: Limits = DEFAULT_LIMITS) -> list[tupl
             raise Refused(f"its pickle holds shape {arr.shape}, its header says {tuple(shape)}")
         return vprbench_rows(arr)
     except Refused as exc:
-        raise UserError(f"refused ground-truth file {where(path)}: {exc}; give VPR-Bench rows "
-                        "[query_index, [reference indices]], a boolean matrix or a CSV") from None
+        raise UserError(
+            f"refused ground-truth file {where(path)}: {exc}; give VPR-Bench rows "
+            "[query_index, [reference indices]], a boolean matrix or a CSV"
+        ) from None
 
 
 # ---- VPR-Bench rows from the parsed object array -------------------------------------------------
+
 
 def _index(value: Any) -> int | None:
     """An integer index from an int or a 0-d / 1-element integer array (None if it is neither)."""
@@ -114,8 +137,13 @@ def _index(value: Any) -> int | None:
         return None
     if isinstance(value, int):
         return value
-    if isinstance(value, Array) and value.built and not value.is_object and value.values.size == 1 \
-            and len(value.shape) == 0:
+    if (
+        isinstance(value, Array)
+        and value.built
+        and not value.is_object
+        and value.values.size == 1
+        and len(value.shape) == 0
+    ):
         return int(value.values.reshape(-1)[0])
     return None
 
@@ -149,8 +177,13 @@ def vprbench_rows(arr: Array) -> list[tuple[int, np.ndarray]]:
     elif len(arr.shape) == 1:
         pairs = []
         for i, row in enumerate(arr.values):
-            items = row.values if isinstance(row, Array) and row.is_object else \
-                list(row) if isinstance(row, (list, tuple)) else None
+            items = (
+                row.values
+                if isinstance(row, Array) and row.is_object
+                else list(row)
+                if isinstance(row, (list, tuple))
+                else None
+            )
             if items is None or len(items) != 2:
                 size = f" of {len(items)} items" if items is not None else ""
                 raise Refused(f"row {i} is {describe(row)}{size}; expected [query_index, [references]]")
@@ -168,6 +201,7 @@ def vprbench_rows(arr: Array) -> list[tuple[int, np.ndarray]]:
 
 # ---- boolean matrices -----------------------------------------------------------------------------
 
+
 def _read_plain(fh: BinaryIO, label: str, n_query: int, n_ref: int, allow_vector: bool) -> np.ndarray:
     """A boolean/0-1 matrix (n_ref, n_query) or (n_query, n_ref), or an index vector (n_query,)."""
     shape, fortran, dtype = read_npy_header(fh, label)
@@ -179,17 +213,20 @@ def _read_plain(fh: BinaryIO, label: str, n_query: int, n_ref: int, allow_vector
         raise UserError(
             f"{label} holds an array of shape {shape}; expected ({n_ref}, {n_query}) (references x queries) "
             f"or ({n_query}, {n_ref}), a boolean matrix for this pair"
-            + (f", or one integer reference index per query ({n_query},)" if allow_vector else ""))
+            + (f", or one integer reference index per query ({n_query},)" if allow_vector else "")
+        )
     count = int(np.prod(shape, dtype=np.int64))
     raw = _read_exact(fh, count * dtype.itemsize, label, f"{shape} array of {dtype}")
     arr = np.frombuffer(raw, dtype=dtype).reshape(shape, order="F" if fortran else "C")
     if matrix_ok:
         other = (arr.view(np.uint8) > 1) if dtype.kind == "b" else (arr != 0) & (arr != 1)
         if other.any():
-            raise UserError(f"{label}: a ground-truth matrix must hold only 0/1 (False/True), it holds other "
-                            "values; give a boolean matrix")
+            raise UserError(
+                f"{label}: a ground-truth matrix must hold only 0/1 (False/True), it holds other "
+                "values; give a boolean matrix"
+            )
         return arr.astype(bool)
-    if dtype == np.uint64 and arr.size and arr.max() >= 2 ** 63:
+    if dtype == np.uint64 and arr.size and arr.max() >= 2**63:
         raise UserError(f"{label} holds an index >= 2**63; give reference indices of this pair")
     return arr.astype(np.int64)
 
@@ -214,8 +251,10 @@ def read_npz_matrix(path: Path, n_query: int, n_ref: int, soft: bool) -> tuple[s
                 raise UserError(f"{label} holds arrays {shown}; expected GThard (and GTsoft)")
             limit = n_query * n_ref * 8 + 2 * _MAX_HEADER
             if zf.getinfo(members[key]).file_size > limit:
-                raise UserError(f"{label}: array {key!r} is larger than a matrix for this pair "
-                                f"({n_query} queries x {n_ref} references)")
+                raise UserError(
+                    f"{label}: array {key!r} is larger than a matrix for this pair "
+                    f"({n_query} queries x {n_ref} references)"
+                )
             with zf.open(members[key]) as fh:
                 return key, _read_plain(fh, f"{label} (array {key!r})", n_query, n_ref, allow_vector=False)
     except _ZIP_ERRORS:
@@ -224,28 +263,35 @@ def read_npz_matrix(path: Path, n_query: int, n_ref: int, soft: bool) -> tuple[s
 
 # ---- CSV ------------------------------------------------------------------------------------------
 
+
 def _decode_text(path: Path, label: str) -> str:
     with open(path, "rb") as fh:
         data = fh.read(MAX_TEXT_BYTES + 1)
     if len(data) > MAX_TEXT_BYTES:
         raise UserError(f"{label} is larger than {MAX_TEXT_BYTES >> 20} MiB; expected a CSV of indices")
     if b"\x00" in data:
-        raise UserError(f"{label} is binary (it holds NUL bytes), not CSV text; "
-                        "give query_index,ref_index rows")
+        raise UserError(
+            f"{label} is binary (it holds NUL bytes), not CSV text; give query_index,ref_index rows"
+        )
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise UserError(f"{label} is not UTF-8 text (undecodable byte at offset {exc.start}); "
-                        "give a CSV of query_index,ref_index rows") from None
+        raise UserError(
+            f"{label} is not UTF-8 text (undecodable byte at offset {exc.start}); "
+            "give a CSV of query_index,ref_index rows"
+        ) from None
 
 
 def _is_header(cells: list[str]) -> bool:
-    return bool(cells) and _HEADER_QUERY.fullmatch(cells[0]) is not None and all(
-        _HEADER_REF.fullmatch(c) for c in cells[1:])
+    return (
+        bool(cells)
+        and _HEADER_QUERY.fullmatch(cells[0]) is not None
+        and all(_HEADER_REF.fullmatch(c) for c in cells[1:])
+    )
 
 
 def _parse_index(token: str, label: str, line: int, first: bool = False) -> int:
-    if _INT_TOKEN.fullmatch(token) and int(token) < 2 ** 63:
+    if _INT_TOKEN.fullmatch(token) and int(token) < 2**63:
         return int(token)
     shown = token if len(token) <= 24 else token[:24] + "..."
     if _INT_TOKEN.fullmatch(token) or (token.isascii() and token.isdigit()):
@@ -259,8 +305,10 @@ def _parse_index(token: str, label: str, line: int, first: bool = False) -> int:
     else:
         why = "is not a decimal integer"
     header = " (or a header of names such as query_index,ref_index)" if first else ""
-    raise UserError(f"{label}:{line}: {shown!r} {why}; expected ASCII decimal integers "
-                    f"query_index,ref_index[,ref_index...]{header}")
+    raise UserError(
+        f"{label}:{line}: {shown!r} {why}; expected ASCII decimal integers "
+        f"query_index,ref_index[,ref_index...]{header}"
+    )
 
 
 def read_csv_sets(path: Path, n_query: int) -> list[np.ndarray]:
@@ -288,14 +336,19 @@ def read_csv_sets(path: Path, n_query: int) -> list[np.ndarray]:
             first = False
             q = values[0]
             if q >= n_query:
-                raise UserError(f"{label}:{line}: query {q} out of range 0..{n_query - 1} "
-                                f"(the query traverse has {n_query} images)")
+                raise UserError(
+                    f"{label}:{line}: query {q} out of range 0..{n_query - 1} "
+                    f"(the query traverse has {n_query} images)"
+                )
             if q in seen:
-                raise UserError(f"{label}:{line}: query {q} appears again (first on line {seen[q]}); "
-                                "give one row per query with all its references: q,r1,r2,...")
+                raise UserError(
+                    f"{label}:{line}: query {q} appears again (first on line {seen[q]}); "
+                    "give one row per query with all its references: q,r1,r2,..."
+                )
             seen[q] = line
             sets[q] = np.asarray(values[1:], dtype=np.int64)
     except csv.Error:
-        raise UserError(f"{label}:{reader.line_num}: not valid CSV; "
-                        "give query_index,ref_index rows") from None
+        raise UserError(
+            f"{label}:{reader.line_num}: not valid CSV; give query_index,ref_index rows"
+        ) from None
     return sets

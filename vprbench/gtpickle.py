@@ -84,8 +84,10 @@ class _Machine:
         container.weight += _weight(item)
         container.depth = max(container.depth, _depth(item) + 1)
         if container.weight > self.limits.max_elements:
-            raise Refused(f"it holds more than {self.limits.max_elements} elements "
-                          "(counting every reference to a shared list)")
+            raise Refused(
+                f"it holds more than {self.limits.max_elements} elements "
+                "(counting every reference to a shared list)"
+            )
         if container.depth > self.limits.max_depth:
             raise Refused(f"it nests lists deeper than {self.limits.max_depth} levels")
 
@@ -132,8 +134,15 @@ class _Machine:
             self.push(arg)
         elif name in ("NONE", "NEWTRUE", "NEWFALSE"):
             self.push({"NONE": None, "NEWTRUE": True, "NEWFALSE": False}[name])
-        elif name in ("STRING", "BINSTRING", "SHORT_BINSTRING", "UNICODE", "BINUNICODE",
-                      "SHORT_BINUNICODE", "BINUNICODE8"):
+        elif name in (
+            "STRING",
+            "BINSTRING",
+            "SHORT_BINSTRING",
+            "UNICODE",
+            "BINUNICODE",
+            "SHORT_BINUNICODE",
+            "BINUNICODE8",
+        ):
             self.push(str(arg))
         elif name in ("BINBYTES", "SHORT_BINBYTES", "BINBYTES8", "BYTEARRAY8"):
             self.push(bytes(arg))
@@ -202,8 +211,9 @@ class _Machine:
                 raise Refused("its opcodes pop from an empty stack")
             self.build(self.stack[-1], state)
         elif name in _REFUSED_OPS:
-            raise Refused(f"it holds {_REFUSED_OPS[name]} ({name}); only ints, lists and integer arrays "
-                          "are accepted")
+            raise Refused(
+                f"it holds {_REFUSED_OPS[name]} ({name}); only ints, lists and integer arrays are accepted"
+            )
         else:
             raise Refused(f"it uses the unsupported opcode {name}")
 
@@ -211,8 +221,10 @@ class _Machine:
     def lookup(module: str, attr: str) -> _Global:
         role = _GLOBALS.get((module, attr))
         if role is None:
-            raise Refused(f"refused global {_safe_name(module)}.{_safe_name(attr)} (only numpy's array, "
-                          "dtype and scalar names are accepted)")
+            raise Refused(
+                f"refused global {_safe_name(module)}.{_safe_name(attr)} (only numpy's array, "
+                "dtype and scalar names are accepted)"
+            )
         return _Global(role)
 
     # ---- the few calls such files make ---------------------------------------------------------
@@ -226,13 +238,18 @@ class _Machine:
                 raise Refused("its _reconstruct call does not build a numpy ndarray")
             return Array()
         if role == "dtype":
-            if not 1 <= len(a) <= 3 or not isinstance(a[0], str) or not all(
-                    isinstance(x, int) for x in a[1:]) or (len(a) > 1 and a[1]):
+            if (
+                not 1 <= len(a) <= 3
+                or not isinstance(a[0], str)
+                or not all(isinstance(x, int) for x in a[1:])
+                or (len(a) > 1 and a[1])
+            ):
                 raise Refused("its dtype call is not dtype(name, False, True)")
             spec = _DTYPES.get(a[0].lstrip("<>=|"))
             if spec is None:
-                raise Refused(f"it uses dtype {_safe_name(a[0])!r}; only plain integer and object "
-                              "dtypes are accepted")
+                raise Refused(
+                    f"it uses dtype {_safe_name(a[0])!r}; only plain integer and object dtypes are accepted"
+                )
             return _Dtype(*spec)
         if role == "scalar":
             if len(a) != 2 or not isinstance(a[0], _Dtype) or a[0].kind == "O":
@@ -263,11 +280,15 @@ class _Machine:
                 raise Refused("its dtype state is not numpy's (version 3 or 4, 8 or 9 fields)")
             order, subarray, names, fields, elsize, alignment = s[1:7]
             if any(x is not None for x in (subarray, names, fields, *s[8:])):
-                raise Refused("it holds a dtype with fields, offsets or a subarray; only plain integer "
-                              "dtypes are accepted")
+                raise Refused(
+                    "it holds a dtype with fields, offsets or a subarray; only plain integer "
+                    "dtypes are accepted"
+                )
             if elsize != -1 or alignment != -1:
-                raise Refused("it holds a dtype with its own item size or alignment; only plain integer "
-                              "dtypes are accepted")
+                raise Refused(
+                    "it holds a dtype with its own item size or alignment; only plain integer "
+                    "dtypes are accepted"
+                )
             single = obj.kind == "O" or obj.size == 1
             if order not in (("|", "<", ">", "=") if single else ("<", ">", "=")):
                 raise Refused("its dtype has an invalid byte order")
@@ -291,16 +312,20 @@ class _Machine:
         if dtype.kind == "O":
             if not isinstance(data, _Seq) or data.is_tuple or len(data.items) != n:
                 count = len(data.items) if isinstance(data, _Seq) else 0
-                raise Refused(f"its object array of shape {shape} holds {describe(data)} of {count} items, "
-                              f"not a list of {n}")
+                raise Refused(
+                    f"its object array of shape {shape} holds {describe(data)} of {count} items, "
+                    f"not a list of {n}"
+                )
             for item in data.items:
                 self.grow(arr, item)
             arr.values, arr.is_object = list(data.items), True  # numpy lists objects in C order, always
         else:
             raw = _as_bytes(data)
             if len(raw) != n * dtype.size:
-                raise Refused(f"its integer array of shape {shape} needs {n * dtype.size} bytes, "
-                              f"its payload has {len(raw)}")
+                raise Refused(
+                    f"its integer array of shape {shape} needs {n * dtype.size} bytes, "
+                    f"its payload has {len(raw)}"
+                )
             values = np.frombuffer(raw, dtype=dtype.numpy()).reshape(shape, order="F" if fortran else "C")
             if dtype.kind == "u" and dtype.size == 8 and values.size and values.max() > INT64_MAX:
                 raise Refused("it holds an integer that does not fit in 64 bits (>= 2**63)")
@@ -332,5 +357,3 @@ def parse_object_array(data: bytes, limits: Limits = DEFAULT_LIMITS) -> Array:
     if not isinstance(value, Array) or not value.is_object:
         raise Refused(f"it holds {describe(value)}, not an object array of rows")
     return _plain(value, {})
-
-

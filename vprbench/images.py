@@ -67,8 +67,11 @@ class Preprocess:
         if matlab:
             return matlab_imresize(image, self.width, self.height)
         flag = {
-            "area": cv2.INTER_AREA, "lanczos": cv2.INTER_LANCZOS4, "linear": cv2.INTER_LINEAR,
-            "cubic": cv2.INTER_CUBIC, "nearest": cv2.INTER_NEAREST,
+            "area": cv2.INTER_AREA,
+            "lanczos": cv2.INTER_LANCZOS4,
+            "linear": cv2.INTER_LINEAR,
+            "cubic": cv2.INTER_CUBIC,
+            "nearest": cv2.INTER_NEAREST,
         }[self.interpolation]
         return cv2.resize(image, (self.width, self.height), interpolation=flag)
 

@@ -88,6 +88,13 @@ def options_type(name: str, specs: Mapping[str, Option]) -> type:
     fields = []
     for key, spec in specs.items():
         kind = Any if spec.default is None else type(spec.default)
-        fields.append((key, kind, field(default=spec.default) if not isinstance(spec.default, (list, dict))
-                       else field(default_factory=lambda d=spec.default: type(d)(d))))
+        fields.append(
+            (
+                key,
+                kind,
+                field(default=spec.default)
+                if not isinstance(spec.default, (list, dict))
+                else field(default_factory=lambda d=spec.default: type(d)(d)),
+            )
+        )
     return make_dataclass(name, fields, frozen=True)

@@ -69,9 +69,12 @@ from .safe_io import (
 
 # ---- folders ---------------------------------------------------------------------------------------
 
+
 def _taken(shown: str) -> UserError:
-    return UserError(f"output folder {shown!r} was written by another run while this one worked; "
-                     "that result is kept and this one was discarded: run again with another --output")
+    return UserError(
+        f"output folder {shown!r} was written by another run while this one worked; "
+        "that result is kept and this one was discarded: run again with another --output"
+    )
 
 
 _UNSET: Any = object()
@@ -107,8 +110,13 @@ def _install(tmp: Path, path: Path, force: bool, shown: str, expected: str | Non
 
 
 @contextmanager
-def atomic_folder(path: str | os.PathLike, force: bool = False, kind: str = "run",
-                  inputs: Iterable[InputPath] = (), seen: str | None = _UNSET) -> Iterator[Path]:
+def atomic_folder(
+    path: str | os.PathLike,
+    force: bool = False,
+    kind: str = "run",
+    inputs: Iterable[InputPath] = (),
+    seen: str | None = _UNSET,
+) -> Iterator[Path]:
     """Yield a temporary folder that becomes ``path`` only if the block finishes.
 
     The files are synced, the marker is written last, and the folder moves into place with a rename
@@ -152,6 +160,7 @@ def atomic_folder(path: str | os.PathLike, force: bool = False, kind: str = "run
 
 # ---- single files (model files, reports) -----------------------------------------------------------
 
+
 @dataclass
 class WritePolicy:
     """What the command line allows files written during a run (e.g. a method's ``save_model``):
@@ -164,8 +173,9 @@ class WritePolicy:
     written: set = field(default_factory=set)
 
 
-_POLICY: contextvars.ContextVar[WritePolicy | None] = contextvars.ContextVar("vprbench_write_policy",
-                                                                             default=None)
+_POLICY: contextvars.ContextVar[WritePolicy | None] = contextvars.ContextVar(
+    "vprbench_write_policy", default=None
+)
 
 
 def _policy() -> WritePolicy:
@@ -175,8 +185,9 @@ def _policy() -> WritePolicy:
 
 
 @contextmanager
-def write_policy(force: bool = False, inputs: Iterable[InputPath] = (),
-                 outputs: Iterable[str | os.PathLike] = ()) -> Iterator[WritePolicy]:
+def write_policy(
+    force: bool = False, inputs: Iterable[InputPath] = (), outputs: Iterable[str | os.PathLike] = ()
+) -> Iterator[WritePolicy]:
     """Set the rules :func:`write_file_atomic` follows inside the block (the CLI sets them per run:
     ``--force``, the inputs, the output folder)."""
     policy = WritePolicy(force, tuple(inputs), tuple(outputs))
@@ -187,9 +198,14 @@ def write_policy(force: bool = False, inputs: Iterable[InputPath] = (),
         _POLICY.reset(token)
 
 
-def check_new_file(path: str | os.PathLike, force: bool | None = None, inputs: Iterable[InputPath] = (),
-                   recognise: Callable[[Path], bool] | None = None, what: str = "file",
-                   outputs: Iterable[str | os.PathLike] = ()) -> None:
+def check_new_file(
+    path: str | os.PathLike,
+    force: bool | None = None,
+    inputs: Iterable[InputPath] = (),
+    recognise: Callable[[Path], bool] | None = None,
+    what: str = "file",
+    outputs: Iterable[str | os.PathLike] = (),
+) -> None:
     """Everything that can be checked about a file vprbench is to write, before any computation.
 
     The file is new, or was written earlier in this run, or (with ``force``) is one that
@@ -208,28 +224,41 @@ def check_new_file(path: str | os.PathLike, force: bool | None = None, inputs: I
     check_not_input(path, [*inputs, *policy.inputs], what)
     for out in [*outputs, *policy.outputs]:
         if _real(path).is_relative_to(_real(out)):
-            raise UserError(f"{what} {raw!r} lies inside --output {os.fspath(out)!r}, which is written as "
-                            "a whole when the run ends: choose a path outside it")
+            raise UserError(
+                f"{what} {raw!r} lies inside --output {os.fspath(out)!r}, which is written as "
+                "a whole when the run ends: choose a path outside it"
+            )
     outer = _enclosing_result(path)
     if outer is not None:
-        raise UserError(f"{what} {raw!r} lies inside the vprbench result folder {str(outer)!r}; results "
-                        "are never changed after they are written: choose a path outside it")
+        raise UserError(
+            f"{what} {raw!r} lies inside the vprbench result folder {str(outer)!r}; results "
+            "are never changed after they are written: choose a path outside it"
+        )
     if os.path.lexists(path) and str(_real(path)) not in policy.written:
         if not os.path.isfile(path):
             raise UserError(f"{what} {raw!r} exists and is not a regular file; choose another path")
         if not force:
-            raise UserError(f"{what} {raw!r} exists; choose another path or pass --force to replace it "
-                            "(only files vprbench wrote are replaced)")
+            raise UserError(
+                f"{what} {raw!r} exists; choose another path or pass --force to replace it "
+                "(only files vprbench wrote are replaced)"
+            )
         if recognise is None or not recognise(path):
-            raise UserError(f"{what} {raw!r} exists and was not written by vprbench; it is never "
-                            "replaced, even with --force: choose another path")
+            raise UserError(
+                f"{what} {raw!r} exists and was not written by vprbench; it is never "
+                "replaced, even with --force: choose another path"
+            )
     check_parent_writable(path, what)
     remove_stale(path)
 
 
-def write_file_atomic(path: str | os.PathLike, write: Callable[[BinaryIO], Any], force: bool | None = None,
-                      inputs: Iterable[InputPath] = (), recognise: Callable[[Path], bool] | None = None,
-                      what: str = "file") -> Path:
+def write_file_atomic(
+    path: str | os.PathLike,
+    write: Callable[[BinaryIO], Any],
+    force: bool | None = None,
+    inputs: Iterable[InputPath] = (),
+    recognise: Callable[[Path], bool] | None = None,
+    what: str = "file",
+) -> Path:
     """Write one file through ``write(fh)`` (a binary file object) without ever losing one.
 
     The rules are :func:`check_new_file`'s (``force`` defaults to the current :func:`write_policy`).
@@ -263,9 +292,11 @@ def write_file_atomic(path: str | os.PathLike, write: Callable[[BinaryIO], Any],
                 try:
                     rename_noreplace(tmp, path)
                 except FileExistsError:
-                    raise UserError(f"{what} {str(path)!r} was created by something else while this "
-                                    "run worked; it was kept and this file discarded: choose another "
-                                    "path") from None
+                    raise UserError(
+                        f"{what} {str(path)!r} was created by something else while this "
+                        "run worked; it was kept and this file discarded: choose another "
+                        "path"
+                    ) from None
             _fsync_dir(path.parent)
         policy.written.add(str(_real(path)))
     except BaseException as exc:
@@ -286,6 +317,7 @@ def write_text_atomic(path: str | os.PathLike, text: str, **kwargs: Any) -> Path
 
 
 # ---- the run contract ------------------------------------------------------------------------------
+
 
 def _json_safe(value: Any) -> Any:
     if isinstance(value, dict):
@@ -314,8 +346,8 @@ def run_config(run: RunResult) -> dict:
     return {
         "schema_version": SCHEMA_VERSION,
         "method": {"name": run.method.name, "label": run.method.label, "config": run.method.config},
-        "dataset": run.pair.config | {"label": run.pair.label, "n_reference": len(run.pair.reference),
-                                      "n_query": len(run.pair.query)},
+        "dataset": run.pair.config
+        | {"label": run.pair.label, "n_reference": len(run.pair.reference), "n_query": len(run.pair.query)},
         **run.settings,
         "provenance": provenance(),
     }
@@ -324,8 +356,14 @@ def run_config(run: RunResult) -> dict:
 def run_metrics(run: RunResult, similarity_note: str | None) -> dict:
     from .schema import SCHEMA_VERSION
 
-    data = {"schema_version": SCHEMA_VERSION, "method": run.method.label, "dataset": run.pair.label, **run.metrics,
-            "timing": run.timing, "model": run.model}
+    data = {
+        "schema_version": SCHEMA_VERSION,
+        "method": run.method.label,
+        "dataset": run.pair.label,
+        **run.metrics,
+        "timing": run.timing,
+        "model": run.model,
+    }
     if similarity_note:
         data["similarity_note"] = similarity_note
     return data
@@ -355,8 +393,11 @@ def write_run_files(run: RunResult, folder: Path) -> None:
         c = run.curve
         for t, p, r in zip(c.threshold, c.precision, c.recall):
             fh.write(f"{_num(t)},{_num(p)},{_num(r)}\n")
-    plot_pr_curves({run.method.label: run.curve}, folder / "pr_curve.png",
-                   title=f"{run.pair.label}  (auc_pr {run.metrics['auc_pr']:.3f})")
+    plot_pr_curves(
+        {run.method.label: run.curve},
+        folder / "pr_curve.png",
+        title=f"{run.pair.label}  (auc_pr {run.metrics['auc_pr']:.3f})",
+    )
     write_marker(folder, "run")
 
 
@@ -367,8 +408,13 @@ def _num(value: float) -> str:
     return repr(v)
 
 
-def write_run(run: RunResult, path: Path, force: bool = False, inputs: Iterable[InputPath] = (),
-              seen: str | None = _UNSET) -> Path:
+def write_run(
+    run: RunResult,
+    path: Path,
+    force: bool = False,
+    inputs: Iterable[InputPath] = (),
+    seen: str | None = _UNSET,
+) -> Path:
     """Write a run folder atomically (see :func:`atomic_folder`)."""
     with atomic_folder(path, force, "run", inputs, seen) as tmp:
         write_run_files(run, tmp)

@@ -17,7 +17,6 @@ from .safe_io import _real, _why, remove_stale
 # ---- paths and inputs ------------------------------------------------------------------------------
 
 
-
 def _inputs(inputs: Iterable[InputPath]) -> list[tuple[str, str, Path]]:
     """(label, as given, resolved) for every input that is given."""
     out = []
@@ -41,8 +40,10 @@ def check_not_input(path: str | os.PathLike, inputs: Iterable[InputPath], what: 
             how = "contains"
         else:
             continue
-        raise UserError(f"{what} {os.fspath(path)!r} {how} the input {label} {given!r}; results are "
-                        "never written into, over or around inputs: choose a path outside every input")
+        raise UserError(
+            f"{what} {os.fspath(path)!r} {how} the input {label} {given!r}; results are "
+            "never written into, over or around inputs: choose a path outside every input"
+        )
 
 
 def _check_name(path: Path, raw: str, what: str, kind: str) -> None:
@@ -50,18 +51,22 @@ def _check_name(path: Path, raw: str, what: str, kind: str) -> None:
         raise UserError(f"{what} is empty; give a {kind} path such as runs/my-run")
     last = raw.replace(os.sep, "/").rstrip("/").rsplit("/", 1)[-1]
     if last in ("", ".", ".."):
-        raise UserError(f"{what} {raw!r} names an existing folder itself, not a new {kind}; "
-                        f"give a new name such as {os.path.join(raw, 'my-run')!r}")
+        raise UserError(
+            f"{what} {raw!r} names an existing folder itself, not a new {kind}; "
+            f"give a new name such as {os.path.join(raw, 'my-run')!r}"
+        )
     if len(os.fsencode(path.name)) > MAX_NAME_BYTES:
-        raise UserError(f"{what}: the name {path.name[:40]!r}... is {len(os.fsencode(path.name))} bytes; "
-                        f"give a name of at most {MAX_NAME_BYTES} bytes")
+        raise UserError(
+            f"{what}: the name {path.name[:40]!r}... is {len(os.fsencode(path.name))} bytes; "
+            f"give a name of at most {MAX_NAME_BYTES} bytes"
+        )
     cwd = _real(os.getcwd())
     target = _real(path)
     if cwd == target or cwd.is_relative_to(target):
-        raise UserError(f"{what} {raw!r} is or contains the current folder; give a new {kind} inside it, "
-                        "such as runs/my-run")
-
-
+        raise UserError(
+            f"{what} {raw!r} is or contains the current folder; give a new {kind} inside it, "
+            "such as runs/my-run"
+        )
 
 
 def _nearest_existing(path: Path) -> Path:
@@ -78,14 +83,16 @@ def check_parent_writable(path: str | os.PathLike, what: str = "--output") -> No
     base = _nearest_existing(path.parent)
     if not base.is_dir():
         kind = "a broken symbolic link" if os.path.islink(base) else "a file"
-        raise UserError(f"{what} {str(path)!r}: {str(base)!r} is {kind}, not a folder; "
-                        "choose a path under a folder")
+        raise UserError(
+            f"{what} {str(path)!r}: {str(base)!r} is {kind}, not a folder; choose a path under a folder"
+        )
     try:
         probe = tempfile.mkdtemp(prefix=".vprbench-probe-", dir=base)
         os.rmdir(probe)
     except OSError as exc:
-        raise UserError(f"{what} {str(path)!r} cannot be written: {_why(exc)} in {str(base)!r}; "
-                        "choose another location") from None
+        raise UserError(
+            f"{what} {str(path)!r} cannot be written: {_why(exc)} in {str(base)!r}; choose another location"
+        ) from None
 
 
 def run_size_estimate(n_query: int, n_ref: int) -> int:
@@ -102,9 +109,11 @@ def check_free_space(path: str | os.PathLike, needed: int, what: str = "--output
     except OSError:
         return
     if free < needed:
-        raise UserError(f"{what} {os.fspath(path)!r}: the results need about {_size(needed)} but only "
-                        f"{_size(free)} of space is free in {str(base)!r}; free some space or choose "
-                        "another location")
+        raise UserError(
+            f"{what} {os.fspath(path)!r}: the results need about {_size(needed)} but only "
+            f"{_size(free)} of space is free in {str(base)!r}; free some space or choose "
+            "another location"
+        )
 
 
 def _size(n: int) -> str:
@@ -121,8 +130,10 @@ def _enclosing_result(path: Path) -> Path | None:
 
 # ---- folders ---------------------------------------------------------------------------------------
 
-def check_output(path: str | os.PathLike, force: bool = False, inputs: Iterable[InputPath] = (),
-                 what: str = "--output") -> None:
+
+def check_output(
+    path: str | os.PathLike, force: bool = False, inputs: Iterable[InputPath] = (), what: str = "--output"
+) -> None:
     """Everything that can be checked about a result folder before any computation.
 
     The path is a new or empty folder, or (with ``force``) a result folder vprbench wrote; it is
@@ -137,8 +148,10 @@ def check_output(path: str | os.PathLike, force: bool = False, inputs: Iterable[
     check_not_input(path, inputs, what)
     outer = _enclosing_result(path)
     if outer is not None:
-        raise UserError(f"{what} {raw!r} lies inside the vprbench result folder {str(outer)!r}; results "
-                        "are never changed after they are written: choose a path outside it")
+        raise UserError(
+            f"{what} {raw!r} lies inside the vprbench result folder {str(outer)!r}; results "
+            "are never changed after they are written: choose a path outside it"
+        )
     if os.path.lexists(path):
         if not path.is_dir():
             raise UserError(f"{what} {raw!r} is a file; give a folder path for the results")
@@ -150,10 +163,13 @@ def check_output(path: str | os.PathLike, force: bool = False, inputs: Iterable[
             if not is_result(path):
                 raise UserError(
                     f"{what} {raw!r} holds files that vprbench did not write (it has no {MARKER} marker); "
-                    "vprbench never replaces such a folder, even with --force: choose another --output")
+                    "vprbench never replaces such a folder, even with --force: choose another --output"
+                )
             if not force:
-                raise UserError(f"output folder {raw!r} already holds results; choose another --output "
-                                "or pass --force to replace them")
+                raise UserError(
+                    f"output folder {raw!r} already holds results; choose another --output "
+                    "or pass --force to replace them"
+                )
     check_parent_writable(path, what)
     remove_stale(path)
 

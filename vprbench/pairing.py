@@ -18,16 +18,21 @@ def check_tolerance(value, unit: str = "frames") -> float | int:
         raise UserError(f"--tolerance must be a number, got {value!r}")
     v = float(value)
     if not math.isfinite(v) or v < 0:
-        raise UserError(f"--tolerance must be a finite number >= 0 ({unit}), got {v:g}; "
-                        "give e.g. --tolerance 2")
+        raise UserError(
+            f"--tolerance must be a finite number >= 0 ({unit}), got {v:g}; give e.g. --tolerance 2"
+        )
     if unit != "frames":
         return v
     if not v.is_integer():
-        raise UserError(f"--tolerance {v:g}: frame tolerances are whole frames; give an integer "
-                        f"such as {math.floor(v)} or {math.ceil(v)}")
+        raise UserError(
+            f"--tolerance {v:g}: frame tolerances are whole frames; give an integer "
+            f"such as {math.floor(v)} or {math.ceil(v)}"
+        )
     if v > MAX_FRAME_TOLERANCE:
-        raise UserError(f"--tolerance {v:g} frames is too large; give at most {MAX_FRAME_TOLERANCE} "
-                        "(any tolerance past the traverse's length already accepts every reference)")
+        raise UserError(
+            f"--tolerance {v:g} frames is too large; give at most {MAX_FRAME_TOLERANCE} "
+            "(any tolerance past the traverse's length already accepts every reference)"
+        )
     return int(v)
 
 
@@ -52,19 +57,26 @@ def resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth, 
         if own:
             raise UserError(f"dataset options {sorted(own)} need a named --dataset")
         if ground_truth is None and tolerance is None:
-            raise UserError("folders given without ground truth: add --tolerance K (index-aligned) "
-                            "or --ground-truth FILE")
-        pair = folder_pair(reference, query, None if tolerance is None else check_tolerance(tolerance),
-                           ground_truth, clip)
+            raise UserError(
+                "folders given without ground truth: add --tolerance K (index-aligned) or --ground-truth FILE"
+            )
+        pair = folder_pair(
+            reference, query, None if tolerance is None else check_tolerance(tolerance), ground_truth, clip
+        )
         return resample_pair(pair, resampling)
     dataset = get_dataset(dataset_name or DEFAULT_DATASET, root=root, **own)
     pair = dataset.pair(reference, query, tolerance)
     if ground_truth is not None:
-        gt = load_ground_truth(ground_truth, len(pair.query), len(pair.reference),
-                               out_of_range="drop" if clip else "error")
-        pair = DatasetPair(pair.dataset, pair.reference, pair.query, gt,
-                           config=pair.config | {"ground_truth": gt.description,
-                                                 "ground_truth_file": str(ground_truth)})
+        gt = load_ground_truth(
+            ground_truth, len(pair.query), len(pair.reference), out_of_range="drop" if clip else "error"
+        )
+        pair = DatasetPair(
+            pair.dataset,
+            pair.reference,
+            pair.query,
+            gt,
+            config=pair.config | {"ground_truth": gt.description, "ground_truth_file": str(ground_truth)},
+        )
     return resample_pair(pair, resampling)
 
 

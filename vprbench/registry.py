@@ -112,4 +112,3 @@ def method_class(name: str) -> type:
 
 def dataset_class(name: str) -> type:
     return DATASETS.get(name)
-

@@ -31,8 +31,9 @@ from .options import Option, parse_options
 from .traverse import DatasetPair
 
 RESAMPLE_OPTIONS: dict[str, Option] = {
-    "speed": Option(1.0, "original frames per new frame (0.5 shows each twice, 2 skips every other)",
-                    low=0.01, high=1000),
+    "speed": Option(
+        1.0, "original frames per new frame (0.5 shows each twice, 2 skips every other)", low=0.01, high=1000
+    ),
     "offset": Option(0, "original frame the query starts at", low=0),
     "pauses": Option(0, "stops at random frames (zero velocity)", low=0, high=100_000),
     "pause_length": Option(10, "frames each stop repeats", low=1, high=100_000),
@@ -64,9 +65,11 @@ def query_indices(n: int, options: dict[str, Any]) -> np.ndarray:
     count = int(np.floor((n - 1 - offset) / speed)) + 1
     longest = count + min(int(o["pauses"]), count) * int(o["pause_length"])
     if longest > MAX_QUERY_FRAMES:
-        raise UserError(f"the resampled query would have {longest:,} frames (speed={speed:g}, "
-                        f"pauses={o['pauses']}, pause_length={o['pause_length']}); at most "
-                        f"{MAX_QUERY_FRAMES:,}: choose a larger speed or fewer pauses")
+        raise UserError(
+            f"the resampled query would have {longest:,} frames (speed={speed:g}, "
+            f"pauses={o['pauses']}, pause_length={o['pause_length']}); at most "
+            f"{MAX_QUERY_FRAMES:,}: choose a larger speed or fewer pauses"
+        )
     idx = np.floor(offset + np.arange(count) * speed + 1e-9).astype(np.int64)
     idx = idx[idx < n]
     rng = np.random.default_rng([int(o["resample_seed"]), 7])

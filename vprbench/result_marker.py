@@ -17,6 +17,7 @@ from .output_consts import MARKER, MARKER_SCHEMA, RESULT_KINDS
 
 # ---- the marker ------------------------------------------------------------------------------------
 
+
 def read_marker(folder: str | os.PathLike) -> dict | None:
     """The marker of a vprbench result folder, or None when ``folder`` has no valid one."""
     path = Path(folder) / MARKER
@@ -27,8 +28,12 @@ def read_marker(folder: str | os.PathLike) -> dict | None:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError, RecursionError):
         return None
-    if (isinstance(data, dict) and data.get("written_by") == "vprbench"
-            and data.get("schema") == MARKER_SCHEMA and data.get("kind") in RESULT_KINDS):
+    if (
+        isinstance(data, dict)
+        and data.get("written_by") == "vprbench"
+        and data.get("schema") == MARKER_SCHEMA
+        and data.get("kind") in RESULT_KINDS
+    ):
         return data
     return None
 
@@ -44,9 +49,14 @@ def write_marker(folder: str | os.PathLike, kind: str) -> None:
 
     if kind not in RESULT_KINDS:
         raise ValueError(f"result kind must be one of {RESULT_KINDS}, got {kind!r}")
-    data = {"written_by": "vprbench", "schema": MARKER_SCHEMA, "kind": kind, "version": __version__,
-            "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-            "id": secrets.token_hex(8)}
+    data = {
+        "written_by": "vprbench",
+        "schema": MARKER_SCHEMA,
+        "kind": kind,
+        "version": __version__,
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "id": secrets.token_hex(8),
+    }
     with open(Path(folder) / MARKER, "w", encoding="utf-8") as fh:
         fh.write(json.dumps(data) + "\n")
         fh.flush()
@@ -65,5 +75,6 @@ def is_vprbench_npz(path: str | os.PathLike) -> bool:
             meta = json.loads(str(data["meta"]))
     except Exception:  # noqa: BLE001 (any unreadable file is simply not ours)
         return False
-    return isinstance(meta, dict) and (meta.get("written_by") == "vprbench"
-                                       or {"method", "kind", "config"} <= set(meta))
+    return isinstance(meta, dict) and (
+        meta.get("written_by") == "vprbench" or {"method", "kind", "config"} <= set(meta)
+    )

@@ -53,21 +53,44 @@ class RobustnessResult:
     runs: dict[tuple[str, str], RunResult]
 
 
-def run_robustness(names: list[str], configs: dict[str, dict], pair: DatasetPair, seed: int,
-                   repeats: int, warmup: int, use_cache: bool, progress=None,
-                   on_run: Callable[[str, RunResult], None] | None = None) -> RobustnessResult:
+def run_robustness(
+    names: list[str],
+    configs: dict[str, dict],
+    pair: DatasetPair,
+    seed: int,
+    repeats: int,
+    warmup: int,
+    use_cache: bool,
+    progress=None,
+    on_run: Callable[[str, RunResult], None] | None = None,
+) -> RobustnessResult:
     """Run every method in every condition; ``on_run(condition, run)`` sees each finished run."""
     rows, runs = [], {}
     for cond, options in conditions(len(pair.query)):
         cond_pair = resample_pair(pair, options)
         for name in names:
-            run = run_method(name, configs.get(name, {}), cond_pair, seed=seed, repeats=repeats,
-                             warmup=warmup, use_cache=use_cache, progress=progress)
+            run = run_method(
+                name,
+                configs.get(name, {}),
+                cond_pair,
+                seed=seed,
+                repeats=repeats,
+                warmup=warmup,
+                use_cache=use_cache,
+                progress=progress,
+            )
             runs[(cond, name)] = run
             for metric in ("auc_pr", "recall_at_1", "recall_at_100_precision"):
-                rows.append({"condition": cond, "method": run.method.label, "name": name,
-                             "metric": metric, "value": run.metrics[metric],
-                             "n_queries": run.metrics["n_queries"]})
+                rows.append(
+                    {
+                        "condition": cond,
+                        "method": run.method.label,
+                        "name": name,
+                        "metric": metric,
+                        "value": run.metrics[metric],
+                        "n_queries": run.metrics["n_queries"],
+                    }
+                )
             if on_run:
                 on_run(cond, run)
     return RobustnessResult(pd.DataFrame(rows), runs)
@@ -87,11 +110,25 @@ def derived(table: pd.DataFrame) -> pd.DataFrame:
         if getattr(cls, "sequential", False) and name != CONTROL:
             front = getattr(cls, "front_end", None)
             if front and (cond, front, metric) in by:
-                extra.append((cond, labels[name], name, f"{metric}_gain_over_front_end",
-                              value - by[(cond, front, metric)]))
+                extra.append(
+                    (
+                        cond,
+                        labels[name],
+                        name,
+                        f"{metric}_gain_over_front_end",
+                        value - by[(cond, front, metric)],
+                    )
+                )
             if (cond, CONTROL, metric) in by:
-                extra.append((cond, labels[name], name, f"{metric}_gain_over_prior",
-                              value - by[(cond, CONTROL, metric)]))
+                extra.append(
+                    (
+                        cond,
+                        labels[name],
+                        name,
+                        f"{metric}_gain_over_prior",
+                        value - by[(cond, CONTROL, metric)],
+                    )
+                )
     return pd.DataFrame(extra, columns=["condition", "method", "name", "metric", "value"])
 
 
@@ -100,20 +137,27 @@ def pivot(table: pd.DataFrame, metric: str) -> pd.DataFrame:
     sub = table[table["metric"] == metric]
     conds = list(dict.fromkeys(table["condition"]))
     methods = list(dict.fromkeys(sub["method"]))
-    return sub.pivot(index="method", columns="condition", values="value").reindex(index=methods, columns=conds)
+    return sub.pivot(index="method", columns="condition", values="value").reindex(
+        index=methods, columns=conds
+    )
 
 
 def markdown(table: pd.DataFrame, title: str) -> str:
     """The report: values, drops and gains as methods x conditions tables."""
     full = pd.concat([table, derived(table)], ignore_index=True)
-    sections = [f"# Robustness: {title}\n",
-                "Each column resamples the query before any method runs (`vprbench.resample`); the "
-                "ground truth follows the frames shown. `prior` sees appearance for its first 10 "
-                "queries only, then assumes one place per frame.\n"]
-    blocks = [("auc_pr", "auc_pr"), ("recall_at_1", "recall@1"),
-              ("auc_pr_drop", "auc_pr drop from the original (positive = worse)"),
-              ("auc_pr_gain_over_front_end", "sequence methods: auc_pr gain over their single-frame front end"),
-              ("auc_pr_gain_over_prior", "sequence methods: auc_pr gain over `prior`")]
+    sections = [
+        f"# Robustness: {title}\n",
+        "Each column resamples the query before any method runs (`vprbench.resample`); the "
+        "ground truth follows the frames shown. `prior` sees appearance for its first 10 "
+        "queries only, then assumes one place per frame.\n",
+    ]
+    blocks = [
+        ("auc_pr", "auc_pr"),
+        ("recall_at_1", "recall@1"),
+        ("auc_pr_drop", "auc_pr drop from the original (positive = worse)"),
+        ("auc_pr_gain_over_front_end", "sequence methods: auc_pr gain over their single-frame front end"),
+        ("auc_pr_gain_over_prior", "sequence methods: auc_pr gain over `prior`"),
+    ]
     for metric, heading in blocks:
         p = pivot(full, metric)
         if p.empty:
@@ -121,8 +165,10 @@ def markdown(table: pd.DataFrame, title: str) -> str:
         cols = list(p.columns)
         lines = [f"## {heading}\n", "| method | " + " | ".join(cols) + " |", "|---" * (len(cols) + 1) + "|"]
         for method, row in p.iterrows():
-            cells = ["–" if pd.isna(v) else (f"{v:+.3f}" if "drop" in metric or "gain" in metric else f"{v:.3f}")
-                     for v in row]
+            cells = [
+                "–" if pd.isna(v) else (f"{v:+.3f}" if "drop" in metric or "gain" in metric else f"{v:.3f}")
+                for v in row
+            ]
             lines.append(f"| {method} | " + " | ".join(cells) + " |")
         sections.append("\n".join(lines) + "\n")
     return "\n".join(sections)
@@ -143,8 +189,15 @@ def plot(table: pd.DataFrame, path: Path, title: str) -> None:
     for i in range(p.shape[0]):
         for j in range(p.shape[1]):
             v = p.iloc[i, j]
-            ax.text(i, j, "–" if pd.isna(v) else f"{v:.2f}", ha="center", va="center", fontsize=7,
-                    color="white" if (not pd.isna(v) and v < 0.6) else "black")
+            ax.text(
+                i,
+                j,
+                "–" if pd.isna(v) else f"{v:.2f}",
+                ha="center",
+                va="center",
+                fontsize=7,
+                color="white" if (not pd.isna(v) and v < 0.6) else "black",
+            )
     ax.set_title(f"auc_pr under query resampling\n{title}", fontsize=9)
     fig.colorbar(im, ax=ax, fraction=0.04)
     fig.tight_layout()

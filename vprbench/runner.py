@@ -33,8 +33,9 @@ class RunResult:
     settings: dict[str, Any] = field(default_factory=dict)
 
 
-def _load_images(method: Method, pair: DatasetPair, use_cache: bool,
-                 progress: ProgressFactory | None) -> tuple[Any, Any, float]:
+def _load_images(
+    method: Method, pair: DatasetPair, use_cache: bool, progress: ProgressFactory | None
+) -> tuple[Any, Any, float]:
     prep = method.preprocess()
     if prep is None:
         return None, None, 0.0
@@ -46,9 +47,16 @@ def _load_images(method: Method, pair: DatasetPair, use_cache: bool,
     return images[0], images[1], time.perf_counter() - start
 
 
-def run_method(method_name: str, config: dict[str, Any], pair: DatasetPair, seed: int = 0,
-               repeats: int = 1, warmup: int = 1, use_cache: bool = True,
-               progress: ProgressFactory | None = None) -> RunResult:
+def run_method(
+    method_name: str,
+    config: dict[str, Any],
+    pair: DatasetPair,
+    seed: int = 0,
+    repeats: int = 1,
+    warmup: int = 1,
+    use_cache: bool = True,
+    progress: ProgressFactory | None = None,
+) -> RunResult:
     """Run ``method_name`` with ``config`` on ``pair``: ``warmup`` untimed and ``repeats`` timed runs.
 
     Each repeat builds a fresh method instance from the same seed, so training is timed every time
@@ -103,9 +111,17 @@ def run_method(method_name: str, config: dict[str, Any], pair: DatasetPair, seed
         "spread": {k: {s: v for s, v in stages[k].items() if s != "median"} for k in ("extract", "match")},
         "stages": stages,
     }
-    return RunResult(method=method, pair=pair, result=result, metrics=metrics, curve=curve,
-                     correct=correct, timing=timing, model=method.model_size(len(pair.reference)),
-                     settings={"seed": seed, "repeats": repeats, "warmup": warmup, "cache": use_cache})
+    return RunResult(
+        method=method,
+        pair=pair,
+        result=result,
+        metrics=metrics,
+        curve=curve,
+        correct=correct,
+        timing=timing,
+        model=method.model_size(len(pair.reference)),
+        settings={"seed": seed, "repeats": repeats, "warmup": warmup, "cache": use_cache},
+    )
 
 
 def _sync_for(device: Any) -> Callable[[], None] | None:

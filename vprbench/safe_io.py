@@ -47,6 +47,7 @@ def _why(exc: OSError) -> str:
 
 # ---- temporary names and leftovers -----------------------------------------------------------------
 
+
 @functools.lru_cache(maxsize=1)
 def _host_tag() -> str:
     return hashlib.sha1(socket.gethostname().encode("utf-8", "replace")).hexdigest()[:8]
@@ -92,7 +93,7 @@ def leftovers(path: str | os.PathLike) -> list[Path]:
     for name in names:
         if not name.startswith(prefix):
             continue
-        m = _TEMP_TAIL.fullmatch(name[len(prefix):])
+        m = _TEMP_TAIL.fullmatch(name[len(prefix) :])
         if m and m["host"] == _host_tag() and not _pid_alive(int(m["pid"])):
             found.append(path.parent / name)
     return sorted(found)
@@ -105,7 +106,7 @@ def remove_stale(path: str | os.PathLike) -> None:
     path = Path(os.path.abspath(path))
     removed = restored = 0
     for item in leftovers(path):
-        role = _TEMP_TAIL.fullmatch(item.name[len(path.name) + 2:])["role"]
+        role = _TEMP_TAIL.fullmatch(item.name[len(path.name) + 2 :])["role"]
         try:
             if role == "old" and not os.path.lexists(path) and is_result(item):
                 rename_noreplace(item, path)
@@ -116,11 +117,14 @@ def remove_stale(path: str | os.PathLike) -> None:
         except OSError:
             continue
     if restored:
-        warnings.warn(f"put back the result {str(path)!r} that an interrupted --force run had moved aside",
-                      stacklevel=2)
+        warnings.warn(
+            f"put back the result {str(path)!r} that an interrupted --force run had moved aside", stacklevel=2
+        )
     if removed:
-        warnings.warn(f"removed {removed} leftover temporary item(s) of an interrupted run beside "
-                      f"{str(path)!r}", stacklevel=2)
+        warnings.warn(
+            f"removed {removed} leftover temporary item(s) of an interrupted run beside {str(path)!r}",
+            stacklevel=2,
+        )
 
 
 def _remove(path: Path) -> None:
@@ -256,8 +260,16 @@ def _fsync_dir(folder: Path) -> None:
 
 # ---- I/O errors as one line ------------------------------------------------------------------------
 
-_WRITE_ERRNOS = {errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC), errno.EROFS, errno.EFBIG, errno.EIO,
-                 errno.EACCES, errno.EPERM, errno.ENAMETOOLONG}
+_WRITE_ERRNOS = {
+    errno.ENOSPC,
+    getattr(errno, "EDQUOT", errno.ENOSPC),
+    errno.EROFS,
+    errno.EFBIG,
+    errno.EIO,
+    errno.EACCES,
+    errno.EPERM,
+    errno.ENAMETOOLONG,
+}
 
 
 def _is_write_error(exc: BaseException, tmp: Path) -> bool:
@@ -275,8 +287,9 @@ def _write_error(path: str | os.PathLike, exc: OSError, what: str = "results") -
         todo = "fix the permissions or choose another location"
     else:
         todo = "choose another location"
-    return UserError(f"could not write {what} to {os.fspath(path)!r}: {_why(exc)}; nothing was written: "
-                     f"{todo}")
+    return UserError(
+        f"could not write {what} to {os.fspath(path)!r}: {_why(exc)}; nothing was written: {todo}"
+    )
 
 
 def _make_parents(folder: Path) -> list[Path]:

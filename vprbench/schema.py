@@ -13,8 +13,19 @@ from typing import Any
 SCHEMA_VERSION = 1
 
 
-def report_document(report: str, command: str, results: Any, machine: dict[str, Any] | None = None,
-                    notes: list[str] | None = None) -> dict[str, Any]:
+def report_document(
+    report: str,
+    command: str,
+    results: Any,
+    machine: dict[str, Any] | None = None,
+    notes: list[str] | None = None,
+) -> dict[str, Any]:
     """A report JSON in the common shape."""
-    return {"schema_version": SCHEMA_VERSION, "report": report, "command": command,
-            "machine": machine or {}, "results": results, "notes": list(notes or [])}
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "report": report,
+        "command": command,
+        "machine": machine or {},
+        "results": results,
+        "notes": list(notes or []),
+    }

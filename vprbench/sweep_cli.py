@@ -20,33 +20,53 @@ def _one_line_errors(func: Callable) -> Callable:
             return func(*args, **kwargs)
         except UserError as exc:
             raise click.ClickException(str(exc)) from None
+
     return wrapper
 
 
 def parallel_options(func: Callable) -> Callable:
     """``--workers`` and ``--scheduler``, shared by ``sweep`` and ``compare``."""
-    func = click.option("--scheduler", metavar="tcp://HOST:PORT",
-                        help="Run the cells on an existing Dask cluster (started with `dask scheduler` "
-                             "and `dask worker`).")(func)
-    return click.option("--workers", type=click.IntRange(min=1),
-                        help="Run the cells on a local Dask cluster of N worker processes, "
-                             "one thread each.")(func)
+    func = click.option(
+        "--scheduler",
+        metavar="tcp://HOST:PORT",
+        help="Run the cells on an existing Dask cluster (started with `dask scheduler` and `dask worker`).",
+    )(func)
+    return click.option(
+        "--workers",
+        type=click.IntRange(min=1),
+        help="Run the cells on a local Dask cluster of N worker processes, one thread each.",
+    )(func)
 
 
 def sweep_options(func: Callable) -> Callable:
     """``compare``'s options that run it through the sweep engine: ``--seeds``, ``--workers``,
     ``--scheduler`` and ``--bootstrap`` (they reach the command as keyword arguments)."""
-    func = click.option("--bootstrap", type=click.IntRange(min=1), metavar="B",
-                        help="With --seeds: 95% intervals of auc_pr and recall@1 from B resamples of the "
-                             "queries.")(func)
+    func = click.option(
+        "--bootstrap",
+        type=click.IntRange(min=1),
+        metavar="B",
+        help="With --seeds: 95% intervals of auc_pr and recall@1 from B resamples of the queries.",
+    )(func)
     func = parallel_options(func)
-    return click.option("--seeds", metavar="SEEDS",
-                        help="Run every method with each seed (0-4, 0,1,2): a resumable sweep folder with "
-                             "mean ± sd over seeds (also implied by --workers/--scheduler).")(func)
+    return click.option(
+        "--seeds",
+        metavar="SEEDS",
+        help="Run every method with each seed (0-4, 0,1,2): a resumable sweep folder with "
+        "mean ± sd over seeds (also implied by --workers/--scheduler).",
+    )(func)
 
 
-def execute(spec, out: Path, workers, scheduler, retry_failed: bool, bootstrap: int, command: str,
-            title: str, redo: bool = False) -> None:
+def execute(
+    spec,
+    out: Path,
+    workers,
+    scheduler,
+    retry_failed: bool,
+    bootstrap: int,
+    command: str,
+    title: str,
+    redo: bool = False,
+) -> None:
     """Run ``spec`` into ``out`` and print the table; shared by ``sweep`` and ``compare --seeds``."""
     from rich.markup import escape
 
@@ -58,18 +78,32 @@ def execute(spec, out: Path, workers, scheduler, retry_failed: bool, bootstrap: 
     err = make_console(stderr=True)
 
     def before(outcome, n_todo: int) -> None:
-        where = ("sequentially" if not (workers or scheduler) else
-                 f"on a local Dask cluster of {workers} worker(s)" if workers
-                 else f"on the Dask cluster at {scheduler}")
+        where = (
+            "sequentially"
+            if not (workers or scheduler)
+            else f"on a local Dask cluster of {workers} worker(s)"
+            if workers
+            else f"on the Dask cluster at {scheduler}"
+        )
         n_stale, n_kept = len(outcome.stale_removed), outcome.failed_kept
         stale = f"; removed {n_stale} stale temporary folder(s)" if n_stale else ""
         kept = f" ({n_kept} failed, kept: --retry-failed reruns them)" if n_kept else ""
-        err.print(escape(f"{len(outcome.cells)} cells: {outcome.skipped} complete{kept}, {n_todo} to run "
-                         f"{where}{stale}"))
+        err.print(
+            escape(
+                f"{len(outcome.cells)} cells: {outcome.skipped} complete{kept}, {n_todo} to run "
+                f"{where}{stale}"
+            )
+        )
 
     try:
-        opts = SweepOptions(workers=workers, scheduler=scheduler, retry_failed=retry_failed,
-                            bootstrap=bootstrap, command=command, redo=redo)
+        opts = SweepOptions(
+            workers=workers,
+            scheduler=scheduler,
+            retry_failed=retry_failed,
+            bootstrap=bootstrap,
+            command=command,
+            redo=redo,
+        )
         outcome = run_sweep(spec, out, opts, before_run=before)
     except BaseException as exc:  # Ctrl-C, SIGTERM (the CLI raises them): say how to resume
         if not isinstance(exc, (Exception, SystemExit)):
@@ -78,24 +112,39 @@ def execute(spec, out: Path, workers, scheduler, retry_failed: bool, bootstrap: 
     if outcome.summary is not None and not outcome.summary.empty:
         console.print(terminal_table(outcome.summary, title))
     n_failed = outcome.failed + outcome.failed_kept
-    console.print(escape(f"{outcome.done} run, {outcome.skipped} skipped, {n_failed} failed in "
-                         f"{outcome.wall_s:.1f} s; wrote {out}/ (report.md, summary.csv, results.parquet, "
-                         "results.csv, cells/)"))
+    console.print(
+        escape(
+            f"{outcome.done} run, {outcome.skipped} skipped, {n_failed} failed in "
+            f"{outcome.wall_s:.1f} s; wrote {out}/ (report.md, summary.csv, results.parquet, "
+            "results.csv, cells/)"
+        )
+    )
     if n_failed:
-        raise click.ClickException(f"{n_failed} cell(s) failed (see {out}/failed.csv); fix the cause and "
-                                   "rerun with --retry-failed")
+        raise click.ClickException(
+            f"{n_failed} cell(s) failed (see {out}/failed.csv); fix the cause and rerun with --retry-failed"
+        )
 
 
 @click.command("sweep")
 @click.argument("spec_file", type=click.Path(dir_okay=False))
-@click.option("--output", type=click.Path(file_okay=False),
-              help="Sweep folder (default: runs/sweep-<spec name>); rerunning into it resumes.")
+@click.option(
+    "--output",
+    type=click.Path(file_okay=False),
+    help="Sweep folder (default: runs/sweep-<spec name>); rerunning into it resumes.",
+)
 @parallel_options
 @click.option("--retry-failed", is_flag=True, help="Rerun cells whose method raised before.")
-@click.option("--bootstrap", type=click.IntRange(min=0), default=0, show_default=True, metavar="B",
-              help="Add 95% intervals of auc_pr and recall@1 from B resamples of the queries.")
-@click.option("--dry-run", is_flag=True,
-              help="Print the planned cells and what is already done; run nothing.")
+@click.option(
+    "--bootstrap",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    metavar="B",
+    help="Add 95% intervals of auc_pr and recall@1 from B resamples of the queries.",
+)
+@click.option(
+    "--dry-run", is_flag=True, help="Print the planned cells and what is already done; run nothing."
+)
 @_one_line_errors
 def sweep_cmd(spec_file, output, workers, scheduler, retry_failed, bootstrap, dry_run) -> None:
     """Run a grid of methods x pairs x seeds from a TOML spec (see benchmarks/sweep_example.toml).
@@ -112,8 +161,11 @@ def sweep_cmd(spec_file, output, workers, scheduler, retry_failed, bootstrap, dr
         raise UserError("give --workers N or --scheduler ADDRESS, not both")
     if dry_run:
         return _dry_run(spec, out)
-    command = "vprbench sweep " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 2 \
+    command = (
+        "vprbench sweep " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+        if len(sys.argv) > 2
         else f"vprbench sweep {spec_file}"
+    )
     execute(spec, out, workers, scheduler, retry_failed, bootstrap, command, f"sweep {spec.name}")
 
 
@@ -124,17 +176,39 @@ def _dry_run(spec, out: Path) -> None:
     markers = Store(out).markers()
     done = sum(markers.get(c.key, (None, {}))[1].get("status") == "ok" for c in cells)
     seeded = sum(m.seeded for m in spec.methods)
-    click.echo(f"{len(cells)} cells: {len(spec.methods)} method variant(s) ({seeded} seeded) x "
-               f"{len(spec.pairs)} pair(s) x {len(spec.seeds)} seed(s); {done} already complete in {out}/")
+    click.echo(
+        f"{len(cells)} cells: {len(spec.methods)} method variant(s) ({seeded} seeded) x "
+        f"{len(spec.pairs)} pair(s) x {len(spec.seeds)} seed(s); {done} already complete in {out}/"
+    )
     for cell in cells:
         status = markers.get(cell.key, (None, {}))[1].get("status", "todo")
         click.echo(f"  {status:6} {cell.key}  {cell.describe()}")
 
 
-def compare_sweep(names: list[str], *, dataset_name, root, reference, query, tolerance, ground_truth,
-                  clip_ground_truth, set_options, seed: int, seeds: str | None, device, repeats: int,
-                  warmup: int, no_cache: bool, output: Path, force: bool, workers: int | None,
-                  scheduler: str | None, bootstrap: int = 0, retry_failed: bool = False) -> None:
+def compare_sweep(
+    names: list[str],
+    *,
+    dataset_name,
+    root,
+    reference,
+    query,
+    tolerance,
+    ground_truth,
+    clip_ground_truth,
+    set_options,
+    seed: int,
+    seeds: str | None,
+    device,
+    repeats: int,
+    warmup: int,
+    no_cache: bool,
+    output: Path,
+    force: bool,
+    workers: int | None,
+    scheduler: str | None,
+    bootstrap: int = 0,
+    retry_failed: bool = False,
+) -> None:
     """``vprbench compare --seeds/--workers/--scheduler``: the compare as a one-pair sweep.
 
     The output folder is a sweep folder (cells/, results.parquet, summary.csv, report.md), so the
@@ -152,20 +226,39 @@ def compare_sweep(names: list[str], *, dataset_name, root, reference, query, tol
     for name in names:
         union.update(method_class(name).default_config)
     method_over, dataset_over = split_set_options(
-        parse_set_options(set_options), union, dataset_option_defaults(dataset_name, reference, query))
+        parse_set_options(set_options), union, dataset_option_defaults(dataset_name, reference, query)
+    )
     methods = []
     for i, name in enumerate(names):
         options = {k: v for k, v in method_over.items() if k in method_class(name).default_config}
         methods.extend(method_variants({"name": name, "options": options}, i, device))
-    entry = {"dataset": dataset_name, "root": root, "reference": reference, "query": query,
-             "tolerance": tolerance, "ground_truth": ground_truth,
-             "clip_ground_truth": bool(clip_ground_truth), "options": dataset_over}
+    entry = {
+        "dataset": dataset_name,
+        "root": root,
+        "reference": reference,
+        "query": query,
+        "tolerance": tolerance,
+        "ground_truth": ground_truth,
+        "clip_ground_truth": bool(clip_ground_truth),
+        "options": dataset_over,
+    }
     pairs = pair_specs({k: v for k, v in entry.items() if v is not None}, 0, Path.cwd())
     seed_list = parse_seeds(seeds) if seeds is not None else [seed]
-    raw = {"sweep": {"seeds": seed_list, "repeats": repeats, "warmup": warmup, "cache": not no_cache},
-           "method": [{"name": m.name, "options": m.options} for m in methods], "pair": [entry]}
+    raw = {
+        "sweep": {"seeds": seed_list, "repeats": repeats, "warmup": warmup, "cache": not no_cache},
+        "method": [{"name": m.name, "options": m.options} for m in methods],
+        "pair": [entry],
+    }
     spec = Spec(methods, pairs, seed_list, repeats, warmup, not no_cache, "compare", "", raw)
     command = "vprbench " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    execute(spec, output, workers, scheduler, retry_failed, bootstrap, command, f"compare {pairs[0].name}",
-            redo=force)
-
+    execute(
+        spec,
+        output,
+        workers,
+        scheduler,
+        retry_failed,
+        bootstrap,
+        command,
+        f"compare {pairs[0].name}",
+        redo=force,
+    )

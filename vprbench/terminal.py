@@ -22,8 +22,14 @@ def progress_factory() -> tuple[Any, Callable[[str, int], Callable[[int], None]]
         return None, None
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                        TimeElapsedColumn(), console=make_console(stderr=True), transient=True)
+    progress = Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=make_console(stderr=True),
+        transient=True,
+    )
 
     def factory(description: str, total: int) -> Callable[[int], None]:
         task = progress.add_task(description, total=total)
@@ -46,16 +52,26 @@ def metrics_table(rows: list[dict], title: str):
     from rich.table import Table
 
     table = Table(title=escape(title), title_style="bold", show_lines=False)
-    cols = [("method", "method"), ("auc_pr", "AUC-PR"), ("average_precision", "AP"),
-            ("recall_at_1", "R@1"), ("recall_at_5", "R@5"), ("recall_at_10", "R@10"),
-            ("recall_at_100_precision", "R@100%P"), ("max_f1", "maxF1"),
-            ("extract_s", "extract s"), ("match_s", "match s"), ("per_query_s", "s/query")]
+    cols = [
+        ("method", "method"),
+        ("auc_pr", "AUC-PR"),
+        ("average_precision", "AP"),
+        ("recall_at_1", "R@1"),
+        ("recall_at_5", "R@5"),
+        ("recall_at_10", "R@10"),
+        ("recall_at_100_precision", "R@100%P"),
+        ("max_f1", "maxF1"),
+        ("extract_s", "extract s"),
+        ("match_s", "match s"),
+        ("per_query_s", "s/query"),
+    ]
     if sys.stdout.isatty() and shutil.get_terminal_size().columns < 120:  # a narrow terminal
         narrow = {"average_precision", "recall_at_10", "extract_s", "match_s"}
         cols = [c for c in cols if c[0] not in narrow]
     for key, head in cols:
-        table.add_column(head, justify="left" if key == "method" else "right",
-                         no_wrap=key != "method", overflow="fold")
+        table.add_column(
+            head, justify="left" if key == "method" else "right", no_wrap=key != "method", overflow="fold"
+        )
     for row in rows:
         table.add_row(*[escape(cell(row.get(key))) for key, _ in cols])
     return table
@@ -72,6 +88,8 @@ def cell(value) -> str:
 
 def metrics_row(run) -> dict:
     """One table row from a RunResult."""
-    return {"method": run.method.label, **run.metrics,
-            **{k: run.timing[k] for k in ("extract_s", "match_s", "per_query_s")}}
-
+    return {
+        "method": run.method.label,
+        **run.metrics,
+        **{k: run.timing[k] for k in ("extract_s", "match_s", "per_query_s")},
+    }

@@ -55,6 +55,7 @@ class CheckResult:
 
 # ---- pairs ----------------------------------------------------------------------------------------
 
+
 @functools.lru_cache(maxsize=1)
 def easy_pair() -> DatasetPair:
     """Query = reference (real frames): every matched query must be exactly right."""
@@ -83,6 +84,7 @@ def _run(name: str, pair: DatasetPair, workdir: Path, seed: int):
 
 
 # ---- method checks --------------------------------------------------------------------------------
+
 
 def method_declares_itself(name: str, workdir: Path) -> None:
     cls = method_class(name)
@@ -156,13 +158,17 @@ def method_takes_resampled_queries(name: str, workdir: Path) -> None:
     assert 0.0 <= run.metrics["auc_pr"] <= 1.0
 
 
-METHOD_CHECKS: tuple[Check, ...] = (method_declares_itself, method_config_round_trip,
-                                    method_result_shape_and_determinism,
-                                    method_recalls_every_place_when_query_is_reference,
-                                    method_takes_resampled_queries)
+METHOD_CHECKS: tuple[Check, ...] = (
+    method_declares_itself,
+    method_config_round_trip,
+    method_result_shape_and_determinism,
+    method_recalls_every_place_when_query_is_reference,
+    method_takes_resampled_queries,
+)
 
 
 # ---- dataset checks -------------------------------------------------------------------------------
+
 
 def _dataset(name: str, workdir: Path) -> Dataset:
     cls = dataset_class(name)
@@ -199,25 +205,34 @@ def dataset_unknown_traverse_is_a_user_error(name: str, workdir: Path) -> None:
         raise AssertionError("an unknown traverse must be a UserError")
 
 
-DATASET_CHECKS: tuple[Check, ...] = (dataset_declares_itself, dataset_default_pair_loads,
-                                     dataset_unknown_traverse_is_a_user_error)
+DATASET_CHECKS: tuple[Check, ...] = (
+    dataset_declares_itself,
+    dataset_default_pair_loads,
+    dataset_unknown_traverse_is_a_user_error,
+)
 
 
 # ---- running --------------------------------------------------------------------------------------
 
-def checks_for(methods: list[str] | tuple[str, ...] = (), datasets: list[str] | tuple[str, ...] = ()
-               ) -> list[tuple[str, str, Check]]:
+
+def checks_for(
+    methods: list[str] | tuple[str, ...] = (), datasets: list[str] | tuple[str, ...] = ()
+) -> list[tuple[str, str, Check]]:
     """``(kind, name, check)`` for every check of the named plugins (names are validated)."""
     for name in methods:
         method_class(name)  # an unknown name is a UserError that lists the choices
     for name in datasets:
         dataset_class(name)
-    return ([("method", n, c) for n in methods for c in METHOD_CHECKS]
-            + [("dataset", n, c) for n in datasets for c in DATASET_CHECKS])
+    return [("method", n, c) for n in methods for c in METHOD_CHECKS] + [
+        ("dataset", n, c) for n in datasets for c in DATASET_CHECKS
+    ]
 
 
-def run_checks(methods: list[str] | tuple[str, ...] = (), datasets: list[str] | tuple[str, ...] = (),
-               on_result: Callable[[CheckResult], None] | None = None) -> list[CheckResult]:
+def run_checks(
+    methods: list[str] | tuple[str, ...] = (),
+    datasets: list[str] | tuple[str, ...] = (),
+    on_result: Callable[[CheckResult], None] | None = None,
+) -> list[CheckResult]:
     """Run every check of the named plugins, each in a fresh scratch folder; never raises for a failure."""
     results = []
     for kind, name, check in checks_for(methods, datasets):
@@ -236,8 +251,9 @@ def run_checks(methods: list[str] | tuple[str, ...] = (), datasets: list[str] | 
     return results
 
 
-def conformance_test(methods: list[str] | tuple[str, ...] = (), datasets: list[str] | tuple[str, ...] = ()
-                     ) -> Any:
+def conformance_test(
+    methods: list[str] | tuple[str, ...] = (), datasets: list[str] | tuple[str, ...] = ()
+) -> Any:
     """A pytest test function, parametrised over every check of the named plugins.
 
     Assign it in a test module: ``test_conformance = conformance_test(methods=["my-method"])``.

@@ -53,8 +53,14 @@ def summarise(samples: list[float]) -> dict[str, float]:
     """Median and spread (min, quartiles, max) of repeated timings, in seconds."""
     arr = np.asarray(samples, dtype=np.float64)
     q25, med, q75 = np.percentile(arr, [25, 50, 75])
-    return {"median": float(med), "min": float(arr.min()), "q25": float(q25), "q75": float(q75),
-            "max": float(arr.max()), "n": int(arr.size)}
+    return {
+        "median": float(med),
+        "min": float(arr.min()),
+        "q25": float(q25),
+        "q75": float(q75),
+        "max": float(arr.max()),
+        "n": int(arr.size),
+    }
 
 
 def reset_peak_rss() -> bool:

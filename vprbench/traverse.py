@@ -21,8 +21,10 @@ Loader = Callable[[int], np.ndarray]
 def natural_key(text: str) -> list:
     """Sort key that orders ``2.png`` before ``10.png``."""
     # ASCII digits only: "Image1²2.jpg" and other Unicode digits sort as text, never crash int()
-    return [int(part) if part.isascii() and part.isdigit() else part.lower()
-            for part in re.split(r"([0-9]+)", text)]
+    return [
+        int(part) if part.isascii() and part.isdigit() else part.lower()
+        for part in re.split(r"([0-9]+)", text)
+    ]
 
 
 def list_images(folder: str | Path, role: str = "traverse", strict: bool = False) -> list[Path]:
@@ -66,8 +68,7 @@ def read_image(path: str | Path) -> np.ndarray:
     image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
     if image is None:
         raise UserError(
-            f"could not decode image {str(path)!r}: expected a readable image file; "
-            "replace or remove it"
+            f"could not decode image {str(path)!r}: expected a readable image file; replace or remove it"
         )
     if image.dtype != np.uint8:  # 16-bit PNG/TIFF: scale to 8 bits
         image = (image.astype(np.float64) * (255.0 / np.iinfo(image.dtype).max)).round().astype(np.uint8)
@@ -122,8 +123,9 @@ class Traverse:
     def is_files(self) -> bool:
         return self.loader is None
 
-    def subset(self, indices: Sequence[int], name: str | None = None,
-               share_decode: bool = False) -> "Traverse":
+    def subset(
+        self, indices: Sequence[int], name: str | None = None, share_decode: bool = False
+    ) -> "Traverse":
         """A traverse of the given frames in the given order (repeats allowed).
 
         ``share_decode`` decodes the whole parent (once, cached) and picks frames from it: right for
@@ -147,8 +149,9 @@ class Traverse:
         )
 
     @classmethod
-    def from_folder(cls, folder: str | Path, name: str | None = None, role: str = "traverse",
-                    strict: bool = False) -> "Traverse":
+    def from_folder(
+        cls, folder: str | Path, name: str | None = None, role: str = "traverse", strict: bool = False
+    ) -> "Traverse":
         """A traverse of every image in ``folder`` in natural order."""
         files = list_images(folder, role=role, strict=strict)
         return cls(name=name or Path(folder).name, frames=[str(p) for p in files])
@@ -181,4 +184,3 @@ class DatasetPair:
     @property
     def label(self) -> str:
         return f"{self.dataset}:{self.reference.name}->{self.query.name}"
-

@@ -30,11 +30,14 @@ def resnet18_file(tmp_path_factory):
 
 
 # torchvision's parameter counts (torchvision.models.*().parameters()), without the classifier head
-@pytest.mark.parametrize("arch, params, n_keys, sample", [
-    ("resnet18", 11_689_512 - 513_000, 122 - 2, "layer4.1.bn2.running_var"),
-    ("resnet50", 25_557_032 - 2_049_000, 320 - 2, "layer3.5.conv3.weight"),
-    ("vgg16", 138_357_544 - 123_642_856, 32 - 6, "features.28.bias"),
-])
+@pytest.mark.parametrize(
+    "arch, params, n_keys, sample",
+    [
+        ("resnet18", 11_689_512 - 513_000, 122 - 2, "layer4.1.bn2.running_var"),
+        ("resnet50", 25_557_032 - 2_049_000, 320 - 2, "layer3.5.conv3.weight"),
+        ("vgg16", 138_357_544 - 123_642_856, 32 - 6, "features.28.bias"),
+    ],
+)
 def test_architectures_have_torchvisions_names_and_sizes(arch, params, n_keys, sample):
     model = build_backbone(arch)
     state = model.state_dict()

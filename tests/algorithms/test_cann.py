@@ -102,6 +102,7 @@ def test_the_options_are_the_networks_arguments():
 
 # ---- the peak ratio ------------------------------------------------------------------------------
 
+
 def where_ratio(activity, rwindow):
     """The former implementation: a full-size mask, the second best floored at 0."""
     n_query, n_ref = activity.shape

@@ -44,36 +44,46 @@ def sleeper(tmp_path: Path, *, children: int = 0, ignore_term: bool = False) -> 
         "sleep = [sys.executable, '-c', 'import time; time.sleep(60)']\n"
         f"kids = [subprocess.Popen(sleep) for _ in range({children})]\n"
         "open(sys.argv[1], 'w').write(str(os.getpgrp()))\n"
-        "time.sleep(60)\n")
+        "time.sleep(60)\n"
+    )
     return [PY, str(script), str(tmp_path / "pgid")], tmp_path / "pgid"
 
 
 # ---- templates --------------------------------------------------------------------------------
 
+
 def test_template_fills_only_the_two_placeholders():
     template = parse_template("net --in={images} '{out}' {{literal}} 'a b'")
     assert fill(template, {"images": "/x/list.txt", "out": "/y/o.npy"}) == [
-        "net", "--in=/x/list.txt", "/y/o.npy", "{literal}", "a b"]
+        "net",
+        "--in=/x/list.txt",
+        "/y/o.npy",
+        "{literal}",
+        "a b",
+    ]
     assert fill(parse_template("net {out}"), {"images": "i", "out": "{images}"}) == ["net", "{images}"]
 
 
-@pytest.mark.parametrize("command, message", [
-    ("net {n} {out}", "unknown placeholder {n}"),
-    ("net {role} {out}", "unknown placeholder {role}"),
-    ("net {img} {out}", "unknown placeholder {img} in the command; valid: {images}, {out}"),
-    ("net {} {out}", "unknown placeholder {}"),
-    ("net {0} {out}", "unknown placeholder {0}"),
-    ("net {out[0]}", r"unknown placeholder {out\[0\]}"),
-    ("net {out.real}", r"unknown placeholder {out.real}"),
-    ("net {out:d}", "placeholder {out:d} takes no format spec or conversion"),
-    ("net {images:>99999999999} {out}", "placeholder {images:>99999999999} takes no format spec"),
-    ("net {out!r}", "placeholder {out!r} takes no format spec or conversion"),
-    ("net {out:{images}}", "takes no format spec"),
-    ("net {images}", "must contain {out}"),
-    ("net '{out}", "cannot parse command"),
-    ("net {out", "cannot parse command"),
-    ("net out}", "cannot parse command"),
-])
+@pytest.mark.parametrize(
+    "command, message",
+    [
+        ("net {n} {out}", "unknown placeholder {n}"),
+        ("net {role} {out}", "unknown placeholder {role}"),
+        ("net {img} {out}", "unknown placeholder {img} in the command; valid: {images}, {out}"),
+        ("net {} {out}", "unknown placeholder {}"),
+        ("net {0} {out}", "unknown placeholder {0}"),
+        ("net {out[0]}", r"unknown placeholder {out\[0\]}"),
+        ("net {out.real}", r"unknown placeholder {out.real}"),
+        ("net {out:d}", "placeholder {out:d} takes no format spec or conversion"),
+        ("net {images:>99999999999} {out}", "placeholder {images:>99999999999} takes no format spec"),
+        ("net {out!r}", "placeholder {out!r} takes no format spec or conversion"),
+        ("net {out:{images}}", "takes no format spec"),
+        ("net {images}", "must contain {out}"),
+        ("net '{out}", "cannot parse command"),
+        ("net {out", "cannot parse command"),
+        ("net out}", "cannot parse command"),
+    ],
+)
 def test_bad_templates_are_one_line_errors(command, message):
     with pytest.raises(UserError, match=message) as err:
         parse_template(command)
@@ -83,8 +93,14 @@ def test_bad_templates_are_one_line_errors(command, message):
 # ---- image lists ------------------------------------------------------------------------------
 
 SAFE = ["Image1²2.jpg", "with space.png", "quote'and\"double.png", "ünïcode 画像.png", "a{b}c.png"]
-UNSAFE = ["new\nline.png", "carriage\rreturn.png", "tab\there.png", "sep\u2028line.png", "trailing.png ",
-          "nul\x1fctl.png"]
+UNSAFE = [
+    "new\nline.png",
+    "carriage\rreturn.png",
+    "tab\there.png",
+    "sep\u2028line.png",
+    "trailing.png ",
+    "nul\x1fctl.png",
+]
 
 
 def test_line_safe_names_are_listed_as_they_are(tmp_path):
@@ -121,6 +137,7 @@ def test_names_that_break_a_line_format_are_listed_as_links(tmp_path):
 
 # ---- processes --------------------------------------------------------------------------------
 
+
 def test_exit_status_and_last_line(tmp_path):
     done = run_command([PY, "-c", "import sys; print('out'); sys.exit('last words')"], 30, tmp_path)
     assert done.returncode == 1 and done.last_line == "last words"
@@ -128,8 +145,9 @@ def test_exit_status_and_last_line(tmp_path):
     assert done.returncode == 0 and done.last_line == "two"
 
 
-@pytest.mark.parametrize("argv, message", [(["no-such-program-vprbench"], "not found"),
-                                           (["/"], "is not executable")])
+@pytest.mark.parametrize(
+    "argv, message", [(["no-such-program-vprbench"], "not found"), (["/"], "is not executable")]
+)
 def test_unrunnable_programs_are_user_errors(tmp_path, argv, message):
     with pytest.raises(UserError, match=message):
         run_command(argv, 30, tmp_path)
@@ -154,10 +172,12 @@ def test_a_command_that_ignores_sigterm_is_killed(tmp_path, monkeypatch):
 
 
 def test_background_child_holding_the_output_does_not_keep_us_waiting(tmp_path):
-    script = ("import subprocess, sys, os\n"
-              "open(sys.argv[1], 'w').write(str(os.getpgrp()))\n"
-              "subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'])\n"
-              "print('started a child that keeps stdout and stderr open')\n")
+    script = (
+        "import subprocess, sys, os\n"
+        "open(sys.argv[1], 'w').write(str(os.getpgrp()))\n"
+        "subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'])\n"
+        "print('started a child that keeps stdout and stderr open')\n"
+    )
     start = time.monotonic()
     done = run_command([PY, "-c", script, str(tmp_path / "pgid")], 30, tmp_path)
     assert done.returncode == 0 and time.monotonic() - start < 8

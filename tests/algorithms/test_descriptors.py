@@ -24,14 +24,17 @@ def test_every_format_reads_the_same_array(tmp_path):
     np.testing.assert_allclose(load_array(str(tmp_path / "keys.npz:query"), "f"), 2 * x)
 
 
-@pytest.mark.parametrize("spec, message", [
-    ("", "option 'f' is required"),
-    ("missing.npy", "does not exist"),
-    ("keys.npz", "holds arrays"),
-    ("keys.npz:nope", "holds arrays"),
-    ("pickled.npy", "could not read"),
-    ("garbage.npy", "not a .npy/.npz/.csv file|could not read"),
-])
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ("", "option 'f' is required"),
+        ("missing.npy", "does not exist"),
+        ("keys.npz", "holds arrays"),
+        ("keys.npz:nope", "holds arrays"),
+        ("pickled.npy", "could not read"),
+        ("garbage.npy", "not a .npy/.npz/.csv file|could not read"),
+    ],
+)
 def test_bad_files_are_one_line_errors(tmp_path, spec, message):
     np.savez(tmp_path / "keys.npz", ref=np.ones((2, 2)), query=np.ones((2, 2)))
     np.save(tmp_path / "pickled.npy", np.array([{"code": 1}], dtype=object), allow_pickle=True)
@@ -44,10 +47,13 @@ def test_bad_files_are_one_line_errors(tmp_path, spec, message):
 def test_check_rows_gives_contiguous_float32_or_a_user_error():
     ok = check_rows(np.ones((3, 2), dtype=np.float64)[:, ::-1], 3, "traverse", "file")
     assert ok.dtype == np.float32 and ok.flags.c_contiguous
-    for bad, message in [(np.ones((2, 2)), "has 2 rows"), (np.ones(3), "expected \\(3, D\\)"),
-                         (np.array([[1, np.inf], [0, 0], [0, 0]]), "rows 0"),
-                         (np.ones((3, 2), dtype=complex), "expected real numbers"),
-                         (np.array([["a"], ["b"], ["c"]]), "expected real numbers")]:
+    for bad, message in [
+        (np.ones((2, 2)), "has 2 rows"),
+        (np.ones(3), "expected \\(3, D\\)"),
+        (np.array([[1, np.inf], [0, 0], [0, 0]]), "rows 0"),
+        (np.ones((3, 2), dtype=complex), "expected real numbers"),
+        (np.array([["a"], ["b"], ["c"]]), "expected real numbers"),
+    ]:
         with pytest.raises(UserError, match=message):
             check_rows(bad, 3, "traverse", "file")
 
@@ -58,8 +64,9 @@ def test_similarity_metrics():
     qn = q / np.linalg.norm(q, axis=1, keepdims=True)
     rn = r / np.linalg.norm(r, axis=1, keepdims=True)
     np.testing.assert_allclose(descriptor_similarity(q, r), qn @ rn.T, rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(descriptor_similarity(q, r, "l2"),
-                               -np.linalg.norm(q[:, None] - r[None], axis=2), rtol=1e-5)
+    np.testing.assert_allclose(
+        descriptor_similarity(q, r, "l2"), -np.linalg.norm(q[:, None] - r[None], axis=2), rtol=1e-5
+    )
     np.testing.assert_allclose(descriptor_similarity(q, r, "l1"), -sad_matrix(q, r), rtol=1e-6)
     assert descriptor_similarity(q, r).shape == (6, 8)
 

@@ -71,6 +71,12 @@ def test_a_frame_smaller_than_the_matrix_is_a_user_error():
 def test_the_keys_a_model_must_match_are_the_front_end_options():
     assert FNA_KEYS == ("width", "height", "interpolation", "fna_units", "fna_fraction", "wta")
     assert {k: o.default for k, o in FNA_OPTIONS.items()} == {
-        "width": 64, "height": 32, "interpolation": "area", "fna_units": 64, "fna_fraction": 0.1, "wta": 0.5}
+        "width": 64,
+        "height": 32,
+        "interpolation": "area",
+        "fna_units": 64,
+        "fna_fraction": 0.1,
+        "wta": 0.5,
+    }
     for key, option in FNA_OPTIONS.items():
         assert option.doc and (option.choices or option.high is not None), key

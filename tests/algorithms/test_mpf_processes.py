@@ -56,19 +56,19 @@ def _obs(*argmaxes, n_ref=60):
 
 def test_the_most_disagreeing_process_is_dropped():
     # cnn, cnnd, hog agree on ~10, sad says 50: sad goes
-    assert find_worst(_obs((10, .9), (12, .9), (9, .9), (50, .9)), 10).tolist() == [3]
+    assert find_worst(_obs((10, 0.9), (12, 0.9), (9, 0.9), (50, 0.9)), 10).tolist() == [3]
     # all agree, or none does: keep all
-    assert find_worst(_obs((10, .9), (11, .9), (12, .9), (13, .9)), 10).tolist() == [-1]
-    assert find_worst(_obs((0, .9), (20, .9), (40, .9), (59, .9)), 10).tolist() == [-1]
+    assert find_worst(_obs((10, 0.9), (11, 0.9), (12, 0.9), (13, 0.9)), 10).tolist() == [-1]
+    assert find_worst(_obs((0, 0.9), (20, 0.9), (40, 0.9), (59, 0.9)), 10).tolist() == [-1]
     # the judge is the most consistent (cnn); of the others, the lowest observation at its match
     # goes: hog's bump is far lower there than cnnd's, although both agree within Rwindow
-    assert find_worst(_obs((10, .9), (11, .9), (14, .9), (50, .9)), 10).tolist() == [3]
-    assert find_worst(_obs((10, .9), (11, .9), (18, .9), (13, .9)), 5).tolist() == [2]
+    assert find_worst(_obs((10, 0.9), (11, 0.9), (14, 0.9), (50, 0.9)), 10).tolist() == [3]
+    assert find_worst(_obs((10, 0.9), (11, 0.9), (18, 0.9), (13, 0.9)), 5).tolist() == [2]
     # two pairs: the first process of the authors' order judges (cnn, with hog); of cnnd and sad,
     # both at 0.001 at place 10, the first in order goes
-    assert find_worst(_obs((10, .9), (50, .9), (12, .9), (52, .9)), 10).tolist() == [1]
+    assert find_worst(_obs((10, 0.9), (50, 0.9), (12, 0.9), (52, 0.9)), 10).tolist() == [1]
     # two processes never drop one
-    assert find_worst(_obs((10, .9), (50, .9)), 10).tolist() == [-1]
+    assert find_worst(_obs((10, 0.9), (50, 0.9)), 10).tolist() == [-1]
 
 
 def test_fusion_sums_the_kept_log_observations():
@@ -130,7 +130,7 @@ def test_running_query_normalisation():
     out = zscore(x, "query")
     assert (out[0] == 0).all()  # first query: x - mean(x) = 0
     for t in (1, 4):
-        seen = x[:t + 1]
+        seen = x[: t + 1]
         np.testing.assert_allclose(out[t], (x[t] - seen.mean(0)) / seen.std(0), rtol=1e-9)
     ref = zscore(x, "reference")
     np.testing.assert_allclose(ref, (x - x.mean(0)) / x.std(0), rtol=1e-9)
@@ -152,5 +152,6 @@ def test_process_selection_and_option_checks():
     with pytest.raises(UserError, match="epsilon < obs_thresh"):
         check_process_options("mpf", epsilon=0.5, obs_thresh=0.5, hog_width=640, hog_height=320, hog_cell=32)
     with pytest.raises(UserError, match="multiples of hog_cell"):
-        check_process_options("mpf", epsilon=0.001, obs_thresh=0.5, hog_width=600, hog_height=320,
-                              hog_cell=32)
+        check_process_options(
+            "mpf", epsilon=0.001, obs_thresh=0.5, hog_width=600, hog_height=320, hog_cell=32
+        )

@@ -14,9 +14,16 @@ def loop_second(values, centre, before, after, largest):
     return np.array(out)
 
 
-@pytest.mark.parametrize("kind,width,expected", [("inclusive", 10, (5, 5)), ("inclusive", 11, (5, 5)),
-                                                  ("half-open", 10, (5, 4)), ("half-open", 0, (0, 0)),
-                                                  ("radius", 3, (3, 3))])
+@pytest.mark.parametrize(
+    "kind,width,expected",
+    [
+        ("inclusive", 10, (5, 5)),
+        ("inclusive", 11, (5, 5)),
+        ("half-open", 10, (5, 4)),
+        ("half-open", 0, (0, 0)),
+        ("radius", 3, (3, 3)),
+    ],
+)
 def test_window_conventions(kind, width, expected):
     assert window(width, kind) == expected
 

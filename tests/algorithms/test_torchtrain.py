@@ -43,7 +43,7 @@ def test_adam_full_batch_minimises_the_loss():
     adam_full_batch([x], lambda: ((x - target) ** 2).sum(), epochs=300, lr=0.05)
     np.testing.assert_allclose(x.detach().numpy(), target.numpy(), atol=1e-3)
     y = torch.ones(2, requires_grad=True)
-    adam_full_batch([y], lambda: (y ** 2).sum(), epochs=0, lr=0.1)
+    adam_full_batch([y], lambda: (y**2).sum(), epochs=0, lr=0.1)
     assert y.tolist() == [1.0, 1.0]  # no steps, no change
 
 
@@ -64,8 +64,9 @@ def test_causal_windows_end_at_the_frame_and_pad_with_the_first():
     codes = np.arange(6, dtype=np.uint8)[:, None] * np.ones((1, 3), dtype=np.uint8)
     windows = causal_windows(codes, 4, "cpu").numpy()
     assert windows.shape == (6, 4, 3) and windows.dtype == np.float32
-    np.testing.assert_array_equal(windows[:, :, 0], [[0, 0, 0, 0], [0, 0, 0, 1], [0, 0, 1, 2],
-                                                     [0, 1, 2, 3], [1, 2, 3, 4], [2, 3, 4, 5]])
+    np.testing.assert_array_equal(
+        windows[:, :, 0], [[0, 0, 0, 0], [0, 0, 0, 1], [0, 0, 1, 2], [0, 1, 2, 3], [1, 2, 3, 4], [2, 3, 4, 5]]
+    )
 
 
 def test_rnn_classifier_is_seeded_and_leaves_the_global_rng_alone():
@@ -78,8 +79,15 @@ def test_rnn_classifier_is_seeded_and_leaves_the_global_rng_alone():
     x = torch.rand(7, 4, 16)
     assert torch.equal(a(x), b(x)) and not torch.equal(a(x), c(x))
     assert a(x).shape == (7, 5)
-    assert sorted(a.state_dict()) == ["fc.weight", "out.bias", "out.weight", "rnn.bias_hh_l0",
-                                      "rnn.bias_ih_l0", "rnn.weight_hh_l0", "rnn.weight_ih_l0"]
+    assert sorted(a.state_dict()) == [
+        "fc.weight",
+        "out.bias",
+        "out.weight",
+        "rnn.bias_hh_l0",
+        "rnn.bias_ih_l0",
+        "rnn.weight_hh_l0",
+        "rnn.weight_ih_l0",
+    ]
 
 
 def test_rnn_forward_is_the_plain_fc_then_rnn():
@@ -130,5 +138,10 @@ def test_model_file_round_trip_and_checks(tmp_path):
 
 
 def test_size_is_the_fc():
-    assert TinyFlyNet(**TINY).model_size(100) == {"params": 1600, "layers": 2, "neurons": 116,
-                                                 "trainable_params": 1600, "fixed_params": 0}
+    assert TinyFlyNet(**TINY).model_size(100) == {
+        "params": 1600,
+        "layers": 2,
+        "neurons": 116,
+        "trainable_params": 1600,
+        "fixed_params": 0,
+    }

@@ -63,8 +63,9 @@ def route(seed, n_query=30, n_ref=25):
 @pytest.mark.parametrize("seed, qt", [(0, 0.1), (1, 0.0), (2, 10.0)])
 def test_vectorised_viterbi_equals_the_dense_statement(seed, qt):
     base = route(seed)
-    scores, best, quality, valid = sequence_search(base, 3, max_seq_length=8, min_seq_length=3,
-                                                   max_velocity=2, Qt=qt)
+    scores, best, quality, valid = sequence_search(
+        base, 3, max_seq_length=8, min_seq_length=3, max_velocity=2, Qt=qt
+    )
     ref_best, ref_quality = naive_sequence(base, 3, 8, qt, 3, 0, 2, 0.001)
     assert valid.tolist() == [q >= 2 for q in range(len(base))]
     assert {q: int(best[q]) for q in ref_best} == ref_best

@@ -20,9 +20,13 @@ from vprbench.options import Option
 VGG16_PLAN = (64, 64, "M", 128, 128, "M", 256, 256, 256, "M", 512, 512, 512, "M", 512, 512, 512, "M")
 #: where each feature layer ends in torchvision's ``vgg16().features`` (after its ReLU)
 VGG16_CUTS = {"conv3": 16, "conv4": 23, "conv5": 30}
-RESNETS = {"resnet18": ("basic", (2, 2, 2, 2)), "resnet34": ("basic", (3, 4, 6, 3)),
-           "resnet50": ("bottleneck", (3, 4, 6, 3)), "resnet101": ("bottleneck", (3, 4, 23, 3)),
-           "resnet152": ("bottleneck", (3, 8, 36, 3))}
+RESNETS = {
+    "resnet18": ("basic", (2, 2, 2, 2)),
+    "resnet34": ("basic", (3, 4, 6, 3)),
+    "resnet50": ("bottleneck", (3, 4, 6, 3)),
+    "resnet101": ("bottleneck", (3, 4, 23, 3)),
+    "resnet152": ("bottleneck", (3, 8, 36, 3)),
+}
 RESNET_LAYERS = ("layer2", "layer3", "layer4")
 ARCHS = ("vgg16",) + tuple(RESNETS)
 #: classifier heads of torchvision checkpoints: present in the file, not used here
@@ -90,12 +94,12 @@ def _modules():
             self.arch, self.features, self.cut = arch, features, cut
 
         def forward(self, x):
-            for module in list(self.features)[:self.cut]:
+            for module in list(self.features)[: self.cut]:
                 x = module(x)
             return x
 
         def used(self):
-            return list(self.features)[:self.cut]
+            return list(self.features)[: self.cut]
 
     class Block(nn.Module):
         def __init__(self, kind: str, inplanes: int, planes: int, stride: int) -> None:
@@ -119,7 +123,8 @@ def _modules():
             if stride != 1 or inplanes != planes * expansion:
                 self.downsample = nn.Sequential(
                     nn.Conv2d(inplanes, planes * expansion, 1, stride, bias=False),
-                    nn.BatchNorm2d(planes * expansion))
+                    nn.BatchNorm2d(planes * expansion),
+                )
 
         def forward(self, x):
             out = self.relu(self.bn1(self.conv1(x)))
@@ -172,16 +177,22 @@ def load_weights(model, arch: str, path: str, option: str = "weights") -> None:
     import torch
 
     if not path:
-        raise UserError(f"{arch} needs local weights: --set {option}=FILE (a torchvision state_dict "
-                        "saved with torch.save; nothing is downloaded)")
+        raise UserError(
+            f"{arch} needs local weights: --set {option}=FILE (a torchvision state_dict "
+            "saved with torch.save; nothing is downloaded)"
+        )
     if not Path(path).is_file():
-        raise UserError(f"{option}: weights file {path!r} does not exist; give a local torchvision "
-                        f"{arch} state_dict (.pth)")
+        raise UserError(
+            f"{option}: weights file {path!r} does not exist; give a local torchvision "
+            f"{arch} state_dict (.pth)"
+        )
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # pickle errors, truncated files, non-torch files
-        raise UserError(f"{option}: could not read {path!r} as a torch state_dict ({type(exc).__name__}: "
-                        f"{str(exc).splitlines()[0][:200]})") from None
+        raise UserError(
+            f"{option}: could not read {path!r} as a torch state_dict ({type(exc).__name__}: "
+            f"{str(exc).splitlines()[0][:200]})"
+        ) from None
     for wrapper in ("state_dict", "model"):
         if isinstance(state, dict) and isinstance(state.get(wrapper), dict):
             state = state[wrapper]
@@ -198,8 +209,10 @@ def load_weights(model, arch: str, path: str, option: str = "weights") -> None:
         for label, keys in (("missing", missing), ("unexpected", unexpected), ("wrong shape", wrong)):
             if keys:
                 parts.append(f"{label}: {', '.join(keys[:3])}{' ...' if len(keys) > 3 else ''} ({len(keys)})")
-        raise UserError(f"{option}: {path!r} is not a torchvision {arch} state_dict ({'; '.join(parts)}); "
-                        "check --set arch=")
+        raise UserError(
+            f"{option}: {path!r} is not a torchvision {arch} state_dict ({'; '.join(parts)}); "
+            "check --set arch="
+        )
     model.load_state_dict({k: state[k] for k in own}, strict=True)
 
 
@@ -218,7 +231,7 @@ def feature_maps(model, images: np.ndarray, batch: int, device: str) -> Iterator
     std = torch.tensor(STD, device=device).view(1, 3, 1, 1)
     with torch.inference_mode():
         for start in range(0, len(images), batch):
-            chunk = np.ascontiguousarray(images[start:start + batch, :, :, ::-1])  # BGR -> RGB
+            chunk = np.ascontiguousarray(images[start : start + batch, :, :, ::-1])  # BGR -> RGB
             x = torch.from_numpy(chunk).to(device).permute(0, 3, 1, 2).float().div_(255.0)
             yield model((x - mean) / std)
 
@@ -238,8 +251,13 @@ def pool(maps, kind: str, p: float = 3.0):
         return (x / top).pow(p).mean(dim=(2, 3)).pow(1.0 / p) * top[:, :, 0, 0]
     h, w = maps.shape[2:]
     hh, hw = (h + 1) // 2, (w + 1) // 2  # MATLAB's ceil(n/2): the quadrants share the middle line
-    parts = [maps, maps[:, :, :hh, :hw], maps[:, :, :hh, hw - 1:], maps[:, :, hh - 1:, :hw],
-             maps[:, :, hh - 1:, hw - 1:]]
+    parts = [
+        maps,
+        maps[:, :, :hh, :hw],
+        maps[:, :, :hh, hw - 1 :],
+        maps[:, :, hh - 1 :, :hw],
+        maps[:, :, hh - 1 :, hw - 1 :],
+    ]
     return torch.stack([m.amax(dim=(2, 3)) for m in parts], dim=1).flatten(1)
 
 

@@ -24,13 +24,15 @@ CANN_OPTIONS: dict[str, Option] = {
     "radius": Option(2, "local weights reach this many places either side", low=0, high=10_000),
     "excite_sigma": Option(1.0, "width of the Gaussian excitation, places", low=1e-12, high=1e6),
     "inhibit_sigma": Option(2.0, "width of the Gaussian local inhibition, places", low=1e-12, high=1e6),
-    "inhibition": Option(0.5, "weight of the local inhibition against the excitation, in [0, 1)",
-                         low=0.0, high=1.0),
+    "inhibition": Option(
+        0.5, "weight of the local inhibition against the excitation, in [0, 1)", low=0.0, high=1.0
+    ),
 }
 
 
-def cann_kernel(radius: int = 2, excite_sigma: float = 1.0, inhibit_sigma: float = 2.0,
-                inhibition: float = 0.5) -> np.ndarray:
+def cann_kernel(
+    radius: int = 2, excite_sigma: float = 1.0, inhibit_sigma: float = 2.0, inhibition: float = 0.5
+) -> np.ndarray:
     """The local recurrent weights, 2*radius+1 taps: a Gaussian excitation (sum 1) minus
     ``inhibition`` x a wider Gaussian (sum 1); positive centre, negative flanks."""
     d = np.arange(-radius, radius + 1, dtype=np.float64)
@@ -57,9 +59,9 @@ def _shift_int(activity: np.ndarray, s: int) -> np.ndarray:
     out = np.zeros_like(activity)
     if abs(s) < n:
         if s > 0:
-            out[s:] = activity[:n - s]
+            out[s:] = activity[: n - s]
         else:
-            out[:n + s] = activity[-s:]
+            out[: n + s] = activity[-s:]
     return out
 
 
@@ -84,9 +86,16 @@ class CANN:
     The activity after step 4 is the query's row of S.
     """
 
-    def __init__(self, velocity: float = 1.0, inject: float = 0.2, global_inhibition: float = 1.0,
-                 radius: int = 2, excite_sigma: float = 1.0, inhibit_sigma: float = 2.0,
-                 inhibition: float = 0.5) -> None:
+    def __init__(
+        self,
+        velocity: float = 1.0,
+        inject: float = 0.2,
+        global_inhibition: float = 1.0,
+        radius: int = 2,
+        excite_sigma: float = 1.0,
+        inhibit_sigma: float = 2.0,
+        inhibition: float = 0.5,
+    ) -> None:
         self.velocity = float(velocity)
         self.inject = float(inject)
         self.global_inhibition = float(global_inhibition)
@@ -98,8 +107,10 @@ class CANN:
         if self._edge is None or self._edge.shape[0] != n:
             in_range = np.convolve(np.ones(n), self.kernel, mode="same")
             if (in_range <= 0).any() or self.kernel.sum() <= 0:
-                raise UserError("flynet+cann: the local weights must sum to > 0 everywhere; "
-                                "lower inhibition or widen excite_sigma")
+                raise UserError(
+                    "flynet+cann: the local weights must sum to > 0 everywhere; "
+                    "lower inhibition or widen excite_sigma"
+                )
             self._edge = self.kernel.sum() / in_range
         return self._edge
 

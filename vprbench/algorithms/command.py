@@ -53,20 +53,26 @@ def parse_template(command: str, owner: str = "external-command") -> Template:
         tokens = shlex.split(command)
         parsed = [list(string.Formatter().parse(token)) for token in tokens]
     except ValueError as exc:
-        raise UserError(f"{owner}: cannot parse command {command!r} ({exc}); "
-                        "check its quotes and braces (write literal braces as {{ }})") from None
+        raise UserError(
+            f"{owner}: cannot parse command {command!r} ({exc}); "
+            "check its quotes and braces (write literal braces as {{ }})"
+        ) from None
     valid = ", ".join("{" + p + "}" for p in PLACEHOLDERS)
     template, fields = [], set()
     for pieces in parsed:
         argument = []
         for literal, field, spec, conversion in pieces:
             if field is not None and field not in PLACEHOLDERS:
-                raise UserError(f"{owner}: unknown placeholder {{{field}}} in the command; valid: {valid} "
-                                "(write literal braces as {{ }})")
+                raise UserError(
+                    f"{owner}: unknown placeholder {{{field}}} in the command; valid: {valid} "
+                    "(write literal braces as {{ }})"
+                )
             if field is not None and (spec or conversion):
                 shown = field + (f"!{conversion}" if conversion else "") + (f":{spec}" if spec else "")
-                raise UserError(f"{owner}: placeholder {{{shown}}} takes no format spec or conversion; "
-                                f"write {{{field}}} as it is")
+                raise UserError(
+                    f"{owner}: placeholder {{{shown}}} takes no format spec or conversion; "
+                    f"write {{{field}}} as it is"
+                )
             argument.append((literal, field))
             fields.add(field)
         template.append(argument)
@@ -77,8 +83,10 @@ def parse_template(command: str, owner: str = "external-command") -> Template:
 
 def fill(template: Template, values: dict[str, str]) -> list[str]:
     """The argument list: each placeholder replaced by its value (no other formatting)."""
-    return ["".join(literal + (values[field] if field else "") for literal, field in argument)
-            for argument in template]
+    return [
+        "".join(literal + (values[field] if field else "") for literal, field in argument)
+        for argument in template
+    ]
 
 
 def line_safe(path: str) -> bool:
@@ -150,8 +158,10 @@ def save_entry(folder: Path, array: np.ndarray, meta: dict[str, Any]) -> None:
     """Write a cache entry: descriptors first, meta.json last (its presence marks it complete)."""
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        for name, writer in (("descriptors.npy", lambda fh: np.save(fh, array)),
-                             ("meta.json", lambda fh: fh.write(json.dumps(meta).encode()))):
+        for name, writer in (
+            ("descriptors.npy", lambda fh: np.save(fh, array)),
+            ("meta.json", lambda fh: fh.write(json.dumps(meta).encode())),
+        ):
             fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
             with os.fdopen(fd, "wb") as fh:
                 writer(fh)
@@ -179,11 +189,13 @@ def run_command(argv: list[str], timeout: float, work: Path, owner: str = "exter
     out_path, err_path = work / "command-stdout.log", work / "command-stderr.log"
     with open(out_path, "wb") as out, open(err_path, "wb") as err, _terminate_as_interrupt():
         try:
-            proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=out, stderr=err,
-                                    start_new_session=True)
+            proc = subprocess.Popen(
+                argv, stdin=subprocess.DEVNULL, stdout=out, stderr=err, start_new_session=True
+            )
         except FileNotFoundError:
-            raise UserError(f"{owner}: program {argv[0]!r} not found; give a full path or "
-                            "check the command") from None
+            raise UserError(
+                f"{owner}: program {argv[0]!r} not found; give a full path or check the command"
+            ) from None
         except PermissionError:
             raise UserError(f"{owner}: {argv[0]!r} is not executable") from None
         except OSError as exc:
@@ -192,8 +204,10 @@ def run_command(argv: list[str], timeout: float, work: Path, owner: str = "exter
             proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
             stop_group(proc)
-            raise UserError(f"{owner}: command {shlex.join(argv)[:200]!r} did not finish within timeout="
-                            f"{timeout:g} s and was stopped; raise it with --set timeout=SECONDS") from None
+            raise UserError(
+                f"{owner}: command {shlex.join(argv)[:200]!r} did not finish within timeout="
+                f"{timeout:g} s and was stopped; raise it with --set timeout=SECONDS"
+            ) from None
         except BaseException:
             stop_group(proc)
             raise

@@ -27,8 +27,9 @@ def load_array(spec: str, option: str) -> np.ndarray:
         raise UserError(f"{option}: file {path!r} does not exist; give the path of a .npy/.npz/.csv file")
     try:
         if Path(path).suffix.lower() in (".csv", ".txt"):
-            return np.loadtxt(path, delimiter="," if path.lower().endswith(".csv") else None,
-                              ndmin=2, dtype=np.float64)
+            return np.loadtxt(
+                path, delimiter="," if path.lower().endswith(".csv") else None, ndmin=2, dtype=np.float64
+            )
         data = np.load(path, allow_pickle=False)
         if isinstance(data, np.lib.npyio.NpzFile):
             with data:
@@ -36,13 +37,17 @@ def load_array(spec: str, option: str) -> np.ndarray:
                 if key is None:
                     key = names[0] if len(names) == 1 else ("descriptors" if "descriptors" in names else None)
                 if key not in names:
-                    raise UserError(f"{option}: {path!r} holds arrays {names}; name one as {path}:KEY "
-                                    "or save a single array")
+                    raise UserError(
+                        f"{option}: {path!r} holds arrays {names}; name one as {path}:KEY "
+                        "or save a single array"
+                    )
                 data = data[key]
         return np.asarray(data)
     except ValueError as exc:
-        raise UserError(f"{option}: could not read {path!r} as a numeric array ({exc}); "
-                        "save it with numpy.save from a float array") from None
+        raise UserError(
+            f"{option}: could not read {path!r} as a numeric array ({exc}); "
+            "save it with numpy.save from a float array"
+        ) from None
     except OSError as exc:
         raise UserError(f"{option}: {path!r} is not a .npy/.npz/.csv file ({exc})") from None
 
@@ -52,16 +57,20 @@ def check_rows(array: np.ndarray, n: int, what: str, where: str) -> np.ndarray:
     if not np.issubdtype(array.dtype, np.number) or np.issubdtype(array.dtype, np.complexfloating):
         raise UserError(f"{where} holds {array.dtype} values; expected real numbers, one row per image")
     if array.ndim != 2:
-        raise UserError(f"{where} has shape {array.shape}; expected ({n}, D): "
-                        f"one row per image of the {what}")
+        raise UserError(
+            f"{where} has shape {array.shape}; expected ({n}, D): one row per image of the {what}"
+        )
     if array.shape[0] != n:
-        raise UserError(f"{where} has {array.shape[0]} rows but the {what} has {n} images; "
-                        "write one row per image, in traverse order")
+        raise UserError(
+            f"{where} has {array.shape[0]} rows but the {what} has {n} images; "
+            "write one row per image, in traverse order"
+        )
     bad = np.flatnonzero(~np.isfinite(array).all(axis=1))
     if bad.size:
         rows = ", ".join(map(str, bad[:5])) + (", ..." if bad.size > 5 else "")
-        raise UserError(f"{where}: {bad.size} row(s) hold NaN or inf (rows {rows}); "
-                        "fix the descriptors of those images")
+        raise UserError(
+            f"{where}: {bad.size} row(s) hold NaN or inf (rows {rows}); fix the descriptors of those images"
+        )
     return np.ascontiguousarray(array, dtype=np.float32)
 
 

@@ -29,6 +29,7 @@ from vprbench.options import Option
 METRICS = ("cosine", "l2", "l1")
 BACKENDS = ("none", "seqslam")
 
+
 def seqslam_backend_options() -> dict[str, Option]:
     """Declared options of the SeqSLAM back end (``backend=seqslam``)."""
     return seqslam_option_specs(prefix="backend=seqslam: ")
@@ -48,9 +49,13 @@ def metric_option() -> dict[str, Option]:
 
 def shared_options() -> dict[str, Option]:
     """The back end, its options and the model size: the tail of every external method's options."""
-    return {"backend": Option("none", "none (nearest neighbour on S) or seqslam (sequence search on -S)",
-                              choices=BACKENDS),
-            **seqslam_backend_options(), **SIZE_OPTIONS}
+    return {
+        "backend": Option(
+            "none", "none (nearest neighbour on S) or seqslam (sequence search on -S)", choices=BACKENDS
+        ),
+        **seqslam_backend_options(),
+        **SIZE_OPTIONS,
+    }
 
 
 class ExternalMethod(Method):
@@ -96,7 +101,8 @@ class ExternalMethod(Method):
         if reference_features.shape[1] != query_features.shape[1]:
             raise UserError(
                 f"descriptor dimensions differ: reference {reference_features.shape[1]}, query "
-                f"{query_features.shape[1]}; write both traverses with the same network and settings")
+                f"{query_features.shape[1]}; write both traverses with the same network and settings"
+            )
         with self.timer("difference"):
             scores = descriptor_similarity(query_features, reference_features, self.config["metric"])
         return self.finish(scores)

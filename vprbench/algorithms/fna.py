@@ -22,8 +22,9 @@ FNA_OPTIONS: dict[str, Option] = {
     "height": Option(32, "frame height in pixels", low=1, high=4096),
     "interpolation": Option("area", "resize filter of the grey frames", choices=INTERPOLATIONS),
     "fna_units": Option(64, "FNA output units", low=1, high=16384),
-    "fna_fraction": Option(0.1, "share of the inputs each FNA unit sums (0.1: 204 of 2048)",
-                           low=0.0, high=1.0),
+    "fna_fraction": Option(
+        0.1, "share of the inputs each FNA unit sums (0.1: 204 of 2048)", low=0.0, high=1.0
+    ),
     "wta": Option(0.5, "share of the FNA units the winner-take-all sets to 1", low=1e-12, high=1.0),
 }
 

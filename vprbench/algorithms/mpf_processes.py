@@ -48,25 +48,32 @@ def select_processes(spec: str, has_weights: bool, owner: str = "mpf") -> tuple[
     given = [p.strip() for p in str(spec).split(",") if p.strip()]
     bad = [p for p in given if p not in PROCESS_ORDER]
     if bad or not given:
-        raise UserError(f"{owner}: processes must be 'auto' or a comma list of {', '.join(PROCESS_ORDER)}, "
-                        f"got {spec!r}")
+        raise UserError(
+            f"{owner}: processes must be 'auto' or a comma list of {', '.join(PROCESS_ORDER)}, got {spec!r}"
+        )
     if set(CNN_PROCESSES) & set(given) and not has_weights:
-        raise UserError(f"{owner}: the cnn and cnnd processes need local weights: --set weights=FILE "
-                        "(a torchvision state_dict), or drop them from processes")
+        raise UserError(
+            f"{owner}: the cnn and cnnd processes need local weights: --set weights=FILE "
+            "(a torchvision state_dict), or drop them from processes"
+        )
     return tuple(p for p in PROCESS_ORDER if p in given)
 
 
-def check_process_options(owner: str, epsilon: float, obs_thresh: float, hog_width: int, hog_height: int,
-                          hog_cell: int, **_: object) -> None:
+def check_process_options(
+    owner: str, epsilon: float, obs_thresh: float, hog_width: int, hog_height: int, hog_cell: int, **_: object
+) -> None:
     """A :class:`UserError` unless ``0 < epsilon < obs_thresh < 1`` and the HOG frame fits whole cells."""
     if not 0 < epsilon < obs_thresh < 1:
         raise UserError(f"{owner}: need 0 < epsilon < obs_thresh < 1, got {epsilon} and {obs_thresh}")
     if hog_width % hog_cell or hog_height % hog_cell:
-        raise UserError(f"{owner}: hog_width and hog_height must be multiples of hog_cell, got "
-                        f"{hog_width} x {hog_height} and {hog_cell}")
+        raise UserError(
+            f"{owner}: hog_width and hog_height must be multiples of hog_cell, got "
+            f"{hog_width} x {hog_height} and {hog_cell}"
+        )
 
 
 # ---- front ends -----------------------------------------------------------------------------------
+
 
 def sad_process(grey: np.ndarray, width: int, height: int, patch: int) -> np.ndarray:
     """Grey frames resized to ``width`` x ``height`` (area), min-max patch-normalised, flattened."""
@@ -84,12 +91,12 @@ def minmax_patch_normalise(images: np.ndarray, patch: int = 8) -> np.ndarray:
     _, h, w = images.shape
     for y in range(0, h, patch):
         for x in range(0, w, patch):
-            block = images[:, y:y + patch, x:x + patch]
+            block = images[:, y : y + patch, x : x + patch]
             lo = block.min(axis=(1, 2), keepdims=True)
             span = block.max(axis=(1, 2), keepdims=True) - lo
             with np.errstate(divide="ignore", invalid="ignore"):
                 z = np.where(span > 0, np.floor(255.0 * (block - lo) / span + 0.5), 0.0)
-            out[:, y:y + patch, x:x + patch] = z
+            out[:, y : y + patch, x : x + patch] = z
     return out
 
 
@@ -101,7 +108,7 @@ def hog_features(images: np.ndarray, cell: int = 32, bins: int = 9, chunk: int =
     ny, nx = h // cell, w // cell
     out = []
     for start in range(0, n, chunk):
-        im = np.asarray(images[start:start + chunk, :ny * cell, :nx * cell], dtype=np.float32)
+        im = np.asarray(images[start : start + chunk, : ny * cell, : nx * cell], dtype=np.float32)
         pad = np.pad(im, ((0, 0), (1, 1), (1, 1)), mode="edge")
         gx = pad[:, 1:-1, 2:] - pad[:, 1:-1, :-2]
         gy = pad[:, 2:, 1:-1] - pad[:, :-2, 1:-1]
@@ -111,14 +118,18 @@ def hog_features(images: np.ndarray, cell: int = 32, bins: int = 9, chunk: int =
         w_hi = pos - lo
         lo = lo.astype(np.int64) % bins
         m = len(im)
-        cells = ((np.arange(m)[:, None, None] * ny + (np.arange(ny * cell) // cell)[None, :, None]) * nx
-                 + (np.arange(nx * cell) // cell)[None, None, :]) * bins
+        cells = (
+            (np.arange(m)[:, None, None] * ny + (np.arange(ny * cell) // cell)[None, :, None]) * nx
+            + (np.arange(nx * cell) // cell)[None, None, :]
+        ) * bins
         size = m * ny * nx * bins
-        hist = (np.bincount((cells + lo).ravel(), (mag * (1.0 - w_hi)).ravel(), size)
-                + np.bincount((cells + (lo + 1) % bins).ravel(), (mag * w_hi).ravel(), size))
+        hist = np.bincount((cells + lo).ravel(), (mag * (1.0 - w_hi)).ravel(), size) + np.bincount(
+            (cells + (lo + 1) % bins).ravel(), (mag * w_hi).ravel(), size
+        )
         hist = hist.reshape(m, ny, nx, bins).astype(np.float32)
-        blocks = np.concatenate([hist[:, :-1, :-1], hist[:, :-1, 1:], hist[:, 1:, :-1], hist[:, 1:, 1:]],
-                                axis=3)
+        blocks = np.concatenate(
+            [hist[:, :-1, :-1], hist[:, :-1, 1:], hist[:, 1:, :-1], hist[:, 1:, 1:]], axis=3
+        )
         blocks = blocks.reshape(len(im), (ny - 1) * (nx - 1), 4 * bins)
         for _ in range(2):  # L2, clip at 0.2, L2 again
             blocks = blocks / np.sqrt((blocks * blocks).sum(axis=2, keepdims=True) + 1e-6)
@@ -127,8 +138,7 @@ def hog_features(images: np.ndarray, cell: int = 32, bins: int = 9, chunk: int =
     return np.concatenate(out).astype(np.float32)
 
 
-def cnn_processes(model, images: np.ndarray, size: int, batch: int,
-                  device: str) -> dict[str, np.ndarray]:
+def cnn_processes(model, images: np.ndarray, size: int, batch: int, device: str) -> dict[str, np.ndarray]:
     """``cnn``: per channel the max over the map and its four quadrants (float64, 5C dims, not yet
     z-scored); ``cnnd``: the (row, column) of each channel's maximum (float32, (N, C, 2)). BGR
     frames are resized to ``size`` squared with area filtering."""
@@ -142,8 +152,10 @@ def cnn_processes(model, images: np.ndarray, size: int, batch: int,
         flat = maps.flatten(2).argmax(dim=2)
         w = maps.shape[3]
         where.append(torch.stack([flat // w, flat % w], dim=2).cpu())
-    return {"cnn": torch.cat(maxima).numpy().astype(np.float64),
-            "cnnd": torch.cat(where).numpy().astype(np.float32)}
+    return {
+        "cnn": torch.cat(maxima).numpy().astype(np.float64),
+        "cnnd": torch.cat(where).numpy().astype(np.float32),
+    }
 
 
 def zscore(x: np.ndarray, role: str) -> np.ndarray:
@@ -164,6 +176,7 @@ def zscore(x: np.ndarray, role: str) -> np.ndarray:
 
 # ---- fusion --------------------------------------------------------------------------------------
 
+
 def process_distance(process: str, query: np.ndarray, reference: np.ndarray) -> np.ndarray:
     """Distance matrix (n_query, n_ref), float64, lower = more similar."""
     if process == "sad":
@@ -171,8 +184,8 @@ def process_distance(process: str, query: np.ndarray, reference: np.ndarray) -> 
     if process == "cnnd":
         out = np.empty((len(query), len(reference)))
         for start in range(0, len(query), 16):
-            diff = query[start:start + 16, None, :, :] - reference[None, :, :, :]
-            out[start:start + 16] = np.sqrt((diff * diff).sum(axis=3)).mean(axis=2)
+            diff = query[start : start + 16, None, :, :] - reference[None, :, :, :]
+            out[start : start + 16] = np.sqrt((diff * diff).sum(axis=3)).mean(axis=2)
         return out
     return 1.0 - descriptor_similarity(query, reference, "cosine")
 
@@ -218,8 +231,9 @@ def fuse(obs: list[np.ndarray], worst: np.ndarray) -> np.ndarray:
     return fused
 
 
-def fused_observations(distances: list[np.ndarray], epsilon: float, obs_thresh: float,
-                       rwindow: int) -> np.ndarray:
+def fused_observations(
+    distances: list[np.ndarray], epsilon: float, obs_thresh: float, rwindow: int
+) -> np.ndarray:
     """The distance matrices of the processes -> observations -> worst dropped -> summed ``log O``."""
     obs = [observations(d, epsilon, obs_thresh) for d in distances]
     return fuse(obs, find_worst(obs, rwindow))

@@ -18,9 +18,12 @@ PATCH_NORMALISED_OPTIONS: dict[str, Option] = {
     "width": Option(64, "thumbnail width, pixels", low=1, high=4096),
     "height": Option(32, "thumbnail height, pixels", low=1, high=4096),
     "patch": Option(8, "patch normalisation block, pixels", low=2, high=4096),
-    "interpolation": Option(MATLAB_LANCZOS3, "grey conversion and resize filter (matlab-lanczos3 = "
-                            "OpenSeqSLAM's rgb2gray + imresize; the others are OpenCV's)",
-                            choices=INTERPOLATIONS),
+    "interpolation": Option(
+        MATLAB_LANCZOS3,
+        "grey conversion and resize filter (matlab-lanczos3 = "
+        "OpenSeqSLAM's rgb2gray + imresize; the others are OpenCV's)",
+        choices=INTERPOLATIONS,
+    ),
 }
 PATCH_NORMALISED_DEFAULTS: dict[str, Any] = {k: spec.default for k, spec in PATCH_NORMALISED_OPTIONS.items()}
 
@@ -58,15 +61,17 @@ def patch_normalise(images: np.ndarray, patch: int = 8, round_to_uint8: bool = T
     if squeeze:
         images = images[None]
     if len(images) > _PATCH_BLOCK:  # bounded float64 temporaries for long traverses
-        parts = [patch_normalise(images[i:i + _PATCH_BLOCK], patch, round_to_uint8)
-                 for i in range(0, len(images), _PATCH_BLOCK)]
+        parts = [
+            patch_normalise(images[i : i + _PATCH_BLOCK], patch, round_to_uint8)
+            for i in range(0, len(images), _PATCH_BLOCK)
+        ]
         return np.concatenate(parts)
     images = images.astype(np.float64)
     n, h, w = images.shape
     out = np.empty_like(images)
     for y in range(0, h, patch):
         for x in range(0, w, patch):
-            block = images[:, y:y + patch, x:x + patch]
+            block = images[:, y : y + patch, x : x + patch]
             flat = block.reshape(n, -1)
             mean = flat.mean(axis=1, keepdims=True)
             std = flat.std(axis=1, ddof=1, keepdims=True) if flat.shape[1] > 1 else np.zeros_like(mean)
@@ -76,6 +81,6 @@ def patch_normalise(images: np.ndarray, patch: int = 8, round_to_uint8: bool = T
             if round_to_uint8:
                 z = 127.0 + np.sign(z) * np.floor(np.abs(z) + 0.5)  # MATLAB round
             z[flat_patch] = 0.0
-            out[:, y:y + patch, x:x + patch] = z.reshape(block.shape)
+            out[:, y : y + patch, x : x + patch] = z.reshape(block.shape)
     out = np.clip(out, 0, 255).astype(np.uint8) if round_to_uint8 else out.astype(np.float32)
     return out[0] if squeeze else out

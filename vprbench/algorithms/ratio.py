@@ -26,8 +26,9 @@ def window(width: int, kind: str = "inclusive") -> tuple[int, int]:
     raise ValueError(f"window kind must be one of {WINDOWS}, got {kind!r}")
 
 
-def second_outside(values: np.ndarray, centre: np.ndarray, before: int, after: int,
-                   largest: bool) -> np.ndarray:
+def second_outside(
+    values: np.ndarray, centre: np.ndarray, before: int, after: int, largest: bool
+) -> np.ndarray:
     """Per row, the max (``largest``) or min of ``values`` outside ``centre - before .. centre + after``.
 
     Rows with no column outside the window give -inf (max) or +inf (min). Runs in O(rows x

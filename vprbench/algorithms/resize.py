@@ -33,7 +33,7 @@ def lanczos3(x: np.ndarray) -> np.ndarray:
     """MATLAB's lanczos3 kernel: sin(pi x) sin(pi x / 3) / (pi^2 x^2 / 3) for |x| < 3, else 0."""
     x = np.asarray(x, dtype=np.float64)
     eps = np.finfo(np.float64).eps
-    f = (np.sin(np.pi * x) * np.sin(np.pi * x / 3) + eps) / (np.pi ** 2 * x * x / 3 + eps)
+    f = (np.sin(np.pi * x) * np.sin(np.pi * x / 3) + eps) / (np.pi**2 * x * x / 3 + eps)
     return np.where(np.abs(x) < 3, f, 0.0)
 
 

@@ -33,8 +33,9 @@ _INT32_PIXELS = (2**31 - 1) // 255
 _REF_BLOCK = 16
 
 
-def sad_matrix(query: np.ndarray, reference: np.ndarray, block: int = 512,
-               threads: int | None = None) -> np.ndarray:
+def sad_matrix(
+    query: np.ndarray, reference: np.ndarray, block: int = 512, threads: int | None = None
+) -> np.ndarray:
     """Mean absolute difference per pixel, (n_query, n_ref) float32, computed in query blocks.
 
     Inputs are (N, ...) arrays of equal pixel count; memory grows with ``block x n_ref``.
@@ -54,12 +55,12 @@ def sad_matrix(query: np.ndarray, reference: np.ndarray, block: int = 512,
         return out
     small = q.dtype == np.uint8 and r.dtype == np.uint8 and n_pixels <= _INT32_PIXELS
     for start in range(0, q.shape[0], block):
-        rows = q[start:start + block]
+        rows = q[start : start + block]
         if small:
             sums = _sad_sums_u8(rows, r, threads or min(os.cpu_count() or 1, 8))
-            np.divide(sums, np.float32(n_pixels), out=out[start:start + block], dtype=np.float32)
+            np.divide(sums, np.float32(n_pixels), out=out[start : start + block], dtype=np.float32)
         else:
-            out[start:start + block] = _sad_mean_torch(rows, r)
+            out[start : start + block] = _sad_mean_torch(rows, r)
     return out
 
 
@@ -81,7 +82,7 @@ def _sad_sums_u8(query: np.ndarray, reference: np.ndarray, threads: int = 1) -> 
 
     def work(j0: int, j1: int) -> None:
         for j in range(j0, j1, _REF_BLOCK):
-            refs = reference[j:min(j + _REF_BLOCK, j1)]
+            refs = reference[j : min(j + _REF_BLOCK, j1)]
             dist, index = cv2.batchDistance(query, refs, cv2.CV_32S, normType=cv2.NORM_L1, K=len(refs))
             flat[row_start + j + index] = dist
 

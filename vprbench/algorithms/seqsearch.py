@@ -100,8 +100,9 @@ class DifferenceRows:
         return np.asarray(self.rows(start, stop))
 
 
-def seqslam_match(difference: np.ndarray | DifferenceRows, *, timer: Any = None,
-                  keep_scores: bool = True, **options: Any) -> MatchResult:
+def seqslam_match(
+    difference: np.ndarray | DifferenceRows, *, timer: Any = None, keep_scores: bool = True, **options: Any
+) -> MatchResult:
     """SeqSLAM on ``difference`` (n_query, n_ref, lower = more similar); see the module doc."""
     opts = seqslam_options(**options)
     n_query, n_ref = (int(x) for x in difference.shape)
@@ -142,21 +143,27 @@ def seqslam_match(difference: np.ndarray | DifferenceRows, *, timer: Any = None,
             lo, hi = qa - before, qb + after  # enhanced rows needed: lo..hi-1
             nxt = bufs[i % 2]
             keep = max(0, cur_hi - lo)
-            nxt[:keep] = cur[lo - cur_lo:cur_hi - cur_lo]
+            nxt[:keep] = cur[lo - cur_lo : cur_hi - cur_lo]
             if lo + keep < hi:
                 if lazy:
                     with stage("difference"):
-                        rows = difference[lo + keep:hi]
+                        rows = difference[lo + keep : hi]
                 else:
-                    rows = difference[lo + keep:hi]
+                    rows = difference[lo + keep : hi]
                 with stage("enhance"):
-                    target = nxt[keep:hi - lo, pad_lo:pad_lo + n_ref]
-                    _parallel(pool, threads, len(rows), lambda a, b, rows=rows, target=target: enhance(
-                        rows[a:b], opts["R"], opts["enhance_window"], out=target[a:b]))
+                    target = nxt[keep : hi - lo, pad_lo : pad_lo + n_ref]
+                    _parallel(
+                        pool,
+                        threads,
+                        len(rows),
+                        lambda a, b, rows=rows, target=target: enhance(
+                            rows[a:b], opts["R"], opts["enhance_window"], out=target[a:b]
+                        ),
+                    )
                     gmin = min(gmin, float(target.min()))
             cur, cur_lo, cur_hi = nxt, lo, hi
             with stage("search"):
-                raw = raw_buf[:qb - qa]
+                raw = raw_buf[: qb - qa]
                 _search(cur, trie, dq + before, raw, pad_lo, pool, threads)
                 _select(raw, qa, opts, best, best_raw, second_raw, topk)
                 if scores is not None:
@@ -175,8 +182,7 @@ def _parallel(pool: ThreadPoolExecutor, threads: int, n: int, work: Callable[[in
     list(pool.map(work, edges[:-1], edges[1:]))
 
 
-def enhance(rows: np.ndarray, R: int, window: str = "inclusive",
-            out: np.ndarray | None = None) -> np.ndarray:
+def enhance(rows: np.ndarray, R: int, window: str = "inclusive", out: np.ndarray | None = None) -> np.ndarray:
     """Local contrast enhancement of difference rows (queries x references) along references."""
     rows = np.asarray(rows)
     if not np.isfinite(rows).all():
@@ -194,18 +200,18 @@ def enhance(rows: np.ndarray, R: int, window: str = "inclusive",
     inv_count, inv_dof = 1.0 / count, 1.0 / np.maximum(count - 1, 1)
     chunk = max(1, 2**20 // (8 * (n + w)))  # about 1 MB per float64 array: stays in cache
     for s in range(0, rows.shape[0], chunk):
-        x = rows[s:s + chunk].astype(np.float64)
+        x = rows[s : s + chunk].astype(np.float64)
         x -= x[:, :1]  # a constant row becomes exactly 0
         # c[:, t] = sum of x[:, :clip(t - a, 0, n)], so window sums are c[:, i + w] - c[:, i]
         c1 = np.zeros((len(x), n + w))
-        np.cumsum(x, axis=1, out=c1[:, a + 1:a + 1 + n])
-        c1[:, a + 1 + n:] = c1[:, a + n:a + n + 1]
+        np.cumsum(x, axis=1, out=c1[:, a + 1 : a + 1 + n])
+        c1[:, a + 1 + n :] = c1[:, a + n : a + n + 1]
         c2 = np.zeros_like(c1)
-        np.cumsum(x * x, axis=1, out=c2[:, a + 1:a + 1 + n])
-        c2[:, a + 1 + n:] = c2[:, a + n:a + n + 1]
-        s1 = c1[:, w:w + n] - c1[:, :n]
+        np.cumsum(x * x, axis=1, out=c2[:, a + 1 : a + 1 + n])
+        c2[:, a + 1 + n :] = c2[:, a + n : a + n + 1]
+        s1 = c1[:, w : w + n] - c1[:, :n]
         mean = s1 * inv_count
-        var = c2[:, w:w + n] - c2[:, :n]
+        var = c2[:, w : w + n] - c2[:, :n]
         var -= s1 * mean
         var *= inv_dof
         # windows without spread (relative to the whole row) give 0, as if std were infinite
@@ -213,7 +219,7 @@ def enhance(rows: np.ndarray, R: int, window: str = "inclusive",
         var = np.where(var > 1e-12 * spread, var, np.inf)
         x -= mean
         x /= np.sqrt(var)
-        out[s:s + chunk] = x
+        out[s : s + chunk] = x
     return out
 
 
@@ -224,8 +230,15 @@ def _trie(dr: np.ndarray, k: int = 0) -> list:
     return [(int(off), _trie(dr[dr[:, k] == off], k + 1)) for off in np.unique(dr[:, k])]
 
 
-def _search(buf: np.ndarray, trie: list, rows: np.ndarray, out: np.ndarray, pad_lo: int,
-            pool: ThreadPoolExecutor, threads: int) -> None:
+def _search(
+    buf: np.ndarray,
+    trie: list,
+    rows: np.ndarray,
+    out: np.ndarray,
+    pad_lo: int,
+    pool: ThreadPoolExecutor,
+    threads: int,
+) -> None:
     """``out`` = min over trajectories of the sums along them, shared prefixes added once.
 
     Works in tiles of about 256 KB per array so that every pass stays in cache."""
@@ -244,12 +257,21 @@ def _search(buf: np.ndarray, trie: list, rows: np.ndarray, out: np.ndarray, pad_
     _parallel(pool, threads, -(-n_out // tile_rows), band)
 
 
-def _walk(nodes: list, k: int, acc: np.ndarray | None, buf: np.ndarray, rows: np.ndarray,
-          n_rows: int, col0: int, n_cols: int, best: np.ndarray) -> None:
+def _walk(
+    nodes: list,
+    k: int,
+    acc: np.ndarray | None,
+    buf: np.ndarray,
+    rows: np.ndarray,
+    n_rows: int,
+    col0: int,
+    n_cols: int,
+    best: np.ndarray,
+) -> None:
     """Depth-first over the prefix tree (a plain function: a recursive closure would form a
     reference cycle that keeps each block's arrays alive until the garbage collector runs)."""
     for i, (off, children) in enumerate(nodes):
-        piece = buf[rows[k]:rows[k] + n_rows, col0 + off:col0 + off + n_cols]
+        piece = buf[rows[k] : rows[k] + n_rows, col0 + off : col0 + off + n_cols]
         if acc is None:
             nxt = piece.copy()
         elif i == len(nodes) - 1:
@@ -262,8 +284,15 @@ def _walk(nodes: list, k: int, acc: np.ndarray | None, buf: np.ndarray, rows: np
             np.minimum(best, nxt, out=best)
 
 
-def _select(raw: np.ndarray, qa: int, opts: dict, best: np.ndarray, best_raw: np.ndarray,
-            second_raw: np.ndarray, topk: np.ndarray) -> None:
+def _select(
+    raw: np.ndarray,
+    qa: int,
+    opts: dict,
+    best: np.ndarray,
+    best_raw: np.ndarray,
+    second_raw: np.ndarray,
+    topk: np.ndarray,
+) -> None:
     """Best, second-best outside the ratio window, and top-k of one block of sequence scores."""
     n, n_ref = raw.shape
     rows = np.arange(n)
@@ -302,7 +331,7 @@ def _smallest(raw: np.ndarray, k: int) -> np.ndarray:
     if n_chunks <= k + 1:
         cand = np.argpartition(raw, k - 1, axis=1)[:, :k] if k < m else np.tile(np.arange(m), (n, 1))
     else:
-        mins = raw[:, :n_chunks * size].reshape(n, n_chunks, size).min(axis=2)
+        mins = raw[:, : n_chunks * size].reshape(n, n_chunks, size).min(axis=2)
         chunks = np.argpartition(mins, k - 1, axis=1)[:, :k]
         cand = (chunks[:, :, None] * size + np.arange(size)).reshape(n, -1)
         tail = np.arange(n_chunks * size, m)
@@ -328,7 +357,7 @@ def _finish(best, best_raw, second_raw, topk, scores, gmin, n_terms, first, last
         scores += np.float32(shift)  # S = -(raw - shift)
         finite = np.isfinite(scores)
         finite[:first] = False
-        finite[last + 1:] = False
+        finite[last + 1 :] = False
         low = float(np.min(scores, where=finite, initial=np.inf))
         floor = low - 1.0 if np.isfinite(low) else -1.0
         np.copyto(scores, np.float32(floor), where=~finite)

@@ -104,8 +104,10 @@ def seqslam_options(**options: Any) -> dict[str, Any]:
     if opts["Rwindow"] < 0:
         raise UserError(f"seqslam: Rwindow must be >= 0, got {opts['Rwindow']}")
     if opts["block"] < 0 or opts["threads"] < 0:
-        raise UserError(f"seqslam: block and threads must be >= 0 (0 = automatic), "
-                        f"got block={opts['block']} threads={opts['threads']}")
+        raise UserError(
+            f"seqslam: block and threads must be >= 0 (0 = automatic), "
+            f"got block={opts['block']} threads={opts['threads']}"
+        )
     return opts
 
 

@@ -175,10 +175,21 @@ class TorchMethod(Method):
         from ..output import is_vprbench_npz, write_file_atomic  # here: output imports the runner
 
         arrays = {f"w_{k}": v for k, v in self.weights().items()}
-        meta = json.dumps({"written_by": "vprbench", "method": self.name, "kind": self.model_kind,
-                           "seed": self.seed, "config": self.config})
-        write_file_atomic(path, lambda fh: np.savez(fh, fna_index=self.fna_index, meta=np.array(meta), **arrays),
-                          recognise=is_vprbench_npz, what="save_model")
+        meta = json.dumps(
+            {
+                "written_by": "vprbench",
+                "method": self.name,
+                "kind": self.model_kind,
+                "seed": self.seed,
+                "config": self.config,
+            }
+        )
+        write_file_atomic(
+            path,
+            lambda fh: np.savez(fh, fna_index=self.fna_index, meta=np.array(meta), **arrays),
+            recognise=is_vprbench_npz,
+            what="save_model",
+        )
 
     def _load_file(self, path: str | Path) -> None:
         try:
@@ -187,15 +198,21 @@ class TorchMethod(Method):
                 self._fna_index = data["fna_index"]
                 self._loaded = {k[2:]: data[k] for k in data.files if k.startswith("w_")}
         except (OSError, KeyError, ValueError) as exc:
-            raise UserError(f"{self.name}: could not read model file {str(path)!r} ({exc}); "
-                            "give a file written with --set save_model=PATH") from None
+            raise UserError(
+                f"{self.name}: could not read model file {str(path)!r} ({exc}); "
+                "give a file written with --set save_model=PATH"
+            ) from None
         if meta.get("kind") != self.model_kind:
-            raise UserError(f"{self.name}: model file {str(path)!r} holds a {meta.get('method')!r} "
-                            "model; load it with that method")
+            raise UserError(
+                f"{self.name}: model file {str(path)!r} holds a {meta.get('method')!r} "
+                "model; load it with that method"
+            )
         differ = [k for k in FNA_KEYS if meta["config"].get(k) != self.config[k]]
         if differ:
-            raise UserError(f"{self.name}: model file {str(path)!r} was trained with other "
-                            f"{', '.join(differ)}; use the file's values or train again")
+            raise UserError(
+                f"{self.name}: model file {str(path)!r} was trained with other "
+                f"{', '.join(differ)}; use the file's values or train again"
+            )
 
     def after_fit(self) -> None:
         if self.opts.save_model:
@@ -208,8 +225,10 @@ class TorchMethod(Method):
         self.fna_index  # noqa: B018 (reads the file)
         out_rows = self._loaded[self.output_weight_key].shape[0]
         if out_rows != n_ref:
-            raise UserError(f"{self.name}: the model in {self.opts.load_model!r} knows {out_rows} "
-                            f"places, the reference has {n_ref}; train on this reference instead")
+            raise UserError(
+                f"{self.name}: the model in {self.opts.load_model!r} knows {out_rows} "
+                f"places, the reference has {n_ref}; train on this reference instead"
+            )
         return self._loaded
 
     def weights(self) -> dict[str, np.ndarray]:
@@ -248,5 +267,10 @@ class FlyNetSoftmax(TorchMethod):
 
     def model_size(self, n_ref: int) -> dict[str, int]:
         n = self.opts.fna_units
-        return {"params": n * n_ref, "layers": 2, "neurons": n + n_ref,
-                "trainable_params": n * n_ref, "fixed_params": 0}
+        return {
+            "params": n * n_ref,
+            "layers": 2,
+            "neurons": n + n_ref,
+            "trainable_params": n * n_ref,
+            "fixed_params": 0,
+        }

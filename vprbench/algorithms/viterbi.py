@@ -26,8 +26,9 @@ from vprbench.options import Option
 #: the search's options, with the defaults of the authors' code (MPF's ``methods/mpf.py``)
 SEQUENCE_OPTIONS: dict[str, Option] = {
     "max_seq_length": Option(20, "longest sequence of recent queries searched", low=1, high=1000),
-    "min_seq_length": Option(5, "shortest sequence; matching starts once this many queries are seen",
-                             low=1, high=1000),
+    "min_seq_length": Option(
+        5, "shortest sequence; matching starts once this many queries are seen", low=1, high=1000
+    ),
     "min_velocity": Option(0, "fewest references moved per query by a free transition", low=0, high=1000),
     "max_velocity": Option(5, "most references moved per query by a free transition", low=0, high=1000),
     "t_off": Option(0.001, "probability of any other transition", low=1e-12, high=1.0),
@@ -36,15 +37,24 @@ SEQUENCE_OPTIONS: dict[str, Option] = {
 }
 
 
-def check_sequence_options(owner: str, max_seq_length: int, min_seq_length: int, min_velocity: int,
-                           max_velocity: int, t_off: float, **_: object) -> None:
+def check_sequence_options(
+    owner: str,
+    max_seq_length: int,
+    min_seq_length: int,
+    min_velocity: int,
+    max_velocity: int,
+    t_off: float,
+    **_: object,
+) -> None:
     """A :class:`UserError` unless the lengths and velocities are ordered and ``0 < t_off < 1``."""
     if not 1 <= min_seq_length <= max_seq_length:
-        raise UserError(f"{owner}: need 1 <= min_seq_length <= max_seq_length, got {min_seq_length} "
-                        f"and {max_seq_length}")
+        raise UserError(
+            f"{owner}: need 1 <= min_seq_length <= max_seq_length, got {min_seq_length} and {max_seq_length}"
+        )
     if not 0 <= min_velocity <= max_velocity:
-        raise UserError(f"{owner}: need 0 <= min_velocity <= max_velocity, got {min_velocity} and "
-                        f"{max_velocity}")
+        raise UserError(
+            f"{owner}: need 0 <= min_velocity <= max_velocity, got {min_velocity} and {max_velocity}"
+        )
     if not 0 < t_off < 1:
         raise UserError(f"{owner}: need 0 < t_off < 1, got {t_off}")
 
@@ -68,23 +78,31 @@ def ratio_outside(values: np.ndarray, centre: np.ndarray, rwindow: int) -> np.nd
     return np.where(np.isfinite(second) & (second != 0) & np.isfinite(ratio), ratio, 1.0)
 
 
-def sequence_lengths(frame_quality: np.ndarray, queries: np.ndarray, min_seq_length: int,
-                     max_seq_length: int, Qt: float) -> np.ndarray:
+def sequence_lengths(
+    frame_quality: np.ndarray, queries: np.ndarray, min_seq_length: int, max_seq_length: int, Qt: float
+) -> np.ndarray:
     """Per query, its sequence length: the frames before the most negative quality step are dropped
     if that step is at least ``Qt``, keeping at least ``min_seq_length`` frames."""
     lengths = np.empty(len(queries), dtype=np.int64)
     for i, q in enumerate(queries):
         tau = min(q + 1, max_seq_length)
-        steps = np.diff(frame_quality[q - tau + 1:q + 1])[:tau - min_seq_length]
+        steps = np.diff(frame_quality[q - tau + 1 : q + 1])[: tau - min_seq_length]
         start = int(steps.argmin()) + 1 if steps.size and abs(steps.min()) >= Qt else 0
         lengths[i] = tau - start
     return lengths
 
 
-def sequence_search(fused: np.ndarray, rwindow: int, max_seq_length: int = 20, min_seq_length: int = 5,
-                    min_velocity: int = 0, max_velocity: int = 5, t_off: float = 0.001, Qt: float = 0.1,
-                    wait_full_window: bool = False
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def sequence_search(
+    fused: np.ndarray,
+    rwindow: int,
+    max_seq_length: int = 20,
+    min_seq_length: int = 5,
+    min_velocity: int = 0,
+    max_velocity: int = 5,
+    t_off: float = 0.001,
+    Qt: float = 0.1,
+    wait_full_window: bool = False,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Per query: the Viterbi path over its recent frames of the fused log-observations
     (n_query, n_ref); returns S, best, quality and valid (queries before :func:`first_query` keep
     their fused row, their argmax, quality 1 and valid False)."""
@@ -97,7 +115,7 @@ def sequence_search(fused: np.ndarray, rwindow: int, max_seq_length: int = 20, m
     lengths = sequence_lengths(frame_q, queries, min_seq_length, max_seq_length, Qt)
     block = max(1, int(2e7 // max(1, n_ref * max_seq_length)))
     for lo in range(0, len(queries), block):
-        qs, ls = queries[lo:lo + block], lengths[lo:lo + block]
+        qs, ls = queries[lo : lo + block], lengths[lo : lo + block]
         s_rows, b, qual = banded_viterbi(fused, qs, ls, rwindow, min_velocity, max_velocity, t_off)
         scores[qs], best[qs], quality[qs] = s_rows, b, qual
     valid = np.zeros(n_query, dtype=bool)
@@ -105,9 +123,15 @@ def sequence_search(fused: np.ndarray, rwindow: int, max_seq_length: int = 20, m
     return scores, best, quality, valid
 
 
-def banded_viterbi(fused: np.ndarray, queries: np.ndarray, lengths: np.ndarray, rwindow: int,
-                   min_velocity: int, max_velocity: int, t_off: float
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def banded_viterbi(
+    fused: np.ndarray,
+    queries: np.ndarray,
+    lengths: np.ndarray,
+    rwindow: int,
+    min_velocity: int,
+    max_velocity: int,
+    t_off: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Banded log-domain Viterbi for a block of queries, aligned on their last frame.
 
     Returns per query the final log-probabilities (n_ref), the best last state and the path
@@ -135,7 +159,7 @@ def banded_viterbi(fused: np.ndarray, queries: np.ndarray, lengths: np.ndarray, 
             if d >= n_ref:
                 continue
             cand = np.full(prev.shape, -np.inf)
-            cand[:, d:] = prev[:, :n_ref - d]
+            cand[:, d:] = prev[:, : n_ref - d]
             better = cand > band
             band = np.where(better, cand, band)
             band_arg = np.where(better, cols - d, band_arg)

@@ -11,5 +11,13 @@
 from .engine import SweepOptions, SweepOutcome, run_sweep
 from .spec import Cell, Spec, load_spec, parse_seeds, parse_spec
 
-__all__ = ["Cell", "Spec", "SweepOptions", "SweepOutcome", "load_spec", "parse_seeds", "parse_spec",
-           "run_sweep"]
+__all__ = [
+    "Cell",
+    "Spec",
+    "SweepOptions",
+    "SweepOutcome",
+    "load_spec",
+    "parse_seeds",
+    "parse_spec",
+    "run_sweep",
+]

@@ -29,15 +29,18 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
     try:
         from distributed import Client, LocalCluster
     except ImportError:  # pragma: no cover - a dependency
-        raise UserError("--workers and --scheduler need dask distributed: "
-                        "pip install 'distributed'") from None
+        raise UserError(
+            "--workers and --scheduler need dask distributed: pip install 'distributed'"
+        ) from None
     cluster = None
     if scheduler:
         try:
             client = Client(scheduler, timeout="30s")
         except (OSError, TimeoutError) as exc:
-            raise UserError(f"could not reach the Dask scheduler at {scheduler!r} ({exc}); start one with "
-                            "`dask scheduler` and workers with `dask worker ADDRESS`") from None
+            raise UserError(
+                f"could not reach the Dask scheduler at {scheduler!r} ({exc}); start one with "
+                "`dask scheduler` and workers with `dask worker ADDRESS`"
+            ) from None
     else:
         threads = max(1, cpu_count() // max(1, workers or 1))
         # no statistical profiler in the workers: it samples the running cell every 10 ms, time a
@@ -46,11 +49,20 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
         # nor MALLOC_TRIM_THRESHOLD_, which slows allocation-heavy cells (see worker.relax_malloc_trim)
         import dask
 
-        spawn_env = {k: v for k, v in (dask.config.get("distributed.nanny.pre-spawn-environ") or {}).items()
-                     if k != "MALLOC_TRIM_THRESHOLD_"}
+        spawn_env = {
+            k: v
+            for k, v in (dask.config.get("distributed.nanny.pre-spawn-environ") or {}).items()
+            if k != "MALLOC_TRIM_THRESHOLD_"
+        }
         with dask.config.set({"distributed.nanny.pre-spawn-environ": spawn_env}):
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.ERROR, env=env)
+            cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+                env=env,
+            )
         client = Client(cluster)
     try:
         yield client
@@ -67,8 +79,9 @@ def worker_layout(client: Any, wait_s: float = 30.0) -> tuple[int, dict[str, int
     try:
         client.wait_for_workers(1, timeout=wait_s)
     except TimeoutError:
-        raise UserError("the Dask cluster has no workers; start some with "
-                        "`dask worker SCHEDULER_ADDRESS`") from None
+        raise UserError(
+            "the Dask cluster has no workers; start some with `dask worker SCHEDULER_ADDRESS`"
+        ) from None
     info = client.scheduler_info(n_workers=-1) if _takes_n_workers(client) else client.scheduler_info()
     workers = info.get("workers", {})
     per_host: dict[str, int] = {}
@@ -107,8 +120,11 @@ def run_on_dask(client: Any, tasks: list[tuple[Any, dict]], on_done: Callable[[A
             try:
                 outcome = future.result()
             except Exception as exc:  # the worker, not the method, failed
-                outcome = {"key": cell.key, "status": "failed",
-                           "error": f"the Dask worker failed: {type(exc).__name__}: {exc}"}
+                outcome = {
+                    "key": cell.key,
+                    "status": "failed",
+                    "error": f"the Dask worker failed: {type(exc).__name__}: {exc}",
+                }
             future.release()
             on_done(cell, outcome)
     finally:

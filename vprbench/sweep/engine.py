@@ -51,6 +51,7 @@ class SweepOutcome:
 
 # ---- memory -------------------------------------------------------------------------------------
 
+
 def mem_available() -> int | None:
     """MemAvailable from /proc/meminfo in bytes (None where unknown)."""
     try:
@@ -84,8 +85,9 @@ def _gb(n: float) -> str:
     return f"{n / 2**30:.1f} GiB"
 
 
-def check_memory(cells: list[Cell], sizes: dict[str, tuple[int, int]], concurrent: int,
-                 limit: int | None, what: str) -> None:
+def check_memory(
+    cells: list[Cell], sizes: dict[str, tuple[int, int]], concurrent: int, limit: int | None, what: str
+) -> None:
     """Refuse (one line) a cell that cannot fit in ``limit`` bytes, or ``concurrent`` cells at once."""
     if limit is None:
         return
@@ -101,12 +103,16 @@ def check_memory(cells: list[Cell], sizes: dict[str, tuple[int, int]], concurren
     if need and need[0][0] > limit:
         size, cell = need[0]
         n_ref, n_query = sizes[cell.pair.name]
-        raise UserError(f"cell {cell.describe()} needs about {_gb(size)} of memory ({n_query} queries x "
-                        f"{n_ref} references), but {what} has {_gb(limit)}; use a smaller pair")
-    together = sum(size for size, _ in need[:max(1, concurrent)])
+        raise UserError(
+            f"cell {cell.describe()} needs about {_gb(size)} of memory ({n_query} queries x "
+            f"{n_ref} references), but {what} has {_gb(limit)}; use a smaller pair"
+        )
+    together = sum(size for size, _ in need[: max(1, concurrent)])
     if concurrent > 1 and together > limit:
-        raise UserError(f"{concurrent} cells at once need about {_gb(together)} of memory, but {what} has "
-                        f"{_gb(limit)}; use fewer --workers")
+        raise UserError(
+            f"{concurrent} cells at once need about {_gb(together)} of memory, but {what} has "
+            f"{_gb(limit)}; use fewer --workers"
+        )
 
 
 def quick_sizes(spec: Spec) -> dict[str, tuple[int, int]]:
@@ -126,11 +132,15 @@ def resolve_sizes(spec: Spec) -> dict[str, tuple[int, int]]:
     """(n_ref, n_query) of every pair, resolving it here (also checks the pairs up front)."""
     from .worker import resolved_pair
 
-    return {pair.name: (len(p.reference), len(p.query))
-            for pair in spec.pairs for p in [resolved_pair(pair.resolve_args())]}
+    return {
+        pair.name: (len(p.reference), len(p.query))
+        for pair in spec.pairs
+        for p in [resolved_pair(pair.resolve_args())]
+    }
 
 
 # ---- progress -----------------------------------------------------------------------------------
+
 
 class Progress:
     """A rich bar over the cells with done / skipped / failed counts and an ETA on a terminal;
@@ -151,10 +161,17 @@ class Progress:
 
             from ..terminal import make_console
 
-            self.bar = Bar(TextColumn("sweep"), BarColumn(), MofNCompleteColumn(),
-                           TextColumn("{task.fields[counts]}"), TimeElapsedColumn(),
-                           TextColumn("ETA"), TimeRemainingColumn(), console=make_console(stderr=True),
-                           transient=True)
+            self.bar = Bar(
+                TextColumn("sweep"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("{task.fields[counts]}"),
+                TimeElapsedColumn(),
+                TextColumn("ETA"),
+                TimeRemainingColumn(),
+                console=make_console(stderr=True),
+                transient=True,
+            )
             self.task = self.bar.add_task("sweep", total=total, completed=skipped, counts=self._text())
             self.bar.start()
         self.enabled = enabled
@@ -171,8 +188,12 @@ class Progress:
             self.bar.update(self.task, advance=1, counts=self._text())
         elif self.enabled:
             extra = f": {outcome.get('error', '')}" if status == "failed" else ""
-            print(f"[{self.n}/{self.total}] {status:6} {cell.describe()} "
-                  f"({outcome.get('elapsed_s', 0):.1f} s){extra}", file=sys.stderr, flush=True)
+            print(
+                f"[{self.n}/{self.total}] {status:6} {cell.describe()} "
+                f"({outcome.get('elapsed_s', 0):.1f} s){extra}",
+                file=sys.stderr,
+                flush=True,
+            )
 
     def close(self) -> None:
         if self.bar is not None:
@@ -181,16 +202,31 @@ class Progress:
 
 # ---- running ------------------------------------------------------------------------------------
 
+
 def make_task(cell: Cell, spec: Spec, parallel: dict, workers_by_host: dict[str, int]) -> dict:
     """The plain dict :func:`~vprbench.sweep.worker.run_cell` takes."""
-    return {"key": cell.key, "method": cell.method.name, "config": cell.method.config,
-            "pair": cell.pair.resolve_args(), "pair_name": cell.pair.name, "seed": cell.run_seed,
-            "seeded": cell.method.seeded, "repeats": cell.repeats, "warmup": cell.warmup,
-            "cache": spec.cache, "parallel": parallel, "workers_by_host": workers_by_host}
+    return {
+        "key": cell.key,
+        "method": cell.method.name,
+        "config": cell.method.config,
+        "pair": cell.pair.resolve_args(),
+        "pair_name": cell.pair.name,
+        "seed": cell.run_seed,
+        "seeded": cell.method.seeded,
+        "repeats": cell.repeats,
+        "warmup": cell.warmup,
+        "cache": spec.cache,
+        "parallel": parallel,
+        "workers_by_host": workers_by_host,
+    }
 
 
-def run_sweep(spec: Spec, out: str | Path, opts: SweepOptions,
-              before_run: Callable[[SweepOutcome, int], None] | None = None) -> SweepOutcome:
+def run_sweep(
+    spec: Spec,
+    out: str | Path,
+    opts: SweepOptions,
+    before_run: Callable[[SweepOutcome, int], None] | None = None,
+) -> SweepOutcome:
     """Run the cells of ``spec`` that are not complete in ``out``; write the tables and reports."""
     from .report import write_reports
     from .worker import run_cell
@@ -204,8 +240,9 @@ def run_sweep(spec: Spec, out: str | Path, opts: SweepOptions,
     local_workers = opts.workers or 1
     if opts.scheduler is None:  # refuse what cannot fit before building anything big
         quick = quick_sizes(spec)
-        check_memory([c for c in cells if c.pair.name in quick], quick, local_workers, mem_available(),
-                     "this machine")
+        check_memory(
+            [c for c in cells if c.pair.name in quick], quick, local_workers, mem_available(), "this machine"
+        )
     sizes = resolve_sizes(spec)
     if opts.scheduler is None:
         check_memory(cells, sizes, local_workers, mem_available(), "this machine")
@@ -243,8 +280,11 @@ def run_sweep(spec: Spec, out: str | Path, opts: SweepOptions,
                     n_workers, per_host, limits = worker_layout(client)
                     if opts.scheduler and limits:
                         check_memory(todo, sizes, 1, max(limits), "the largest Dask worker")
-                    outcome.parallel = {"workers": n_workers, "scheduler": opts.scheduler or "local",
-                                        "workers_by_host": per_host}
+                    outcome.parallel = {
+                        "workers": n_workers,
+                        "scheduler": opts.scheduler or "local",
+                        "workers_by_host": per_host,
+                    }
                     parallel = {"workers": n_workers, "scheduler": opts.scheduler or "local"}
                     run_on_dask(client, [(c, make_task(c, spec, parallel, per_host)) for c in todo], on_done)
             else:
@@ -271,9 +311,25 @@ def write_plan(store: Store, spec: Spec, cells: list[Cell], opts: SweepOptions) 
     from .. import __version__
     from ..schema import SCHEMA_VERSION
 
-    plan = {"schema_version": SCHEMA_VERSION, "vprbench": __version__, "name": spec.name,
-            "spec_file": spec.source, "command": opts.command, "spec": spec.raw, "seeds": spec.seeds,
-            "repeats": spec.repeats, "warmup": spec.warmup,
-            "cells": [{"key": c.key, "folder": c.folder_name, "method": c.method.label, "pair": c.pair.name,
-                       "seed": c.seed} for c in cells]}
+    plan = {
+        "schema_version": SCHEMA_VERSION,
+        "vprbench": __version__,
+        "name": spec.name,
+        "spec_file": spec.source,
+        "command": opts.command,
+        "spec": spec.raw,
+        "seeds": spec.seeds,
+        "repeats": spec.repeats,
+        "warmup": spec.warmup,
+        "cells": [
+            {
+                "key": c.key,
+                "folder": c.folder_name,
+                "method": c.method.label,
+                "pair": c.pair.name,
+                "seed": c.seed,
+            }
+            for c in cells
+        ],
+    }
     store.write_text("sweep.json", json.dumps(plan, indent=2, default=str) + "\n")

@@ -19,8 +19,12 @@ from .spec import Cell
 from .store import Store, iter_planned
 
 #: (metric, heading) of the report's pivot tables
-SECTIONS = (("auc_pr", "auc_pr"), ("recall_at_1", "recall@1"),
-            ("recall_at_100_precision", "recall@100% precision"), ("per_query_s", "seconds per query"))
+SECTIONS = (
+    ("auc_pr", "auc_pr"),
+    ("recall_at_1", "recall@1"),
+    ("recall_at_100_precision", "recall@100% precision"),
+    ("per_query_s", "seconds per query"),
+)
 PARALLEL_MARK = "‡"
 
 
@@ -32,8 +36,11 @@ def _num(v: float) -> str:
 
 def spread(row: Any, ci: bool = True) -> str:
     """``mean ± sd [min, max]`` of a summary row (its value alone for one cell), + bootstrap."""
-    text = _num(row["mean"]) if row["n"] <= 1 else \
-        f"{_num(row['mean'])} ± {_num(row['sd'])} [{_num(row['min'])}, {_num(row['max'])}]"
+    text = (
+        _num(row["mean"])
+        if row["n"] <= 1
+        else f"{_num(row['mean'])} ± {_num(row['sd'])} [{_num(row['min'])}, {_num(row['max'])}]"
+    )
     lo, hi = row.get("boot_low"), row.get("boot_high")
     if ci and lo is not None and not (isinstance(lo, float) and math.isnan(lo)):
         text += f" (95% CI {_num(lo)}–{_num(hi)})"
@@ -59,9 +66,12 @@ def markdown_report(summary: pd.DataFrame, failed: list[dict], title: str, intro
         if (summary["metric"] == metric).any():
             parts += [f"## {heading}", "", pivot_markdown(summary, metric, methods, pairs)]
     if bool(summary["timing_parallel"].any()):
-        parts += [f"{PARALLEL_MARK} timed while several cells ran at once on the same machine(s): "
-                  "these timings compete for cores and memory bandwidth; compare them with "
-                  "sequential timings only with care.", ""]
+        parts += [
+            f"{PARALLEL_MARK} timed while several cells ran at once on the same machine(s): "
+            "these timings compete for cores and memory bandwidth; compare them with "
+            "sequential timings only with care.",
+            "",
+        ]
     if failed:
         parts += ["## failed cells", "", "| method | pair | seed | error |", "|---|---|---|---|"]
         for f in failed:
@@ -86,38 +96,62 @@ def write_reports(store: Store, spec: Any, cells: list[Cell], opts: Any) -> tupl
             rows.extend(cell_rows(cell, folder, marker))
             done.append((cell, folder, marker))
         else:
-            failed.append({"key": cell.key, "cell": folder.name, "method_label": cell.method.label,
-                           "pair": cell.pair.name, "seed": cell.seed, "error": marker.get("error")})
+            failed.append(
+                {
+                    "key": cell.key,
+                    "cell": folder.name,
+                    "method_label": cell.method.label,
+                    "pair": cell.pair.name,
+                    "seed": cell.seed,
+                    "error": marker.get("error"),
+                }
+            )
     boot = {}
     if opts.bootstrap:
         boot_rows, boot = bootstrap_rows(done, opts.bootstrap)
         rows.extend(boot_rows)
     results = results_table(rows)
     write_results(results, store)
-    store.write_text("failed.csv", pd.DataFrame(
-        failed, columns=["key", "cell", "method_label", "pair", "seed", "error"]).to_csv(index=False))
+    store.write_text(
+        "failed.csv",
+        pd.DataFrame(failed, columns=["key", "cell", "method_label", "pair", "seed", "error"]).to_csv(
+            index=False
+        ),
+    )
     summary = summary_table(results[~results["metric"].str.contains("_boot_")], boot)
     store.write_text("summary.csv", summary.to_csv(index=False))
     workers = sorted({int(w) for w in results["parallel_workers"].dropna()}) if not results.empty else []
     n_missing = len(cells) - len(done) - len(failed)
-    intro = [f"Sweep `{spec.name}` from `{spec.source or 'compare'}`: {len(cells)} cells "
-             f"({len(spec.methods)} method variant(s) × {len(spec.pairs)} pair(s) × seeds "
-             f"{', '.join(map(str, spec.seeds))}; unseeded methods once per pair), {len(done)} complete, "
-             f"{len(failed)} failed" + (f", {n_missing} not run" if n_missing else "") + ".",
-             f"Each cell: {spec.repeats} timed repeat(s) after {spec.warmup} warm-up. Cells as "
-             "`mean ± sd [min, max]` over seeds (sd with n - 1); a single value where there is one cell."]
+    intro = [
+        f"Sweep `{spec.name}` from `{spec.source or 'compare'}`: {len(cells)} cells "
+        f"({len(spec.methods)} method variant(s) × {len(spec.pairs)} pair(s) × seeds "
+        f"{', '.join(map(str, spec.seeds))}; unseeded methods once per pair), {len(done)} complete, "
+        f"{len(failed)} failed" + (f", {n_missing} not run" if n_missing else "") + ".",
+        f"Each cell: {spec.repeats} timed repeat(s) after {spec.warmup} warm-up. Cells as "
+        "`mean ± sd [min, max]` over seeds (sd with n - 1); a single value where there is one cell.",
+    ]
     if opts.bootstrap:
-        intro.append(f"95% CI: percentile bootstrap of the seed mean, {opts.bootstrap} resamples of the "
-                     "queries (the same resample for every seed).")
+        intro.append(
+            f"95% CI: percentile bootstrap of the seed mean, {opts.bootstrap} resamples of the "
+            "queries (the same resample for every seed)."
+        )
     if workers and max(workers) > 1:
         intro.append(f"Cells ran on Dask with {', '.join(map(str, workers))} worker(s) at once.")
     if opts.command:
         intro += ["", "```sh", opts.command, "```"]
     store.write_text("report.md", markdown_report(summary, failed, f"vprbench sweep: {spec.name}", intro))
-    doc = report_document("sweep", opts.command, {"summary": json.loads(summary.to_json(orient="records")),
-                                                  "failed": failed, "cells": len(cells),
-                                                  "complete": len(done)},
-                          machine=_machine(workers), notes=intro[:3])
+    doc = report_document(
+        "sweep",
+        opts.command,
+        {
+            "summary": json.loads(summary.to_json(orient="records")),
+            "failed": failed,
+            "cells": len(cells),
+            "complete": len(done),
+        },
+        machine=_machine(workers),
+        notes=intro[:3],
+    )
     store.write_text("report.json", json.dumps(doc, indent=2) + "\n")
     return results, summary
 
@@ -126,8 +160,10 @@ def _machine(workers: list[int]) -> dict:
     from ..provenance import provenance
 
     p = provenance()
-    return {k: p.get(k) for k in ("cpu", "cpu_count", "platform", "python", "torch", "numpy", "vprbench",
-                                  "git_commit")} | {"parallel_workers": workers}
+    return {
+        k: p.get(k)
+        for k in ("cpu", "cpu_count", "platform", "python", "torch", "numpy", "vprbench", "git_commit")
+    } | {"parallel_workers": workers}
 
 
 def terminal_table(summary: pd.DataFrame, title: str):
@@ -136,8 +172,12 @@ def terminal_table(summary: pd.DataFrame, title: str):
     from rich.table import Table
 
     table = Table(title=escape(title), title_style="bold")
-    cols = [("auc_pr", "AUC-PR"), ("recall_at_1", "R@1"), ("recall_at_100_precision", "R@100%P"),
-            ("per_query_s", "s/query")]
+    cols = [
+        ("auc_pr", "AUC-PR"),
+        ("recall_at_1", "R@1"),
+        ("recall_at_100_precision", "R@100%P"),
+        ("per_query_s", "s/query"),
+    ]
     for head in ("method", "pair", "n"):
         table.add_column(head, justify="right" if head == "n" else "left", overflow="fold")
     parallel = bool(summary[summary["metric"] == "per_query_s"]["timing_parallel"].any())
@@ -150,8 +190,10 @@ def terminal_table(summary: pd.DataFrame, title: str):
             if (method, pair, "auc_pr") not in index:
                 continue
             n = int(index[(method, pair, "auc_pr")]["n"])
-            values = [spread(index[(method, pair, m)], ci=n <= 1) if (method, pair, m) in index else "–"
-                      for m, _ in cols]
+            values = [
+                spread(index[(method, pair, m)], ci=n <= 1) if (method, pair, m) in index else "–"
+                for m, _ in cols
+            ]
             table.add_row(escape(method), escape(pair), str(n), *map(escape, values))
     return table
 
@@ -175,6 +217,10 @@ def render_sweep(folder: str | Path, fmt: str) -> str:
         failed_csv = folder / "failed.csv"
         failed = pd.read_csv(failed_csv).to_dict("records") if failed_csv.is_file() else []
         plan = json.loads((folder / "sweep.json").read_text())
-        return markdown_report(summary, failed, f"vprbench sweep: {plan.get('name', folder.name)}",
-                               [f"{len(plan.get('cells', []))} cells; from `{folder}`."])
+        return markdown_report(
+            summary,
+            failed,
+            f"vprbench sweep: {plan.get('name', folder.name)}",
+            [f"{len(plan.get('cells', []))} cells; from `{folder}`."],
+        )
     raise UserError(f"report format must be markdown, csv or json, got {fmt!r}")

@@ -50,8 +50,18 @@ from ..errors import UserError
 KEY_VERSION = 1
 SWEEP_KEYS = ("seeds", "seed", "repeats", "warmup", "cache", "device", "name")
 METHOD_KEYS = ("name", "options", "grid", "variants")
-PAIR_KEYS = ("name", "dataset", "root", "reference", "query", "tolerance", "ground_truth",
-             "clip_ground_truth", "options", "grid")
+PAIR_KEYS = (
+    "name",
+    "dataset",
+    "root",
+    "reference",
+    "query",
+    "tolerance",
+    "ground_truth",
+    "clip_ground_truth",
+    "options",
+    "grid",
+)
 
 
 @dataclass(frozen=True)
@@ -82,9 +92,16 @@ class PairSpec:
 
     def resolve_args(self) -> dict[str, Any]:
         """Keyword arguments of :func:`vprbench.pairing.resolve_pair`."""
-        return {"dataset_name": self.dataset, "root": self.root, "reference": self.reference,
-                "query": self.query, "tolerance": self.tolerance, "ground_truth": self.ground_truth,
-                "clip": self.clip_ground_truth, "dataset_overrides": dict(self.options)}
+        return {
+            "dataset_name": self.dataset,
+            "root": self.root,
+            "reference": self.reference,
+            "query": self.query,
+            "tolerance": self.tolerance,
+            "ground_truth": self.ground_truth,
+            "clip": self.clip_ground_truth,
+            "dataset_overrides": dict(self.options),
+        }
 
 
 @dataclass(frozen=True)
@@ -133,15 +150,23 @@ class Spec:
         out, seen = [], {}
         for method in self.methods:
             for pair in self.pairs:
-                for seed in (self.seeds if method.seeded else [None]):
-                    identity = {"v": KEY_VERSION, "method": method.name, "config": method.config,
-                                "pair": pair.resolved, "seed": seed, "repeats": self.repeats,
-                                "warmup": self.warmup}
+                for seed in self.seeds if method.seeded else [None]:
+                    identity = {
+                        "v": KEY_VERSION,
+                        "method": method.name,
+                        "config": method.config,
+                        "pair": pair.resolved,
+                        "seed": seed,
+                        "repeats": self.repeats,
+                        "warmup": self.warmup,
+                    }
                     key = cell_key(identity)
                     cell = Cell(method, pair, seed, self.repeats, self.warmup, key, identity)
                     if key in seen:
-                        raise UserError(f"cells {seen[key].describe()!r} and {cell.describe()!r} have the "
-                                        "same configuration; drop one of them from the spec")
+                        raise UserError(
+                            f"cells {seen[key].describe()!r} and {cell.describe()!r} have the "
+                            "same configuration; drop one of them from the spec"
+                        )
                     seen[key] = cell
                     out.append(cell)
         return out
@@ -187,7 +212,7 @@ def parse_seeds(value: Any) -> list[int]:
         if s not in seeds:
             seeds.append(s)
     if not seeds:
-        raise UserError("seeds: give at least one seed, e.g. seeds = \"0-4\"")
+        raise UserError('seeds: give at least one seed, e.g. seeds = "0-4"')
     return seeds
 
 
@@ -227,8 +252,10 @@ def method_variants(entry: dict, index: int, device: str | None) -> list[MethodV
     _check_keys(where, entry, METHOD_KEYS)
     name = entry.get("name")
     if not isinstance(name, str) or name not in list_methods():
-        raise UserError(f"{where}: name must be a registered method, got {name!r}; "
-                        f"choose one of: {', '.join(list_methods())}")
+        raise UserError(
+            f"{where}: name must be a registered method, got {name!r}; "
+            f"choose one of: {', '.join(list_methods())}"
+        )
     cls = method_class(name)
     out = []
     expanded = _expand(f"{where} ({name})", entry.get("options"), entry.get("grid"), entry.get("variants"))
@@ -237,8 +264,15 @@ def method_variants(entry: dict, index: int, device: str | None) -> list[MethodV
             options = {"device": device, **options}
         config = parse_options(f"method {name!r}", cls.options, options)
         cls(seed=0, **config)  # cross-option checks (check_config sets no state)
-        out.append(MethodVariant(name, options, config, config_name(name, config, cls.default_config),
-                                 bool(getattr(cls, "seeded", True))))
+        out.append(
+            MethodVariant(
+                name,
+                options,
+                config,
+                config_name(name, config, cls.default_config),
+                bool(getattr(cls, "seeded", True)),
+            )
+        )
     return out
 
 
@@ -266,8 +300,10 @@ def pair_specs(entry: dict, index: int, base: Path) -> list[PairSpec]:
     if dataset is None and not folders:
         dataset = DEFAULT_DATASET
     if dataset is not None and dataset not in list_datasets():
-        raise UserError(f"{where}: dataset must be a registered dataset, got {dataset!r}; "
-                        f"choose one of: {', '.join(list_datasets())}")
+        raise UserError(
+            f"{where}: dataset must be a registered dataset, got {dataset!r}; "
+            f"choose one of: {', '.join(list_datasets())}"
+        )
     tolerance = entry.get("tolerance")
     if tolerance is not None and (isinstance(tolerance, bool) or not isinstance(tolerance, (int, float))):
         raise UserError(f"{where}: tolerance must be a number, got {tolerance!r}")
@@ -295,12 +331,17 @@ def pair_specs(entry: dict, index: int, base: Path) -> list[PairSpec]:
             reference, query = ref or cls.default_reference, qry or cls.default_query
             tol = cls.default_tolerance if tolerance is None else tolerance
         # the key sees paths as the spec writes them, so moving a checkout keeps the keys
-        resolved = {"dataset": dataset, "root": entry.get("root"),
-                    "reference": entry.get("reference") if folders else reference,
-                    "query": entry.get("query") if folders else query,
-                    "tolerance": None if tol is None else float(tol),
-                    "ground_truth": entry.get("ground_truth"), "clip_ground_truth": clip,
-                    "options": full_own, "resampling": full_resampling}
+        resolved = {
+            "dataset": dataset,
+            "root": entry.get("root"),
+            "reference": entry.get("reference") if folders else reference,
+            "query": entry.get("query") if folders else query,
+            "tolerance": None if tol is None else float(tol),
+            "ground_truth": entry.get("ground_truth"),
+            "clip_ground_truth": clip,
+            "options": full_own,
+            "resampling": full_resampling,
+        }
         name = entry.get("name")
         if name is not None and not isinstance(name, str):
             raise UserError(f"{where}: name must be a string, got {name!r}")
@@ -352,8 +393,9 @@ def load_spec(path: str | Path) -> Spec:
 
     path = Path(path)
     if not path.is_file():
-        raise UserError(f"sweep spec {str(path)!r} does not exist; give a .toml file "
-                        "(see benchmarks/sweep_example.toml)")
+        raise UserError(
+            f"sweep spec {str(path)!r} does not exist; give a .toml file (see benchmarks/sweep_example.toml)"
+        )
     try:
         data = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:

@@ -76,10 +76,16 @@ class Store:
         """Create the folder, take the lock and remove stale temporary folders (returned)."""
         if self.root.exists() and not self.root.is_dir():
             raise UserError(f"output {str(self.root)!r} is a file; give a folder for the sweep")
-        if self.root.is_dir() and any(self.root.iterdir()) and not (self.root / "sweep.json").is_file() \
-                and not self.cells_dir.is_dir():
-            raise UserError(f"output folder {str(self.root)!r} holds other files and is not a sweep "
-                            "folder; choose an empty or new --output")
+        if (
+            self.root.is_dir()
+            and any(self.root.iterdir())
+            and not (self.root / "sweep.json").is_file()
+            and not self.cells_dir.is_dir()
+        ):
+            raise UserError(
+                f"output folder {str(self.root)!r} holds other files and is not a sweep "
+                "folder; choose an empty or new --output"
+            )
         self.cells_dir.mkdir(parents=True, exist_ok=True)
         self._lock_fh = open(self.root / ".lock", "a+")
         try:
@@ -87,12 +93,15 @@ class Store:
         except OSError:
             self._lock_fh.close()
             self._lock_fh = None
-            raise UserError(f"another sweep is writing to {str(self.root)!r}; wait for it to finish "
-                            "or choose another --output") from None
+            raise UserError(
+                f"another sweep is writing to {str(self.root)!r}; wait for it to finish "
+                "or choose another --output"
+            ) from None
         stale = []
         for path in list(self.cells_dir.iterdir()) + list(self.root.iterdir()):
-            if path.name.startswith(".") and (".tmp-" in path.name or ".old-" in path.name
-                                              or path.name.endswith(".tmp")):
+            if path.name.startswith(".") and (
+                ".tmp-" in path.name or ".old-" in path.name or path.name.endswith(".tmp")
+            ):
                 shutil.rmtree(path, ignore_errors=True) if path.is_dir() else path.unlink(missing_ok=True)
                 stale.append(path.name)
         return stale
@@ -136,8 +145,11 @@ class Store:
         or unmarked one with the same key)."""
         _atomic_write_text(tmp / MARKER, json.dumps(marker, indent=2, default=str) + "\n")
         final = self.cells_dir / cell.folder_name
-        old = [p for p in self.cells_dir.iterdir()
-               if not p.name.startswith(".") and p.name.rsplit("-", 1)[-1] == cell.key]
+        old = [
+            p
+            for p in self.cells_dir.iterdir()
+            if not p.name.startswith(".") and p.name.rsplit("-", 1)[-1] == cell.key
+        ]
         trash = None
         if old:
             trash = Path(tempfile.mkdtemp(prefix=f".{cell.key}.old-", dir=self.cells_dir))
@@ -185,14 +197,24 @@ def marker_for(cell: Cell, outcome: dict) -> dict:
     from ..schema import SCHEMA_VERSION
 
     marker = {
-        "schema_version": SCHEMA_VERSION, "vprbench": __version__, "key": cell.key,
+        "schema_version": SCHEMA_VERSION,
+        "vprbench": __version__,
+        "key": cell.key,
         "status": outcome.get("status", "failed"),
-        "method": {"name": cell.method.name, "label": cell.method.label, "options": cell.method.options,
-                   "seeded": cell.method.seeded},
+        "method": {
+            "name": cell.method.name,
+            "label": cell.method.label,
+            "options": cell.method.options,
+            "seeded": cell.method.seeded,
+        },
         "pair": {"name": cell.pair.name, **cell.pair.resolved},
-        "seed": cell.seed, "repeats": cell.repeats, "warmup": cell.warmup,
+        "seed": cell.seed,
+        "repeats": cell.repeats,
+        "warmup": cell.warmup,
         "parallel": outcome.get("parallel", {"workers": 1}),
-        "host": outcome.get("host"), "pid": outcome.get("pid"), "elapsed_s": outcome.get("elapsed_s"),
+        "host": outcome.get("host"),
+        "pid": outcome.get("pid"),
+        "elapsed_s": outcome.get("elapsed_s"),
         "finished": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "identity": cell.identity,
     }
@@ -203,8 +225,9 @@ def marker_for(cell: Cell, outcome: dict) -> dict:
     return marker
 
 
-def iter_planned(cells: list[Cell],
-                 markers: dict[str, tuple[Path, dict]]) -> Iterator[tuple[Cell, Path, dict]]:
+def iter_planned(
+    cells: list[Cell], markers: dict[str, tuple[Path, dict]]
+) -> Iterator[tuple[Cell, Path, dict]]:
     """The planned cells that have a marker, in plan order."""
     for cell in cells:
         if cell.key in markers:

@@ -18,14 +18,39 @@ import pandas as pd
 
 from .spec import Cell
 
-METRICS = ("auc_pr", "average_precision", "recall_at_1", "recall_at_5", "recall_at_10",
-           "recall_at_100_precision", "max_f1", "n_queries", "n_unmatched")
+METRICS = (
+    "auc_pr",
+    "average_precision",
+    "recall_at_1",
+    "recall_at_5",
+    "recall_at_10",
+    "recall_at_100_precision",
+    "max_f1",
+    "n_queries",
+    "n_unmatched",
+)
 TIMING = ("extract_s", "match_s", "per_query_s", "decode_s", "peak_rss_mb")
 MODEL = ("params", "layers", "neurons")
 BOOTSTRAPPED = ("auc_pr", "recall_at_1")
-RESULT_COLUMNS = ("key", "cell", "method", "method_label", "options", "dataset", "pair", "reference",
-                  "query", "seed", "seeded", "metric", "value", "parallel_workers", "timing_parallel",
-                  "vprbench_version", "schema_version")
+RESULT_COLUMNS = (
+    "key",
+    "cell",
+    "method",
+    "method_label",
+    "options",
+    "dataset",
+    "pair",
+    "reference",
+    "query",
+    "seed",
+    "seeded",
+    "metric",
+    "value",
+    "parallel_workers",
+    "timing_parallel",
+    "vprbench_version",
+    "schema_version",
+)
 
 
 def cell_rows(cell: Cell, folder: Path, marker: dict) -> list[dict[str, Any]]:
@@ -33,19 +58,35 @@ def cell_rows(cell: Cell, folder: Path, marker: dict) -> list[dict[str, Any]]:
     metrics = json.loads((folder / "metrics.json").read_text())
     timing, model = metrics.get("timing", {}), metrics.get("model", {})
     workers = int((marker.get("parallel") or {}).get("workers", 1))
-    base = {"key": cell.key, "cell": folder.name, "method": cell.method.name,
-            "method_label": cell.method.label, "options": json.dumps(cell.method.options, sort_keys=True),
-            "dataset": cell.pair.resolved["dataset"] or "folders", "pair": cell.pair.name,
-            "reference": cell.pair.resolved["reference"], "query": cell.pair.resolved["query"],
-            "seed": cell.seed, "seeded": cell.method.seeded, "parallel_workers": workers,
-            "vprbench_version": marker.get("vprbench"), "schema_version": marker.get("schema_version")}
+    base = {
+        "key": cell.key,
+        "cell": folder.name,
+        "method": cell.method.name,
+        "method_label": cell.method.label,
+        "options": json.dumps(cell.method.options, sort_keys=True),
+        "dataset": cell.pair.resolved["dataset"] or "folders",
+        "pair": cell.pair.name,
+        "reference": cell.pair.resolved["reference"],
+        "query": cell.pair.resolved["query"],
+        "seed": cell.seed,
+        "seeded": cell.method.seeded,
+        "parallel_workers": workers,
+        "vprbench_version": marker.get("vprbench"),
+        "schema_version": marker.get("schema_version"),
+    }
     rows = []
     parts = ((metrics, METRICS, False), (timing, TIMING, True), (model, MODEL, False))
     for group, names, parallel_marked in parts:
         for name in names:
             value = group.get(name)
-            rows.append({**base, "metric": name, "value": np.nan if value is None else float(value),
-                         "timing_parallel": bool(parallel_marked and workers > 1)})
+            rows.append(
+                {
+                    **base,
+                    "metric": name,
+                    "value": np.nan if value is None else float(value),
+                    "timing_parallel": bool(parallel_marked and workers > 1),
+                }
+            )
     return rows
 
 
@@ -68,8 +109,19 @@ def write_results(frame: pd.DataFrame, store) -> None:
 
 def summary_table(results: pd.DataFrame, boot: dict | None = None) -> pd.DataFrame:
     """mean, sd, min, max per (method_label, pair, metric) over the cells (seeds), in plan order."""
-    cols = ["method_label", "pair", "metric", "n", "mean", "sd", "min", "max", "boot_low", "boot_high",
-            "timing_parallel"]
+    cols = [
+        "method_label",
+        "pair",
+        "metric",
+        "n",
+        "mean",
+        "sd",
+        "min",
+        "max",
+        "boot_low",
+        "boot_high",
+        "timing_parallel",
+    ]
     if results.empty:
         return pd.DataFrame(columns=cols + ["schema_version"])
     grouped = results.groupby(["method_label", "pair", "metric"], sort=False)
@@ -88,6 +140,7 @@ def summary_table(results: pd.DataFrame, boot: dict | None = None) -> pd.DataFra
 
 
 # ---- bootstrap over queries --------------------------------------------------------------------
+
 
 def read_queries(folder: Path, marker: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Per query from matches.csv and the marker: correct, confidence, counted, in the PR curve."""
@@ -128,6 +181,7 @@ def bootstrap_group(cells: list[tuple], n_boot: int, seed: int) -> dict[str, dic
             idx = counted_idx[j]
             pick = shared if shared is not None else rng.integers(0, max(idx.size, 1), idx.size)
             values[b, j] = _metrics_of(correct, conf, in_curve, idx[pick])
+
     def interval(v: np.ndarray) -> tuple[float, float]:
         lo, hi = np.percentile(v, [2.5, 97.5])
         return float(lo), float(hi)
@@ -153,8 +207,9 @@ def bootstrap_rows(done: list[tuple[Cell, Path, dict]], n_boot: int) -> tuple[li
             base = cell_rows(cell, folder, marker)[0]
             for metric, (lo, hi) in intervals.items():
                 for suffix, value in (("boot_low", lo), ("boot_high", hi)):
-                    rows.append({**base, "metric": f"{metric}_{suffix}", "value": value,
-                                 "timing_parallel": False})
+                    rows.append(
+                        {**base, "metric": f"{metric}_{suffix}", "value": value, "timing_parallel": False}
+                    )
         for metric, interval in result["mean"].items():
             summary[(label, pair, metric)] = interval
     return rows, summary

@@ -21,8 +21,14 @@ from pathlib import Path
 from typing import Any
 
 #: environment variables that size the thread pools of BLAS, OpenMP and friends
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
-               "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+THREAD_VARS = (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "BLIS_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+)
 
 
 def cpu_count() -> int:
@@ -143,23 +149,38 @@ def run_cell(task: dict[str, Any], folder: str | None = None) -> dict[str, Any]:
         from ..runner import run_method
 
         pair = resolved_pair(task["pair"])
-        run = run_method(task["method"], task["config"], pair, seed=task["seed"], repeats=task["repeats"],
-                         warmup=task["warmup"], use_cache=task.get("cache", True))
+        run = run_method(
+            task["method"],
+            task["config"],
+            pair,
+            seed=task["seed"],
+            repeats=task["repeats"],
+            warmup=task["warmup"],
+            use_cache=task.get("cache", True),
+        )
         run.settings["parallel"] = parallel
         run.settings["sweep"] = {"key": task["key"], "pair": task["pair_name"], "seeded": task["seeded"]}
         run.timing["parallel_workers"] = parallel.get("workers", 1)
         if parallel.get("workers", 1) > 1:
-            run.timing["parallel_note"] = (f"timed while up to {parallel['workers']} cells ran at once "
-                                           f"({parallel.get('threads_per_worker', '?')} thread(s) each)")
+            run.timing["parallel_note"] = (
+                f"timed while up to {parallel['workers']} cells ran at once "
+                f"({parallel.get('threads_per_worker', '?')} thread(s) each)"
+            )
         gt = pair.ground_truth
         counted = np.asarray(gt.has_positive, dtype=bool)
         ignored = np.zeros_like(counted)
         if getattr(gt, "ignore", None) is not None:
             best = run.result.best
             ignored = counted & ~run.correct & gt.ignore.contains(np.arange(gt.n_query), best)
-        out.update(status="ok", label=run.method.label, pair_label=pair.label,
-                   metrics=run.metrics, timing={k: v for k, v in run.timing.items() if k != "stages"},
-                   not_counted=np.flatnonzero(~counted).tolist(), ignored=np.flatnonzero(ignored).tolist())
+        out.update(
+            status="ok",
+            label=run.method.label,
+            pair_label=pair.label,
+            metrics=run.metrics,
+            timing={k: v for k, v in run.timing.items() if k != "stages"},
+            not_counted=np.flatnonzero(~counted).tolist(),
+            ignored=np.flatnonzero(ignored).tolist(),
+        )
         if folder is not None:
             write_run_files(run, Path(folder))
         else:
@@ -169,7 +190,10 @@ def run_cell(task: dict[str, Any], folder: str | None = None) -> dict[str, Any]:
     except Exception as exc:  # a failing method is a result of the sweep, not its end
         from ..errors import UserError
 
-        out.update(status="failed", error=f"{type(exc).__name__}: {exc}" if not isinstance(exc, UserError)
-                   else str(exc), traceback=traceback.format_exc())
+        out.update(
+            status="failed",
+            error=f"{type(exc).__name__}: {exc}" if not isinstance(exc, UserError) else str(exc),
+            traceback=traceback.format_exc(),
+        )
     out["elapsed_s"] = time.perf_counter() - start
     return out
