@@ -233,6 +233,9 @@ def _wait_gone(proc: subprocess.Popen, seconds: float) -> bool:
     while True:
         proc.poll()  # reap the leader, so it does not count as alive
         if not group_alive(proc.pid):
+            # the leader may have died between poll() and the scan (a zombie counts as gone): reap it
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                proc.wait(timeout=1.0)
             return True
         if time.monotonic() >= deadline:
             return False
