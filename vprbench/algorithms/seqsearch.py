@@ -72,6 +72,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..method import TOP_K, MatchResult
+from .ratio import second_outside, window
 from .seqtraj import (  # noqa: F401
     CHOICES,
     SEQSLAM_DEFAULTS,
@@ -298,16 +299,8 @@ def _select(
     rows = np.arange(n)
     arg = raw.argmin(axis=1)
     val = raw[rows, arg].astype(np.float64)
-    w = opts["Rwindow"]
-    if opts["ratio_window"] == "inclusive":
-        offsets = np.arange(-(w // 2), w // 2 + 1)
-    else:
-        offsets = np.arange(-(w // 2), -(w // 2) + max(w, 1))
-    cols = np.clip(arg[:, None] + offsets[None, :], 0, n_ref - 1)
-    saved = raw[rows[:, None], cols]
-    raw[rows[:, None], cols] = np.inf
-    sec = raw.min(axis=1).astype(np.float64)
-    raw[rows[:, None], cols] = saved
+    before, after = window(opts["Rwindow"], opts["ratio_window"])
+    sec = second_outside(raw, arg, before, after, largest=False)
     found = np.isfinite(val)
     q = slice(qa, qa + n)
     best[q] = np.where(found, arg, -1)
