@@ -173,25 +173,23 @@ def _prepare(
     check_output(out, force, inputs)
     _check_model_files(configs, force, inputs, out)
     check_free_space(out, runs * run_size_estimate(len(pair.query) * query_factor, len(pair.reference)))
-    check_memory(configs, len(pair.query) * query_factor, len(pair.reference), seed)
+    check_memory(configs, len(pair.query) * query_factor, len(pair.reference))
     return configs, pair, inputs, result_id(out)
 
 
-def check_memory(configs: dict[str, dict], n_query: int, n_ref: int, seed: int = 0) -> None:
+def check_memory(configs: dict[str, dict], n_query: int, n_ref: int) -> None:
     """Refuse, before any allocation, a method whose score matrix and frames cannot fit in the memory
     this machine has available (``MemAvailable``); one line that says how much it needs."""
     from .method import KEEP_SCORES_LIMIT
     from .registry import method_class
-    from .sweep.engine import estimate_bytes, mem_available
+    from .sweep.engine import estimate_bytes, frame_bytes, mem_available
 
     available = mem_available()
     if available is None:
         return
     for name, config in configs.items():
         cls = method_class(name)
-        prep = cls(seed=seed, **config).preprocess()
-        frame = 0 if prep is None else prep.width * prep.height * (1 if prep.grey else 3)
-        need = estimate_bytes(n_ref, n_query, frame)
+        need = estimate_bytes(n_ref, n_query, frame_bytes(name, config))
         if not cls.streams_scores and n_query * n_ref > KEEP_SCORES_LIMIT:
             need += (n_query * n_ref - KEEP_SCORES_LIMIT) * 12  # the full S and its working copy
         if need > available:

@@ -74,10 +74,11 @@ def estimate_bytes(n_ref: int, n_query: int, frame_bytes: int) -> int:
     return BASE_BYTES + entries * 12 + n_query * method.TOP_K * 24 + (n_ref + n_query) * frame_bytes * 5
 
 
-def _frame_bytes(cell: Cell) -> int:
+def frame_bytes(method_name: str, config: dict) -> int:
+    """Bytes of one decoded frame as the method preprocesses it (0 for methods that read no images)."""
     from ..registry import method_class
 
-    prep = method_class(cell.method.name)(seed=0, **cell.method.config).preprocess()
+    prep = method_class(method_name)(seed=0, **config).preprocess()
     return 0 if prep is None else prep.width * prep.height * (1 if prep.grey else 3)
 
 
@@ -96,7 +97,7 @@ def check_memory(
     for cell in cells:
         fkey = (cell.method.name, json.dumps(cell.method.config, sort_keys=True, default=str))
         if fkey not in frames:
-            frames[fkey] = _frame_bytes(cell)
+            frames[fkey] = frame_bytes(cell.method.name, cell.method.config)
         n_ref, n_query = sizes[cell.pair.name]
         need.append((estimate_bytes(n_ref, n_query, frames[fkey]), cell))
     need.sort(key=lambda t: -t[0])
