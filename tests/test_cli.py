@@ -63,6 +63,7 @@ def test_run_without_options_uses_embedded_pair(capsys, tmp_path, monkeypatch):
         "config.json",
         "metrics.json",
         "matches.csv",
+        "ground_truth.npz",
         "similarity.npy",
         "pr_curve.csv",
         "pr_curve.png",

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import os
-import re
 import signal
 import sys
 import warnings
@@ -15,6 +14,7 @@ from typing import Callable
 import click
 
 from .cli_prepare import _check_run_settings, _prepare, handle_errors
+from .config import safe_name as _safe
 from .errors import UserError
 from .sweep_cli import sweep_options
 from .terminal import make_console, metrics_row, metrics_table, progress_factory
@@ -99,10 +99,6 @@ def _default_output(stem: str) -> Path:
         n += 1
         path = base.with_name(f"{base.name}-{n}")
     return path
-
-
-def _safe(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9._+=,-]+", "_", text).strip("_")[:120] or "run"
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -217,10 +213,9 @@ def compare_cmd(
     **sweep,
 ):
     """Run several methods on one pair: a run folder each, summary.csv and report.md."""
+    from .compare_report import write_compare_files
     from .output import atomic_folder, write_policy, write_run_files
-    from .plots import plot_pr_curves
     from .registry import list_methods, method_class
-    from .report import markdown_table, tidy_table, wide_table
     from .runner import run_method
 
     _check_run_settings(seed, tolerance)
@@ -278,7 +273,9 @@ def compare_cmd(
     )
     if robustness:
         with write_policy(force, inputs, [out]):
-            return _robustness(
+            from .cli_robustness import robustness_compare
+
+            return robustness_compare(
                 names, configs, pair, seed, repeats, warmup, no_cache, out, force, inputs, seen
             )
     progress, factory = progress_factory()
@@ -300,58 +297,13 @@ def compare_cmd(
                 folder.mkdir()
                 write_run_files(run, folder)
                 runs.append((run, folder))
-        wide = wide_table([folder for _, folder in runs])
-        wide["run"] = [folder.name for _, folder in runs]
-        tidy_table(wide).to_csv(tmp / "summary.csv", index=False)
-        plot_pr_curves({r.method.label: r.curve for r, _ in runs}, tmp / "pr_curves.png", title=pair.label)
-        (tmp / "report.md").write_text(
-            f"# vprbench compare: {pair.label}\n\n"
-            f"{len(pair.query)} queries against {len(pair.reference)} references; ground truth: "
-            f"{pair.ground_truth.description}; seed {seed}, {repeats} timed repeat(s) after {warmup} "
-            "warm-up.\n\n" + markdown_table(wide) + "\n![PR curves](pr_curves.png)\n"
-        )
+        write_compare_files(tmp, runs, pair, seed, repeats, warmup)
     from rich.markup import escape
 
     make_console().print(
         metrics_table([metrics_row(r) for r, _ in runs], f"{pair.label}  ({pair.ground_truth.description})")
     )
     make_console().print(escape(f"wrote {out}/ (report.md, summary.csv, one folder per method)"))
-
-
-def _robustness(names, configs, pair, seed, repeats, warmup, no_cache, out, force, inputs, seen) -> None:
-    from rich.markup import escape
-    from rich.table import Table
-
-    from .output import atomic_folder, write_run_files
-    from .robustness import derived, markdown, pivot, plot, run_robustness
-
-    progress, factory = progress_factory()
-    with atomic_folder(out, force, "robustness", inputs, seen) as tmp:
-
-        def keep(condition: str, run) -> None:
-            folder = tmp / "runs" / _safe(condition) / _safe(run.method.label)
-            folder.mkdir(parents=True)
-            write_run_files(run, folder)
-
-        with progress or nullcontext():
-            result = run_robustness(
-                names, configs, pair, seed, repeats, warmup, not no_cache, progress=factory, on_run=keep
-            )
-        full = result.table
-        import pandas as pd
-
-        pd.concat([full, derived(full)], ignore_index=True).to_csv(tmp / "robustness.csv", index=False)
-        (tmp / "robustness.md").write_text(markdown(full, pair.label) + "\n![auc_pr](robustness.png)\n")
-        plot(full, tmp / "robustness.png", pair.label)
-    table = Table(title=escape(f"auc_pr under query resampling: {pair.label}"), title_style="bold")
-    p = pivot(full, "auc_pr")
-    table.add_column("method")
-    for col in p.columns:
-        table.add_column(escape(str(col)), justify="right")
-    for method, row in p.iterrows():
-        table.add_row(escape(str(method)), *[f"{v:.3f}" for v in row])
-    make_console().print(table)
-    make_console().print(escape(f"wrote {out}/ (robustness.md, robustness.csv, robustness.png, runs/)"))
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:

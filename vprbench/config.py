@@ -8,6 +8,13 @@ from typing import Any, Mapping
 from .errors import UserError
 
 
+def safe_name(text: str) -> str:
+    """``text`` as a plain file name: runs of other characters become ``_`` (at most 120 chars)."""
+    import re
+
+    return re.sub(r"[^A-Za-z0-9._+=,-]+", "_", text).strip("_")[:120] or "run"
+
+
 def parse_value(text: str) -> Any:
     """Parse a ``--set`` value: JSON literals (numbers, true/false, null, lists), else a string."""
     lowered = text.strip()

@@ -1,7 +1,8 @@
 """The run-output contract and the rules for writing it safely.
 
-A run folder holds config.json, metrics.json, matches.csv, similarity.npy, pr_curve.csv/png and,
-written last, the marker ``.vprbench-result`` that says vprbench wrote it and that it is complete.
+A run folder holds config.json, metrics.json, matches.csv, ground_truth.npz, similarity.npy (+ unmatched.npy),
+pr_curve.csv/png and, written last, the marker ``.vprbench-result`` that says vprbench wrote it and that it
+is complete.
 
 Folders are built under a hidden temporary name beside the target (``.NAME.tmp-HOST-PID-RANDOM``)
 and moved into place at the end with a rename that never replaces anything, so an interrupted run
@@ -372,6 +373,8 @@ def run_metrics(run: RunResult, similarity_note: str | None) -> dict:
 def write_run_files(run: RunResult, folder: Path) -> None:
     """Write every file of the run contract into ``folder`` (which must exist), the marker last."""
     from .plots import plot_pr_curves
+    from .truth_file import NAME as TRUTH_NAME
+    from .truth_file import write_truth
 
     res = run.result
     n_entries = len(run.pair.query) * len(run.pair.reference)
@@ -382,6 +385,7 @@ def write_run_files(run: RunResult, folder: Path) -> None:
         note = f"similarity.npy not written: {n_entries} entries exceed the limit of {SIMILARITY_LIMIT}"
     else:
         np.save(folder / "similarity.npy", res.scores.astype(np.float32, copy=False))
+    write_truth(run.pair.ground_truth, folder / TRUTH_NAME)
     write_json(folder / "config.json", run_config(run))
     write_json(folder / "metrics.json", run_metrics(run, note))
     with open(folder / "matches.csv", "w") as fh:
