@@ -36,12 +36,40 @@ def write_compare_files(
 
 def figure_sections(folder: Path, runs: list[tuple[RunResult, Path]], pair: DatasetPair) -> list[str]:
     """Write the compare figures into ``folder``; the markdown that shows them."""
-    from .plots import plot_pr_curves
+    from .plots import AucBar, PRLine, SizePoint, plot_auc_bars, plot_auc_vs_size, plot_pr_curves
+    from .plots.captions import compare_captions
 
-    plot_pr_curves({r.method.label: r.curve for r, _ in runs}, folder / "pr_curves.png", title=pair.label)
-    return ["![PR curves](pr_curves.png)\n"]
+    aucs = [(r, r.method.label, r.metrics["auc_pr"]) for r, _ in runs]
+    lines = [PRLine(label, r.curve, auc) for r, label, auc in aucs]
+    plot_pr_curves(lines, folder / "pr_curves.png", pair.label)
+    plot_auc_bars([AucBar(label, auc) for _, label, auc in aucs], folder / "auc_bars.png", pair.label)
+    points = [SizePoint(label, auc, r.model.get("params"), r.model.get("layers")) for r, label, auc in aucs]
+    plot_auc_vs_size(points, folder / "auc_vs_size.png", pair.label)
+    return compare_captions()
 
 
 def inspect_sections(folder: Path, runs: list[tuple[RunResult, Path]], pair: DatasetPair) -> list[str]:
     """Pictures of each run's failures (written into its run folder); the markdown that shows them."""
-    return []
+    from .errors import UserError
+    from .inspect_write import FILES, inspect_run
+
+    sections = [
+        "## Failures\n",
+        "Per method: its most confident wrong matches and its score matrix "
+        "(`vprbench inspect` wrote them into the method's folder, with inspect.md).\n",
+    ]
+    cache: dict = {}  # thumbnails shared by the methods: the same frames are read once
+    for run, sub in runs:
+        try:
+            done = inspect_run(sub, cache=cache)
+        except UserError as exc:  # the pictures are extras: the results stand without them
+            sections.append(f"### {run.method.label}\n\nNo pictures: {exc}\n")
+            continue
+        rel = sub.relative_to(folder).as_posix()
+        sections += [
+            f"### {run.method.label}\n",
+            f"![{run.method.label}: confident failures]({rel}/{FILES['failures']})\n",
+            f"![{run.method.label}: score matrix]({rel}/{FILES['scores']})\n",
+            f"{done.caption}\n",
+        ]
+    return sections

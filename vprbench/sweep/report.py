@@ -139,7 +139,9 @@ def write_reports(store: Store, spec: Any, cells: list[Cell], opts: Any) -> tupl
         intro.append(f"Cells ran on Dask with {', '.join(map(str, workers))} worker(s) at once.")
     if opts.command:
         intro += ["", "```sh", opts.command, "```"]
-    store.write_text("report.md", markdown_report(summary, failed, f"vprbench sweep: {spec.name}", intro))
+    figures = _write_figures(store, done)
+    report = markdown_report(summary, failed, f"vprbench sweep: {spec.name}", intro)
+    store.write_text("report.md", report + ("\n" + "\n".join(figures) if figures else ""))
     doc = report_document(
         "sweep",
         opts.command,
@@ -154,6 +156,17 @@ def write_reports(store: Store, spec: Any, cells: list[Cell], opts: Any) -> tupl
     )
     store.write_text("report.json", json.dumps(doc, indent=2) + "\n")
     return results, summary
+
+
+def _write_figures(store: Store, done: list[tuple[Cell, Path, dict]]) -> list[str]:
+    """figures/pr_, auc_ and size_<pair>.png from the complete cells; the report.md section showing them."""
+    from ..plots.sweep import FIGURES, sweep_figures
+
+    folder = store.root / FIGURES
+    folder.mkdir(exist_ok=True)
+    for stale in folder.glob(".*.tmp"):  # left by a sweep killed while it wrote a figure
+        stale.unlink(missing_ok=True)
+    return sweep_figures(done, lambda name, data: store.write_bytes(f"{FIGURES}/{name}", data))
 
 
 def _machine(workers: list[int]) -> dict:
@@ -199,6 +212,7 @@ def terminal_table(summary: pd.DataFrame, title: str):
 
 
 def is_sweep_folder(path: str | Path) -> bool:
+    """Whether ``path`` is a sweep folder: its own marker is sweep.json beside cells/."""
     return (Path(path) / "sweep.json").is_file() and (Path(path) / "cells").is_dir()
 
 
@@ -208,7 +222,11 @@ def render_sweep(folder: str | Path, fmt: str) -> str:
     path = folder / "summary.csv"
     if not path.is_file():
         raise UserError(f"{str(folder)!r} has no summary.csv yet; rerun the sweep to finish it")
-    summary = pd.read_csv(path)
+    try:
+        summary = pd.read_csv(path)
+    except (OSError, ValueError) as exc:
+        why = " ".join(str(exc).split())[:120]
+        raise UserError(f"cannot read {str(path)!r} ({why}); rerun the sweep to rebuild it") from None
     if fmt == "csv":
         return summary.to_csv(index=False)
     if fmt == "json":
@@ -216,7 +234,9 @@ def render_sweep(folder: str | Path, fmt: str) -> str:
     if fmt == "markdown":
         failed_csv = folder / "failed.csv"
         failed = pd.read_csv(failed_csv).to_dict("records") if failed_csv.is_file() else []
-        plan = json.loads((folder / "sweep.json").read_text())
+        from ..report import read_json_object
+
+        plan = read_json_object(folder / "sweep.json")
         return markdown_report(
             summary,
             failed,
