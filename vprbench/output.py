@@ -1,8 +1,8 @@
 """The run-output contract and the rules for writing it safely.
 
-A run folder holds config.json, metrics.json, matches.csv, ground_truth.npz, similarity.npy (+ unmatched.npy),
-pr_curve.csv/png and, written last, the marker ``.vprbench-result`` that says vprbench wrote it and that it
-is complete.
+A run folder holds config.json, metrics.json, matches.csv, ground_truth.npz, similarity.npy and
+unmatched.npy, pr_curve.csv/png and, written last, the marker ``.vprbench-result`` that says
+vprbench wrote it and that it is complete.
 
 Folders are built under a hidden temporary name beside the target (``.NAME.tmp-HOST-PID-RANDOM``)
 and moved into place at the end with a rename that never replaces anything, so an interrupted run
@@ -342,6 +342,7 @@ def write_json(path: Path, data: dict) -> None:
 
 
 def run_config(run: RunResult) -> dict:
+    from .run_record import traverse_record
     from .schema import SCHEMA_VERSION
 
     return {
@@ -350,6 +351,7 @@ def run_config(run: RunResult) -> dict:
         "dataset": run.pair.config
         | {"label": run.pair.label, "n_reference": len(run.pair.reference), "n_query": len(run.pair.query)},
         **run.settings,
+        "traverses": traverse_record(run.pair),
         "provenance": provenance(),
     }
 
@@ -385,6 +387,7 @@ def write_run_files(run: RunResult, folder: Path) -> None:
         note = f"similarity.npy not written: {n_entries} entries exceed the limit of {SIMILARITY_LIMIT}"
     else:
         np.save(folder / "similarity.npy", res.scores.astype(np.float32, copy=False))
+        np.save(folder / "unmatched.npy", res.best < 0)  # their rows of S are -inf
     write_truth(run.pair.ground_truth, folder / TRUTH_NAME)
     write_json(folder / "config.json", run_config(run))
     write_json(folder / "metrics.json", run_metrics(run, note))

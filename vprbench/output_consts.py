@@ -7,7 +7,16 @@ from typing import Union
 
 #: above this many entries S is not written (a note in metrics.json says so)
 SIMILARITY_LIMIT = 25_000_000
-RUN_FILES = ("config.json", "metrics.json", "matches.csv", "similarity.npy", "pr_curve.csv", "pr_curve.png")
+RUN_FILES = (
+    "config.json",
+    "metrics.json",
+    "matches.csv",
+    "ground_truth.npz",
+    "similarity.npy",
+    "unmatched.npy",
+    "pr_curve.csv",
+    "pr_curve.png",
+)
 #: written last into every result folder vprbench creates; what --force looks for
 MARKER = ".vprbench-result"
 MARKER_SCHEMA = 1

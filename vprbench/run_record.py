@@ -1,0 +1,42 @@
+"""Where a run's frames came from, recorded in config.json (``traverses``) so they can be shown later.
+
+For each of ``reference`` and ``query``: the traverse ``name``, a common ``folder`` (absolute) and the
+frame ``files`` relative to it, in traverse order. A traverse whose frames are rendered in memory (e.g.
+``--dataset synthetic``) has ``folder`` and ``files`` null and a ``frames`` note saying so.
+"""
+
+from __future__ import annotations
+
+import os
+
+from .traverse import DatasetPair, Traverse
+
+
+def _is_file_traverse(trav: Traverse) -> bool:
+    """Frames are image files: always without a loader; with one (e.g. a Bayer demosaic) when the
+    first and the last frame name existing files."""
+    if trav.is_files:
+        return True
+    return bool(trav.frames) and all(os.path.isfile(trav.frames[i]) for i in (0, -1))
+
+
+def traverse_one(trav: Traverse) -> dict:
+    """The record of one traverse (see the module docstring)."""
+    if not trav.frames or not _is_file_traverse(trav):
+        return {
+            "name": trav.name,
+            "folder": None,
+            "files": None,
+            "frames": "rendered in memory by the dataset (no image files)",
+        }
+    paths = [os.path.abspath(f) for f in trav.frames]
+    folder = os.path.commonpath([os.path.dirname(p) for p in dict.fromkeys(paths)])
+    start = len(folder.rstrip(os.sep)) + 1
+    files = [p[start:].replace(os.sep, "/") for p in paths]
+    how = "image files" if trav.is_files else "image files, decoded by the dataset's own loader"
+    return {"name": trav.name, "folder": folder, "files": files, "frames": how}
+
+
+def traverse_record(pair: DatasetPair) -> dict:
+    """``{"reference": ..., "query": ...}``: each traverse's name, folder and files (or null)."""
+    return {"reference": traverse_one(pair.reference), "query": traverse_one(pair.query)}
