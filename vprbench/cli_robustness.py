@@ -1,47 +1,98 @@
 """``vprbench compare --robustness``: every method under the standard query resamplings, one
-folder with robustness.md, robustness.csv, robustness.png and every run's folder under runs/."""
+folder with robustness.md, robustness.csv, robustness.png and every run's folder under runs/
+(``runs/CONDITION/METHOD/``; with ``--seeds`` a seeded method's runs in ``runs/CONDITION/METHOD/seed-S/``)."""
 
 from __future__ import annotations
 
 from contextlib import nullcontext
 
 from .config import safe_name as _safe
+from .errors import UserError
 from .terminal import make_console, progress_factory
 
 
+def robustness_seeds(seeds=None, workers=None, scheduler=None, bootstrap=None, **_) -> list[int] | None:
+    """The seeds of ``compare --robustness --seeds`` (None without it); refuses what it cannot do."""
+    from .sweep.spec import parse_seeds
+
+    if workers is not None or scheduler is not None:
+        raise UserError(
+            "--robustness does not combine with --workers/--scheduler (it runs in this process, "
+            "one seed after the other); drop them and keep --seeds"
+        )
+    if bootstrap is not None:
+        raise UserError(
+            "--robustness does not combine with --bootstrap; drop it (with --seeds the report "
+            "shows mean ± sd [min, max] over the seeds)"
+        )
+    return None if seeds is None else parse_seeds(seeds)
+
+
 def robustness_compare(
-    names, configs, pair, seed, repeats, warmup, no_cache, out, force, inputs, seen
+    names,
+    configs,
+    pair,
+    seed,
+    repeats,
+    warmup,
+    no_cache,
+    out,
+    force,
+    inputs,
+    seen,
+    seeds=None,
+    recall_at=(1, 5, 10),
 ) -> None:
     from rich.markup import escape
     from rich.table import Table
 
     from .output import atomic_folder, write_run_files
-    from .robustness import derived, markdown, pivot, plot, run_robustness
+    from .robustness import cells, derived, markdown, plot, run_robustness, seeds_text, summarise
 
     progress, factory = progress_factory()
     with atomic_folder(out, force, "robustness", inputs, seen) as tmp:
 
-        def keep(condition: str, run) -> None:
+        def keep(condition: str, run, run_seed: int | None) -> None:
             folder = tmp / "runs" / _safe(condition) / _safe(run.method.label)
+            if run_seed is not None:
+                folder = folder / f"seed-{run_seed}"
             folder.mkdir(parents=True)
             write_run_files(run, folder)
 
         with progress or nullcontext():
             result = run_robustness(
-                names, configs, pair, seed, repeats, warmup, not no_cache, progress=factory, on_run=keep
+                names,
+                configs,
+                pair,
+                seed,
+                repeats,
+                warmup,
+                not no_cache,
+                progress=factory,
+                on_run=keep,
+                seeds=seeds,
+                recall_at=recall_at,
             )
         full = result.table
         import pandas as pd
 
-        pd.concat([full, derived(full)], ignore_index=True).to_csv(tmp / "robustness.csv", index=False)
-        (tmp / "robustness.md").write_text(markdown(full, pair.label) + "\n![auc_pr](robustness.png)\n")
-        plot(full, tmp / "robustness.png", pair.label)
-    table = Table(title=escape(f"auc_pr under query resampling: {pair.label}"), title_style="bold")
-    p = pivot(full, "auc_pr")
-    table.add_column("method")
+        tidy = pd.concat([full, derived(full)], ignore_index=True)
+        tidy.to_csv(tmp / "robustness.csv", index=False)
+        written = "robustness.md, robustness.csv, robustness.png, runs/"
+        if seeds is not None:
+            summarise(tidy).to_csv(tmp / "robustness_summary.csv", index=False)
+            written = "robustness.md, robustness.csv, robustness_summary.csv, robustness.png, runs/"
+        (tmp / "robustness.md").write_text(
+            markdown(full, pair.label, seeds) + "\n![auc_pr](robustness.png)\n"
+        )
+        plot(full, tmp / "robustness.png", pair.label, seeds)
+    title = f"auc_pr under query resampling: {pair.label}" + (f", seeds {seeds_text(seeds)}" if seeds else "")
+    table = Table(title=escape(title), title_style="bold")
+    p = cells(full, "auc_pr", brief=True)  # min and max: robustness.md
+    table.add_column("method", no_wrap=True)
     for col in p.columns:
         table.add_column(escape(str(col)), justify="right")
     for method, row in p.iterrows():
-        table.add_row(escape(str(method)), *[f"{v:.3f}" for v in row])
+        table.add_row(escape(str(method)), *[escape(v) for v in row])
     make_console().print(table)
-    make_console().print(escape(f"wrote {out}/ (robustness.md, robustness.csv, robustness.png, runs/)"))
+    make_console().print(escape(f"wrote {out}/ ({written})"))
