@@ -64,6 +64,7 @@ def test_run_without_options_uses_embedded_pair(capsys, tmp_path, monkeypatch):
         "metrics.json",
         "matches.csv",
         "ground_truth.npz",
+        "unmatched.npy",
         "similarity.npy",
         "pr_curve.csv",
         "pr_curve.png",

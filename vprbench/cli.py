@@ -2,103 +2,20 @@
 
 from __future__ import annotations
 
-import datetime as _dt
 import os
 import signal
 import sys
 import warnings
 from contextlib import nullcontext
-from pathlib import Path
-from typing import Callable
 
 import click
 
+from .cli_options import _output_path, dataset_options
 from .cli_prepare import _check_run_settings, _prepare, handle_errors
 from .config import safe_name as _safe
 from .errors import UserError
 from .sweep_cli import sweep_options
 from .terminal import make_console, metrics_row, metrics_table, progress_factory
-
-
-def dataset_options(func: Callable) -> Callable:
-    """Options shared by ``run`` and ``compare`` that choose the pair and the run settings."""
-    options = [
-        click.option("--dataset", "dataset_name", help="Named dataset (see `vprbench list datasets`)."),
-        click.option("--root", type=click.Path(file_okay=False), help="Folder of a dataset's files."),
-        click.option("--reference", help="Traverse name of --dataset, or a folder of images."),
-        click.option("--query", help="Traverse name of --dataset, or a folder of images."),
-        click.option(
-            "--tolerance",
-            type=float,
-            help="Correct within K frames (index-aligned) or metres (positioned datasets).",
-        ),
-        click.option(
-            "--ground-truth",
-            "ground_truth",
-            type=click.Path(),
-            help="Ground-truth file: VPR-Bench .npy, boolean .npy/.npz matrix, or CSV.",
-        ),
-        click.option(
-            "--clip-ground-truth",
-            is_flag=True,
-            help="Drop ground-truth indices past the ends of the traverse instead of failing.",
-        ),
-        click.option(
-            "--set",
-            "set_options",
-            multiple=True,
-            metavar="KEY=VALUE",
-            help="Method or dataset option, e.g. --set method.ds=20 --set dataset.n=500.",
-        ),
-        click.option(
-            "--seed",
-            type=int,
-            default=0,
-            show_default=True,
-            help="Seed of every random choice: the method's, the dataset's (e.g. synthetic's "
-            "world) and the query resampling's, unless set apart with --set dataset.seed=...",
-        ),
-        click.option("--device", default=None, help="cpu (default) or cuda, for methods that use torch."),
-        click.option(
-            "--repeats",
-            type=click.IntRange(min=1),
-            default=1,
-            show_default=True,
-            help="Timed runs; timings are medians over them.",
-        ),
-        click.option(
-            "--warmup",
-            type=click.IntRange(min=0),
-            default=1,
-            show_default=True,
-            help="Untimed runs before the timed ones.",
-        ),
-        click.option("--no-cache", is_flag=True, help="Decode images again instead of using the cache."),
-        click.option("--output", type=click.Path(), help="Folder for the results (default: runs/...)."),
-        click.option("--force", is_flag=True, help="Replace an existing result folder."),
-    ]
-    for option in reversed(options):
-        func = option(func)
-    return func
-
-
-def _output_path(output: str | None, stem: str) -> Path:
-    """``--output`` as given, else a fresh ``runs/STAMP-STEM``."""
-    if output is None:
-        return _default_output(stem)
-    if not output.strip():
-        raise UserError("--output is empty; give a folder path such as runs/my-run, or leave it out")
-    return Path(output)
-
-
-def _default_output(stem: str) -> Path:
-    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    base = Path("runs") / f"{stamp}-{_safe(stem)}"
-    path, n = base, 1
-    while path.exists():
-        n += 1
-        path = base.with_name(f"{base.name}-{n}")
-    return path
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -125,6 +42,7 @@ def run_cmd(
     device,
     repeats,
     warmup,
+    recall_at,
     no_cache,
     output,
     force,
@@ -162,6 +80,7 @@ def run_cmd(
                 warmup=warmup,
                 use_cache=not no_cache,
                 progress=factory,
+                recall_at=recall_at,
             )
         write_run(run, out, force=force, inputs=inputs, seen=seen)
     from rich.markup import escape
@@ -187,7 +106,8 @@ def run_cmd(
     "--robustness",
     is_flag=True,
     help="Also run every method under the standard query resamplings (speeds, offset, "
-    "pauses, reverse), with front ends and the prior control added.",
+    "pauses, reverse), with front ends and the prior control added; with --seeds, seeded "
+    "methods once per seed (in this process).",
 )
 @dataset_options
 @sweep_options  # --seeds, --workers, --scheduler, --bootstrap: through the sweep engine (sweep_cli)
@@ -207,6 +127,7 @@ def compare_cmd(
     device,
     repeats,
     warmup,
+    recall_at,
     no_cache,
     output,
     force,
@@ -222,18 +143,16 @@ def compare_cmd(
     names = list(dict.fromkeys(method_names)) or [
         n for n in list_methods() if method_class(n).in_default_compare
     ]
+    seeds = None
     if robustness:
-        from .robustness import method_set
+        from .cli_robustness import robustness_seeds
+        from .robustness import method_set, n_runs
 
         names = method_set(names)
-    if any(v is not None for v in sweep.values()):
+        seeds = robustness_seeds(**sweep)  # --seeds runs here, one after the other
+    elif any(v is not None for v in sweep.values()):
         from .sweep_cli import compare_sweep
 
-        if robustness:
-            raise UserError(
-                "--robustness does not combine with --seeds/--workers/--scheduler; "
-                "use a sweep spec with a pair per resampling (vprbench sweep)"
-            )
         return compare_sweep(
             names,
             dataset_name=dataset_name,
@@ -251,6 +170,7 @@ def compare_cmd(
             no_cache=no_cache,
             output=_output_path(output, "compare"),
             force=force,
+            recall_at=recall_at,
             **sweep,
         )
     out = _output_path(output, "compare")
@@ -267,7 +187,7 @@ def compare_cmd(
         tolerance,
         ground_truth,
         clip_ground_truth,
-        runs=len(names) * (7 if robustness else 1) + 1,
+        runs=(n_runs(names, seeds) if robustness else len(names)) + 1,
         query_factor=2 if robustness else 1,
         seed=seed,
     )
@@ -276,7 +196,19 @@ def compare_cmd(
             from .cli_robustness import robustness_compare
 
             return robustness_compare(
-                names, configs, pair, seed, repeats, warmup, no_cache, out, force, inputs, seen
+                names,
+                configs,
+                pair,
+                seed,
+                repeats,
+                warmup,
+                no_cache,
+                out,
+                force,
+                inputs,
+                seen,
+                seeds,
+                recall_at,
             )
     progress, factory = progress_factory()
     runs = []
@@ -292,6 +224,7 @@ def compare_cmd(
                     warmup=warmup,
                     use_cache=not no_cache,
                     progress=factory,
+                    recall_at=recall_at,
                 )
                 folder = tmp / _safe(run.method.label)
                 folder.mkdir()
@@ -396,11 +329,13 @@ def main() -> None:
 
 from .cache_cli import cache_cmd  # noqa: E402  (the cache commands live in their own module)
 from .cli_info import check_cmd, info_cmd, list_cmd  # noqa: E402
+from .cli_inspect import inspect_cmd  # noqa: E402
 from .cli_report import report_cmd  # noqa: E402
 from .sweep_cli import sweep_cmd  # noqa: E402  (sweeps live in their own module)
 
 cli.add_command(sweep_cmd)
 cli.add_command(cache_cmd)
 cli.add_command(report_cmd)
+cli.add_command(inspect_cmd)
 for _command in (list_cmd, info_cmd, check_cmd):
     cli.add_command(_command)

@@ -1,4 +1,4 @@
-"""Metric spec v1: tolerance-based precision-recall over one best match per query, and recall@K.
+"""Metric spec v1.1: tolerance-based precision-recall over one best match per query, and recall@K.
 
 Only queries with at least one correct reference count (``n_pos``). A query the method could not
 match counts as a wrong match with confidence -inf. Thresholds are the distinct confidences,
@@ -8,6 +8,11 @@ number of correct matches, so a method that is right for 10% of queries reaches 
 Where the ground truth carries an ``ignore`` set (VPR_Tutorial's soft-only matches, behind an
 option), a query whose best match lies only in it is left out of precision (neither TP nor FP) and
 still counts in the recall denominator; recall@K is unchanged.
+
+v1.1 adds: the tie rule of recall@K (references ranked by S, highest first, ties to the lower
+reference index, the method's best match being the first of that ranking), recall@K for any K
+(``recall_at``), and VPR-Bench's Extended Precision, ``EP = (P at the first threshold + recall at
+precision 1) / 2``, with recall as everywhere here (over all counted queries).
 """
 
 from __future__ import annotations
@@ -27,8 +32,14 @@ METRIC_KEYS = (
     "recall_at_10",
     "recall_at_100_precision",
     "max_f1",
+    "extended_precision",
     "n_queries",
 )
+#: the K of recall@K reported unless ``--recall-at`` says otherwise
+DEFAULT_RECALL_AT = (1, 5, 10)
+#: a larger K is refused (recall@K past a few hundred says nothing about place recognition)
+MAX_RECALL_AT = 1000
+SPEC_VERSION = "1.1"
 
 
 @dataclass
@@ -87,6 +98,34 @@ def max_f1(curve: PRCurve) -> float:
     return float(f1.max()) if f1.size else 0.0
 
 
+def extended_precision(curve: PRCurve) -> float:
+    """VPR-Bench's EP: (precision at the first threshold + the largest recall at precision 1) / 2.
+
+    The first threshold is the highest confidence (its ties accepted together); when its
+    precision is below 1 no threshold reaches precision 1 and the second term is 0.
+    """
+    if curve.precision.size < 2:
+        return 0.0
+    return float((curve.precision[1] + recall_at_100_precision(curve)) / 2.0)
+
+
+def parse_recall_at(value) -> tuple[int, ...]:
+    """``--recall-at``: ``"1,5,10,20"`` (or a list of ints) as sorted distinct K, 1 always included."""
+    from .errors import UserError
+
+    items = value if isinstance(value, (list, tuple)) else str(value).split(",")
+    ks = []
+    for item in items:
+        text = str(item).strip()
+        if isinstance(item, bool) or not text.isdigit() or not 1 <= int(text) <= MAX_RECALL_AT:
+            raise UserError(
+                f"--recall-at takes whole numbers from 1 to {MAX_RECALL_AT} separated by commas, "
+                f"got {str(value)!r}; e.g. --recall-at 1,5,10,20"
+            )
+        ks.append(int(text))
+    return tuple(sorted(set(ks) | {1}))
+
+
 def recall_at_k(topk: np.ndarray, gt: GroundTruth, counted: np.ndarray, k: int) -> float:
     """Share of counted queries with a correct reference among their k highest-scoring ones."""
     if not counted.any():
@@ -102,11 +141,15 @@ def query_correctness(result: MatchResult, gt: GroundTruth) -> np.ndarray:
     return gt.contains(np.arange(gt.n_query), result.best)
 
 
-def evaluate(result: MatchResult, gt: GroundTruth) -> tuple[dict, PRCurve, np.ndarray]:
-    """Metrics of spec v1, the PR curve, and per-query correctness (all queries).
+def evaluate(
+    result: MatchResult, gt: GroundTruth, recall_at: tuple[int, ...] = DEFAULT_RECALL_AT
+) -> tuple[dict, PRCurve, np.ndarray]:
+    """Metrics of spec v1.1, the PR curve, and per-query correctness (all queries).
 
-    Ground truth in which no query has a true reference is refused (UserError): every metric would
-    be 0 whatever the method did.
+    recall@K (K > 1) ranks each query's references by S when the result keeps S (so that
+    similarity.npy reproduces it), else uses the method's own top-``TOP_K`` list; a K beyond
+    that list with no S is reported as None. Ground truth in which no query has a true
+    reference is refused (UserError): every metric would be 0 whatever the method did.
     """
     gt.require_positive()
     correct = query_correctness(result, gt)
@@ -122,23 +165,36 @@ def evaluate(result: MatchResult, gt: GroundTruth) -> tuple[dict, PRCurve, np.nd
         "auc_pr": auc_pr(curve),
         "average_precision": average_precision(curve),
         "recall_at_1": float(correct[counted].mean()) if n_pos else 0.0,
-        "recall_at_5": None,
-        "recall_at_10": None,
+        **{f"recall_at_{k}": None for k in recall_at if k > 1},
         "recall_at_100_precision": recall_at_100_precision(curve),
         "max_f1": max_f1(curve),
+        "extended_precision": extended_precision(curve),
         "n_queries": n_pos,
         "n_queries_total": int(gt.n_query),
         "n_unmatched": int((result.best < 0).sum()),
     }
     if gt.ignore is not None:
         metrics["n_ignored"] = int((counted & ~in_curve).sum())
+    ks = [k for k in recall_at if k > 1]
     topk = result.topk
-    if topk is None and result.scores is not None:
+    if ks and result.scores is not None:
         from .method import top_k
 
-        topk = top_k(result.scores)
-    if topk is not None:
-        for k in (5, 10):
-            if topk.shape[1] >= k:
+        topk = top_k(result.scores, max(ks))
+    if ks and topk is not None:
+        topk = best_first(topk, result.best)
+        for k in ks:
+            if topk.shape[1] >= min(k, gt.n_ref):  # a list of every reference serves any K
                 metrics[f"recall_at_{k}"] = recall_at_k(topk, gt, counted, k)
     return metrics, curve, correct
+
+
+def best_first(topk: np.ndarray, best: np.ndarray) -> np.ndarray:
+    """``topk`` with each matched query's own best match first (the rest keep their order) and
+    no references for unmatched queries: recall@1 from the list is then the spec's recall@1."""
+    topk = topk.copy()
+    topk[best < 0] = -1
+    for q in np.flatnonzero((best >= 0) & (topk[:, 0] != best)):  # rare: ties or a sequence back end
+        rest = topk[q][topk[q] != best[q]]
+        topk[q] = np.r_[best[q], rest][: topk.shape[1]]
+    return topk

@@ -30,7 +30,11 @@ KEEP_SCORES_LIMIT = 25_000_000
 @dataclass
 class MatchResult:
     """Per query: best reference (-1 = no match), confidence (-inf = no match, higher = surer),
-    the ``TOP_K`` best references in order (-1 padded), and optionally S (n_query, n_ref)."""
+    the ``TOP_K`` best references in order (-1 padded), and optionally S (n_query, n_ref).
+
+    S is finite except in the rows of unmatched queries, which the harness sets to -inf
+    (:meth:`mark_unmatched`) so that no outside tool reads them as matches.
+    """
 
     best: np.ndarray
     confidence: np.ndarray
@@ -82,28 +86,57 @@ class MatchResult:
         if self.scores is not None:
             if self.scores.shape != (n_query, n_ref):
                 problems.append(f"S has shape {self.scores.shape}, expected ({n_query}, {n_ref})")
-            elif not np.isfinite(self.scores).all():
-                problems.append("S holds non-finite values")
+            elif not np.isfinite(self.scores[self.best >= 0]).all():
+                problems.append("S holds non-finite values in the rows of matched queries")
+            elif np.isnan(self.scores).any() or np.isposinf(self.scores).any():
+                problems.append("S holds NaN or +inf")
         if self.topk is not None and (self.topk.ndim != 2 or self.topk.shape[0] != n_query):
             problems.append(f"topk has shape {self.topk.shape}, expected ({n_query}, k)")
         if problems:
             raise RuntimeError(f"method {who} returned an invalid result: " + "; ".join(problems))
 
+    def mark_unmatched(self) -> None:
+        """Rows of unmatched queries: S = -inf and no top-k references (called by the harness)."""
+        unmatched = self.best < 0
+        if not unmatched.any():
+            return
+        if self.topk is not None:
+            if not self.topk.flags.writeable:
+                self.topk = self.topk.copy()
+            self.topk[unmatched] = -1
+        if self.scores is not None:
+            if not self.scores.flags.writeable:
+                self.scores = self.scores.copy()
+            self.scores[unmatched] = -np.inf
+
 
 def top_k(scores: np.ndarray, k: int = TOP_K) -> np.ndarray:
-    """Indices of the k highest scores per row, highest first (-1 padded when n_ref < k)."""
+    """Indices of the k highest scores per row, highest first (-1 padded when n_ref < k).
+
+    Ties go to the lower reference index, at every rank and at the k-th place: the result equals
+    ``np.argsort(-scores, axis=1, kind="stable")[:, :k]`` (the tie rule of metric spec v1.1), in
+    O(n_ref) per row rather than a full sort.
+    """
+    scores = np.asarray(scores)
     n_query, n_ref = scores.shape
     kk = min(k, n_ref)
     out = np.full((n_query, k), -1, dtype=np.int64)
-    if kk == 0:
+    if kk == 0 or n_query == 0:
         return out
-    part = (
-        np.argpartition(-scores, kk - 1, axis=1)[:, :kk]
-        if kk < n_ref
-        else np.broadcast_to(np.arange(n_ref), (n_query, n_ref)).copy()
-    )
-    order = np.argsort(-np.take_along_axis(scores, part, axis=1), axis=1, kind="stable")
-    out[:, :kk] = np.take_along_axis(part, order, axis=1)
+    if kk == n_ref:
+        out[:, :kk] = np.argsort(-scores, axis=1, kind="stable")
+        return out
+    for lo in range(0, n_query, 4096):  # blocks keep the masks small
+        block = scores[lo : lo + 4096]
+        part = np.argpartition(-block, kk - 1, axis=1)[:, :kk]
+        kth = np.take_along_axis(block, part, axis=1).min(axis=1, keepdims=True)
+        above = block > kth
+        tied = block == kth
+        need = kk - above.sum(axis=1, keepdims=True)
+        chosen = above | (tied & (np.cumsum(tied, axis=1) <= need))
+        idx = np.nonzero(chosen)[1].reshape(len(block), kk)  # ascending index within each row
+        order = np.argsort(-np.take_along_axis(block, idx, axis=1), axis=1, kind="stable")
+        out[lo : lo + len(block), :kk] = np.take_along_axis(idx, order, axis=1)
     return out
 
 

@@ -63,7 +63,7 @@ def resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth, 
         pair = folder_pair(
             reference, query, None if tolerance is None else check_tolerance(tolerance), ground_truth, clip
         )
-        return resample_pair(pair, resampling)
+        return resample_pair(_tolerance_where_used(pair, ground_truth, tolerance), resampling)
     dataset = get_dataset(dataset_name or DEFAULT_DATASET, root=root, **own)
     pair = dataset.pair(reference, query, tolerance)
     if ground_truth is not None:
@@ -77,7 +77,25 @@ def resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth, 
             gt,
             config=pair.config | {"ground_truth": gt.description, "ground_truth_file": str(ground_truth)},
         )
-    return resample_pair(pair, resampling)
+    return resample_pair(_tolerance_where_used(pair, ground_truth, tolerance), resampling)
+
+
+def _tolerance_where_used(pair, ground_truth, tolerance):
+    """The pair with its recorded tolerance cleared (None) where the ground truth does not use one:
+    a ``--ground-truth`` file, or a dataset whose files hold the ground truth. A ``--tolerance``
+    given beside a ground-truth file is said to be unused."""
+    from_file = ground_truth is not None or pair.config.get("tolerance_unit") == "file"
+    if not from_file:
+        return pair
+    if ground_truth is not None and tolerance is not None:
+        import warnings
+
+        warnings.warn(
+            f"--tolerance {tolerance:g} is not used: the ground truth comes from {str(ground_truth)!r}",
+            stacklevel=2,
+        )
+    pair.config = pair.config | {"tolerance": None, "tolerance_unit": None}
+    return pair
 
 
 def dataset_option_defaults(dataset_name, reference, query) -> dict:

@@ -8,7 +8,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .evaluate import PRCurve, evaluate
+from .evaluate import DEFAULT_RECALL_AT, SPEC_VERSION, PRCurve, evaluate
 from .images import load_traverse
 from .method import MatchResult, Method
 from .registry import method_class
@@ -56,6 +56,7 @@ def run_method(
     warmup: int = 1,
     use_cache: bool = True,
     progress: ProgressFactory | None = None,
+    recall_at: tuple[int, ...] = DEFAULT_RECALL_AT,
 ) -> RunResult:
     """Run ``method_name`` with ``config`` on ``pair``: ``warmup`` untimed and ``repeats`` timed runs.
 
@@ -95,7 +96,8 @@ def run_method(
             tick(1)
     assert result is not None
     result.validate(len(pair.query), len(pair.reference), method.label)
-    metrics, curve, correct = evaluate(result, pair.ground_truth)
+    result.mark_unmatched()
+    metrics, curve, correct = evaluate(result, pair.ground_truth, recall_at)
     stages = {stage: summarise(values) for stage, values in samples.items()}
     extract_s, match_s = stages["extract"]["median"], stages["match"]["median"]
     timing = {
@@ -120,7 +122,14 @@ def run_method(
         correct=correct,
         timing=timing,
         model=method.model_size(len(pair.reference)),
-        settings={"seed": seed, "repeats": repeats, "warmup": warmup, "cache": use_cache},
+        settings={
+            "seed": seed,
+            "repeats": repeats,
+            "warmup": warmup,
+            "cache": use_cache,
+            "recall_at": list(recall_at),
+            "metric_spec": SPEC_VERSION,
+        },
     )
 
 

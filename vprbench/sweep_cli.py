@@ -203,6 +203,7 @@ def compare_sweep(
     warmup: int,
     no_cache: bool,
     output: Path,
+    recall_at: tuple[int, ...] = (1, 5, 10),
     force: bool,
     workers: int | None,
     scheduler: str | None,
@@ -249,7 +250,10 @@ def compare_sweep(
         "method": [{"name": m.name, "options": m.options} for m in methods],
         "pair": [entry],
     }
-    spec = Spec(methods, pairs, seed_list, repeats, warmup, not no_cache, "compare", "", raw)
+    raw["sweep"]["recall_at"] = list(recall_at)
+    spec = Spec(
+        methods, pairs, seed_list, repeats, warmup, not no_cache, "compare", "", raw, tuple(recall_at)
+    )
     command = "vprbench " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     execute(
         spec,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 import sys
 from typing import Any, Callable
@@ -52,13 +53,12 @@ def metrics_table(rows: list[dict], title: str):
     from rich.table import Table
 
     table = Table(title=escape(title), title_style="bold", show_lines=False)
+    ks = sorted({int(k[10:]) for row in rows for k in row if re.fullmatch(r"recall_at_\d+", k)} | {1})
     cols = [
         ("method", "method"),
         ("auc_pr", "AUC-PR"),
         ("average_precision", "AP"),
-        ("recall_at_1", "R@1"),
-        ("recall_at_5", "R@5"),
-        ("recall_at_10", "R@10"),
+        *[(f"recall_at_{k}", f"R@{k}") for k in ks],
         ("recall_at_100_precision", "R@100%P"),
         ("max_f1", "maxF1"),
         ("extract_s", "extract s"),

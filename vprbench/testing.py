@@ -125,7 +125,9 @@ def method_result_shape_and_determinism(name: str, workdir: Path) -> None:
     assert res.best.shape == (n_query,) and res.confidence.shape == (n_query,), "one match per query"
     if res.scores is not None:
         assert res.scores.shape == (n_query, n_ref), f"S is {res.scores.shape}, expected {(n_query, n_ref)}"
-        assert np.isfinite(res.scores).all(), "S is finite"
+        matched = res.best >= 0
+        assert np.isfinite(res.scores[matched]).all(), "S is finite in the rows of matched queries"
+        assert (res.scores[~matched] == -np.inf).all(), "S is -inf in the rows of unmatched queries"
     assert np.array_equal(res.best, second.result.best), "same seed, same matches"
     assert np.array_equal(res.confidence, second.result.confidence), "same seed, same confidences"
     assert np.isfinite(res.confidence[res.best >= 0]).all(), "matched queries have finite confidence"

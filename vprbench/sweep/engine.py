@@ -217,6 +217,7 @@ def make_task(cell: Cell, spec: Spec, parallel: dict, workers_by_host: dict[str,
         "repeats": cell.repeats,
         "warmup": cell.warmup,
         "cache": spec.cache,
+        "recall_at": list(spec.recall_at),
         "parallel": parallel,
         "workers_by_host": workers_by_host,
     }

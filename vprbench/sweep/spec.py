@@ -13,6 +13,7 @@ The format (see ``benchmarks/sweep_example.toml`` for a commented example)::
     repeats = 1             # timed runs per cell (timings: medians over them)
     warmup = 0              # untimed runs before them
     cache = true            # use the preprocessed-image cache
+    recall_at = [1, 5, 10]  # the K of recall@K (recall@1 always)
     device = "cpu"          # for methods that take a device
 
     [[method]]
@@ -45,10 +46,11 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import UserError
+from ..evaluate import DEFAULT_RECALL_AT, parse_recall_at
 
 #: part of every cell key: bump when the meaning of a key's fields changes
 KEY_VERSION = 1
-SWEEP_KEYS = ("seeds", "seed", "repeats", "warmup", "cache", "device", "name")
+SWEEP_KEYS = ("seeds", "seed", "repeats", "warmup", "cache", "device", "name", "recall_at")
 METHOD_KEYS = ("name", "options", "grid", "variants")
 PAIR_KEYS = (
     "name",
@@ -144,6 +146,7 @@ class Spec:
     name: str = "sweep"
     source: str = ""
     raw: dict[str, Any] = field(default_factory=dict)
+    recall_at: tuple[int, ...] = DEFAULT_RECALL_AT
 
     def cells(self) -> list[Cell]:
         """Every cell, methods outermost, then pairs, then seeds; unseeded methods once per pair."""
@@ -160,6 +163,8 @@ class Spec:
                         "repeats": self.repeats,
                         "warmup": self.warmup,
                     }
+                    if tuple(self.recall_at) != DEFAULT_RECALL_AT:  # default: keys as before --recall-at
+                        identity["recall_at"] = list(self.recall_at)
                     key = cell_key(identity)
                     cell = Cell(method, pair, seed, self.repeats, self.warmup, key, identity)
                     if key in seen:
@@ -381,7 +386,8 @@ def parse_spec(data: dict, base: Path, source: str = "", default_name: str = "sw
     if dup is not None:
         raise UserError(f"two pairs are both labelled {dup!r}; give them different names")
     name = str(sweep.get("name", default_name))
-    return Spec(methods, pairs, seeds, repeats, warmup, cache, name, source, data)
+    recall_at = parse_recall_at(sweep.get("recall_at", list(DEFAULT_RECALL_AT)))
+    return Spec(methods, pairs, seeds, repeats, warmup, cache, name, source, data, recall_at)
 
 
 def load_spec(path: str | Path) -> Spec:

@@ -10,6 +10,7 @@ from resampling the queries (the same resample for every seed of a group).
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +27,7 @@ METRICS = (
     "recall_at_10",
     "recall_at_100_precision",
     "max_f1",
+    "extended_precision",
     "n_queries",
     "n_unmatched",
 )
@@ -75,7 +77,11 @@ def cell_rows(cell: Cell, folder: Path, marker: dict) -> list[dict[str, Any]]:
         "schema_version": marker.get("schema_version"),
     }
     rows = []
-    parts = ((metrics, METRICS, False), (timing, TIMING, True), (model, MODEL, False))
+    extra = sorted(
+        (k for k in metrics if re.fullmatch(r"recall_at_\d+", k) and k not in METRICS),
+        key=lambda k: int(k.rsplit("_", 1)[1]),
+    )  # --recall-at beyond 1, 5, 10
+    parts = ((metrics, METRICS + tuple(extra), False), (timing, TIMING, True), (model, MODEL, False))
     for group, names, parallel_marked in parts:
         for name in names:
             value = group.get(name)

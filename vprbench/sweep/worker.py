@@ -145,6 +145,7 @@ def run_cell(task: dict[str, Any], folder: str | None = None) -> dict[str, Any]:
         out["parallel"] = parallel
         import numpy as np
 
+        from ..evaluate import DEFAULT_RECALL_AT
         from ..output import write_run_files
         from ..runner import run_method
 
@@ -157,6 +158,7 @@ def run_cell(task: dict[str, Any], folder: str | None = None) -> dict[str, Any]:
             repeats=task["repeats"],
             warmup=task["warmup"],
             use_cache=task.get("cache", True),
+            recall_at=tuple(task.get("recall_at") or DEFAULT_RECALL_AT),
         )
         run.settings["parallel"] = parallel
         run.settings["sweep"] = {"key": task["key"], "pair": task["pair_name"], "seeded": task["seeded"]}

@@ -1,0 +1,112 @@
+"""The options ``run`` and ``compare`` share (the pair, the run settings, the output), and where
+results go by default."""
+
+from __future__ import annotations
+
+import datetime as _dt
+from pathlib import Path
+from typing import Callable
+
+import click
+
+from .config import safe_name as _safe
+from .errors import UserError
+
+
+def dataset_options(func: Callable) -> Callable:
+    """Options shared by ``run`` and ``compare`` that choose the pair and the run settings."""
+    options = [
+        click.option("--dataset", "dataset_name", help="Named dataset (see `vprbench list datasets`)."),
+        click.option("--root", type=click.Path(file_okay=False), help="Folder of a dataset's files."),
+        click.option("--reference", help="Traverse name of --dataset, or a folder of images."),
+        click.option("--query", help="Traverse name of --dataset, or a folder of images."),
+        click.option(
+            "--tolerance",
+            type=float,
+            help="Correct within K frames (index-aligned) or metres (positioned datasets).",
+        ),
+        click.option(
+            "--ground-truth",
+            "ground_truth",
+            type=click.Path(),
+            help="Ground-truth file: VPR-Bench .npy, boolean .npy/.npz matrix, or CSV.",
+        ),
+        click.option(
+            "--clip-ground-truth",
+            is_flag=True,
+            help="Drop ground-truth indices past the ends of the traverse instead of failing.",
+        ),
+        click.option(
+            "--set",
+            "set_options",
+            multiple=True,
+            metavar="KEY=VALUE",
+            help="Method or dataset option, e.g. --set method.ds=20 --set dataset.n=500.",
+        ),
+        click.option(
+            "--seed",
+            type=int,
+            default=0,
+            show_default=True,
+            help="Seed of every random choice: the method's, the dataset's (e.g. synthetic's "
+            "world) and the query resampling's, unless set apart with --set dataset.seed=...",
+        ),
+        click.option("--device", default=None, help="cpu (default) or cuda, for methods that use torch."),
+        click.option(
+            "--repeats",
+            type=click.IntRange(min=1),
+            default=1,
+            show_default=True,
+            help="Timed runs; timings are medians over them.",
+        ),
+        click.option(
+            "--warmup",
+            type=click.IntRange(min=0),
+            default=1,
+            show_default=True,
+            help="Untimed runs before the timed ones.",
+        ),
+        click.option(
+            "--recall-at",
+            "recall_at",
+            default="1,5,10",
+            show_default=True,
+            metavar="K,K,...",
+            callback=lambda ctx, param, value: _recall_at(value),
+            help="The K of recall@K (recall@1 is always reported).",
+        ),
+        click.option("--no-cache", is_flag=True, help="Decode images again instead of using the cache."),
+        click.option("--output", type=click.Path(), help="Folder for the results (default: runs/...)."),
+        click.option("--force", is_flag=True, help="Replace an existing result folder."),
+    ]
+    for option in reversed(options):
+        func = option(func)
+    return func
+
+
+def _recall_at(value: str) -> tuple[int, ...]:
+    from .evaluate import parse_recall_at
+
+    try:
+        return parse_recall_at(value)
+    except UserError as exc:
+        raise click.BadParameter(str(exc).removeprefix("--recall-at ")) from None
+
+
+def _output_path(output: str | None, stem: str) -> Path:
+    """``--output`` as given, else a fresh ``runs/STAMP-STEM``."""
+    if output is None:
+        return _default_output(stem)
+    if not output.strip():
+        raise UserError("--output is empty; give a folder path such as runs/my-run, or leave it out")
+    return Path(output)
+
+
+def _default_output(stem: str) -> Path:
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    base = Path("runs") / f"{stamp}-{_safe(stem)}"
+    path, n = base, 1
+    while path.exists():
+        n += 1
+        path = base.with_name(f"{base.name}-{n}")
+    return path
