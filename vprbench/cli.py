@@ -10,7 +10,7 @@ from contextlib import nullcontext
 
 import click
 
-from .cli_options import _output_path, dataset_options
+from .cli_options import PairChoice, _output_path, dataset_options
 from .cli_prepare import _check_run_settings, _prepare, handle_errors
 from .config import safe_name as _safe
 from .errors import UserError
@@ -28,46 +28,16 @@ def cli() -> None:
 @click.option("--method", "method_name", default="sad", show_default=True, help="Method name.")
 @dataset_options
 @handle_errors
-def run_cmd(
-    method_name,
-    dataset_name,
-    root,
-    reference,
-    query,
-    tolerance,
-    ground_truth,
-    clip_ground_truth,
-    set_options,
-    seed,
-    device,
-    repeats,
-    warmup,
-    recall_at,
-    no_cache,
-    output,
-    force,
-):
+def run_cmd(method_name, repeats, warmup, recall_at, no_cache, output, force, **pair_options):
     """Run one method on one pair and write its run folder."""
     from .output import write_policy, write_run
     from .runner import run_method
 
-    _check_run_settings(seed, tolerance)
+    choice = PairChoice(**pair_options)
+    seed = choice.seed
+    _check_run_settings(seed, choice.tolerance)
     out = _output_path(output, method_name)
-    configs, pair, inputs, seen = _prepare(
-        out,
-        force,
-        [method_name],
-        set_options,
-        device,
-        dataset_name,
-        root,
-        reference,
-        query,
-        tolerance,
-        ground_truth,
-        clip_ground_truth,
-        seed=seed,
-    )
+    configs, pair, inputs, seen = _prepare(out, force, [method_name], choice)
     progress, factory = progress_factory()
     with write_policy(force, inputs, [out]):
         with progress or nullcontext():
@@ -112,34 +82,17 @@ def run_cmd(
 @dataset_options
 @sweep_options  # --seeds, --workers, --scheduler, --bootstrap: through the sweep engine (sweep_cli)
 @handle_errors
-def compare_cmd(
-    method_names,
-    robustness,
-    dataset_name,
-    root,
-    reference,
-    query,
-    tolerance,
-    ground_truth,
-    clip_ground_truth,
-    set_options,
-    seed,
-    device,
-    repeats,
-    warmup,
-    recall_at,
-    no_cache,
-    output,
-    force,
-    **sweep,
-):
+def compare_cmd(method_names, robustness, repeats, warmup, recall_at, no_cache, output, force, **options):
     """Run several methods on one pair: a run folder each, summary.csv and report.md."""
     from .compare_report import write_compare_files
     from .output import atomic_folder, write_policy, write_run_files
     from .registry import list_methods, method_class
     from .runner import run_method
 
-    _check_run_settings(seed, tolerance)
+    choice = PairChoice.pop_from(options)
+    sweep = options  # --seeds, --workers, --scheduler, --bootstrap
+    seed = choice.seed
+    _check_run_settings(seed, choice.tolerance)
     names = list(dict.fromkeys(method_names)) or [
         n for n in list_methods() if method_class(n).in_default_compare
     ]
@@ -155,16 +108,7 @@ def compare_cmd(
 
         return compare_sweep(
             names,
-            dataset_name=dataset_name,
-            root=root,
-            reference=reference,
-            query=query,
-            tolerance=tolerance,
-            ground_truth=ground_truth,
-            clip_ground_truth=clip_ground_truth,
-            set_options=set_options,
-            seed=seed,
-            device=device,
+            choice,
             repeats=repeats,
             warmup=warmup,
             no_cache=no_cache,
@@ -178,18 +122,9 @@ def compare_cmd(
         out,
         force,
         names,
-        set_options,
-        device,
-        dataset_name,
-        root,
-        reference,
-        query,
-        tolerance,
-        ground_truth,
-        clip_ground_truth,
+        choice,
         runs=(n_runs(names, seeds) if robustness else len(names)) + 1,
         query_factor=2 if robustness else 1,
-        seed=seed,
     )
     if robustness:
         with write_policy(force, inputs, [out]):

@@ -4,13 +4,36 @@ results go by default."""
 from __future__ import annotations
 
 import datetime as _dt
+from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import click
 
 from .config import safe_name as _safe
 from .errors import UserError
+
+
+@dataclass(frozen=True)
+class PairChoice:
+    """What the dataset options of ``run`` and ``compare`` chose: the pair, the ``--set`` options,
+    the device and the seed; everything settled before any image is decoded."""
+
+    dataset_name: str | None = None
+    root: str | None = None
+    reference: str | None = None
+    query: str | None = None
+    tolerance: float | None = None
+    ground_truth: str | None = None
+    clip_ground_truth: bool = False
+    set_options: tuple[str, ...] = ()
+    device: str | None = None
+    seed: int = 0
+
+    @classmethod
+    def pop_from(cls, options: dict[str, Any]) -> "PairChoice":
+        """Take this class's fields out of a command's keyword arguments (the rest stay)."""
+        return cls(**{f.name: options.pop(f.name) for f in fields(cls) if f.name in options})
 
 
 def dataset_options(func: Callable) -> Callable:

@@ -10,6 +10,7 @@ from typing import Any, Callable
 
 import click
 
+from .cli_options import PairChoice
 from .errors import UserError
 from .pairing import dataset_option_defaults, method_config, resolve_pair
 
@@ -27,19 +28,7 @@ def handle_errors(func: Callable) -> Callable:
     return wrapper
 
 
-def _configs_and_pair(
-    names,
-    set_options,
-    device,
-    dataset_name,
-    root,
-    reference,
-    query,
-    tolerance,
-    ground_truth,
-    clip_ground_truth,
-    seed: int = 0,
-):
+def _configs_and_pair(names, choice: PairChoice):
     """Route ``--set`` options to the methods (each gets the keys it has) and the dataset, then
     resolve the pair: shared by ``run`` and ``compare``. ``--seed`` also seeds the dataset
     (its ``seed`` option, e.g. synthetic's world) and the query resampling (``resample_seed``)
@@ -51,19 +40,24 @@ def _configs_and_pair(
     for name in names:
         union.update(method_class(name).default_config)
     which = f"method {names[0]!r}" if len(names) == 1 else f"any of the compared methods ({', '.join(names)})"
+    c = choice
+    dataset_keys = dataset_option_defaults(c.dataset_name, c.reference, c.query)
     method_over, dataset_over = split_set_options(
-        parse_set_options(set_options),
-        union,
-        dataset_option_defaults(dataset_name, reference, query),
-        methods=which,
+        parse_set_options(c.set_options), union, dataset_keys, methods=which
     )
-    dataset_keys = dataset_option_defaults(dataset_name, reference, query)
     for key in ("seed", "resample_seed"):
         if key in dataset_keys:
-            dataset_over.setdefault(key, seed)
-    configs = {name: method_config(name, method_over, device) for name in names}
+            dataset_over.setdefault(key, c.seed)
+    configs = {name: method_config(name, method_over, c.device) for name in names}
     pair = resolve_pair(
-        dataset_name, root, reference, query, tolerance, ground_truth, clip_ground_truth, dataset_over
+        c.dataset_name,
+        c.root,
+        c.reference,
+        c.query,
+        c.tolerance,
+        c.ground_truth,
+        c.clip_ground_truth,
+        dataset_over,
     )
     return configs, pair
 
@@ -131,44 +125,16 @@ def _check_model_files(configs: dict[str, dict], force: bool, inputs: list, out:
         check_new_file(path, force, inputs, recognise=is_vprbench_npz, what="save_model", outputs=[out])
 
 
-def _prepare(
-    out: Path,
-    force: bool,
-    names,
-    set_options,
-    device,
-    dataset_name,
-    root,
-    reference,
-    query,
-    tolerance,
-    ground_truth,
-    clip_ground_truth,
-    runs: int = 1,
-    query_factor: int = 1,
-    seed: int = 0,
-):
+def _prepare(out: Path, force: bool, names, choice: PairChoice, runs: int = 1, query_factor: int = 1):
     """Check the settings and the output, resolve configurations and pair, check the output again
     against every input and the free space for ``runs`` run folders (queries up to
     ``query_factor`` times longer): all before any image is decoded. Returns (configs, pair, inputs,
     the id of the result --force may replace)."""
     from .output import check_free_space, check_output, result_id, run_size_estimate
 
-    early = _arg_inputs(root, reference, query, ground_truth)
+    early = _arg_inputs(choice.root, choice.reference, choice.query, choice.ground_truth)
     check_output(out, force, early)
-    configs, pair = _configs_and_pair(
-        names,
-        set_options,
-        device,
-        dataset_name,
-        root,
-        reference,
-        query,
-        tolerance,
-        ground_truth,
-        clip_ground_truth,
-        seed,
-    )
+    configs, pair = _configs_and_pair(names, choice)
     inputs = early + _pair_inputs(pair, configs)
     check_output(out, force, inputs)
     _check_model_files(configs, force, inputs, out)

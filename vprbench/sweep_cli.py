@@ -10,6 +10,7 @@ from typing import Callable
 
 import click
 
+from .cli_options import PairChoice
 from .errors import UserError
 
 
@@ -187,28 +188,19 @@ def _dry_run(spec, out: Path) -> None:
 
 def compare_sweep(
     names: list[str],
+    choice: PairChoice,
     *,
-    dataset_name,
-    root,
-    reference,
-    query,
-    tolerance,
-    ground_truth,
-    clip_ground_truth,
-    set_options,
-    seed: int,
     seeds: str | None,
-    device,
     repeats: int,
     warmup: int,
     no_cache: bool,
     output: Path,
-    recall_at: tuple[int, ...] = (1, 5, 10),
     force: bool,
     workers: int | None,
     scheduler: str | None,
     bootstrap: int = 0,
     retry_failed: bool = False,
+    recall_at: tuple[int, ...] = (1, 5, 10),
 ) -> None:
     """``vprbench compare --seeds/--workers/--scheduler``: the compare as a one-pair sweep.
 
@@ -227,24 +219,26 @@ def compare_sweep(
     for name in names:
         union.update(method_class(name).default_config)
     method_over, dataset_over = split_set_options(
-        parse_set_options(set_options), union, dataset_option_defaults(dataset_name, reference, query)
+        parse_set_options(choice.set_options),
+        union,
+        dataset_option_defaults(choice.dataset_name, choice.reference, choice.query),
     )
     methods = []
     for i, name in enumerate(names):
         options = {k: v for k, v in method_over.items() if k in method_class(name).default_config}
-        methods.extend(method_variants({"name": name, "options": options}, i, device))
+        methods.extend(method_variants({"name": name, "options": options}, i, choice.device))
     entry = {
-        "dataset": dataset_name,
-        "root": root,
-        "reference": reference,
-        "query": query,
-        "tolerance": tolerance,
-        "ground_truth": ground_truth,
-        "clip_ground_truth": bool(clip_ground_truth),
+        "dataset": choice.dataset_name,
+        "root": choice.root,
+        "reference": choice.reference,
+        "query": choice.query,
+        "tolerance": choice.tolerance,
+        "ground_truth": choice.ground_truth,
+        "clip_ground_truth": bool(choice.clip_ground_truth),
         "options": dataset_over,
     }
     pairs = pair_specs({k: v for k, v in entry.items() if v is not None}, 0, Path.cwd())
-    seed_list = parse_seeds(seeds) if seeds is not None else [seed]
+    seed_list = parse_seeds(seeds) if seeds is not None else [choice.seed]
     raw = {
         "sweep": {"seeds": seed_list, "repeats": repeats, "warmup": warmup, "cache": not no_cache},
         "method": [{"name": m.name, "options": m.options} for m in methods],
