@@ -1,16 +1,16 @@
 """Sweep benchmark: a 60-cell sweep on nordland-100, sequentially and with ``--workers 2``.
 
-Usage: python benchmarks/bench_sweep.py [--out reports] [--workers 2] [--seeds 0-9]
+Usage: python benchmarks/bench_sweep.py [--out reports] [--workers 2] [--seeds 0-9] [--rounds 3]
 
 The sweep is flynet+cann and flynet+rnn (paper defaults) x the three nordland-100 pairs x seeds 0-9:
 60 cells. It runs through the CLI as a user would, each time into a fresh sweep folder, after a
 warm-up that fills the image cache all runs share: sequentially (one process, threads unlimited),
 sequentially with one thread (OMP/MKL/OPENBLAS_NUM_THREADS=1), and on a local Dask cluster
 (``--workers 2``: worker processes with one thread each, cluster start-up included in the wall
-time). It checks that all give the same metrics, and writes ``reports/sweep_benchmark.md`` and
-``.json`` with the wall-time ratio (target <= 0.6 on 2 cores), the median per-cell times (those of
-the parallel run marked: cells competed for cores), and the machine's load averages before and
-after each run (other work on the machine skews the ratios).
+time), ``--rounds`` times each (interleaved; medians reported). It checks that all give the same
+metrics, and writes ``reports/sweep_benchmark.md`` and ``.json`` with the wall-time ratio (target
+<= 0.6 on 2 cores), the median per-cell times (those of the parallel run marked: cells competed for
+cores), and the machine's load averages before and after each run (other work skews the ratios).
 """
 
 from __future__ import annotations
@@ -119,11 +119,20 @@ def cluster_overhead(workers: int) -> float:
     return time.perf_counter() - start
 
 
+def median_run(runs: list[dict]) -> dict:
+    """The run with the median wall time (the lower middle one for an even count), with every
+    round's wall time beside it."""
+    ordered = sorted(runs, key=lambda r: r["wall_s"])
+    mid = ordered[(len(ordered) - 1) // 2]
+    return {**mid, "all_wall_s": [round(r["wall_s"], 1) for r in runs]}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", default="reports")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seeds", default="0-9")
+    parser.add_argument("--rounds", type=int, default=3, help="repetitions of the three runs (medians)")
     args = parser.parse_args()
     exe = str(Path(sys.executable).with_name("vprbench"))
     from vprbench.provenance import provenance
@@ -144,13 +153,19 @@ def main() -> None:
         probe = free_cores_probe(args.workers)
         print(f"{args.workers} loops at once run {probe:.2f}x slower than one alone", flush=True)
         print(f"machine: {uptime_before}", flush=True)
-        seq = timed_sweep(exe, tmp / "bench.toml", tmp / "sequential", [], env)
-        print(f"sequential: {seq['cells']} cells in {seq['wall_s']:.1f} s", flush=True)
         one = {**env, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
-        seq1 = timed_sweep(exe, tmp / "bench.toml", tmp / "sequential-1", [], one)
-        print(f"sequential, one thread: {seq1['cells']} cells in {seq1['wall_s']:.1f} s", flush=True)
-        par = timed_sweep(exe, tmp / "bench.toml", tmp / "parallel", ["--workers", str(args.workers)], env)
-        print(f"--workers {args.workers}: {par['cells']} cells in {par['wall_s']:.1f} s", flush=True)
+        kinds = [
+            ("sequential", [], env),
+            ("sequential, one thread", [], one),
+            (f"--workers {args.workers}", ["--workers", str(args.workers)], env),
+        ]
+        rounds: dict[str, list[dict]] = {name: [] for name, _, _ in kinds}
+        for r in range(args.rounds):  # the three runs interleaved, so drifting load hits each alike
+            for i, (name, extra, run_env) in enumerate(kinds):
+                got = timed_sweep(exe, tmp / "bench.toml", tmp / f"run-{r}-{i}", extra, run_env)
+                rounds[name].append(got)
+                print(f"round {r + 1}, {name}: {got['cells']} cells in {got['wall_s']:.1f} s", flush=True)
+        seq, seq1, par = (median_run(rounds[name]) for name, _, _ in kinds)
         cluster_s = cluster_overhead(args.workers)
         print(f"starting and stopping a {args.workers}-worker local cluster: {cluster_s:.1f} s", flush=True)
         uptime_after = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
@@ -159,13 +174,14 @@ def main() -> None:
             q = frame[frame.metric.isin(QUALITY)]
             return q.set_index(["key", "metric"])["value"].sort_index()
 
-        same = bool(quality(seq["results"]).equals(quality(par["results"])))
-        same = same and bool(quality(seq1["results"]).equals(quality(par["results"])))
+        first = quality(rounds["sequential"][0]["results"])
+        same = all(quality(run["results"]).equals(first) for runs in rounds.values() for run in runs)
     ratio = par["wall_s"] / seq["wall_s"]
     ratio1 = par["wall_s"] / seq1["wall_s"]
     ratio_cells = (par["wall_s"] - cluster_s) / seq1["wall_s"]
     cores = os.cpu_count()
-    busy = max(r[k][0] for r in (seq, seq1, par) for k in ("load_before", "load_after"))
+    every = [run for runs in rounds.values() for run in runs]
+    busy = max(r[k][0] for r in every for k in ("load_before", "load_after"))
     loaded = busy > 0.5 * (cores or 1) + 0.5 or probe > 1.3
     verdict = "meets" if ratio <= 0.6 else "misses"
     rows = [
@@ -174,6 +190,7 @@ def main() -> None:
             "workers": 1,
             "cells": seq["cells"],
             "wall_s": round(seq["wall_s"], 2),
+            "all_wall_s": seq["all_wall_s"],
             "median_cell_s": round(seq["median_cell_s"], 3),
             "timing_parallel": False,
             "load_before": seq["load_before"],
@@ -184,6 +201,7 @@ def main() -> None:
             "workers": 1,
             "cells": seq1["cells"],
             "wall_s": round(seq1["wall_s"], 2),
+            "all_wall_s": seq1["all_wall_s"],
             "median_cell_s": round(seq1["median_cell_s"], 3),
             "timing_parallel": False,
             "load_before": seq1["load_before"],
@@ -194,6 +212,7 @@ def main() -> None:
             "workers": args.workers,
             "cells": par["cells"],
             "wall_s": round(par["wall_s"], 2),
+            "all_wall_s": par["all_wall_s"],
             "median_cell_s": round(par["median_cell_s"], 3),
             "timing_parallel": True,
             "load_before": par["load_before"],
@@ -221,7 +240,9 @@ def main() -> None:
         f"uptime before: {uptime_before}",
         f"uptime after: {uptime_after}",
     ]
-    command = f"python benchmarks/bench_sweep.py --workers {args.workers} --seeds {args.seeds}"
+    command = "python benchmarks/bench_sweep.py " + (
+        f"--workers {args.workers} --seeds {args.seeds} --rounds {args.rounds}"
+    )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     p = provenance()
@@ -257,13 +278,15 @@ def main() -> None:
         command,
         "```",
         "",
-        "| run | workers | cells | wall s | median s per cell | load avg before | load avg after |",
-        "|---|---|---|---|---|---|---|",
+        f"| run | workers | cells | wall s (median of {args.rounds}) | every round | median s per cell "
+        "| load avg before | load avg after |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         mark = " ‡" if r["timing_parallel"] else ""
         md.append(
             f"| {r['run']} | {r['workers']} | {r['cells']} | {r['wall_s']:.1f} | "
+            f"{', '.join(map(str, r['all_wall_s']))} | "
             f"{r['median_cell_s']:.3f}{mark} | {' / '.join(map(str, r['load_before']))} | "
             f"{' / '.join(map(str, r['load_after']))} |"
         )
@@ -271,9 +294,16 @@ def main() -> None:
         "",
         f"**Wall-time ratio: {ratio:.3f}** (`--workers {args.workers}` / sequential; target <= 0.6 "
         f"on 2 cores: {verdict}). Against the sequential run limited to one thread: {ratio1:.3f}, the "
-        "gain of running cells side by side alone: the rest of the first ratio is what unlimited "
-        "torch/OpenMP threads cost a sequential run when the cores are contended. Metrics identical "
-        f"in all three runs: {'yes' if same else 'NO'}.",
+        "gain of running cells side by side alone. "
+        + (
+            f"Here the sequential run gained from torch's threads ({seq1['wall_s'] / seq['wall_s']:.2f}x "
+            f"faster than with one), so even {args.workers} perfectly parallel one-thread workers would "
+            f"reach only {seq1['wall_s'] / args.workers / seq['wall_s']:.3f} against it."
+            if seq["wall_s"] < seq1["wall_s"]
+            else "The rest of the first ratio is what unlimited torch/OpenMP threads cost a sequential "
+            "run when the cores are contended."
+        )
+        + f" Metrics identical in every run: {'yes' if same else 'NO'}.",
         "",
         f"Starting and stopping the {args.workers}-worker local cluster takes {cluster_s:.1f} s (measured "
         f"apart) and is inside the parallel wall time; without it the ratio against one thread is "

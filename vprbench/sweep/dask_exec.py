@@ -43,18 +43,23 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
             ) from None
     else:
         threads = max(1, cpu_count() // max(1, workers or 1))
-        # no statistical profiler in the workers: it samples the running cell every 10 ms, time a
-        # Python-heavy method (an RNN stepped frame by frame) then spends waiting for the GIL
-        env = {**thread_env(threads), "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False"}
-        # nor MALLOC_TRIM_THRESHOLD_, which slows allocation-heavy cells (see worker.relax_malloc_trim)
+        env = thread_env(threads)
         import dask
 
+        # no MALLOC_TRIM_THRESHOLD_, which slows allocation-heavy cells (see worker.relax_malloc_trim)
         spawn_env = {
             k: v
             for k, v in (dask.config.get("distributed.nanny.pre-spawn-environ") or {}).items()
             if k != "MALLOC_TRIM_THRESHOLD_"
         }
-        with dask.config.set({"distributed.nanny.pre-spawn-environ": spawn_env}):
+        # and no statistical profiler in the workers: it samples the running cell every 10 ms, and a
+        # Python-heavy cell (FlyNet's training) ran 25% slower under it. It must be set here, in the
+        # config the nanny hands its worker: the worker applies that config over its environment.
+        quiet = {
+            "distributed.nanny.pre-spawn-environ": spawn_env,
+            "distributed.worker.profile.enabled": False,
+        }
+        with dask.config.set(quiet):
             cluster = LocalCluster(
                 n_workers=workers,
                 threads_per_worker=1,
