@@ -26,16 +26,6 @@ from pathlib import Path
 
 PAIRS = [("summer", "fall"), ("summer", "winter"), ("fall", "winter")]
 METHODS = ["flynet+cann", "flynet+rnn"]
-QUALITY = (
-    "auc_pr",
-    "average_precision",
-    "recall_at_1",
-    "recall_at_5",
-    "recall_at_10",
-    "recall_at_100_precision",
-    "max_f1",
-    "n_queries",
-)
 
 
 def spec_text(seeds: str, methods: list[str], warmup_only: bool = False) -> str:
@@ -135,6 +125,7 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3, help="repetitions of the three runs (medians)")
     args = parser.parse_args()
     exe = str(Path(sys.executable).with_name("vprbench"))
+    from vprbench.evaluate import METRIC_KEYS
     from vprbench.provenance import provenance
     from vprbench.schema import report_document
 
@@ -171,7 +162,7 @@ def main() -> None:
         uptime_after = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
 
         def quality(frame):
-            q = frame[frame.metric.isin(QUALITY)]
+            q = frame[frame.metric.isin(METRIC_KEYS)]
             return q.set_index(["key", "metric"])["value"].sort_index()
 
         first = quality(rounds["sequential"][0]["results"])
@@ -184,40 +175,24 @@ def main() -> None:
     busy = max(r[k][0] for r in every for k in ("load_before", "load_after"))
     loaded = busy > 0.5 * (cores or 1) + 0.5 or probe > 1.3
     verdict = "meets" if ratio <= 0.6 else "misses"
+    runs = (
+        ("sequential", 1, seq),
+        ("sequential, OMP/MKL/OpenBLAS threads = 1", 1, seq1),
+        (f"--workers {args.workers}", args.workers, par),
+    )
     rows = [
         {
-            "run": "sequential",
-            "workers": 1,
-            "cells": seq["cells"],
-            "wall_s": round(seq["wall_s"], 2),
-            "all_wall_s": seq["all_wall_s"],
-            "median_cell_s": round(seq["median_cell_s"], 3),
-            "timing_parallel": False,
-            "load_before": seq["load_before"],
-            "load_after": seq["load_after"],
-        },
-        {
-            "run": "sequential, OMP/MKL/OpenBLAS threads = 1",
-            "workers": 1,
-            "cells": seq1["cells"],
-            "wall_s": round(seq1["wall_s"], 2),
-            "all_wall_s": seq1["all_wall_s"],
-            "median_cell_s": round(seq1["median_cell_s"], 3),
-            "timing_parallel": False,
-            "load_before": seq1["load_before"],
-            "load_after": seq1["load_after"],
-        },
-        {
-            "run": f"--workers {args.workers}",
-            "workers": args.workers,
-            "cells": par["cells"],
-            "wall_s": round(par["wall_s"], 2),
-            "all_wall_s": par["all_wall_s"],
-            "median_cell_s": round(par["median_cell_s"], 3),
-            "timing_parallel": True,
-            "load_before": par["load_before"],
-            "load_after": par["load_after"],
-        },
+            "run": name,
+            "workers": workers,
+            "cells": run["cells"],
+            "wall_s": round(run["wall_s"], 2),
+            "all_wall_s": run["all_wall_s"],
+            "median_cell_s": round(run["median_cell_s"], 3),
+            "timing_parallel": workers > 1,
+            "load_before": run["load_before"],
+            "load_after": run["load_after"],
+        }
+        for name, workers, run in runs
     ]
     load_note = (
         f"The machine was loaded by other work (1-minute load average up to {busy:.1f} on "
@@ -230,7 +205,7 @@ def main() -> None:
         f"wall-time ratio (--workers {args.workers} / sequential): {ratio:.3f}; target <= 0.6: {verdict}",
         f"against a sequential run with one BLAS/OpenMP/torch thread: {ratio1:.3f} (the parallel "
         "gain alone, without the cost of oversubscribed threads)",
-        f"metrics identical between the two runs: {same}",
+        f"metrics identical in every run: {same}",
         f"the parallel wall time includes starting and stopping the local Dask cluster "
         f"({cluster_s:.1f} s measured apart); without it, against one thread: {ratio_cells:.3f}",
         "median_cell_s of the parallel run is marked timing_parallel: its cells competed for cores",

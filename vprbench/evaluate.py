@@ -177,7 +177,8 @@ def evaluate(
         metrics["n_ignored"] = int((counted & ~in_curve).sum())
     ks = [k for k in recall_at if k > 1]
     topk = result.topk
-    if ks and result.scores is not None:
+    reuse = result.topk_of_scores and topk is not None and topk.shape[1] >= min(max(ks, default=1), gt.n_ref)
+    if ks and result.scores is not None and not reuse:
         from .method import top_k
 
         topk = top_k(result.scores, max(ks))

@@ -64,34 +64,18 @@ def check_targets(out: Path, force: bool) -> None:
 
 
 def write_bytes(path: Path, data: bytes, force: bool) -> None:
-    """Write ``data`` atomically: a hidden temporary file beside ``path``, synced, then renamed (over
-    an earlier inspect file only with ``force``). Unlike :func:`vprbench.output.write_file_atomic`,
-    this may write into a finished run folder: inspect adds pictures there and changes no result."""
-    from .safe_io import _fsync_dir, _temp_path, _write_error, rename_noreplace, signals_deferred
+    """Write ``data`` atomically (over an earlier inspect file only with ``force``), into a finished
+    run folder too: inspect adds pictures there and changes no result."""
+    from .output import write_file_atomic
 
-    tmp = _temp_path(path, "tmp")
-    try:
-        with open(tmp, "xb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        with signals_deferred():
-            if force and os.path.lexists(path) and is_inspect_file(path):
-                os.replace(tmp, path)
-            else:
-                try:
-                    rename_noreplace(tmp, path)
-                except FileExistsError:
-                    raise UserError(
-                        f"{str(path)!r} was created by something else meanwhile; it was kept: "
-                        "run again with --force or another --output"
-                    ) from None
-        _fsync_dir(path.parent)
-    except OSError as exc:
-        raise _write_error(path, exc, "inspect files") from None
-    finally:
-        if os.path.lexists(tmp):
-            os.unlink(tmp)
+    write_file_atomic(
+        path,
+        lambda fh: fh.write(data),
+        force=force,
+        recognise=is_inspect_file,
+        what="inspect file",
+        into_result=True,
+    )
 
 
 def inspect_run(

@@ -40,6 +40,8 @@ class MatchResult:
     confidence: np.ndarray
     topk: np.ndarray | None = None
     scores: np.ndarray | None = None
+    #: True when ``topk`` is :func:`top_k` of ``scores`` as kept (the evaluator then reuses it)
+    topk_of_scores: bool = False
 
     @classmethod
     def from_scores(
@@ -59,7 +61,8 @@ class MatchResult:
             if confidence is None
             else np.asarray(confidence, dtype=np.float64).copy()
         )
-        topk = top_k(scores, k)
+        kept = scores.astype(np.float32, copy=False) if keep_scores else None
+        topk = top_k(scores if kept is None else kept, k)  # ranked as the kept S ranks
         if valid is not None:
             valid = np.asarray(valid, dtype=bool)
             best = np.where(valid, best, -1)
@@ -69,7 +72,8 @@ class MatchResult:
             best=best.astype(np.int64),
             confidence=conf,
             topk=topk,
-            scores=scores.astype(np.float32, copy=False) if keep_scores else None,
+            scores=kept,
+            topk_of_scores=kept is not None,
         )
 
     def validate(self, n_query: int, n_ref: int, who: str) -> None:

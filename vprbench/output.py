@@ -206,12 +206,14 @@ def check_new_file(
     recognise: Callable[[Path], bool] | None = None,
     what: str = "file",
     outputs: Iterable[str | os.PathLike] = (),
+    into_result: bool = False,
 ) -> None:
     """Everything that can be checked about a file vprbench is to write, before any computation.
 
     The file is new, or was written earlier in this run, or (with ``force``) is one that
     ``recognise`` says vprbench wrote. It is not, or inside, an input, an ``outputs`` folder (which
-    is written as a whole at the end) or a result folder; its folder can be written.
+    is written as a whole at the end) or a result folder, unless ``into_result`` says it adds to a
+    finished result without changing it (inspect's pictures); its folder can be written.
     """
     policy = _policy()
     force = policy.force if force is None else force
@@ -229,7 +231,7 @@ def check_new_file(
                 f"{what} {raw!r} lies inside --output {os.fspath(out)!r}, which is written as "
                 "a whole when the run ends: choose a path outside it"
             )
-    outer = _enclosing_result(path)
+    outer = None if into_result else _enclosing_result(path)
     if outer is not None:
         raise UserError(
             f"{what} {raw!r} lies inside the vprbench result folder {str(outer)!r}; results "
@@ -259,6 +261,7 @@ def write_file_atomic(
     inputs: Iterable[InputPath] = (),
     recognise: Callable[[Path], bool] | None = None,
     what: str = "file",
+    into_result: bool = False,
 ) -> Path:
     """Write one file through ``write(fh)`` (a binary file object) without ever losing one.
 
@@ -271,7 +274,7 @@ def write_file_atomic(
     force = policy.force if force is None else force
     shown = os.fspath(path)
     path = Path(path)
-    check_new_file(path, force, inputs, recognise, what)
+    check_new_file(path, force, inputs, recognise, what, into_result=into_result)
     tmp = _temp_path(path, "tmp")
     created: list[Path] = []
     try:
@@ -287,7 +290,7 @@ def write_file_atomic(
             os.fsync(fh.fileno())
         with signals_deferred():
             if os.path.lexists(path):
-                check_new_file(path, force, inputs, recognise, what)  # still allowed to replace
+                check_new_file(path, force, inputs, recognise, what, into_result=into_result)  # still allowed
                 os.replace(tmp, path)
             else:
                 try:

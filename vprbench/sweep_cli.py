@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 import shlex
 import sys
 from pathlib import Path
@@ -11,18 +10,8 @@ from typing import Callable
 import click
 
 from .cli_options import PairChoice
+from .cli_prepare import handle_errors
 from .errors import UserError
-
-
-def _one_line_errors(func: Callable) -> Callable:
-    @functools.wraps(func)
-    def wrapper(*args, **kwargs):
-        try:
-            return func(*args, **kwargs)
-        except UserError as exc:
-            raise click.ClickException(str(exc)) from None
-
-    return wrapper
 
 
 def parallel_options(func: Callable) -> Callable:
@@ -146,7 +135,7 @@ def execute(
 @click.option(
     "--dry-run", is_flag=True, help="Print the planned cells and what is already done; run nothing."
 )
-@_one_line_errors
+@handle_errors
 def sweep_cmd(spec_file, output, workers, scheduler, retry_failed, bootstrap, dry_run) -> None:
     """Run a grid of methods x pairs x seeds from a TOML spec (see benchmarks/sweep_example.toml).
 

@@ -17,20 +17,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..evaluate import METRIC_KEYS
 from .spec import Cell
 
-METRICS = (
-    "auc_pr",
-    "average_precision",
-    "recall_at_1",
-    "recall_at_5",
-    "recall_at_10",
-    "recall_at_100_precision",
-    "max_f1",
-    "extended_precision",
-    "n_queries",
-    "n_unmatched",
-)
+METRICS = (*METRIC_KEYS, "n_unmatched")  # the metrics of metrics.json, one row each
 TIMING = ("extract_s", "match_s", "per_query_s", "decode_s", "peak_rss_mb")
 MODEL = ("params", "layers", "neurons")
 BOOTSTRAPPED = ("auc_pr", "recall_at_1")
