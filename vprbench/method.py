@@ -215,6 +215,10 @@ class Method:
         """Trainable parameters, layers and neurons as in the FlyNet paper's Table I (0 = none)."""
         return {"params": 0, "layers": 0, "neurons": 0}
 
+    def record(self) -> dict[str, Any]:
+        """Facts about the run's inputs for ``config.json`` (e.g. a weights file and its SHA-256)."""
+        return {}
+
     def min_length(self) -> int:
         """The shortest traverse the method can work on."""
         return 1

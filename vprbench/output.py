@@ -350,7 +350,12 @@ def run_config(run: RunResult) -> dict:
 
     return {
         "schema_version": SCHEMA_VERSION,
-        "method": {"name": run.method.name, "label": run.method.label, "config": run.method.config},
+        "method": {
+            "name": run.method.name,
+            "label": run.method.label,
+            "config": run.method.config,
+            **run.method.record(),
+        },
         "dataset": run.pair.config
         | {"label": run.pair.label, "n_reference": len(run.pair.reference), "n_query": len(run.pair.query)},
         **run.settings,

@@ -104,6 +104,7 @@ def run_method(
         "extract_s": extract_s,
         "match_s": match_s,
         "per_query_s": (extract_s + match_s) / max(len(pair.query), 1),
+        "extract_per_frame_s": extract_s / max(len(pair.reference) + len(pair.query), 1),
         "decode_s": decode_s,
         "peak_rss_mb": peak_rss_mb(),
         "peak_rss_scope": "this run" if per_run_peak else "process",

@@ -174,8 +174,6 @@ def _ResNet(*args):
 def load_weights(model, arch: str, path: str, option: str = "weights") -> None:
     """Load a torchvision-format state_dict strictly (its classifier head may be present and is
     ignored); ``{'state_dict': ...}`` wrappers and ``module.`` prefixes are accepted."""
-    import torch
-
     if not path:
         raise UserError(
             f"{arch} needs local weights: --set {option}=FILE (a torchvision state_dict "
@@ -186,32 +184,14 @@ def load_weights(model, arch: str, path: str, option: str = "weights") -> None:
             f"{option}: weights file {path!r} does not exist; give a local torchvision "
             f"{arch} state_dict (.pth)"
         )
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # pickle errors, truncated files, non-torch files
-        raise UserError(
-            f"{option}: could not read {path!r} as a torch state_dict ({type(exc).__name__}: "
-            f"{str(exc).splitlines()[0][:200]})"
-        ) from None
-    for wrapper in ("state_dict", "model"):
-        if isinstance(state, dict) and isinstance(state.get(wrapper), dict):
-            state = state[wrapper]
-    if not isinstance(state, dict):
-        raise UserError(f"{option}: {path!r} holds a {type(state).__name__}, expected a state_dict")
-    state = {(k[7:] if k.startswith("module.") else k): v for k, v in state.items()}
+    from .weights_io import mismatch, read_state
+
+    state = read_state(path, option)
     own = model.state_dict()
-    heads = HEAD_PREFIXES[arch]
-    missing = [k for k in own if k not in state]
-    unexpected = [k for k in state if k not in own and not k.startswith(heads)]
-    wrong = [k for k in own if k in state and tuple(state[k].shape) != tuple(own[k].shape)]
-    if missing or unexpected or wrong:
-        parts = []
-        for label, keys in (("missing", missing), ("unexpected", unexpected), ("wrong shape", wrong)):
-            if keys:
-                parts.append(f"{label}: {', '.join(keys[:3])}{' ...' if len(keys) > 3 else ''} ({len(keys)})")
+    problems = mismatch(own, state, ignore=HEAD_PREFIXES[arch])
+    if problems:
         raise UserError(
-            f"{option}: {path!r} is not a torchvision {arch} state_dict ({'; '.join(parts)}); "
-            "check --set arch="
+            f"{option}: {path!r} is not a torchvision {arch} state_dict ({problems}); check --set arch="
         )
     model.load_state_dict({k: state[k] for k in own}, strict=True)
 
