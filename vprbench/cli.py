@@ -267,10 +267,12 @@ from .cli_info import check_cmd, info_cmd, list_cmd  # noqa: E402
 from .cli_inspect import inspect_cmd  # noqa: E402
 from .cli_report import report_cmd  # noqa: E402
 from .sweep_cli import sweep_cmd  # noqa: E402  (sweeps live in their own module)
+from .weights_cli import weights_cmd  # noqa: E402  (released weights of the learned baselines)
 
 cli.add_command(sweep_cmd)
 cli.add_command(cache_cmd)
 cli.add_command(report_cmd)
 cli.add_command(inspect_cmd)
+cli.add_command(weights_cmd)
 for _command in (list_cmd, info_cmd, check_cmd):
     cli.add_command(_command)

@@ -186,8 +186,8 @@ def _verify(entry: WeightsFile, part: Path, total: int | None) -> None:
     problem = ""
     if total is not None and size < total:
         raise UserError(
-            f"download of {entry.name} stopped after {size} of {total} bytes; run the same command "
-            "again to resume"
+            f"download of {entry.name} interrupted after {size} of {total} bytes (the connection "
+            "closed early); run the same command again to resume"
         )
     if total is not None and size != total:
         problem = f"it has {size} bytes, the server announced {total}"
