@@ -64,4 +64,4 @@ class MixVPR(LearnedMethod):
 
     @classmethod
     def tiny_config(cls) -> dict[str, Any]:
-        return {"width": 32, "height": 32, "out_channels": 32, "rows": 2, "depth": 2}
+        return {"width": 32, "height": 32, "out_channels": 32, "rows": 2, "depth": 2, "batch": 64}

@@ -73,4 +73,4 @@ class NetVLAD(LearnedMethod):
 
     @classmethod
     def tiny_config(cls) -> dict[str, Any]:
-        return {"clusters": 4, "whiten_dim": 32, "width": 32, "height": 32}
+        return {"clusters": 4, "whiten_dim": 32, "width": 32, "height": 32, "batch": 64}

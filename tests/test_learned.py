@@ -89,11 +89,13 @@ def test_round_trip_torch_format_gives_identical_descriptors(name, tmp_path):
     writer = cls(**config).build()
     writer.load_state_dict(torch.load(path, weights_only=True))
     images = frames(5)
-    method = cls(**config, weights=str(path), channels_last=False, batch=5)
+    method = cls(**{**config, "batch": 5}, weights=str(path), channels_last=False)
     method.setup()
     got = method.extract(images, None, "reference")
     assert np.abs(got - reference_descriptors(writer, images)).max() == 0.0
-    fast = cls(**config, weights=str(path), channels_last=True, batch=2).extract(images, None, "reference")
+    fast = cls(**{**config, "batch": 2}, weights=str(path), channels_last=True).extract(
+        images, None, "reference"
+    )
     np.testing.assert_allclose(fast, got, atol=1e-5)  # channels-last and batching change nothing
     np.testing.assert_allclose(np.linalg.norm(got, axis=1), 1.0, rtol=1e-5)
     other = save_random(cls(**config), tmp_path / "o.pth", seed=4)
@@ -147,14 +149,14 @@ def test_round_trip_netvlad_matconvnet_struct(tmp_path):
     writer.set_mean((122.5, 116.0, 104.25))
     write_netvlad_mat(writer, tmp_path / "Pitts30K_struct.mat")
     images = frames(4)
-    method = cls(**config, weights=str(tmp_path / "Pitts30K_struct.mat"), channels_last=False, batch=4)
+    method = cls(**{**config, "batch": 4}, weights=str(tmp_path / "Pitts30K_struct.mat"), channels_last=False)
     got = method.extract(images, None, "r")
     assert method.network.mean == writer.mean
     assert np.abs(got - reference_descriptors(writer, images)).max() == 0.0
     # a torch file carries the mean as preprocess.mean
     state = torch.load(pth, weights_only=True) | {"preprocess.mean": torch.tensor([122.5, 116.0, 104.25])}
     torch.save(state, tmp_path / "with_mean.pth")
-    again = cls(**config, weights=str(tmp_path / "with_mean.pth"), channels_last=False, batch=4)
+    again = cls(**{**config, "batch": 4}, weights=str(tmp_path / "with_mean.pth"), channels_last=False)
     assert np.abs(again.extract(images, None, "r") - got).max() == 0.0
 
 

@@ -25,7 +25,7 @@ from .options import Option
 #: the options every learned baseline has (each adds its architecture and input size)
 LEARNED_OPTIONS: dict[str, Option] = {
     "weights": Option("", "released weights file ('' = the release file in the weights cache)"),
-    "batch": Option(8, "frames per network batch", low=1, high=4096),
+    "batch": Option(16, "frames per network batch", low=1, high=4096),
     "device": Option("cpu", "torch device, e.g. cpu or cuda:0"),
     "threads": Option(0, "torch CPU threads during extraction (0 = torch's default)", low=0, high=1024),
     "channels_last": Option(True, "run convolutions in channels-last memory format"),
@@ -177,7 +177,7 @@ class LearnedMethod(Method):
     @classmethod
     def tiny_config(cls) -> dict[str, Any]:
         """Small options for the conformance tests (a subclass narrows the architecture)."""
-        return {"width": 64, "height": 64}
+        return {"width": 64, "height": 64, "batch": 64}
 
     @classmethod
     def conformance_config(cls, workdir: Path, pair: Any) -> dict[str, Any]:
@@ -228,7 +228,7 @@ class GeMFCMethod(LearnedMethod):
 
     @classmethod
     def tiny_config(cls) -> dict[str, Any]:
-        return {"backbone": "resnet18", "dim": 16, "width": 32, "height": 32}
+        return {"backbone": "resnet18", "dim": 16, "width": 32, "height": 32, "batch": 64}
 
 
 def gem_fc_options(dim: int) -> dict[str, Option]:
