@@ -3,12 +3,17 @@
 An installed vprbench (``pip install .``) then records in every result the commit it was built
 from (``vprbench/_build_commit.txt``, read by ``vprbench.provenance``). Editable installs run from
 the checkout and read its commit directly, so they get no stamp.
+
+It also builds the exact uint8 SAD kernel (``vprbench.algorithms._sad_simd``, AVX2 / AVX-512BW
+chosen at run time). The extension is optional: without a C compiler the install still succeeds
+and ``sad_matrix`` uses OpenCV (``vprbench info sad`` says which kernel runs; the test suite fails
+on an AVX2 CPU without it).
 """
 
 import subprocess
 from pathlib import Path
 
-from setuptools import setup
+from setuptools import Extension, setup
 from setuptools.command.build_py import build_py
 
 HERE = Path(__file__).resolve().parent
@@ -41,4 +46,11 @@ class BuildPyWithCommit(build_py):
             (Path(self.build_lib) / "vprbench" / "_build_commit.txt").write_text(commit + "\n")
 
 
-setup(cmdclass={"build_py": BuildPyWithCommit})
+SAD_KERNEL = Extension(
+    "vprbench.algorithms._sad_simd",
+    sources=["vprbench/algorithms/_sad_simd.c"],
+    extra_compile_args=["-O3"],
+    optional=True,
+)
+
+setup(cmdclass={"build_py": BuildPyWithCommit}, ext_modules=[SAD_KERNEL])

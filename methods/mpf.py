@@ -65,6 +65,8 @@ class MPF(Method):
 
     name = "mpf"
     summary = "Multi-Process Fusion: SAD + HOG (+ CNN with local weights), worst dropped, HMM search"
+    #: its sad process is an exact uint8 SAD (`vprbench info` names the kernel)
+    exact_sad = True
     sequential = True
     seeded = False
     options = {

@@ -33,6 +33,8 @@ class Prior(PatchNormalised, Method):
 
     name = "prior"
     summary = "control: sad for the first k queries, then a fixed speed, appearance ignored"
+    #: computes an exact uint8 SAD (`vprbench info` names the kernel)
+    exact_sad = True
     sequential = True
     seeded = False
     options = {

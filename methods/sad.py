@@ -28,6 +28,8 @@ class SAD(PatchNormalised, Method):
 
     name = "sad"
     summary = "patch-normalised 64x32 SAD, nearest neighbour (single frame)"
+    #: computes an exact uint8 SAD (`vprbench info` names the kernel)
+    exact_sad = True
     seeded = False
     options = {
         **PATCH_NORMALISED_OPTIONS,

@@ -54,6 +54,8 @@ class SeqSLAM(Method):
 
     name = "seqslam"
     summary = "SeqSLAM (OpenSeqSLAM defaults): patch-normalised SAD + sequence search"
+    #: computes an exact uint8 SAD (`vprbench info` names the kernel)
+    exact_sad = True
     sequential = True
     front_end = "sad"
     seeded = False

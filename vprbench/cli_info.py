@@ -85,6 +85,10 @@ def info_cmd(name: str, n_ref: int, as_json: bool) -> None:
         cls = method_class(name)
         data = cls.describe()
         data["model"] = {"n_ref": n_ref, **cls().model_size(n_ref)}
+        if getattr(cls, "exact_sad", False):
+            from .algorithms.sad import sad_kernel
+
+            data["sad_kernel"] = sad_kernel()
     elif name in list_datasets():
         data = dataset_class(name).describe()
     else:

@@ -117,5 +117,13 @@ def provenance() -> dict:
         "platform": platform.platform(),
         "cpu": cpu_name(),
         "cpu_count": os.cpu_count(),
+        "sad_kernel": _sad_kernel(),
         "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     }
+
+
+def _sad_kernel() -> str:
+    """The exact uint8 SAD kernel runs use here (``avx2``, ``avx512bw`` or ``opencv``)."""
+    from .algorithms.sad import sad_kernel
+
+    return sad_kernel()

@@ -76,11 +76,12 @@ def check_process_options(
 
 
 def sad_process(grey: np.ndarray, width: int, height: int, patch: int) -> np.ndarray:
-    """Grey frames resized to ``width`` x ``height`` (area), min-max patch-normalised, flattened."""
+    """Grey frames resized to ``width`` x ``height`` (area), min-max patch-normalised, flattened,
+    as uint8 (the values are whole numbers 0..255), so the SAD runs on the exact byte kernel."""
     import cv2
 
     small = np.stack([cv2.resize(im, (width, height), interpolation=cv2.INTER_AREA) for im in grey])
-    return minmax_patch_normalise(small, patch).reshape(len(small), -1)
+    return minmax_patch_normalise(small, patch).reshape(len(small), -1).astype(np.uint8)
 
 
 def minmax_patch_normalise(images: np.ndarray, patch: int = 8) -> np.ndarray:

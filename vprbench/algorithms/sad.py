@@ -2,22 +2,19 @@
 
 :func:`sad_matrix` returns the mean absolute difference per pixel. For uint8 images (what
 patch normalisation produces, as OpenSeqSLAM stores them: 127 + round(z)) the sums are exact
-integers from OpenCV's SIMD L1 kernel (``cv2.batchDistance``, int32 output): each call takes a
-block of queries against 16 references, asks for all 16 "nearest" (so every distance comes back,
-sorted, with its index) and puts them back in place. OpenCV spreads the query rows over its own
-threads and Python threads share out the references: the two cores here are worth about 1.4 of
-one on this kernel. The division by the pixel count is then one correctly rounded float32 division,
-identical to computing the mean in float64 and casting. Other dtypes go through ``torch.cdist``
-in float64.
+integers from a compiled kernel (``vprbench/algorithms/_sad_simd.c``, built by ``pip install``):
+AVX2 ``vpsadbw`` over four query rows against two reference rows in registers, references in
+blocks of 256, query rows split over Python threads (the kernel releases the GIL). An AVX-512BW
+variant exists; on the 2-core Xeon here it was slower than AVX2 (5 000 x 5 000 frames of 2 048
+bytes: 0.44 s against 0.37 s on two threads), so ``auto`` takes AVX2 and
+``VPRBENCH_SAD_KERNEL=avx512bw`` asks for it. Without the extension or without AVX2 the sums come
+from OpenCV's SIMD L1 kernel (``cv2.batchDistance``, int32 output; each call takes a block of
+queries against 16 references and asks for all 16 "nearest", then puts them back in place); the
+sums are the same integers either way (tested bit for bit). :func:`sad_kernel` says which runs.
+The division by the pixel count is one correctly rounded float32 division, identical to computing
+the mean in float64 and casting. Other dtypes go through ``torch.cdist`` in float64.
 
-Kernels measured at 1 000 x 1 000 frames of 2 048 pixels on the 2-core Xeon (load 2, medians;
-``reports/seqslam_benchmark.md``): this one 0.084 s; one reference per call over two Python
-threads (the kernel before) 0.097 s; ``cv2.absdiff`` + ``cv2.reduce`` 0.32 s; ``torch.cdist(p=1)``
-0.60 s; an exact bit-plane GEMM (torch, float32) 0.86 s; NumPy int16 blocks 2.6 s. All are exact.
-The limit is OpenCV's L1 loop itself (SSE ``psadbw``, 16 bytes a step: about 85 ns per pair on
-one core here, 48 on both): a GEMM needs one bit plane per grey level (17 after patch
-normalisation), NumPy and torch have no fused |a - b| reduction, and an AVX2 SAD loop would need
-a compiled extension.
+Measured speeds are in ``reports/sad_benchmark.md`` (``benchmarks/bench_sad.py``).
 """
 
 from __future__ import annotations
@@ -27,10 +24,54 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from ..errors import UserError
+
 #: largest pixel count whose uint8 SAD fits in int32
 _INT32_PIXELS = (2**31 - 1) // 255
 #: references per ``cv2.batchDistance`` call (they stay in L1 while each query row passes)
 _REF_BLOCK = 16
+#: kernels :func:`sad_kernel` can name, and what VPRBENCH_SAD_KERNEL may ask for
+SAD_KERNELS = ("avx2", "avx512bw", "opencv")
+#: fewest query rows per thread of the compiled kernel
+_MIN_ROWS_PER_THREAD = 64
+
+
+def _extension():
+    """The compiled module, or None when it was not built."""
+    try:
+        from . import _sad_simd
+    except ImportError:
+        return None
+    return _sad_simd
+
+
+def compiled_kernels() -> list[str]:
+    """Kernels of the compiled extension this CPU can run ([] when it was not built)."""
+    ext = _extension()
+    return [] if ext is None else list(ext.features())
+
+
+def sad_kernel() -> str:
+    """The kernel that computes exact uint8 sums here: ``avx2``, ``avx512bw`` or ``opencv``.
+
+    ``auto`` (or an unset ``VPRBENCH_SAD_KERNEL``) takes AVX2 when the extension is built and the
+    CPU has it, else OpenCV; a kernel named in the variable that cannot run is a :class:`UserError`."""
+    wanted = os.environ.get("VPRBENCH_SAD_KERNEL", "auto").strip().lower() or "auto"
+    available = compiled_kernels()
+    if wanted == "auto":
+        return "avx2" if "avx2" in available else "opencv"
+    if wanted not in SAD_KERNELS:
+        raise UserError(
+            f"VPRBENCH_SAD_KERNEL={wanted!r}: expected auto or one of {', '.join(SAD_KERNELS)}; "
+            "unset it to let vprbench choose"
+        )
+    if wanted != "opencv" and wanted not in available:
+        why = "this CPU lacks it" if _extension() is not None else "the extension is not built"
+        raise UserError(
+            f"VPRBENCH_SAD_KERNEL={wanted}: {why}; set it to auto or opencv, "
+            "or rebuild with `pip install -e .`"
+        )
+    return wanted
 
 
 def sad_matrix(
@@ -39,8 +80,9 @@ def sad_matrix(
     """Mean absolute difference per pixel, (n_query, n_ref) float32, computed in query blocks.
 
     Inputs are (N, ...) arrays of equal pixel count; memory grows with ``block x n_ref``.
-    ``threads`` Python threads (default: one per core, at most 8) split the references of the uint8
-    kernel, on top of OpenCV's own threads; the result does not depend on them.
+    ``threads`` Python threads (default: one per core, at most 8) split the query rows of the
+    compiled kernel (the references of OpenCV's, on top of its own threads); the result does not
+    depend on them.
     """
     q = query.reshape(len(query), -1)
     r = reference.reshape(len(reference), -1)
@@ -54,18 +96,54 @@ def sad_matrix(
         out[...] = 0.0
         return out
     small = q.dtype == np.uint8 and r.dtype == np.uint8 and n_pixels <= _INT32_PIXELS
+    kernel = sad_kernel() if small else "torch"
+    if kernel in ("avx2", "avx512bw"):
+        r = np.ascontiguousarray(r)
     for start in range(0, q.shape[0], block):
         rows = q[start : start + block]
         if small:
-            sums = _sad_sums_u8(rows, r, threads or min(os.cpu_count() or 1, 8))
+            sums = _sad_sums_u8(rows, r, threads or min(os.cpu_count() or 1, 8), kernel)
             np.divide(sums, np.float32(n_pixels), out=out[start : start + block], dtype=np.float32)
         else:
             out[start : start + block] = _sad_mean_torch(rows, r)
     return out
 
 
-def _sad_sums_u8(query: np.ndarray, reference: np.ndarray, threads: int = 1) -> np.ndarray:
-    """Exact integer sums of |q - r| for uint8 rows, (n_query, n_ref) int32.
+def _sad_sums_u8(
+    query: np.ndarray, reference: np.ndarray, threads: int = 1, kernel: str = "opencv"
+) -> np.ndarray:
+    """Exact integer sums of |q - r| for uint8 rows, (n_query, n_ref) int32, by ``kernel``."""
+    if kernel == "opencv":
+        return _sad_sums_opencv(query, reference, threads)
+    return _sad_sums_compiled(query, reference, threads, kernel)
+
+
+def _sad_sums_compiled(query: np.ndarray, reference: np.ndarray, threads: int, kernel: str) -> np.ndarray:
+    """The compiled kernel; ``threads`` Python threads each take a contiguous share of the query
+    rows (whole fours, at least ``_MIN_ROWS_PER_THREAD``) against every reference."""
+    _sad_simd = _extension()
+    query = np.ascontiguousarray(query)
+    reference = np.ascontiguousarray(reference)
+    n_query, n_ref = len(query), len(reference)
+    n_pixels = query.shape[1]
+    sums = np.empty((n_query, n_ref), dtype=np.int32)
+
+    def work(i0: int, i1: int) -> None:
+        _sad_simd.sad_u8(query[i0:i1], reference, sums[i0:i1], i1 - i0, n_ref, n_pixels, kernel)
+
+    threads = max(1, min(threads, n_query // _MIN_ROWS_PER_THREAD))
+    if threads == 1 or n_query * n_ref < 200_000:
+        work(0, n_query)
+    else:
+        edges = np.linspace(0, n_query, threads + 1).astype(int) // 4 * 4
+        edges[-1] = n_query
+        with ThreadPoolExecutor(threads) as pool:
+            list(pool.map(work, edges[:-1], edges[1:]))
+    return sums
+
+
+def _sad_sums_opencv(query: np.ndarray, reference: np.ndarray, threads: int = 1) -> np.ndarray:
+    """OpenCV's exact integer sums of |q - r| for uint8 rows, (n_query, n_ref) int32.
 
     Each ``cv2.batchDistance`` call takes the query rows against ``_REF_BLOCK`` references (OpenCV
     spreads the query rows over its threads); asked for all ``K = _REF_BLOCK`` nearest, it returns

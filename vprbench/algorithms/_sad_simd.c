@@ -1,0 +1,195 @@
+/* Exact sums of absolute differences between uint8 rows: vpsadbw with register blocking.
+ *
+ * sad_u8(query, reference, out, n_query, n_ref, n_pixels, kernel) fills out[i * n_ref + j] with
+ * sum_k |query[i, k] - reference[j, k]| as int32 (the caller keeps n_pixels * 255 within int32).
+ * query and reference are C-contiguous uint8 buffers, out a writable C-contiguous int32 buffer.
+ * kernel is "avx2" or "avx512bw"; features() lists those this CPU (and its OS) can run.
+ *
+ * Register blocking: four query rows against two reference rows, eight accumulators, so six
+ * loads serve eight vpsadbw. References go in blocks of REF_BLOCK rows so a block stays
+ * in L2 while every query quadruple passes over it. The GIL is released during the loop, so
+ * Python threads can split the query rows. Functions carry their own target attribute: the module
+ * builds with the compiler's default flags and loads on any x86-64 CPU; on other architectures it
+ * builds with no kernel and vprbench uses OpenCV.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <stdint.h>
+#include <string.h>
+
+#if defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__))
+#define VPR_X86 1
+#include <immintrin.h>
+#endif
+
+#define REF_BLOCK 256
+
+static int64_t sad_tail(const uint8_t *a, const uint8_t *b, Py_ssize_t from, Py_ssize_t to)
+{
+    int64_t s = 0;
+    for (Py_ssize_t k = from; k < to; k++)
+        s += a[k] > b[k] ? a[k] - b[k] : b[k] - a[k];
+    return s;
+}
+
+#ifdef VPR_X86
+
+/* Sums of the four query rows q0..q3 against the two reference rows r0, r1 over the first `vec`
+ * bytes (a multiple of WIDTH), added to the scalar tail; results land in s[4][2]. */
+#define DEFINE_BLOCK(NAME, TARGET, V, LOAD, SAD, ADD, ZERO, HSUM, WIDTH)                              \
+    TARGET static void NAME(const uint8_t *const qr[4], const uint8_t *r0, const uint8_t *r1,           \
+                            Py_ssize_t vec, Py_ssize_t np_, int64_t s[4][2])                            \
+    {                                                                                                   \
+        V a0 = ZERO, a1 = ZERO, a2 = ZERO, a3 = ZERO, b0 = ZERO, b1 = ZERO, b2 = ZERO, b3 = ZERO;       \
+        const uint8_t *q0 = qr[0], *q1 = qr[1], *q2 = qr[2], *q3 = qr[3];                               \
+        for (Py_ssize_t k = 0; k < vec; k += WIDTH) {                                                   \
+            const V x = LOAD(r0 + k), y = LOAD(r1 + k);                                                 \
+            V v = LOAD(q0 + k);                                                                         \
+            a0 = ADD(a0, SAD(v, x));                                                                    \
+            b0 = ADD(b0, SAD(v, y));                                                                    \
+            v = LOAD(q1 + k);                                                                           \
+            a1 = ADD(a1, SAD(v, x));                                                                    \
+            b1 = ADD(b1, SAD(v, y));                                                                    \
+            v = LOAD(q2 + k);                                                                           \
+            a2 = ADD(a2, SAD(v, x));                                                                    \
+            b2 = ADD(b2, SAD(v, y));                                                                    \
+            v = LOAD(q3 + k);                                                                           \
+            a3 = ADD(a3, SAD(v, x));                                                                    \
+            b3 = ADD(b3, SAD(v, y));                                                                    \
+        }                                                                                               \
+        s[0][0] = HSUM(a0) + sad_tail(q0, r0, vec, np_);                                                \
+        s[1][0] = HSUM(a1) + sad_tail(q1, r0, vec, np_);                                                \
+        s[2][0] = HSUM(a2) + sad_tail(q2, r0, vec, np_);                                                \
+        s[3][0] = HSUM(a3) + sad_tail(q3, r0, vec, np_);                                                \
+        s[0][1] = HSUM(b0) + sad_tail(q0, r1, vec, np_);                                                \
+        s[1][1] = HSUM(b1) + sad_tail(q1, r1, vec, np_);                                                \
+        s[2][1] = HSUM(b2) + sad_tail(q2, r1, vec, np_);                                                \
+        s[3][1] = HSUM(b3) + sad_tail(q3, r1, vec, np_);                                                \
+    }
+
+__attribute__((target("avx2"))) static inline int64_t hsum256(__m256i v)
+{
+    __m128i s = _mm_add_epi64(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
+    return _mm_cvtsi128_si64(s) + _mm_extract_epi64(s, 1);
+}
+
+#define LOAD256(p) _mm256_loadu_si256((const __m256i *)(p))
+#define LOAD512(p) _mm512_loadu_si512((const void *)(p))
+
+DEFINE_BLOCK(block_avx2, __attribute__((target("avx2"))), __m256i, LOAD256, _mm256_sad_epu8, _mm256_add_epi64,
+             _mm256_setzero_si256(), hsum256, 32)
+DEFINE_BLOCK(block_avx512, __attribute__((target("avx512f,avx512bw"))), __m512i, LOAD512, _mm512_sad_epu8,
+             _mm512_add_epi64, _mm512_setzero_si512(), _mm512_reduce_add_epi64, 64)
+
+typedef void (*block_fn)(const uint8_t *const[4], const uint8_t *, const uint8_t *, Py_ssize_t, Py_ssize_t,
+                         int64_t[4][2]);
+
+/* Query rows in fours, references in pairs within blocks of REF_BLOCK; a short last group repeats
+ * its first row and keeps only the sums of real rows. */
+static void sad_blocked(block_fn block, Py_ssize_t width, const uint8_t *q, const uint8_t *r, int32_t *out,
+                        Py_ssize_t nq, Py_ssize_t nr, Py_ssize_t np_)
+{
+    const Py_ssize_t vec = np_ / width * width;
+    int64_t s[4][2];
+    for (Py_ssize_t jb = 0; jb < nr; jb += REF_BLOCK) {
+        const Py_ssize_t je = jb + REF_BLOCK < nr ? jb + REF_BLOCK : nr;
+        for (Py_ssize_t i = 0; i < nq; i += 4) {
+            const Py_ssize_t ni = nq - i < 4 ? nq - i : 4;
+            const uint8_t *qr[4];
+            for (Py_ssize_t a = 0; a < 4; a++)
+                qr[a] = q + (i + (a < ni ? a : 0)) * np_;
+            for (Py_ssize_t j = jb; j < je; j += 2) {
+                const Py_ssize_t nj = je - j < 2 ? je - j : 2;
+                const uint8_t *r0 = r + j * np_;
+                block(qr, r0, nj == 2 ? r0 + np_ : r0, vec, np_, s);
+                for (Py_ssize_t a = 0; a < ni; a++)
+                    for (Py_ssize_t b = 0; b < nj; b++)
+                        out[(i + a) * nr + j + b] = (int32_t)s[a][b];
+            }
+        }
+    }
+}
+
+static int has_avx2(void) { return __builtin_cpu_supports("avx2"); }
+static int has_avx512bw(void) { return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw"); }
+
+#else
+
+static int has_avx2(void) { return 0; }
+static int has_avx512bw(void) { return 0; }
+
+#endif
+
+static int append_name(PyObject *list, const char *name)
+{
+    PyObject *item = PyUnicode_FromString(name);
+    if (item == NULL)
+        return -1;
+    int rc = PyList_Append(list, item);
+    Py_DECREF(item);
+    return rc;
+}
+
+static PyObject *features(PyObject *self, PyObject *noargs)
+{
+    PyObject *out = PyList_New(0);
+    if (out == NULL)
+        return NULL;
+    if ((has_avx512bw() && append_name(out, "avx512bw") < 0) || (has_avx2() && append_name(out, "avx2") < 0)) {
+        Py_DECREF(out);
+        return NULL;
+    }
+    return out;
+}
+
+static PyObject *sad_u8(PyObject *self, PyObject *args)
+{
+    Py_buffer qb, rb, ob;
+    Py_ssize_t nq, nr, np_;
+    const char *kernel;
+    if (!PyArg_ParseTuple(args, "y*y*w*nnns", &qb, &rb, &ob, &nq, &nr, &np_, &kernel))
+        return NULL;
+    PyObject *result = NULL;
+    int which = strcmp(kernel, "avx512bw") == 0 ? 2 : strcmp(kernel, "avx2") == 0 ? 1 : 0;
+    if (nq < 0 || nr < 0 || np_ < 0 || qb.len != nq * np_ || rb.len != nr * np_ ||
+        ob.len != nq * nr * (Py_ssize_t)sizeof(int32_t)) {
+        PyErr_SetString(PyExc_ValueError, "sad_u8: buffer sizes do not match n_query, n_ref, n_pixels");
+        goto done;
+    }
+    if (np_ > INT32_MAX / 255) {
+        PyErr_SetString(PyExc_ValueError, "sad_u8: n_pixels too large for int32 sums");
+        goto done;
+    }
+    if (which == 0 || (which == 2 && !has_avx512bw()) || (which == 1 && !has_avx2())) {
+        PyErr_Format(PyExc_ValueError, "sad_u8: kernel %s is not available on this CPU", kernel);
+        goto done;
+    }
+#ifdef VPR_X86
+    Py_BEGIN_ALLOW_THREADS
+    sad_blocked(which == 2 ? block_avx512 : block_avx2, which == 2 ? 64 : 32, (const uint8_t *)qb.buf,
+                (const uint8_t *)rb.buf, (int32_t *)ob.buf, nq, nr, np_);
+    Py_END_ALLOW_THREADS
+#endif
+    result = Py_NewRef(Py_None);
+done:
+    PyBuffer_Release(&qb);
+    PyBuffer_Release(&rb);
+    PyBuffer_Release(&ob);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"sad_u8", sad_u8, METH_VARARGS, "sad_u8(query, reference, out, n_query, n_ref, n_pixels, kernel)"},
+    {"features", features, METH_NOARGS, "Kernels this CPU can run, fastest first."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_sad_simd", "Exact uint8 SAD kernels.", -1, methods};
+
+PyMODINIT_FUNC PyInit__sad_simd(void)
+{
+#ifdef VPR_X86
+    __builtin_cpu_init();
+#endif
+    return PyModule_Create(&module);
+}
