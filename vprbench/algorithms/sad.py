@@ -4,11 +4,10 @@
 patch normalisation produces, as OpenSeqSLAM stores them: 127 + round(z)) the sums are exact
 integers from a compiled kernel (``vprbench/algorithms/_sad_simd.c``, built by ``pip install``):
 AVX2 ``vpsadbw`` over four query rows against two reference rows in registers, references in
-blocks of 256, query rows split over Python threads (the kernel releases the GIL). An AVX-512BW
-variant exists; on the 2-core Xeon here it was slower than AVX2 (5 000 x 5 000 frames of 2 048
-bytes: 0.44 s against 0.37 s on two threads), so ``auto`` takes AVX2 and
-``VPRBENCH_SAD_KERNEL=avx512bw`` asks for it. Without the extension or without AVX2 the sums come
-from OpenCV's SIMD L1 kernel (``cv2.batchDistance``, int32 output; each call takes a block of
+blocks of 256, query rows split over Python threads (the kernel releases the GIL), and the same
+loop on AVX-512BW (64 bytes a step) where the CPU has it, chosen at run time
+(``VPRBENCH_SAD_KERNEL=avx2|avx512bw|opencv`` overrides). Without the extension or without AVX2
+the sums come from OpenCV's SIMD L1 kernel (``cv2.batchDistance``, int32 output; each call takes a block of
 queries against 16 references and asks for all 16 "nearest", then puts them back in place); the
 sums are the same integers either way (tested bit for bit). :func:`sad_kernel` says which runs.
 The division by the pixel count is one correctly rounded float32 division, identical to computing
@@ -54,12 +53,13 @@ def compiled_kernels() -> list[str]:
 def sad_kernel() -> str:
     """The kernel that computes exact uint8 sums here: ``avx2``, ``avx512bw`` or ``opencv``.
 
-    ``auto`` (or an unset ``VPRBENCH_SAD_KERNEL``) takes AVX2 when the extension is built and the
-    CPU has it, else OpenCV; a kernel named in the variable that cannot run is a :class:`UserError`."""
+    ``auto`` (or an unset ``VPRBENCH_SAD_KERNEL``) takes the fastest compiled kernel this CPU runs
+    (AVX-512BW, then AVX2), else OpenCV; a kernel named in the variable that cannot run is a
+    :class:`UserError`."""
     wanted = os.environ.get("VPRBENCH_SAD_KERNEL", "auto").strip().lower() or "auto"
     available = compiled_kernels()
     if wanted == "auto":
-        return "avx2" if "avx2" in available else "opencv"
+        return available[0] if available else "opencv"
     if wanted not in SAD_KERNELS:
         raise UserError(
             f"VPRBENCH_SAD_KERNEL={wanted!r}: expected auto or one of {', '.join(SAD_KERNELS)}; "
