@@ -30,7 +30,7 @@ def cli() -> None:
 @handle_errors
 def run_cmd(method_name, repeats, warmup, recall_at, no_cache, output, force, **pair_options):
     """Run one method on one pair and write its run folder."""
-    from .output import write_policy, write_run
+    from .output import add_run_figure, write_policy, write_run
     from .runner import run_method
 
     choice = PairChoice(**pair_options)
@@ -52,7 +52,7 @@ def run_cmd(method_name, repeats, warmup, recall_at, no_cache, output, force, **
                 progress=factory,
                 recall_at=recall_at,
             )
-        write_run(run, out, force=force, inputs=inputs, seen=seen)
+        write_run(run, out, force=force, inputs=inputs, seen=seen, figure=False)
     from rich.markup import escape
 
     console = make_console()
@@ -63,6 +63,7 @@ def run_cmd(method_name, repeats, warmup, recall_at, no_cache, output, force, **
         )
     )
     console.print(escape(f"wrote {out}/"))
+    add_run_figure(run, out)  # results before pictures: the figure is drawn once they are safe
 
 
 @cli.command("compare")

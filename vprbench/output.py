@@ -375,9 +375,9 @@ def run_metrics(run: RunResult, similarity_note: str | None) -> dict:
     return data
 
 
-def write_run_files(run: RunResult, folder: Path) -> None:
-    """Write every file of the run contract into ``folder`` (which must exist), the marker last."""
-    from .plots import plot_pr_curves
+def write_run_files(run: RunResult, folder: Path, figure: bool = True) -> None:
+    """Write every file of the run contract into ``folder`` (which must exist), the marker last;
+    without ``figure``, all but ``pr_curve.png`` (:func:`add_run_figure` draws it later)."""
     from .truth_file import NAME as TRUTH_NAME
     from .truth_file import write_truth
 
@@ -403,12 +403,32 @@ def write_run_files(run: RunResult, folder: Path) -> None:
         c = run.curve
         for t, p, r in zip(c.threshold, c.precision, c.recall):
             fh.write(f"{_num(t)},{_num(p)},{_num(r)}\n")
+    if figure:
+        draw_run_figure(run, folder / "pr_curve.png")
+    write_marker(folder, "run")
+
+
+def draw_run_figure(run: RunResult, target: str | os.PathLike | BinaryIO) -> None:
+    """The run's ``pr_curve.png`` (to a path or a binary file object)."""
+    from .plots import plot_pr_curves
+
     plot_pr_curves(
         {run.method.label: run.curve},
-        folder / "pr_curve.png",
+        target,
         title=f"{run.pair.label}  (auc_pr {run.metrics['auc_pr']:.3f})",
     )
-    write_marker(folder, "run")
+
+
+def add_run_figure(run: RunResult, folder: str | os.PathLike) -> Path:
+    """Draw ``pr_curve.png`` into the finished run folder written by ``write_run(figure=False)``.
+
+    The figure is the one file a run adds after its marker: it is drawn from the result already
+    on disk and written atomically, so a run folder is never half-written, and its results are
+    safe (and reported) before matplotlib is imported. An interrupted drawing leaves a finished
+    run without its picture; ``vprbench report`` redraws figures from ``pr_curve.csv``."""
+    return write_file_atomic(
+        Path(folder) / "pr_curve.png", lambda fh: draw_run_figure(run, fh), what="figure", into_result=True
+    )
 
 
 def _num(value: float) -> str:
@@ -424,8 +444,10 @@ def write_run(
     force: bool = False,
     inputs: Iterable[InputPath] = (),
     seen: str | None = _UNSET,
+    figure: bool = True,
 ) -> Path:
-    """Write a run folder atomically (see :func:`atomic_folder`)."""
+    """Write a run folder atomically (see :func:`atomic_folder`); without ``figure``, all but the
+    PR figure, which :func:`add_run_figure` draws once the result is safe."""
     with atomic_folder(path, force, "run", inputs, seen) as tmp:
-        write_run_files(run, tmp)
+        write_run_files(run, tmp, figure)
     return Path(path)
