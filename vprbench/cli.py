@@ -32,6 +32,7 @@ def run_cmd(method_name, repeats, warmup, recall_at, no_cache, output, force, **
     """Run one method on one pair and write its run folder."""
     from .output import add_run_figure, write_policy, write_run
     from .runner import run_method
+    from .timing import loaded_note
 
     choice = PairChoice(**pair_options)
     seed = choice.seed
@@ -62,6 +63,9 @@ def run_cmd(method_name, repeats, warmup, recall_at, no_cache, output, force, **
             f"{pair.label}  ({run.metrics['n_queries']} queries, {pair.ground_truth.description})",
         )
     )
+    loaded = loaded_note(run.load.get("start"))
+    if loaded:
+        console.print(escape(loaded))
     console.print(escape(f"wrote {out}/"))
     add_run_figure(run, out)  # results before pictures: the figure is drawn once they are safe
 

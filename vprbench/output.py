@@ -355,7 +355,7 @@ def run_config(run: RunResult) -> dict:
         | {"label": run.pair.label, "n_reference": len(run.pair.reference), "n_query": len(run.pair.query)},
         **run.settings,
         "traverses": traverse_record(run.pair),
-        "provenance": provenance(),
+        "provenance": provenance() | ({"load_average": run.load} if run.load else {}),
     }
 
 

@@ -12,7 +12,7 @@ from .evaluate import DEFAULT_RECALL_AT, SPEC_VERSION, PRCurve, evaluate
 from .images import load_traverse
 from .method import MatchResult, Method
 from .registry import method_class
-from .timing import StageTimer, peak_rss_mb, reset_peak_rss, rss_mb, summarise
+from .timing import StageTimer, load_average, peak_rss_mb, reset_peak_rss, rss_mb, summarise
 from .traverse import DatasetPair
 
 ProgressFactory = Callable[[str, int], Callable[[int], None]]
@@ -31,6 +31,8 @@ class RunResult:
     timing: dict[str, Any]
     model: dict[str, int]
     settings: dict[str, Any] = field(default_factory=dict)
+    #: load averages (1, 5, 15 min) when the run started and ended: config.json's provenance
+    load: dict[str, Any] = field(default_factory=dict)
 
 
 def _load_images(
@@ -64,6 +66,7 @@ def run_method(
     and the results are identical; the metrics come from the last repeat.
     """
     cls = method_class(method_name)
+    load_start = load_average()
     per_run_peak = reset_peak_rss()
     rss_start = rss_mb()
     sync = _sync_for(config.get("device", cls.default_config.get("device", "cpu")))
@@ -130,6 +133,7 @@ def run_method(
             "recall_at": list(recall_at),
             "metric_spec": SPEC_VERSION,
         },
+        load={"start": load_start, "end": load_average()},
     )
 
 

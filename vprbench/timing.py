@@ -100,3 +100,24 @@ def peak_rss_mb() -> float:
         return peak_now
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return peak / (1024.0 * 1024.0) if sys.platform == "darwin" else peak / 1024.0
+
+
+def load_average() -> list[float] | None:
+    """The 1-, 5- and 15-minute load averages, or None where the system has none."""
+    import os
+
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except (AttributeError, OSError):
+        return None
+
+
+def loaded_note(load_start: list[float] | None, cores: int | None = None) -> str | None:
+    """One line when a run started on a loaded machine (1-minute load above the core count)."""
+    import os
+
+    cores = cores or os.cpu_count() or 1
+    if not load_start or load_start[0] <= cores:
+        return None
+    load = load_start[0]
+    return f"note: started on a loaded machine (load average {load:.1f} on {cores} cores): timings inflated"
