@@ -5,9 +5,10 @@ from (``vprbench/_build_commit.txt``, read by ``vprbench.provenance``). Editable
 the checkout and read its commit directly, so they get no stamp.
 
 It also builds the exact uint8 SAD kernel (``vprbench.algorithms._sad_simd``, AVX2 / AVX-512BW
-chosen at run time). The extension is optional: without a C compiler the install still succeeds
-and ``sad_matrix`` uses OpenCV (``vprbench info sad`` says which kernel runs; the test suite fails
-on an AVX2 CPU without it).
+chosen at run time) and SeqSLAM's contrast enhancement (``vprbench.algorithms._enhance``). The
+extensions are optional: without a C compiler the install still succeeds, ``sad_matrix`` uses
+OpenCV and the enhancement NumPy (``vprbench info sad`` says which kernel runs; the test suite
+fails on an x86-64 CPU with AVX2 where they were not built).
 """
 
 import subprocess
@@ -52,5 +53,12 @@ SAD_KERNEL = Extension(
     extra_compile_args=["-O3"],
     optional=True,
 )
+#: SeqSLAM's contrast enhancement in one pass per row (bit-identical to the NumPy code: no FMA)
+ENHANCE_KERNEL = Extension(
+    "vprbench.algorithms._enhance",
+    sources=["vprbench/algorithms/_enhance.c"],
+    extra_compile_args=["-O3", "-ffp-contract=off"],
+    optional=True,
+)
 
-setup(cmdclass={"build_py": BuildPyWithCommit}, ext_modules=[SAD_KERNEL])
+setup(cmdclass={"build_py": BuildPyWithCommit}, ext_modules=[SAD_KERNEL, ENHANCE_KERNEL])

@@ -85,6 +85,11 @@ from .seqtraj import (  # noqa: F401
     velocities,
 )
 
+try:  # the compiled enhancement (setup.py builds it; absent, the NumPy code runs)
+    from . import _enhance as _enhance_kernel
+except ImportError:  # pragma: no cover - depends on the build
+    _enhance_kernel = None
+
 #: working memory aimed at per block when ``block=0`` (bytes)
 BLOCK_BUDGET = 192 * 2**20
 
@@ -184,17 +189,28 @@ def _parallel(pool: ThreadPoolExecutor, threads: int, n: int, work: Callable[[in
 
 
 def enhance(rows: np.ndarray, R: int, window: str = "inclusive", out: np.ndarray | None = None) -> np.ndarray:
-    """Local contrast enhancement of difference rows (queries x references) along references."""
+    """Local contrast enhancement of difference rows (queries x references) along references.
+
+    float32 rows into float32 ``out`` go through the compiled one-pass kernel
+    (``_enhance.c``, the same float64 operations in the same order: bit-identical) when it is
+    built; anything else through the NumPy code below."""
     rows = np.asarray(rows)
-    if not np.isfinite(rows).all():
-        raise UserError("seqslam: the difference matrix holds NaN or inf; pass finite values")
     out = np.empty(rows.shape, dtype=np.float32) if out is None else out
     n = rows.shape[1]
+    a = R // 2
+    b = a if window == "inclusive" else R - a - 1
+    if R != 0 and _enhance_kernel is not None and rows.dtype == out.dtype == np.float32 and n > 0:
+        if rows.strides[1] != 4:
+            rows = np.ascontiguousarray(rows)
+        if out.strides[1] == 4:
+            if not _enhance_kernel.enhance_f32(rows, out, a, b):
+                raise UserError("seqslam: the difference matrix holds NaN or inf; pass finite values")
+            return out
+    if not np.isfinite(rows).all():
+        raise UserError("seqslam: the difference matrix holds NaN or inf; pass finite values")
     if R == 0:
         out[...] = rows
         return out
-    a = R // 2
-    b = a if window == "inclusive" else R - a - 1
     w = a + b + 1
     idx = np.arange(n)
     count = (np.minimum(idx + b + 1, n) - np.maximum(idx - a, 0)).astype(np.float64)
