@@ -59,3 +59,26 @@ def test_non_finite_differences_are_a_user_error(bad, monkeypatch):
         seqsearch.enhance(rows, 10)
     with pytest.raises(UserError, match="NaN or inf"):
         numpy_enhance(rows, 10, "inclusive", monkeypatch)
+
+
+@needs_kernel
+@pytest.mark.parametrize(
+    "options",
+    [
+        {},
+        {"ds": 11, "even_ds": False},
+        {"search": "backward"},
+        {"ds": 20, "vgrid": "whole-moves"},
+        {"block": 7},
+    ],
+)
+def test_compiled_search_gives_the_numpy_result_bit_for_bit(options, monkeypatch):
+    rng = np.random.default_rng(len(options))
+    difference = rng.random((230, 190), dtype=np.float32)
+    difference[40:60] = 0.5  # flat rows: zeros after the enhancement
+    with monkeypatch.context() as m:
+        m.setattr(seqsearch, "_enhance_kernel", None)
+        want = seqsearch.seqslam_match(difference, **options)
+    got = seqsearch.seqslam_match(difference, **options)
+    for field in ("best", "confidence", "topk", "scores"):
+        np.testing.assert_array_equal(getattr(got, field), getattr(want, field), err_msg=field)

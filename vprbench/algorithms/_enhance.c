@@ -1,4 +1,5 @@
-/* SeqSLAM's local contrast enhancement of float32 difference rows, one pass per row.
+/* SeqSLAM's local contrast enhancement of float32 difference rows, one pass per row, and its
+ * sequence search (search_f32, below).
  *
  * enhance_f32(rows, out, a, b) writes out[q, i] = (x_i - mean) / std over the window
  * i - a .. i + b (clipped) of x = rows[q, :] - rows[q, 0], as float32. It performs the float64
@@ -12,6 +13,7 @@
 #include <Python.h>
 #include <math.h>
 #include <stdlib.h>
+#include <string.h>
 
 static int get_rows(PyObject *obj, Py_buffer *view, int writable)
 {
@@ -113,12 +115,109 @@ done:
     return result;
 }
 
+/* ---- sequence search ------------------------------------------------------------------------ */
+
+#define TILE 512
+
+/* out[r, c] = min over trajectories t of sum_k buf[rows[k] + r, pad_lo + c + dr[t, k]], the terms
+ * added in k order (as the NumPy prefix tree adds them, so the float32 sums are the same). */
+#if defined(__GNUC__) && defined(__x86_64__)
+__attribute__((target_clones("avx2", "default")))
+#endif
+static void search_rows(const float *buf, Py_ssize_t ld_buf, const long long *rows, const long long *dr,
+                        Py_ssize_t n_traj, Py_ssize_t n_terms, float *out, Py_ssize_t ld_out, Py_ssize_t n_out,
+                        Py_ssize_t n_ref, Py_ssize_t pad_lo)
+{
+    float acc[TILE], best[TILE];
+    for (Py_ssize_t r = 0; r < n_out; r++) {
+        for (Py_ssize_t c0 = 0; c0 < n_ref; c0 += TILE) {
+            const Py_ssize_t len = n_ref - c0 < TILE ? n_ref - c0 : TILE;
+            for (Py_ssize_t c = 0; c < len; c++)
+                best[c] = INFINITY;
+            for (Py_ssize_t t = 0; t < n_traj; t++) {
+                const long long *d = dr + t * n_terms;
+                const float *p = buf + (rows[0] + r) * ld_buf + pad_lo + c0 + d[0];
+                for (Py_ssize_t c = 0; c < len; c++)
+                    acc[c] = p[c];
+                for (Py_ssize_t k = 1; k < n_terms; k++) {
+                    p = buf + (rows[k] + r) * ld_buf + pad_lo + c0 + d[k];
+                    for (Py_ssize_t c = 0; c < len; c++)
+                        acc[c] += p[c];
+                }
+                for (Py_ssize_t c = 0; c < len; c++)
+                    best[c] = acc[c] < best[c] ? acc[c] : best[c];
+            }
+            memcpy(out + r * ld_out + c0, best, sizeof(float) * (size_t)len);
+        }
+    }
+}
+
+static PyObject *search_f32(PyObject *self, PyObject *args)
+{
+    PyObject *buf_obj, *rows_obj, *dr_obj, *out_obj;
+    Py_ssize_t pad_lo;
+    if (!PyArg_ParseTuple(args, "OOOOn", &buf_obj, &rows_obj, &dr_obj, &out_obj, &pad_lo))
+        return NULL;
+    Py_buffer bv, rv, dv, ov;
+    if (get_rows(buf_obj, &bv, 0) < 0)
+        return NULL;
+    if (get_rows(out_obj, &ov, 1) < 0) {
+        PyBuffer_Release(&bv);
+        return NULL;
+    }
+    if (PyObject_GetBuffer(rows_obj, &rv, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) {
+        PyBuffer_Release(&bv);
+        PyBuffer_Release(&ov);
+        return NULL;
+    }
+    if (PyObject_GetBuffer(dr_obj, &dv, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) {
+        PyBuffer_Release(&bv);
+        PyBuffer_Release(&ov);
+        PyBuffer_Release(&rv);
+        return NULL;
+    }
+    PyObject *result = NULL;
+    const Py_ssize_t n_terms = rv.ndim == 1 ? rv.shape[0] : -1;
+    const Py_ssize_t n_traj = dv.ndim == 2 ? dv.shape[0] : -1;
+    const Py_ssize_t n_out = ov.shape[0], n_ref = ov.shape[1], ld_buf = bv.strides[0] / 4;
+    if (rv.itemsize != 8 || dv.itemsize != 8 || n_terms < 1 || n_traj < 1 || dv.shape[1] != n_terms) {
+        PyErr_SetString(PyExc_ValueError, "search_f32: rows (n_terms,) and dr (n_traj, n_terms) must be int64");
+        goto done;
+    }
+    const long long *rows = (const long long *)rv.buf, *dr = (const long long *)dv.buf;
+    for (Py_ssize_t k = 0; k < n_terms; k++) {  /* every read stays inside buf */
+        Py_ssize_t lo = PY_SSIZE_T_MAX, hi = PY_SSIZE_T_MIN;
+        for (Py_ssize_t t = 0; t < n_traj; t++) {
+            const Py_ssize_t d = (Py_ssize_t)dr[t * n_terms + k];
+            lo = d < lo ? d : lo;
+            hi = d > hi ? d : hi;
+        }
+        if (rows[k] < 0 || (n_out > 0 && rows[k] + n_out > bv.shape[0]) || pad_lo + lo < 0 ||
+            pad_lo + hi + n_ref > bv.shape[1]) {
+            PyErr_SetString(PyExc_ValueError, "search_f32: a trajectory reads outside the buffer");
+            goto done;
+        }
+    }
+    Py_BEGIN_ALLOW_THREADS
+    search_rows((const float *)bv.buf, ld_buf, rows, dr, n_traj, n_terms, (float *)ov.buf, ov.strides[0] / 4,
+                n_out, n_ref, pad_lo);
+    Py_END_ALLOW_THREADS
+    result = Py_NewRef(Py_None);
+done:
+    PyBuffer_Release(&bv);
+    PyBuffer_Release(&ov);
+    PyBuffer_Release(&rv);
+    PyBuffer_Release(&dv);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"enhance_f32", enhance_f32, METH_VARARGS, "enhance_f32(rows, out, a, b) -> all finite"},
+    {"search_f32", search_f32, METH_VARARGS, "search_f32(buf, rows, dr, out, pad_lo): sequence scores"},
     {NULL, NULL, 0, NULL},
 };
 
-static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_enhance", "SeqSLAM contrast enhancement.", -1,
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_enhance", "SeqSLAM contrast enhancement and sequence search.", -1,
                                     methods};
 
 PyMODINIT_FUNC PyInit__enhance(void) { return PyModule_Create(&module); }

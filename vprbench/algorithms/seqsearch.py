@@ -170,7 +170,7 @@ def seqslam_match(
             cur, cur_lo, cur_hi = nxt, lo, hi
             with stage("search"):
                 raw = raw_buf[: qb - qa]
-                _search(cur, trie, dq + before, raw, pad_lo, pool, threads)
+                _search(cur, trie, dq + before, raw, pad_lo, pool, threads, dr)
                 _select(raw, qa, opts, best, best_raw, second_raw, topk)
                 if scores is not None:
                     np.negative(raw, out=scores[qa:qb])
@@ -255,11 +255,24 @@ def _search(
     pad_lo: int,
     pool: ThreadPoolExecutor,
     threads: int,
+    dr: np.ndarray | None = None,
 ) -> None:
-    """``out`` = min over trajectories of the sums along them, shared prefixes added once.
+    """``out`` = min over trajectories of the sums along them.
 
-    Works in tiles of about 256 KB per array so that every pass stays in cache."""
+    float32 goes through the compiled kernel (``_enhance.search_f32``: each trajectory's terms
+    added in order in registers, the query rows split over threads); otherwise NumPy adds shared
+    prefixes once, in tiles of about 256 KB per array so that every pass stays in cache. Both add
+    the terms of a trajectory in the same order, so the sums are the same."""
     n_out, n_ref = out.shape
+    if _enhance_kernel is not None and dr is not None and buf.dtype == out.dtype == np.float32:
+        dr64 = np.ascontiguousarray(dr, dtype=np.int64)
+        rows64 = np.asarray(rows, dtype=np.int64)
+
+        def rows_part(r0: int, r1: int) -> None:
+            _enhance_kernel.search_f32(buf, rows64 + r0, dr64, out[r0:r1], pad_lo)
+
+        _parallel(pool, threads, n_out, rows_part)
+        return
     out[...] = np.inf
     tile_rows = min(n_out, 32)
     tile_cols = max(256, (2**18 // out.itemsize) // tile_rows)
