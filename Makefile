@@ -21,7 +21,7 @@ test: venv
 	$(BIN)/python -m pytest -q
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build *.egg-info vprbench/algorithms/*.so
 
 lint: venv
 	$(BIN)/ruff check .

@@ -26,11 +26,12 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-#: targets on the 2-core machine (issue 11): seconds after preprocessing at N = 1000, seconds for
-#: the difference matrix at N = 20000, seconds and peak MiB for the match stage at N = 35768
+#: targets on the 2-core machine (issue 11; issue 19 for N = 20000 and 35768): seconds after
+#: preprocessing at N = 1000, seconds for the difference matrix at N = 20000, seconds and peak MiB
+#: for the match stage at N = 35768
 TARGET_1000_S = 0.05
-TARGET_20000_DIFF_S = 8.0
-TARGET_35768_S = 120.0
+TARGET_20000_DIFF_S = 7.0
+TARGET_35768_S = 45.0
 TARGET_MB = 2048.0
 STAGES = ("difference", "enhance", "search")
 DEFAULT_REPEATS = {1000: 7, 5000: 3, 20000: 3, 35768: 1}
@@ -40,6 +41,7 @@ def worker(n: int, repeats: int) -> dict:
     """One N in this process: decode, preprocess, ``repeats`` match runs; figures as a dict."""
     import numpy as np
 
+    from vprbench.algorithms.sad import sad_kernel
     from vprbench.evaluate import evaluate
     from vprbench.images import load_traverse
     from vprbench.registry import get_dataset, method_class
@@ -86,6 +88,7 @@ def worker(n: int, repeats: int) -> dict:
         "n_unmatched": metrics["n_unmatched"],
         "load_before": load_before,
         "load_average": list(os.getloadavg()),
+        "sad_kernel": sad_kernel(),
     }
 
 
@@ -95,7 +98,7 @@ def kernels(n: int = 1000, repeats: int = 5) -> dict:
     import numpy as np
     import torch
 
-    from vprbench.algorithms.sad import _REF_BLOCK, sad_matrix
+    from vprbench.algorithms.sad import _REF_BLOCK, sad_kernel, sad_matrix
     from vprbench.images import load_traverse
     from vprbench.registry import get_dataset, method_class
 
@@ -162,9 +165,8 @@ def kernels(n: int = 1000, repeats: int = 5) -> dict:
         return (inner / q2.shape[1]).numpy()
 
     candidates = {
-        f"sad_matrix: OpenCV batchDistance L1, {_REF_BLOCK} references per call (now)": lambda: sad_matrix(
-            qry, ref
-        ),
+        f"sad_matrix: compiled kernel {sad_kernel()} (now)": lambda: sad_matrix(qry, ref),
+        f"OpenCV batchDistance L1, {_REF_BLOCK} references per call (issue 11)": lambda: _opencv(qry, ref),
         "OpenCV batchDistance L1, 1 reference per call, 2 Python threads (before)": per_reference,
         "OpenCV absdiff + reduce": absdiff_reduce,
         "torch.cdist p=1 float32": cdist,
@@ -194,6 +196,17 @@ def kernels(n: int = 1000, repeats: int = 5) -> dict:
         "load_before": load_before,
         "load_average": list(os.getloadavg()),
     }
+
+
+def _opencv(query, reference):
+    """``sad_matrix`` on OpenCV's kernel (the path without the compiled extension)."""
+    from vprbench.algorithms.sad import sad_matrix
+
+    os.environ["VPRBENCH_SAD_KERNEL"] = "opencv"
+    try:
+        return sad_matrix(query, reference)
+    finally:
+        del os.environ["VPRBENCH_SAD_KERNEL"]
 
 
 def machine() -> dict:
@@ -286,7 +299,8 @@ def write_report(
         f"Command: `{command}`",
         "",
         "`seqslam` with its defaults (OpenSeqSLAM's: 64x32 MATLAB lanczos3, 8x8 patch normalisation, "
-        "exact SAD on bytes, R = 10, ds = 10, v = 0.8..1.2, Rwindow = 10) on `synthetic` with `n = N` "
+        "exact SAD on bytes (the compiled kernel named in the JSON's `sad_kernel`), R = 10, ds = 10, "
+        "v = 0.8..1.2, Rwindow = 10) on `synthetic` with `n = N` "
         "(reference and query of N frames each). Each N ran in a fresh process; decode and "
         "preprocess were timed once (no cache), the match stage is the median of the repeats. "
         "*After preprocessing* = difference + enhance + search (the whole match stage). Peak RSS "
