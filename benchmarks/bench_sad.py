@@ -43,15 +43,17 @@ def time_kernels(n: int, rounds: int, kernels: list[str], threads: int) -> dict:
     query = rng.integers(0, 256, (n, PIXELS), dtype=np.uint8)
     reference = rng.integers(0, 256, (n, PIXELS), dtype=np.uint8)
     times: dict[str, list[float]] = {k: [] for k in kernels}
+    cpu: dict[str, list[float]] = {k: [] for k in kernels}
     exact: dict[str, bool] = {"opencv": True}
     truth = None
     load_before = list(os.getloadavg())
     for _ in range(rounds):
         for kernel in kernels:
             os.environ["VPRBENCH_SAD_KERNEL"] = kernel
-            start = time.perf_counter()
+            start, cpu_start = time.perf_counter(), time.process_time()
             out = sad_matrix(query, reference, threads=threads)
             times[kernel].append(time.perf_counter() - start)
+            cpu[kernel].append(time.process_time() - cpu_start)
             if truth is None:
                 truth = out
             elif kernel not in exact:
@@ -65,6 +67,7 @@ def time_kernels(n: int, rounds: int, kernels: list[str], threads: int) -> dict:
         "threads": threads,
         "median_s": {k: float(np.median(v)) for k, v in times.items()},
         "all_s": times,
+        "median_cpu_s": {k: float(np.median(v)) for k, v in cpu.items()},
         "exact": exact,
         "load_before": load_before,
         "load_after": list(os.getloadavg()),
@@ -84,6 +87,16 @@ def notes_for(row: dict, default: str) -> list[str]:
         line += f"; target <= {target} s: " + (
             "met" if got <= target else f"missed by {got - target:.2f} s ({got / target:.2f}x the target)"
         )
+        cores = os.cpu_count() or 1
+        load = max(row["load_before"][0], row["load_after"][0])
+        if got > target and load > cores:
+            cpu_s = row["median_cpu_s"][default]
+            line += (
+                f", at a load average of {load:.1f} on {cores} cores: other work held most of the CPU "
+                f"(this kernel used {cpu_s:.2f} CPU s over {got:.2f} s of wall time, i.e. "
+                f"{cpu_s / got:.2f} of the {cores} cores), so the wall time measures the load; the ratio "
+                "to OpenCV in the same run is the comparable figure"
+            )
     return [line]
 
 
@@ -116,19 +129,25 @@ def write_report(rows: list[dict], command: str, default: str, available: list[s
         "",
         "`sad_matrix` on N x N random uint8 frames of 2 048 bytes (64 x 32), float32 means out; "
         "each kernel chosen through `VPRBENCH_SAD_KERNEL`, kernels alternating within each round, "
-        "medians over rounds. `opencv` (cv2.batchDistance NORM_L1, the path before the compiled "
-        "kernel) is the yardstick, measured in the same process. The machine was shared with other "
-        "work while these ran: *load* is the 1-minute load average before / after each N (2 cores; "
-        "above 2 the wall times are inflated).",
+        "medians over rounds (wall and process CPU seconds). `opencv` (cv2.batchDistance NORM_L1, "
+        "the path before the compiled kernel) is the yardstick, measured in the same process. The "
+        "machine was shared with other work while these ran: *load* is the 1-minute load average "
+        "before / after each N (2 cores; above 2 the wall times are inflated).",
         "",
-        "| N | rounds | " + " | ".join(f"{k} s" for k in kernels) + " | bit-identical to OpenCV | load |",
-        "|---|---|" + "---|" * len(kernels) + "---|---|",
+        "| N | rounds | "
+        + " | ".join(f"{k} s" for k in kernels)
+        + " | "
+        + " | ".join(f"{k} CPU s" for k in kernels)
+        + " | bit-identical to OpenCV | load |",
+        "|---|---|" + "---|" * (2 * len(kernels)) + "---|---|",
     ]
     for r in rows:
         same = ", ".join(k for k, ok in r["exact"].items() if ok and k != "opencv") or "-"
         lines.append(
             f"| {r['n']} | {r['rounds']} | "
             + " | ".join(f"{r['median_s'][k]:.3f}" for k in kernels)
+            + " | "
+            + " | ".join(f"{r['median_cpu_s'][k]:.2f}" for k in kernels)
             + f" | {same} | {r['load_before'][0]:.1f} / {r['load_after'][0]:.1f} |"
         )
     lines += ["", "Targets (2-core machine): " + "; ".join(notes) + ".", ""]
