@@ -3,12 +3,18 @@
 An installed vprbench (``pip install .``) then records in every result the commit it was built
 from (``vprbench/_build_commit.txt``, read by ``vprbench.provenance``). Editable installs run from
 the checkout and read its commit directly, so they get no stamp.
+
+It also builds the exact uint8 SAD kernel (``vprbench.algorithms._sad_simd``, AVX2 / AVX-512BW
+chosen at run time) and SeqSLAM's contrast enhancement (``vprbench.algorithms._enhance``). The
+extensions are optional: without a C compiler the install still succeeds, ``sad_matrix`` uses
+OpenCV and the enhancement NumPy (``vprbench info sad`` says which kernel runs; the test suite
+fails on an x86-64 CPU with AVX2 where they were not built).
 """
 
 import subprocess
 from pathlib import Path
 
-from setuptools import setup
+from setuptools import Extension, setup
 from setuptools.command.build_py import build_py
 
 HERE = Path(__file__).resolve().parent
@@ -41,4 +47,18 @@ class BuildPyWithCommit(build_py):
             (Path(self.build_lib) / "vprbench" / "_build_commit.txt").write_text(commit + "\n")
 
 
-setup(cmdclass={"build_py": BuildPyWithCommit})
+SAD_KERNEL = Extension(
+    "vprbench.algorithms._sad_simd",
+    sources=["vprbench/algorithms/_sad_simd.c"],
+    extra_compile_args=["-O3"],
+    optional=True,
+)
+#: SeqSLAM's contrast enhancement in one pass per row (bit-identical to the NumPy code: no FMA)
+ENHANCE_KERNEL = Extension(
+    "vprbench.algorithms._enhance",
+    sources=["vprbench/algorithms/_enhance.c"],
+    extra_compile_args=["-O3", "-ffp-contract=off"],
+    optional=True,
+)
+
+setup(cmdclass={"build_py": BuildPyWithCommit}, ext_modules=[SAD_KERNEL, ENHANCE_KERNEL])

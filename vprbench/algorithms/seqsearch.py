@@ -85,6 +85,11 @@ from .seqtraj import (  # noqa: F401
     velocities,
 )
 
+try:  # the compiled enhancement (setup.py builds it; absent, the NumPy code runs)
+    from . import _enhance as _enhance_kernel
+except ImportError:  # pragma: no cover - depends on the build
+    _enhance_kernel = None
+
 #: working memory aimed at per block when ``block=0`` (bytes)
 BLOCK_BUDGET = 192 * 2**20
 
@@ -165,7 +170,7 @@ def seqslam_match(
             cur, cur_lo, cur_hi = nxt, lo, hi
             with stage("search"):
                 raw = raw_buf[: qb - qa]
-                _search(cur, trie, dq + before, raw, pad_lo, pool, threads)
+                _search(cur, trie, dq + before, raw, pad_lo, pool, threads, dr)
                 _select(raw, qa, opts, best, best_raw, second_raw, topk)
                 if scores is not None:
                     np.negative(raw, out=scores[qa:qb])
@@ -184,17 +189,28 @@ def _parallel(pool: ThreadPoolExecutor, threads: int, n: int, work: Callable[[in
 
 
 def enhance(rows: np.ndarray, R: int, window: str = "inclusive", out: np.ndarray | None = None) -> np.ndarray:
-    """Local contrast enhancement of difference rows (queries x references) along references."""
+    """Local contrast enhancement of difference rows (queries x references) along references.
+
+    float32 rows into float32 ``out`` go through the compiled one-pass kernel
+    (``_enhance.c``, the same float64 operations in the same order: bit-identical) when it is
+    built; anything else through the NumPy code below."""
     rows = np.asarray(rows)
-    if not np.isfinite(rows).all():
-        raise UserError("seqslam: the difference matrix holds NaN or inf; pass finite values")
     out = np.empty(rows.shape, dtype=np.float32) if out is None else out
     n = rows.shape[1]
+    a = R // 2
+    b = a if window == "inclusive" else R - a - 1
+    if R != 0 and _enhance_kernel is not None and rows.dtype == out.dtype == np.float32 and n > 0:
+        if rows.strides[1] != 4:
+            rows = np.ascontiguousarray(rows)
+        if out.strides[1] == 4:
+            if not _enhance_kernel.enhance_f32(rows, out, a, b):
+                raise UserError("seqslam: the difference matrix holds NaN or inf; pass finite values")
+            return out
+    if not np.isfinite(rows).all():
+        raise UserError("seqslam: the difference matrix holds NaN or inf; pass finite values")
     if R == 0:
         out[...] = rows
         return out
-    a = R // 2
-    b = a if window == "inclusive" else R - a - 1
     w = a + b + 1
     idx = np.arange(n)
     count = (np.minimum(idx + b + 1, n) - np.maximum(idx - a, 0)).astype(np.float64)
@@ -239,11 +255,24 @@ def _search(
     pad_lo: int,
     pool: ThreadPoolExecutor,
     threads: int,
+    dr: np.ndarray | None = None,
 ) -> None:
-    """``out`` = min over trajectories of the sums along them, shared prefixes added once.
+    """``out`` = min over trajectories of the sums along them.
 
-    Works in tiles of about 256 KB per array so that every pass stays in cache."""
+    float32 goes through the compiled kernel (``_enhance.search_f32``: each trajectory's terms
+    added in order in registers, the query rows split over threads); otherwise NumPy adds shared
+    prefixes once, in tiles of about 256 KB per array so that every pass stays in cache. Both add
+    the terms of a trajectory in the same order, so the sums are the same."""
     n_out, n_ref = out.shape
+    if _enhance_kernel is not None and dr is not None and buf.dtype == out.dtype == np.float32:
+        dr64 = np.ascontiguousarray(dr, dtype=np.int64)
+        rows64 = np.asarray(rows, dtype=np.int64)
+
+        def rows_part(r0: int, r1: int) -> None:
+            _enhance_kernel.search_f32(buf, rows64 + r0, dr64, out[r0:r1], pad_lo)
+
+        _parallel(pool, threads, n_out, rows_part)
+        return
     out[...] = np.inf
     tile_rows = min(n_out, 32)
     tile_cols = max(256, (2**18 // out.itemsize) // tile_rows)
