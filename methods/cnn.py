@@ -81,6 +81,10 @@ class CNN(Method):
             ]
         return torch.cat(feats).numpy().astype(np.float32)
 
+    def descriptors(self, reference_features, query_features):
+        """The CNN features, one row per frame (written to descriptors/)."""
+        return reference_features, query_features
+
     def match(self, reference_features, query_features) -> MatchResult:
         with self.timer("difference"):
             scores = descriptor_similarity(query_features, reference_features, self.opts.metric)

@@ -51,6 +51,10 @@ class ExternalDescriptors(ExternalMethod):
             array, len(traverse), f"{role} traverse {traverse.name!r}", f"{key} {self.config[key]!r}"
         )
 
+    def descriptors(self, reference_features, query_features):
+        """The descriptors as read, one row per frame (written to descriptors/)."""
+        return reference_features, query_features
+
     def match(self, reference_features, query_features) -> MatchResult:
         return self.match_descriptors(reference_features, query_features)
 

@@ -6,7 +6,7 @@ import numpy as np
 
 from vprbench.algorithms.patchnorm import PATCH_NORMALISED_OPTIONS, PatchNormalised
 from vprbench.algorithms.sad import sad_matrix
-from vprbench.method import KEEP_SCORES_LIMIT, TOP_K, MatchResult, Method
+from vprbench.method import KEEP_SCORES_LIMIT, MatchResult, Method, rank_width
 from vprbench.options import Option
 from vprbench.registry import register_method
 
@@ -54,11 +54,14 @@ class Prior(PatchNormalised, Method):
             start = int(cost.argmin())
         best = np.minimum(start + np.rint(np.arange(n_query) * velocity).astype(np.int64), n_ref - 1)
         confidence = -np.arange(n_query, dtype=np.float64)
-        topk = _nearest_refs(best, n_ref, TOP_K)
+        topk = _nearest_refs(best, n_ref, rank_width())
+        topk_scores = np.where(topk >= 0, -np.abs(topk - best[:, None]), -np.inf).astype(np.float32)
         scores = None
         if n_query * n_ref <= KEEP_SCORES_LIMIT:
             scores = -np.abs(np.arange(n_ref)[None, :] - best[:, None]).astype(np.float32)
-        return MatchResult(best=best, confidence=confidence, topk=topk, scores=scores)
+        return MatchResult(
+            best=best, confidence=confidence, topk=topk, scores=scores, topk_scores=topk_scores
+        )
 
 
 def _nearest_refs(best: np.ndarray, n_ref: int, k: int) -> np.ndarray:

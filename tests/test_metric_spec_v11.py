@@ -149,18 +149,25 @@ def _files_recall(folder, ks):
     return out
 
 
-def test_unmatched_rows_are_minus_inf_and_recall_at_k_follows_from_the_files(tmp_path, capsys):
-    out = tmp_path / "cmp"
-    methods = ["sad", "seqslam", "mpf", "flynet+seqslam"]
-    code, _, err = run_cli(
-        capsys,
-        *["compare", *[a for m in methods for a in ("--method", m)], "--dataset", "nordland-100"]
-        + ["--reference", "summer", "--query", "winter", "--warmup", "0", "--recall-at", "1,5,10,20"]
-        + ["--output", str(out)],
-    )
-    assert code == 0, err
+def _retrievals_recall(folder, ks):
+    """recall@K from retrievals.npz and ground_truth.npz alone, with plain numpy."""
+    with np.load(folder / "retrievals.npz") as npz:
+        idx = npz["indices"]
+    with np.load(folder / "ground_truth.npz") as gt:
+        indptr, indices = gt["indptr"], gt["indices"]
+    counted = np.flatnonzero(np.diff(indptr) > 0)
+    return {
+        k: float(np.mean([np.isin(idx[q, :k], indices[indptr[q] : indptr[q + 1]]).any() for q in counted]))
+        for k in ks
+    }
+
+
+def _check_folders(out, ks):
+    """Every run folder under ``out``: -inf rows of unmatched queries, and recall@K from
+    similarity.npy and from retrievals.npz equal to metrics.json. Returns whether any query was unmatched."""
     some_unmatched = False
-    for folder in sorted(p for p in out.iterdir() if p.is_dir()):
+    folders = sorted(p for p in out.iterdir() if p.is_dir())
+    for folder in folders:
         metrics = json.loads((folder / "metrics.json").read_text())
         S = np.load(folder / "similarity.npy")
         unmatched = np.load(folder / "unmatched.npy")
@@ -170,10 +177,43 @@ def test_unmatched_rows_are_minus_inf_and_recall_at_k_follows_from_the_files(tmp
         assert (S[unmatched] == -np.inf).all() and np.isfinite(S[~unmatched]).all(), folder.name
         some_unmatched |= bool(unmatched.any())
         assert metrics["n_unmatched"] == int(unmatched.sum())
-        from_files = _files_recall(folder, (1, 5, 10, 20))
-        for k, value in from_files.items():
-            assert metrics[f"recall_at_{k}"] == pytest.approx(value, abs=1e-12), (folder.name, k)
+        for source in (_files_recall(folder, ks), _retrievals_recall(folder, ks)):
+            for k, value in source.items():
+                assert metrics[f"recall_at_{k}"] == pytest.approx(value, abs=1e-12), (folder.name, k)
+    return folders, some_unmatched
+
+
+#: every built-in method a bare compare runs; fewer training steps keep the FlyNet family quick
+FAST = ["--set", "epochs=20", "--warmup", "0", "--recall-at", "1,5,10,20"]
+
+
+def test_unmatched_rows_are_minus_inf_and_recall_at_k_follows_from_the_files(tmp_path, capsys):
+    """On Nordland-100, recall@K from similarity.npy, and from retrievals.npz alone, equal
+    metrics.json for every built-in method."""
+    from vprbench.registry import list_methods, method_class
+
+    out = tmp_path / "cmp"
+    code, _, err = run_cli(
+        capsys,
+        *["compare", "--dataset", "nordland-100", "--reference", "summer", "--query", "winter", *FAST]
+        + ["--output", str(out)],
+    )
+    assert code == 0, err
+    folders, some_unmatched = _check_folders(out, (1, 5, 10, 20))
+    assert len(folders) == len([n for n in list_methods() if method_class(n).in_default_compare])
     assert some_unmatched  # seqslam and flynet+seqslam leave the sequence ends unmatched
+
+
+def test_recall_at_k_from_retrievals_on_gardens_point(tmp_path, capsys, gardens):
+    out = tmp_path / "cmp"
+    code, _, err = run_cli(
+        capsys,
+        *["compare", "--dataset", "gardens-point", "--root", str(gardens), "--reference", "day_right"]
+        + ["--query", "night_right", *FAST, "--output", str(out)],
+    )
+    assert code == 0, err
+    folders, _ = _check_folders(out, (1, 5, 10, 20))
+    assert len(folders) >= 8
 
 
 # ---- the tolerance only where it was used ---------------------------------------------------------

@@ -10,7 +10,7 @@ from contextlib import nullcontext
 
 import click
 
-from .cli_options import PairChoice, _output_path, dataset_options
+from .cli_options import PairChoice, _output_path, dataset_options, export_options
 from .cli_prepare import _check_run_settings, _prepare, handle_errors
 from .config import safe_name as _safe
 from .errors import UserError
@@ -27,9 +27,23 @@ def cli() -> None:
 @cli.command("run")
 @click.option("--method", "method_name", default="sad", show_default=True, help="Method name.")
 @dataset_options
+@export_options
 @handle_errors
-def run_cmd(method_name, repeats, warmup, recall_at, no_cache, output, force, **pair_options):
+def run_cmd(
+    method_name,
+    repeats,
+    warmup,
+    recall_at,
+    no_cache,
+    output,
+    force,
+    top_k,
+    no_descriptors,
+    as_json,
+    **pair_options,
+):
     """Run one method on one pair and write its run folder."""
+    from .exports import exporting
     from .output import write_policy, write_run
     from .runner import run_method
 
@@ -37,9 +51,11 @@ def run_cmd(method_name, repeats, warmup, recall_at, no_cache, output, force, **
     seed = choice.seed
     _check_run_settings(seed, choice.tolerance)
     out = _output_path(output, method_name)
-    configs, pair, inputs, seen = _prepare(out, force, [method_name], choice)
+    configs, pair, inputs, seen = _prepare(out, force, [method_name], choice, k=top_k or max(recall_at))
     progress, factory = progress_factory()
-    with write_policy(force, inputs, [out]):
+    from .json_out import emit, human_to_stderr, result_document
+
+    with write_policy(force, inputs, [out]), exporting(top_k, not no_descriptors), human_to_stderr(as_json):
         with progress or nullcontext():
             run = run_method(
                 method_name,
@@ -55,14 +71,17 @@ def run_cmd(method_name, repeats, warmup, recall_at, no_cache, output, force, **
         write_run(run, out, force=force, inputs=inputs, seen=seen)
     from rich.markup import escape
 
-    console = make_console()
-    console.print(
-        metrics_table(
-            [metrics_row(run)],
-            f"{pair.label}  ({run.metrics['n_queries']} queries, {pair.ground_truth.description})",
+    with human_to_stderr(as_json):
+        console = make_console()
+        console.print(
+            metrics_table(
+                [metrics_row(run)],
+                f"{pair.label}  ({run.metrics['n_queries']} queries, {pair.ground_truth.description})",
+            )
         )
-    )
-    console.print(escape(f"wrote {out}/"))
+        console.print(escape(f"wrote {out}/"))
+    if as_json:
+        emit(result_document("run", out))
 
 
 @cli.command("compare")
@@ -80,11 +99,39 @@ def run_cmd(method_name, repeats, warmup, recall_at, no_cache, output, force, **
     "methods once per seed (in this process).",
 )
 @dataset_options
+@export_options
 @sweep_options  # --seeds, --workers, --scheduler, --bootstrap: through the sweep engine (sweep_cli)
 @handle_errors
-def compare_cmd(method_names, robustness, repeats, warmup, recall_at, no_cache, output, force, **options):
+def compare_cmd(
+    method_names,
+    robustness,
+    repeats,
+    warmup,
+    recall_at,
+    no_cache,
+    output,
+    force,
+    top_k,
+    no_descriptors,
+    as_json,
+    **options,
+):
     """Run several methods on one pair: a run folder each, summary.csv and report.md."""
+    from .exports import exporting
+    from .json_out import emit, human_to_stderr, result_document
+
+    with exporting(top_k, not no_descriptors), human_to_stderr(as_json):
+        out = _compare(
+            method_names, robustness, repeats, warmup, recall_at, no_cache, output, force, **options
+        )
+    if as_json:
+        emit(result_document("compare", out))
+
+
+def _compare(method_names, robustness, repeats, warmup, recall_at, no_cache, output, force, **options):
+    """``compare`` itself; returns the folder it wrote."""
     from .compare_report import write_compare_files
+    from .exports import export_k
     from .output import atomic_folder, write_policy, write_run_files
     from .registry import list_methods, method_class
     from .runner import run_method
@@ -106,17 +153,19 @@ def compare_cmd(method_names, robustness, repeats, warmup, recall_at, no_cache, 
     elif any(v is not None for v in sweep.values()):
         from .sweep_cli import compare_sweep
 
-        return compare_sweep(
+        sweep_out = _output_path(output, "compare")
+        compare_sweep(
             names,
             choice,
             repeats=repeats,
             warmup=warmup,
             no_cache=no_cache,
-            output=_output_path(output, "compare"),
+            output=sweep_out,
             force=force,
             recall_at=recall_at,
             **sweep,
         )
+        return sweep_out
     out = _output_path(output, "compare")
     configs, pair, inputs, seen = _prepare(
         out,
@@ -125,12 +174,13 @@ def compare_cmd(method_names, robustness, repeats, warmup, recall_at, no_cache, 
         choice,
         runs=(n_runs(names, seeds) if robustness else len(names)) + 1,
         query_factor=2 if robustness else 1,
+        k=export_k(recall_at),
     )
     if robustness:
         with write_policy(force, inputs, [out]):
             from .cli_robustness import robustness_compare
 
-            return robustness_compare(
+            robustness_compare(
                 names,
                 configs,
                 pair,
@@ -145,6 +195,7 @@ def compare_cmd(method_names, robustness, repeats, warmup, recall_at, no_cache, 
                 seeds,
                 recall_at,
             )
+            return out
     progress, factory = progress_factory()
     runs = []
     with write_policy(force, inputs, [out]), atomic_folder(out, force, "compare", inputs, seen) as tmp:
@@ -172,6 +223,7 @@ def compare_cmd(method_names, robustness, repeats, warmup, recall_at, no_cache, 
         metrics_table([metrics_row(r) for r, _ in runs], f"{pair.label}  ({pair.ground_truth.description})")
     )
     make_console().print(escape(f"wrote {out}/ (report.md, summary.csv, one folder per method)"))
+    return out
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:

@@ -7,6 +7,7 @@ import sys
 
 import click
 
+from .cli_options import json_option
 from .cli_prepare import handle_errors
 from .errors import UserError
 from .terminal import make_console
@@ -112,8 +113,9 @@ def info_cmd(name: str, n_ref: int, as_json: bool) -> None:
 
 @click.command("check")
 @click.argument("names", nargs=-1, required=True)
+@json_option
 @handle_errors
-def check_cmd(names: tuple[str, ...]) -> None:
+def check_cmd(names: tuple[str, ...], as_json: bool = False) -> None:
     """Run the conformance checks on methods or datasets (all of them: `vprbench check '*'`)."""
     from .registry import list_datasets, list_methods
     from .testing import run_checks
@@ -134,8 +136,23 @@ def check_cmd(names: tuple[str, ...]) -> None:
             + ("" if result.passed else f"\n     {result.error}")
         )
 
-    results = run_checks(list(dict.fromkeys(methods)), list(dict.fromkeys(datasets)), on_result=show)
-    failed = sum(not r.passed for r in results)
-    click.echo(f"{len(results) - failed} passed, {failed} failed")
+    from .json_out import document, emit, human_to_stderr
+
+    with human_to_stderr(as_json):
+        results = run_checks(list(dict.fromkeys(methods)), list(dict.fromkeys(datasets)), on_result=show)
+        failed = sum(not r.passed for r in results)
+        click.echo(f"{len(results) - failed} passed, {failed} failed")
+    if as_json:
+        rows = [
+            {
+                "kind": r.kind,
+                "name": r.name,
+                "check": r.check,
+                "passed": bool(r.passed),
+                "error": r.error or None,
+            }
+            for r in results
+        ]
+        emit(document("check", rows=rows, passed=len(results) - failed, failed=failed))
     if failed:
         sys.exit(1)

@@ -133,3 +133,36 @@ def _default_output(stem: str) -> Path:
         n += 1
         path = base.with_name(f"{base.name}-{n}")
     return path
+
+
+def export_options(func: Callable) -> Callable:
+    """``--top-k``, ``--no-descriptors`` and ``--json``, shared by ``run`` and ``compare``."""
+    from .evaluate import MAX_RECALL_AT
+
+    options = [
+        click.option(
+            "--top-k",
+            "top_k",
+            type=click.IntRange(1, MAX_RECALL_AT),
+            default=None,
+            metavar="K",
+            help="References per query in retrievals.npz and pairs.txt (default: the largest --recall-at).",
+        ),
+        click.option(
+            "--no-descriptors",
+            is_flag=True,
+            help="Do not write descriptors/ (methods that have descriptors).",
+        ),
+        json_option,
+    ]
+    for option in reversed(options):
+        func = option(func)
+    return func
+
+
+json_option = click.option(
+    "--json",
+    "as_json",
+    is_flag=True,
+    help="Print one JSON document (metrics and written paths) on stdout; the table goes to stderr.",
+)

@@ -125,11 +125,13 @@ def _check_model_files(configs: dict[str, dict], force: bool, inputs: list, out:
         check_new_file(path, force, inputs, recognise=is_vprbench_npz, what="save_model", outputs=[out])
 
 
-def _prepare(out: Path, force: bool, names, choice: PairChoice, runs: int = 1, query_factor: int = 1):
+def _prepare(
+    out: Path, force: bool, names, choice: PairChoice, runs: int = 1, query_factor: int = 1, k: int = 10
+):
     """Check the settings and the output, resolve configurations and pair, check the output again
     against every input and the free space for ``runs`` run folders (queries up to
-    ``query_factor`` times longer): all before any image is decoded. Returns (configs, pair, inputs,
-    the id of the result --force may replace)."""
+    ``query_factor`` times longer, ``k`` retrievals each): all before any image is decoded.
+    Returns (configs, pair, inputs, the id of the result --force may replace)."""
     from .output import check_free_space, check_output, result_id, run_size_estimate
 
     early = _arg_inputs(choice.root, choice.reference, choice.query, choice.ground_truth)
@@ -138,7 +140,8 @@ def _prepare(out: Path, force: bool, names, choice: PairChoice, runs: int = 1, q
     inputs = early + _pair_inputs(pair, configs)
     check_output(out, force, inputs)
     _check_model_files(configs, force, inputs, out)
-    check_free_space(out, runs * run_size_estimate(len(pair.query) * query_factor, len(pair.reference)))
+    size = run_size_estimate(len(pair.query) * query_factor, len(pair.reference), k)
+    check_free_space(out, runs * size)
     check_memory(configs, len(pair.query) * query_factor, len(pair.reference))
     return configs, pair, inputs, result_id(out)
 

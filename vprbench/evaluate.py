@@ -1,4 +1,4 @@
-"""Metric spec v1.1: tolerance-based precision-recall over one best match per query, and recall@K.
+"""Metric spec v1.2: tolerance-based precision-recall over one best match per query, and recall@K.
 
 Only queries with at least one correct reference count (``n_pos``). A query the method could not
 match counts as a wrong match with confidence -inf. Thresholds are the distinct confidences,
@@ -13,6 +13,12 @@ v1.1 adds: the tie rule of recall@K (references ranked by S, highest first, ties
 reference index, the method's best match being the first of that ranking), recall@K for any K
 (``recall_at``), and VPR-Bench's Extended Precision, ``EP = (P at the first threshold + recall at
 precision 1) / 2``, with recall as everywhere here (over all counted queries).
+
+v1.2 adds the multi-match PR curve of VPR_Tutorial's ``createPR(S, GThard, GTsoft,
+matching='multi')`` at every distinct score (:func:`multi_match_pr`) and its area ``auc_pr_multi``.
+precision@K in VPR-Bench's sense (a query "recommends" its top K; the recommendation is relevant
+when one of them is a true reference; every counted query recommends) is the same number as
+recall@K and is not reported a second time.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ from .method import MatchResult
 
 METRIC_KEYS = (
     "auc_pr",
+    "auc_pr_multi",
     "average_precision",
     "recall_at_1",
     "recall_at_5",
@@ -39,7 +46,7 @@ METRIC_KEYS = (
 DEFAULT_RECALL_AT = (1, 5, 10)
 #: a larger K is refused (recall@K past a few hundred says nothing about place recognition)
 MAX_RECALL_AT = 1000
-SPEC_VERSION = "1.1"
+SPEC_VERSION = "1.2"
 
 
 @dataclass
@@ -126,14 +133,29 @@ def parse_recall_at(value) -> tuple[int, ...]:
     return tuple(sorted(set(ks) | {1}))
 
 
-def recall_at_k(topk: np.ndarray, gt: GroundTruth, counted: np.ndarray, k: int) -> float:
-    """Share of counted queries with a correct reference among their k highest-scoring ones."""
-    if not counted.any():
-        return 0.0
-    q = np.flatnonzero(counted)
-    cols = topk[q, :k]
-    hits = gt.contains(q[:, None], cols).any(axis=1)
-    return float(hits.mean())
+def multi_match_pr(scores: np.ndarray, gt: GroundTruth) -> PRCurve:
+    """VPR_Tutorial's multi-match PR curve (``createPR(..., matching='multi')``) at every distinct
+    score instead of 100 evenly spaced ones: every (query, reference) pair with S >= t is accepted
+    (ties together); TP counts accepted true pairs, P = TP / accepted, R = TP / (all true pairs).
+    Pairs only in the ``ignore`` set (VPR_Tutorial's GTsoft & ~GThard) get min(S), as
+    VPR_Tutorial sets them. -inf entries (the rows of unmatched queries) are never accepted."""
+    s = np.asarray(scores, dtype=np.float64).ravel().copy()
+    n_ref = gt.n_ref
+    truth = np.zeros(s.size, dtype=bool)
+    truth[np.repeat(np.arange(gt.n_query, dtype=np.int64), np.diff(gt.indptr)) * n_ref + gt.indices] = True
+    finite = np.isfinite(s)
+    if gt.ignore is not None and finite.any():
+        soft = np.zeros(s.size, dtype=bool)
+        ign = gt.ignore
+        soft[np.repeat(np.arange(ign.n_query, dtype=np.int64), np.diff(ign.indptr)) * n_ref + ign.indices] = (
+            True
+        )
+        s[soft & ~truth & finite] = s[finite].min()
+    n_true = int(truth.sum())
+    keep = np.flatnonzero(finite)
+    order = keep[np.argsort(-s[keep], kind="stable")]
+    curve = pr_curve(truth[order], s[order], n_true)
+    return curve
 
 
 def query_correctness(result: MatchResult, gt: GroundTruth) -> np.ndarray:
@@ -142,14 +164,18 @@ def query_correctness(result: MatchResult, gt: GroundTruth) -> np.ndarray:
 
 
 def evaluate(
-    result: MatchResult, gt: GroundTruth, recall_at: tuple[int, ...] = DEFAULT_RECALL_AT
+    result: MatchResult,
+    gt: GroundTruth,
+    recall_at: tuple[int, ...] = DEFAULT_RECALL_AT,
+    curves: dict[str, PRCurve] | None = None,
 ) -> tuple[dict, PRCurve, np.ndarray]:
     """Metrics of spec v1.1, the PR curve, and per-query correctness (all queries).
 
     recall@K (K > 1) ranks each query's references by S when the result keeps S (so that
     similarity.npy reproduces it), else uses the method's own top-``TOP_K`` list; a K beyond
-    that list with no S is reported as None. Ground truth in which no query has a true
-    reference is refused (UserError): every metric would be 0 whatever the method did.
+    that list with no S is reported as None, and so is ``auc_pr_multi`` (it needs every score).
+    ``curves``, when given, receives the multi-match curve as ``"multi"``. Ground truth in which
+    no query has a true reference is refused (UserError): every metric would be 0 whatever the method did.
     """
     gt.require_positive()
     correct = query_correctness(result, gt)
@@ -161,8 +187,12 @@ def evaluate(
         ignored = counted & ~correct & gt.ignore.contains(np.arange(gt.n_query), result.best)
         in_curve = counted & ~ignored
     curve = pr_curve(correct[in_curve], confidence[in_curve], n_pos)
+    multi = multi_match_pr(result.scores, gt) if result.scores is not None else None
+    if curves is not None and multi is not None:
+        curves["multi"] = multi
     metrics = {
         "auc_pr": auc_pr(curve),
+        "auc_pr_multi": auc_pr(multi) if multi is not None else None,
         "average_precision": average_precision(curve),
         "recall_at_1": float(correct[counted].mean()) if n_pos else 0.0,
         **{f"recall_at_{k}": None for k in recall_at if k > 1},
@@ -176,26 +206,11 @@ def evaluate(
     if gt.ignore is not None:
         metrics["n_ignored"] = int((counted & ~in_curve).sum())
     ks = [k for k in recall_at if k > 1]
-    topk = result.topk
-    reuse = result.topk_of_scores and topk is not None and topk.shape[1] >= min(max(ks, default=1), gt.n_ref)
-    if ks and result.scores is not None and not reuse:
-        from .method import top_k
+    if ks:
+        from .retrievals import recall_at_k, retrievals
 
-        topk = top_k(result.scores, max(ks))
-    if ks and topk is not None:
-        topk = best_first(topk, result.best)
+        ret = retrievals(result, min(max(ks), gt.n_ref))
         for k in ks:
-            if topk.shape[1] >= min(k, gt.n_ref):  # a list of every reference serves any K
-                metrics[f"recall_at_{k}"] = recall_at_k(topk, gt, counted, k)
+            if ret.k >= min(k, gt.n_ref):  # a list of every reference serves any K
+                metrics[f"recall_at_{k}"] = recall_at_k(ret, gt, counted, k)
     return metrics, curve, correct
-
-
-def best_first(topk: np.ndarray, best: np.ndarray) -> np.ndarray:
-    """``topk`` with each matched query's own best match first (the rest keep their order) and
-    no references for unmatched queries: recall@1 from the list is then the spec's recall@1."""
-    topk = topk.copy()
-    topk[best < 0] = -1
-    for q in np.flatnonzero((best >= 0) & (topk[:, 0] != best)):  # rare: ties or a sequence back end
-        rest = topk[q][topk[q] != best[q]]
-        topk[q] = np.r_[best[q], rest][: topk.shape[1]]
-    return topk

@@ -8,9 +8,11 @@ stage, training included) and ``match(...)`` (the *match* stage), and evaluates 
 
 from __future__ import annotations
 
+import contextvars
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Iterator
 
 import numpy as np
 
@@ -26,11 +28,31 @@ TOP_K = 10
 #: come from the top ``TOP_K``)
 KEEP_SCORES_LIMIT = 25_000_000
 
+_RANK_WIDTH: contextvars.ContextVar[int] = contextvars.ContextVar("vprbench_rank_width", default=TOP_K)
+
+
+def rank_width() -> int:
+    """How many references per query a method ranks (its ``topk``): ``TOP_K``, or more inside
+    :func:`ranking_width` (the harness widens it to the run's largest K, so that the top-K of
+    retrievals.npz and recall@K are exact for methods that do not keep S)."""
+    return _RANK_WIDTH.get()
+
+
+@contextmanager
+def ranking_width(k: int) -> Iterator[int]:
+    """Inside the block methods rank at least ``k`` references per query (never fewer than TOP_K)."""
+    token = _RANK_WIDTH.set(max(TOP_K, int(k)))
+    try:
+        yield _RANK_WIDTH.get()
+    finally:
+        _RANK_WIDTH.reset(token)
+
 
 @dataclass
 class MatchResult:
     """Per query: best reference (-1 = no match), confidence (-inf = no match, higher = surer),
-    the ``TOP_K`` best references in order (-1 padded), and optionally S (n_query, n_ref).
+    the :func:`rank_width` best references in order (-1 padded) with their scores (``topk_scores``,
+    -inf padded; optional), and optionally S (n_query, n_ref).
 
     S is finite except in the rows of unmatched queries, which the harness sets to -inf
     (:meth:`mark_unmatched`) so that no outside tool reads them as matches.
@@ -42,6 +64,8 @@ class MatchResult:
     scores: np.ndarray | None = None
     #: True when ``topk`` is :func:`top_k` of ``scores`` as kept (the evaluator then reuses it)
     topk_of_scores: bool = False
+    #: the score of each ``topk`` entry (as S would hold it), for results that do not keep S
+    topk_scores: np.ndarray | None = None
 
     @classmethod
     def from_scores(
@@ -50,7 +74,7 @@ class MatchResult:
         confidence: np.ndarray | None = None,
         valid: np.ndarray | None = None,
         keep_scores: bool = True,
-        k: int = TOP_K,
+        k: int | None = None,
     ) -> "MatchResult":
         """Best match = row argmax of S; confidence = row max unless given; ``valid`` masks queries."""
         scores = np.asarray(scores)
@@ -62,18 +86,26 @@ class MatchResult:
             else np.asarray(confidence, dtype=np.float64).copy()
         )
         kept = scores.astype(np.float32, copy=False) if keep_scores else None
-        topk = top_k(scores if kept is None else kept, k)  # ranked as the kept S ranks
+        ranked = scores if kept is None else kept
+        topk = top_k(ranked, rank_width() if k is None else k)  # ranked as the kept S ranks
+        topk_scores = None
+        if kept is None:  # S is not kept: the top-k scores travel with the result
+            topk_scores = np.take_along_axis(ranked, np.maximum(topk, 0), axis=1).astype(np.float32)
+            topk_scores[topk < 0] = -np.inf
         if valid is not None:
             valid = np.asarray(valid, dtype=bool)
             best = np.where(valid, best, -1)
             conf[~valid] = -np.inf
             topk[~valid] = -1
+            if topk_scores is not None:
+                topk_scores[~valid] = -np.inf
         return cls(
             best=best.astype(np.int64),
             confidence=conf,
             topk=topk,
             scores=kept,
             topk_of_scores=kept is not None,
+            topk_scores=topk_scores,
         )
 
     def validate(self, n_query: int, n_ref: int, who: str) -> None:
@@ -96,6 +128,10 @@ class MatchResult:
                 problems.append("S holds NaN or +inf")
         if self.topk is not None and (self.topk.ndim != 2 or self.topk.shape[0] != n_query):
             problems.append(f"topk has shape {self.topk.shape}, expected ({n_query}, k)")
+        elif self.topk_scores is not None and (
+            self.topk is None or self.topk_scores.shape != self.topk.shape
+        ):
+            problems.append("topk_scores does not have the shape of topk")
         if problems:
             raise RuntimeError(f"method {who} returned an invalid result: " + "; ".join(problems))
 
@@ -108,6 +144,10 @@ class MatchResult:
             if not self.topk.flags.writeable:
                 self.topk = self.topk.copy()
             self.topk[unmatched] = -1
+        if self.topk_scores is not None:
+            if not self.topk_scores.flags.writeable:
+                self.topk_scores = self.topk_scores.copy()
+            self.topk_scores[unmatched] = -np.inf
         if self.scores is not None:
             if not self.scores.flags.writeable:
                 self.scores = self.scores.copy()
@@ -210,6 +250,14 @@ class Method:
     def match(self, reference_features: Any, query_features: Any) -> MatchResult:
         """Match every query against the reference."""
         raise NotImplementedError
+
+    def descriptors(
+        self, reference_features: Any, query_features: Any
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """One descriptor row per frame, (reference, query), for methods that have them (FlyNet's
+        FNA codes, CNN features, external descriptors): written to ``descriptors/`` for other
+        tools. Called once after the last :meth:`match` with the features it got. Default: none."""
+        return None
 
     def model_size(self, n_ref: int) -> dict[str, int]:
         """Trainable parameters, layers and neurons as in the FlyNet paper's Table I (0 = none)."""

@@ -1,8 +1,9 @@
 """The run-output contract and the rules for writing it safely.
 
 A run folder holds config.json, metrics.json, matches.csv, ground_truth.npz, similarity.npy and
-unmatched.npy, pr_curve.csv/png and, written last, the marker ``.vprbench-result`` that says
-vprbench wrote it and that it is complete.
+unmatched.npy, pr_curve.csv/png, pr_curve_multi.csv, retrievals.npz, pairs.txt, descriptors/ (for
+methods that have descriptors; :mod:`vprbench.exports`) and, written last, the marker
+``.vprbench-result`` that says vprbench wrote it and that it is complete.
 
 Folders are built under a hidden temporary name beside the target (``.NAME.tmp-HOST-PID-RANDOM``)
 and moved into place at the end with a rename that never replaces anything, so an interrupted run
@@ -359,7 +360,7 @@ def run_config(run: RunResult) -> dict:
     }
 
 
-def run_metrics(run: RunResult, similarity_note: str | None) -> dict:
+def run_metrics(run: RunResult, similarity_note: str | None, export_notes: Iterable[str] = ()) -> dict:
     from .schema import SCHEMA_VERSION
 
     data = {
@@ -372,17 +373,22 @@ def run_metrics(run: RunResult, similarity_note: str | None) -> dict:
     }
     if similarity_note:
         data["similarity_note"] = similarity_note
+    if export_notes:
+        data["export_notes"] = list(export_notes)
     return data
 
 
 def write_run_files(run: RunResult, folder: Path) -> None:
     """Write every file of the run contract into ``folder`` (which must exist), the marker last."""
+    from .exports import descriptor_bytes, write_exports
     from .plots import plot_pr_curves
     from .truth_file import NAME as TRUTH_NAME
     from .truth_file import write_truth
 
     res = run.result
     n_entries = len(run.pair.query) * len(run.pair.reference)
+    if run.descriptors is not None:  # known only now: checked before anything is written
+        check_free_space(folder / "descriptors", descriptor_bytes(run) + (1 << 20), "the run folder")
     note = None
     if res.scores is None:
         note = "similarity.npy not written: the method does not keep its full score matrix"
@@ -392,17 +398,21 @@ def write_run_files(run: RunResult, folder: Path) -> None:
         np.save(folder / "similarity.npy", res.scores.astype(np.float32, copy=False))
         np.save(folder / "unmatched.npy", res.best < 0)  # their rows of S are -inf
     write_truth(run.pair.ground_truth, folder / TRUTH_NAME)
+    export_notes = write_exports(run, folder)
     write_json(folder / "config.json", run_config(run))
-    write_json(folder / "metrics.json", run_metrics(run, note))
+    write_json(folder / "metrics.json", run_metrics(run, note, export_notes))
     with open(folder / "matches.csv", "w") as fh:
         fh.write("query_index,ref_index,score,correct\n")
         for q, (b, s, c) in enumerate(zip(res.best, res.confidence, run.correct)):
             fh.write(f"{q},{int(b)},{_num(s)},{int(bool(c))}\n")
-    with open(folder / "pr_curve.csv", "w") as fh:
-        fh.write("threshold,precision,recall\n")
-        c = run.curve
-        for t, p, r in zip(c.threshold, c.precision, c.recall):
-            fh.write(f"{_num(t)},{_num(p)},{_num(r)}\n")
+    curves = [("pr_curve.csv", run.curve)]
+    if run.multi_curve is not None:
+        curves.append(("pr_curve_multi.csv", run.multi_curve))
+    for name, c in curves:
+        with open(folder / name, "w") as fh:
+            fh.write("threshold,precision,recall\n")
+            for t, p, r in zip(c.threshold, c.precision, c.recall):
+                fh.write(f"{_num(t)},{_num(p)},{_num(r)}\n")
     plot_pr_curves(
         {run.method.label: run.curve},
         folder / "pr_curve.png",

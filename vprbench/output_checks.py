@@ -95,10 +95,13 @@ def check_parent_writable(path: str | os.PathLike, what: str = "--output") -> No
         ) from None
 
 
-def run_size_estimate(n_query: int, n_ref: int) -> int:
-    """Roughly how many bytes one run folder takes (similarity.npy dominates when it is written)."""
+def run_size_estimate(n_query: int, n_ref: int, k: int = 10) -> int:
+    """Roughly how many bytes one run folder takes (similarity.npy dominates when it is written), with
+    the top ``k`` retrievals and pairs (descriptors/ is checked when its size is known)."""
+    from .exports import export_bytes
+
     matrix = 4 * n_query * n_ref if n_query * n_ref <= SIMILARITY_LIMIT else 0
-    return matrix + 100 * n_query + 256 * 1024
+    return matrix + 100 * n_query + export_bytes(n_query, min(k, n_ref)) + 256 * 1024
 
 
 def check_free_space(path: str | os.PathLike, needed: int, what: str = "--output") -> None:

@@ -16,6 +16,9 @@ RUN_FILES = (
     "unmatched.npy",
     "pr_curve.csv",
     "pr_curve.png",
+    "pr_curve_multi.csv",
+    "retrievals.npz",
+    "pairs.txt",
 )
 #: written last into every result folder vprbench creates; what --force looks for
 MARKER = ".vprbench-result"

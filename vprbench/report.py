@@ -23,7 +23,7 @@ RECALL_ALWAYS = ("recall_at_1", "recall_at_5", "recall_at_10")
 BEFORE_RECALL = ("auc_pr", "average_precision")
 AFTER_RECALL = ("recall_at_100_precision", "max_f1")
 #: metrics shown only where some run has them
-OPTIONAL_METRICS = ("extended_precision",)
+OPTIONAL_METRICS = ("auc_pr_multi", "extended_precision")
 TIMING_COLUMNS = ("extract_s", "match_s", "per_query_s", "peak_rss_mb")
 MODEL_COLUMNS = ("params", "layers", "neurons")
 WIDE_COLUMNS = (
@@ -83,7 +83,10 @@ def _metric_names(keys: Iterable[str]) -> list[str]:
     """The metric columns of runs with these keys: recall@K for every K (ordered by K), the
     optional metrics where present."""
     recall = sorted({*RECALL_ALWAYS, *(k for k in keys if RECALL_AT.fullmatch(k))}, key=lambda k: int(k[10:]))
-    return [*BEFORE_RECALL, *recall, *AFTER_RECALL, *(k for k in OPTIONAL_METRICS if k in keys), "n_queries"]
+    keys = set(keys)
+    before = [BEFORE_RECALL[0], *(["auc_pr_multi"] if "auc_pr_multi" in keys else []), *BEFORE_RECALL[1:]]
+    optional = [k for k in OPTIONAL_METRICS if k in keys and k != "auc_pr_multi"]
+    return [*before, *recall, *AFTER_RECALL, *optional, "n_queries"]
 
 
 def _config_columns(folder: Path) -> dict:

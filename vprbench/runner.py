@@ -9,8 +9,9 @@ from typing import Any, Callable
 import numpy as np
 
 from .evaluate import DEFAULT_RECALL_AT, SPEC_VERSION, PRCurve, evaluate
+from .exports import descriptor_pair, export_k, export_settings
 from .images import load_traverse
-from .method import MatchResult, Method
+from .method import MatchResult, Method, ranking_width
 from .registry import method_class
 from .timing import StageTimer, peak_rss_mb, reset_peak_rss, rss_mb, summarise
 from .traverse import DatasetPair
@@ -31,6 +32,10 @@ class RunResult:
     timing: dict[str, Any]
     model: dict[str, int]
     settings: dict[str, Any] = field(default_factory=dict)
+    #: (reference, query) float32 descriptors for descriptors/, when the method has them
+    descriptors: tuple[np.ndarray, np.ndarray] | None = None
+    #: the multi-match PR curve (None when the method does not keep S)
+    multi_curve: PRCurve | None = None
 
 
 def _load_images(
@@ -61,8 +66,19 @@ def run_method(
     """Run ``method_name`` with ``config`` on ``pair``: ``warmup`` untimed and ``repeats`` timed runs.
 
     Each repeat builds a fresh method instance from the same seed, so training is timed every time
-    and the results are identical; the metrics come from the last repeat.
+    and the results are identical; the metrics come from the last repeat. Methods rank the top K of
+    the exports (:func:`vprbench.exports.export_k`, ``--top-k``) or the largest recall@K, whichever
+    is larger, so both are exact without S.
     """
+    exports = export_settings()
+    k = export_k(recall_at, exports)
+    with ranking_width(max(k, *recall_at)):
+        return _run(
+            method_name, config, pair, seed, repeats, warmup, use_cache, progress, recall_at, k, exports
+        )
+
+
+def _run(method_name, config, pair, seed, repeats, warmup, use_cache, progress, recall_at, k, exports):
     cls = method_class(method_name)
     per_run_peak = reset_peak_rss()
     rss_start = rss_mb()
@@ -97,7 +113,11 @@ def run_method(
     assert result is not None
     result.validate(len(pair.query), len(pair.reference), method.label)
     result.mark_unmatched()
-    metrics, curve, correct = evaluate(result, pair.ground_truth, recall_at)
+    descriptors = None
+    if exports.descriptors:
+        descriptors = descriptor_pair(method, ref_feats, query_feats, len(pair.reference), len(pair.query))
+    curves: dict[str, PRCurve] = {}
+    metrics, curve, correct = evaluate(result, pair.ground_truth, recall_at, curves)
     stages = {stage: summarise(values) for stage, values in samples.items()}
     extract_s, match_s = stages["extract"]["median"], stages["match"]["median"]
     timing = {
@@ -129,7 +149,11 @@ def run_method(
             "cache": use_cache,
             "recall_at": list(recall_at),
             "metric_spec": SPEC_VERSION,
+            "top_k": k,
+            "descriptors": descriptors is not None,
         },
+        descriptors=descriptors,
+        multi_curve=curves.get("multi"),
     )
 
 

@@ -9,7 +9,7 @@ from typing import Callable
 
 import click
 
-from .cli_options import PairChoice
+from .cli_options import PairChoice, json_option
 from .cli_prepare import handle_errors
 from .errors import UserError
 
@@ -135,8 +135,9 @@ def execute(
 @click.option(
     "--dry-run", is_flag=True, help="Print the planned cells and what is already done; run nothing."
 )
+@json_option
 @handle_errors
-def sweep_cmd(spec_file, output, workers, scheduler, retry_failed, bootstrap, dry_run) -> None:
+def sweep_cmd(spec_file, output, workers, scheduler, retry_failed, bootstrap, dry_run, as_json) -> None:
     """Run a grid of methods x pairs x seeds from a TOML spec (see benchmarks/sweep_example.toml).
 
     Each cell (method options, pair, seed) gets an ordinary run folder under OUTPUT/cells/, named
@@ -156,7 +157,12 @@ def sweep_cmd(spec_file, output, workers, scheduler, retry_failed, bootstrap, dr
         if len(sys.argv) > 2
         else f"vprbench sweep {spec_file}"
     )
-    execute(spec, out, workers, scheduler, retry_failed, bootstrap, command, f"sweep {spec.name}")
+    from .json_out import emit, human_to_stderr, result_document
+
+    with human_to_stderr(as_json):
+        execute(spec, out, workers, scheduler, retry_failed, bootstrap, command, f"sweep {spec.name}")
+    if as_json:
+        emit(result_document("sweep", out))
 
 
 def _dry_run(spec, out: Path) -> None:

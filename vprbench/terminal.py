@@ -57,6 +57,7 @@ def metrics_table(rows: list[dict], title: str):
     cols = [
         ("method", "method"),
         ("auc_pr", "AUC-PR"),
+        *([("auc_pr_multi", "AUC multi")] if any("auc_pr_multi" in row for row in rows) else []),
         ("average_precision", "AP"),
         *[(f"recall_at_{k}", f"R@{k}") for k in ks],
         ("recall_at_100_precision", "R@100%P"),
@@ -66,7 +67,7 @@ def metrics_table(rows: list[dict], title: str):
         ("per_query_s", "s/query"),
     ]
     if sys.stdout.isatty() and shutil.get_terminal_size().columns < 120:  # a narrow terminal
-        narrow = {"average_precision", "recall_at_10", "extract_s", "match_s"}
+        narrow = {"auc_pr_multi", "average_precision", "recall_at_10", "extract_s", "match_s"}
         cols = [c for c in cols if c[0] not in narrow]
     for key, head in cols:
         table.add_column(

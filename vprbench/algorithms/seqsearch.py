@@ -71,7 +71,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ..errors import UserError
-from ..method import TOP_K, MatchResult
+from ..method import MatchResult, rank_width
 from .ratio import second_outside, window
 from .seqtraj import (  # noqa: F401
     CHOICES,
@@ -129,7 +129,8 @@ def seqslam_match(
     best = np.full(n_query, -1, dtype=np.int64)
     best_raw = np.full(n_query, np.inf)
     second_raw = np.full(n_query, np.inf)
-    topk = np.full((n_query, TOP_K), -1, dtype=np.int64)
+    topk = np.full((n_query, rank_width()), -1, dtype=np.int64)
+    topk_raw = np.full(topk.shape, np.inf, dtype=np.float32)  # -S of each topk entry, before the shift
     scores = np.zeros((n_query, n_ref), dtype=np.float32) if keep_scores else None
     gmin = np.inf
     trie = _trie(dr)
@@ -166,12 +167,12 @@ def seqslam_match(
             with stage("search"):
                 raw = raw_buf[: qb - qa]
                 _search(cur, trie, dq + before, raw, pad_lo, pool, threads)
-                _select(raw, qa, opts, best, best_raw, second_raw, topk)
+                _select(raw, qa, opts, best, best_raw, second_raw, topk, topk_raw)
                 if scores is not None:
                     np.negative(raw, out=scores[qa:qb])
 
     with stage("search"):
-        return _finish(best, best_raw, second_raw, topk, scores, gmin, len(dq), first, last)
+        return _finish(best, best_raw, second_raw, topk, topk_raw, scores, gmin, len(dq), first, last)
 
 
 def _parallel(pool: ThreadPoolExecutor, threads: int, n: int, work: Callable[[int, int], Any]) -> None:
@@ -293,6 +294,7 @@ def _select(
     best_raw: np.ndarray,
     second_raw: np.ndarray,
     topk: np.ndarray,
+    topk_raw: np.ndarray,
 ) -> None:
     """Best, second-best outside the ratio window, and top-k of one block of sequence scores."""
     n, n_ref = raw.shape
@@ -306,11 +308,13 @@ def _select(
     best[q] = np.where(found, arg, -1)
     best_raw[q] = val
     second_raw[q] = sec
-    k = min(TOP_K, n_ref)
+    k = min(topk.shape[1], n_ref)
     idx = _smallest(raw, k)
-    idx[~np.isfinite(np.take_along_axis(raw, idx, axis=1))] = -1
+    values = np.take_along_axis(raw, idx, axis=1)
+    idx[~np.isfinite(values)] = -1
     topk[q, :k] = idx
     topk[q][~found] = -1
+    topk_raw[q, :k] = values
 
 
 def _smallest(raw: np.ndarray, k: int) -> np.ndarray:
@@ -336,7 +340,7 @@ def _smallest(raw: np.ndarray, k: int) -> np.ndarray:
     return np.take_along_axis(cand, order, axis=1)
 
 
-def _finish(best, best_raw, second_raw, topk, scores, gmin, n_terms, first, last) -> MatchResult:
+def _finish(best, best_raw, second_raw, topk, topk_raw, scores, gmin, n_terms, first, last) -> MatchResult:
     """Apply the global shift ``-min(E)`` and turn the ratio into a confidence."""
     shift = n_terms * gmin
     matched = best >= 0
@@ -346,6 +350,9 @@ def _finish(best, best_raw, second_raw, topk, scores, gmin, n_terms, first, last
         rho = np.where(np.isinf(s), 0.0, np.where(s > 0, b / s, 1.0))
     confidence = np.where(matched, 1.0 - np.clip(rho, 0.0, 1.0), -np.inf)
     topk[~matched] = -1
+    topk_scores = np.negative(topk_raw)
+    topk_scores += np.float32(shift)  # the same float32 arithmetic as S below
+    topk_scores[topk < 0] = -np.inf
     if scores is not None:
         scores += np.float32(shift)  # S = -(raw - shift)
         finite = np.isfinite(scores)
@@ -354,4 +361,4 @@ def _finish(best, best_raw, second_raw, topk, scores, gmin, n_terms, first, last
         low = float(np.min(scores, where=finite, initial=np.inf))
         floor = low - 1.0 if np.isfinite(low) else -1.0
         np.copyto(scores, np.float32(floor), where=~finite)
-    return MatchResult(best=best, confidence=confidence, topk=topk, scores=scores)
+    return MatchResult(best=best, confidence=confidence, topk=topk, scores=scores, topk_scores=topk_scores)

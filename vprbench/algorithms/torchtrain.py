@@ -168,6 +168,10 @@ class TorchMethod(Method):
         with self.timer("fna"):
             return fna_encode(images, self.fna_index, self.opts.wta)
 
+    def descriptors(self, reference_features, query_features):
+        """The FNA codes, one row per frame (written to descriptors/)."""
+        return reference_features, query_features
+
     # model files: one .npz holding the FNA matrix, the trained weights and the config
     def save(self, path: str | Path) -> None:
         """Write the model (FNA matrix, trained weights, config, seed) to ``path`` (.npz) by the

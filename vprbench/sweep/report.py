@@ -21,6 +21,7 @@ from .store import Store, iter_planned
 #: (metric, heading) of the report's pivot tables
 SECTIONS = (
     ("auc_pr", "auc_pr"),
+    ("auc_pr_multi", "auc_pr, multi-match"),
     ("recall_at_1", "recall@1"),
     ("recall_at_100_precision", "recall@100% precision"),
     ("per_query_s", "seconds per query"),
@@ -187,6 +188,7 @@ def terminal_table(summary: pd.DataFrame, title: str):
     table = Table(title=escape(title), title_style="bold")
     cols = [
         ("auc_pr", "AUC-PR"),
+        ("auc_pr_multi", "AUC multi"),
         ("recall_at_1", "R@1"),
         ("recall_at_100_precision", "R@100%P"),
         ("per_query_s", "s/query"),
