@@ -1,7 +1,8 @@
 """external-descriptors: descriptors another tool wrote (NetVLAD, CosPlace, LoST-X, your own network).
 
 Descriptor files hold one row per image in traverse order (``.npy``, ``.npz`` with one array or
-``FILE.npz:KEY``, or ``.csv``/``.txt``); they are loaded without pickle, so a file can never run code.
+``FILE.npz:KEY``, or ``.csv``/``.txt``), or are hloc's ``global-feats-*.h5`` matched to the frames by
+name (:mod:`vprbench.hloc_features`); they are loaded without pickle, so a file can never run code.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import numpy as np
 
 from vprbench.algorithms.descriptors import check_rows, load_array, simple_descriptors
 from vprbench.algorithms.external_base import ExternalMethod, metric_option, shared_options
+from vprbench.hloc_features import is_hloc_spec, load_hloc_descriptors
 from vprbench.method import MatchResult
 from vprbench.options import Option
 from vprbench.registry import register_method
@@ -38,7 +40,9 @@ class ExternalDescriptors(ExternalMethod):
     name = "external-descriptors"
     summary = "descriptors from .npy/.npz files another tool wrote; cosine or L2, optional SeqSLAM"
     options = {
-        "ref_descriptors": Option("", "file of the reference descriptors (.npy, .npz[:KEY], .csv, .txt)"),
+        "ref_descriptors": Option(
+            "", "file of the reference descriptors (.npy, .npz[:KEY], .csv, .txt, hloc's .h5[:FOLDER])"
+        ),
         "query_descriptors": Option("", "file of the query descriptors, same format and width"),
         **metric_option(),
         **shared_options(),
@@ -46,7 +50,16 @@ class ExternalDescriptors(ExternalMethod):
 
     def extract(self, images, traverse: Traverse, role: str) -> np.ndarray:
         key = "ref_descriptors" if role == "reference" else "query_descriptors"
-        array = load_array(self.config[key], key)
+        if is_hloc_spec(self.config[key]):  # hloc's global-feats-*.h5, matched to the frames by name
+            from vprbench.exports import frame_names
+            from vprbench.run_record import traverse_one
+
+            folder = traverse_one(traverse)["folder"]
+            array = load_hloc_descriptors(
+                self.config[key], frame_names(traverse), key, Path(folder).name if folder else None
+            )
+        else:
+            array = load_array(self.config[key], key)
         return check_rows(
             array, len(traverse), f"{role} traverse {traverse.name!r}", f"{key} {self.config[key]!r}"
         )

@@ -12,13 +12,15 @@ from vprbench.algorithms.external_base import ExternalMethod, shared_options
 from vprbench.errors import UserError
 from vprbench.method import MatchResult
 from vprbench.options import Option
+from vprbench.precomputed import is_object_npy, read_precomputed
 from vprbench.registry import register_method
 from vprbench.traverse import Traverse
 
 
 @register_method
 class ExternalSimilarity(ExternalMethod):
-    """A precomputed score matrix, n_query x n_ref (``similarity=FILE``; ``.npy``/``.npz``/``.csv``).
+    """A precomputed score matrix, n_query x n_ref (``similarity=FILE``; ``.npy``/``.npz``/``.csv``, or
+    VPR-Bench's ``precomputed_data_corrected.npy``, read without pickle: :mod:`vprbench.precomputed`).
 
     Higher is more similar unless ``higher_is_better=false`` (distances), which negates it. A
     reference-by-query matrix (VPR_Tutorial's layout) is refused unless ``transpose=true``. The
@@ -43,6 +45,9 @@ class ExternalSimilarity(ExternalMethod):
             self._n_ref = len(traverse)
             return self._n_ref
         spec, n_ref, n_query = self.config["similarity"], self._n_ref, len(traverse)
+        if is_object_npy(spec):  # VPR-Bench's precomputed_data_corrected.npy, read without pickle
+            matrix = read_precomputed(spec, n_query, n_ref)
+            return matrix if self.config["higher_is_better"] else -matrix
         matrix = load_array(spec, "similarity")
         if self.config["transpose"]:
             matrix = matrix.T

@@ -20,6 +20,7 @@ import numpy as np
 
 from .gtpickle_types import (  # noqa: F401 (Limits, Refused, ... are this module's interface)
     _DTYPES,
+    _FLOAT_DTYPES,
     _GLOBALS,
     _REFUSED_OPS,
     DEFAULT_LIMITS,
@@ -48,8 +49,9 @@ _DTYPES.update({"O": ("O", 8), "O8": ("O", 8), "O4": ("O", 4), "object": ("O", 8
 class _Machine:
     """The stack machine: one instance per file."""
 
-    def __init__(self, limits: Limits) -> None:
+    def __init__(self, limits: Limits, floats: bool = False) -> None:
         self.limits = limits
+        self.floats = floats  # FLOAT/BINFLOAT and float dtypes (same caps); refused otherwise
         self.stack: list = []
         self.marks: list[list] = []
         self.memo: dict[int, Any] = {}
@@ -132,6 +134,8 @@ class _Machine:
             if not isinstance(arg, bool) and not INT64_MIN <= arg <= INT64_MAX:
                 raise Refused("it holds an integer that does not fit in 64 bits (>= 2**63)")
             self.push(arg)
+        elif name in ("FLOAT", "BINFLOAT") and self.floats:
+            self.push(float(arg))
         elif name in ("NONE", "NEWTRUE", "NEWFALSE"):
             self.push({"NONE": None, "NEWTRUE": True, "NEWFALSE": False}[name])
         elif name in (
@@ -245,7 +249,8 @@ class _Machine:
                 or (len(a) > 1 and a[1])
             ):
                 raise Refused("its dtype call is not dtype(name, False, True)")
-            spec = _DTYPES.get(a[0].lstrip("<>=|"))
+            name = a[0].lstrip("<>=|")
+            spec = _DTYPES.get(name) or (_FLOAT_DTYPES.get(name) if self.floats else None)
             if spec is None:
                 raise Refused(
                     f"it uses dtype {_safe_name(a[0])!r}; only plain integer and object dtypes are accepted"
@@ -253,7 +258,7 @@ class _Machine:
             return _Dtype(*spec)
         if role == "scalar":
             if len(a) != 2 or not isinstance(a[0], _Dtype) or a[0].kind == "O":
-                raise Refused("its numpy scalar is not an integer")
+                raise Refused("its numpy scalar is not a number")
             return self.decode_scalar(a[0], _as_bytes(a[1]))
         if role == "encode":
             if len(a) != 2 or not isinstance(a[0], str) or a[1] not in ("latin1", "latin-1"):
@@ -323,35 +328,40 @@ class _Machine:
             raw = _as_bytes(data)
             if len(raw) != n * dtype.size:
                 raise Refused(
-                    f"its integer array of shape {shape} needs {n * dtype.size} bytes, "
-                    f"its payload has {len(raw)}"
+                    f"its {'float' if dtype.kind == 'f' else 'integer'} array of shape {shape} needs "
+                    f"{n * dtype.size} bytes, its payload has {len(raw)}"
                 )
             values = np.frombuffer(raw, dtype=dtype.numpy()).reshape(shape, order="F" if fortran else "C")
             if dtype.kind == "u" and dtype.size == 8 and values.size and values.max() > INT64_MAX:
                 raise Refused("it holds an integer that does not fit in 64 bits (>= 2**63)")
-            arr.values = np.ascontiguousarray(values.astype(np.int64))
+            wide = np.float64 if dtype.kind == "f" else np.int64
+            arr.values = np.ascontiguousarray(values.astype(wide))
             arr.weight += max(n, 1)
             if arr.weight > self.limits.max_elements:
                 raise Refused(f"it holds more than {self.limits.max_elements} elements")
         arr.built = True
 
     @staticmethod
-    def decode_scalar(dtype: _Dtype, raw: bytes) -> int:
+    def decode_scalar(dtype: _Dtype, raw: bytes) -> int | float:
         if len(raw) != dtype.size:
-            raise Refused(f"its {dtype.size}-byte integer scalar has {len(raw)} bytes")
+            what = "float" if dtype.kind == "f" else "integer"
+            raise Refused(f"its {dtype.size}-byte {what} scalar has {len(raw)} bytes")
         order = dtype.order if dtype.order != "=" else ("<" if sys.byteorder == "little" else ">")
+        if dtype.kind == "f":
+            return float(np.frombuffer(raw, dtype=f"{order}f{dtype.size}")[0])
         value = int.from_bytes(raw, "little" if order == "<" else "big", signed=dtype.kind == "i")
         if value > INT64_MAX:
             raise Refused("it holds an integer that does not fit in 64 bits (>= 2**63)")
         return value
 
 
-def parse_object_array(data: bytes, limits: Limits = DEFAULT_LIMITS) -> Array:
-    """Interpret the pickle of a numpy object array (the payload of an object ``.npy``)."""
+def parse_object_array(data: bytes, limits: Limits = DEFAULT_LIMITS, floats: bool = False) -> Array:
+    """Interpret the pickle of a numpy object array (the payload of an object ``.npy``); ``floats``
+    also accepts Python floats and float16/32/64 arrays and scalars (within the same caps)."""
     if len(data) > limits.max_bytes:
         raise Refused(f"its pickle is {len(data)} bytes, more than the limit of {limits.max_bytes}")
     try:
-        value = _Machine(limits).run(data)
+        value = _Machine(limits, floats).run(data)
     except RecursionError:  # not expected (nothing recurses), but never a traceback
         raise Refused("it nests too deeply") from None
     if not isinstance(value, Array) or not value.is_object:

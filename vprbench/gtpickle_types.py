@@ -44,8 +44,10 @@ _GLOBALS = {
     ("builtins", "bytes"): "bytes",
 }
 
-# dtype names accepted by numpy.dtype(...) in such files: (kind, item size)
+# dtype names accepted by numpy.dtype(...) in such files: (kind, item size); float ones only where the
+# reader is asked for floats (VPR-Bench's precomputed matches)
 _DTYPES = {f"{k}{n}": (k, n) for k in "iu" for n in (1, 2, 4, 8)}
+_FLOAT_DTYPES = {f"f{n}": ("f", n) for n in (2, 4, 8)} | {f"float{8 * n}": ("f", n) for n in (2, 4, 8)}
 
 _REFUSED_OPS = {
     "FLOAT": "a float",
@@ -100,8 +102,8 @@ class _Dtype:
 
 
 class Array:
-    """A parsed ndarray: ``values`` is an int64 array, or for object arrays a flat list in C order
-    (of ints, strings, lists, tuples and arrays)."""
+    """A parsed ndarray: ``values`` is an int64 array (float64 for a float dtype, where floats are
+    accepted), or for object arrays a flat list in C order (of ints, strings, lists, tuples and arrays)."""
 
     __slots__ = ("shape", "values", "is_object", "built", "weight", "depth")
 
@@ -119,7 +121,8 @@ def describe(value: Any) -> str:
     if isinstance(value, int):
         return "an integer"
     if isinstance(value, Array):
-        what = "object" if value.is_object else "integer"
+        kind = getattr(getattr(value.values, "dtype", None), "kind", "i")
+        what = "object" if value.is_object else ("float" if kind == "f" else "integer")
         return f"an {what} array of shape {value.shape}" if value.built else "an unfinished array"
     if isinstance(value, _Seq):
         return "a tuple" if value.is_tuple else "a list"
