@@ -108,19 +108,27 @@ def npy_dtype(path: Path) -> np.dtype:
         return read_npy_header(fh, f"ground-truth file {where(path)}")[2]
 
 
-def read_vprbench_rows(path: Path, limits: Limits = DEFAULT_LIMITS) -> list[tuple[int, np.ndarray]]:
-    """VPR-Bench rows ``(query_index, reference indices)`` from a pickled object ``.npy``, read safely."""
-    label = f"ground-truth file {where(path)}"
+def parse_object_npy(
+    path: Path, label: str, expected: str, limits: Limits = DEFAULT_LIMITS, floats: bool = False
+) -> Array:
+    """The object array of a pickled ``.npy``, through the safe interpreter: a UserError when it is
+    not an object array (``expected`` says what should be there), :class:`Refused` for its pickle."""
     with open(path, "rb") as fh:
         shape, _, dtype = read_npy_header(fh, label)
         if not dtype.hasobject:
-            raise UserError(f"{label} holds {dtype} data, not VPR-Bench's object array of rows")
+            raise UserError(f"{label} holds {dtype} data of shape {tuple(shape)}, not {expected}")
         data = fh.read(limits.max_bytes + 1)
+    arr = parse_object_array(data, limits, floats)
+    if arr.shape != tuple(shape):
+        raise Refused(f"its pickle holds shape {arr.shape}, its header says {tuple(shape)}")
+    return arr
+
+
+def read_vprbench_rows(path: Path, limits: Limits = DEFAULT_LIMITS) -> list[tuple[int, np.ndarray]]:
+    """VPR-Bench rows ``(query_index, reference indices)`` from a pickled object ``.npy``, read safely."""
+    label = f"ground-truth file {where(path)}"
     try:
-        arr = parse_object_array(data, limits)
-        if arr.shape != tuple(shape):
-            raise Refused(f"its pickle holds shape {arr.shape}, its header says {tuple(shape)}")
-        return vprbench_rows(arr)
+        return vprbench_rows(parse_object_npy(path, label, "VPR-Bench's object array of rows", limits))
     except Refused as exc:
         raise UserError(
             f"refused ground-truth file {where(path)}: {exc}; give VPR-Bench rows "

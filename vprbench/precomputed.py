@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 
 from .errors import UserError
-from .gtfiles import read_npy_header, where
-from .gtpickle import DEFAULT_LIMITS, Array, Limits, Refused, describe, parse_object_array
+from .gtfiles import parse_object_npy, read_npy_header, where
+from .gtpickle import DEFAULT_LIMITS, Array, Limits, Refused, describe
 
 NAME = "precomputed_data_corrected.npy"
 EXPECTED = (
@@ -63,15 +63,8 @@ def read_precomputed(
     """S (n_query, n_ref) float64 from VPR-Bench's precomputed file; anything else is one UserError."""
     path = Path(path)
     label = f"VPR-Bench file {where(path)}"
-    with open(path, "rb") as fh:
-        shape, _, dtype = read_npy_header(fh, label)
-        if not dtype.hasobject:
-            raise UserError(f"{label} holds {dtype} data of shape {tuple(shape)}, not {EXPECTED}")
-        data = fh.read(limits.max_bytes + 1)
     try:
-        arr = parse_object_array(data, limits, floats=True)
-        if arr.shape != tuple(shape):
-            raise Refused(f"its pickle holds shape {arr.shape}, its header says {tuple(shape)}")
+        arr = parse_object_npy(path, label, EXPECTED, limits, floats=True)
         if len(arr.shape) != 1 or len(arr.values) < 4:
             raise Refused(f"it is an object array of shape {arr.shape}, not of 4 to 6 items")
         queries = _numbers(arr.values[0], "query indices")
