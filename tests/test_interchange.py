@@ -171,3 +171,57 @@ def test_check_json(capsys):
     assert doc["command"] == "check" and doc["failed"] == 0 and doc["passed"] == len(doc["rows"]) > 0
     assert {"kind", "name", "check", "passed", "error"} <= set(doc["rows"][0])
     assert code == 0
+
+
+def test_compare_json_rows_are_the_report_rows(tmp_path, capsys):
+    out = tmp_path / "c"
+    code, stdout, err = run_cli(
+        capsys, "compare", "--method", "sad", "--method", "prior", *SYNTH, "--output", str(out), "--json"
+    )
+    assert code == 0, err
+    doc = json.loads(stdout)
+    assert doc["command"] == "compare" and doc["output"] == str(out)
+    assert {r["method"] for r in doc["rows"]} == {"sad", "prior"}
+    assert str(out / "report.md") in doc["written"] and str(out / "sad" / "pairs.txt") in doc["written"]
+    code, report, _ = run_cli(capsys, "report", str(out), "--format", "json")
+    assert json.loads(report) == doc["rows"]
+    assert "AUC-PR" in err and "wrote" in err
+
+
+def test_descriptors_count_in_the_free_space_check(tmp_path, capsys, monkeypatch):
+    """descriptors/ is checked against the free space once its size is known, before anything of
+    the run folder is written: one line, and no folder left."""
+    import vprbench.exports
+
+    monkeypatch.setattr(vprbench.exports, "descriptor_bytes", lambda run: 1 << 60)
+    rng = np.random.default_rng(0)
+    np.save(tmp_path / "ref.npy", rng.normal(size=(30, 4)))
+    np.save(tmp_path / "query.npy", rng.normal(size=(30, 4)))
+    out = tmp_path / "r"
+    code, _, err = run_cli(
+        capsys,
+        *[
+            "run",
+            *SYNTH,
+            "--method",
+            "external-descriptors",
+            "--set",
+            f"ref_descriptors={tmp_path / 'ref.npy'}",
+        ]
+        + ["--set", f"query_descriptors={tmp_path / 'query.npy'}", "--output", str(out)],
+    )
+    assert code == 2 and "space" in err and len(err.strip().splitlines()) == 1, err
+    assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    code, _, err = run_cli(
+        capsys,
+        *[
+            "run",
+            *SYNTH,
+            "--method",
+            "external-descriptors",
+            "--set",
+            f"ref_descriptors={tmp_path / 'ref.npy'}",
+        ]
+        + ["--set", f"query_descriptors={tmp_path / 'query.npy'}", "--output", str(out), "--no-descriptors"],
+    )
+    assert code == 0, err  # without descriptors/ the run fits
