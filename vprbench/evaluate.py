@@ -138,24 +138,37 @@ def multi_match_pr(scores: np.ndarray, gt: GroundTruth) -> PRCurve:
     score instead of 100 evenly spaced ones: every (query, reference) pair with S >= t is accepted
     (ties together); TP counts accepted true pairs, P = TP / accepted, R = TP / (all true pairs).
     Pairs only in the ``ignore`` set (VPR_Tutorial's GTsoft & ~GThard) get min(S), as
-    VPR_Tutorial sets them. -inf entries (the rows of unmatched queries) are never accepted."""
-    s = np.asarray(scores, dtype=np.float64).ravel().copy()
-    n_ref = gt.n_ref
-    truth = np.zeros(s.size, dtype=bool)
-    truth[np.repeat(np.arange(gt.n_query, dtype=np.int64), np.diff(gt.indptr)) * n_ref + gt.indices] = True
-    finite = np.isfinite(s)
-    if gt.ignore is not None and finite.any():
-        soft = np.zeros(s.size, dtype=bool)
-        ign = gt.ignore
-        soft[np.repeat(np.arange(ign.n_query, dtype=np.int64), np.diff(ign.indptr)) * n_ref + ign.indices] = (
-            True
-        )
-        s[soft & ~truth & finite] = s[finite].min()
-    n_true = int(truth.sum())
-    keep = np.flatnonzero(finite)
-    order = keep[np.argsort(-s[keep], kind="stable")]
-    curve = pr_curve(truth[order], s[order], n_true)
-    return curve
+    VPR_Tutorial sets them. -inf entries (the rows of unmatched queries) are never accepted.
+    Two sorts (all scores, and the few true pairs' scores) and no per-threshold pass."""
+    flat = np.asarray(scores).reshape(-1)
+    if flat.dtype not in (np.float32, np.float64):
+        flat = flat.astype(np.float64)
+    true_keys = _pair_keys(gt)
+    if gt.ignore is not None:
+        soft = np.setdiff1d(_pair_keys(gt.ignore), true_keys, assume_unique=True)
+        finite = flat[np.isfinite(flat)]
+        soft = soft[np.isfinite(flat[soft])]
+        if soft.size and finite.size:
+            flat = flat.copy()
+            flat[soft] = finite.min()
+    values = np.sort(flat)  # ascending, -inf first
+    values = values[np.searchsorted(values, -np.inf, side="right") :]
+    positives = np.sort(flat[true_keys])
+    positives = positives[np.isfinite(positives)]
+    first = np.flatnonzero(np.r_[True, values[1:] != values[:-1]]) if values.size else np.zeros(0, np.int64)
+    thresholds = values[first][::-1].astype(np.float64)  # distinct scores, highest first
+    accepted = (values.size - first)[::-1].astype(np.float64)
+    tp = (positives.size - np.searchsorted(positives, values[first], side="left"))[::-1].astype(np.float64)
+    n_true = true_keys.size
+    recall = tp / n_true if n_true else np.zeros_like(tp)
+    return PRCurve(
+        threshold=np.r_[np.inf, thresholds], precision=np.r_[1.0, tp / accepted], recall=np.r_[0.0, recall]
+    )
+
+
+def _pair_keys(gt: GroundTruth) -> np.ndarray:
+    """``q * n_ref + r`` of every true (query, reference) pair: flat indices into S, sorted."""
+    return np.repeat(np.arange(gt.n_query, dtype=np.int64), np.diff(gt.indptr)) * gt.n_ref + gt.indices
 
 
 def query_correctness(result: MatchResult, gt: GroundTruth) -> np.ndarray:
