@@ -225,3 +225,19 @@ def test_descriptors_count_in_the_free_space_check(tmp_path, capsys, monkeypatch
         + ["--set", f"query_descriptors={tmp_path / 'query.npy'}", "--output", str(out), "--no-descriptors"],
     )
     assert code == 0, err  # without descriptors/ the run fits
+
+
+def test_cnn_descriptors_reproduce_its_scores(tmp_path, tiny_folders, monkeypatch):
+    from vprbench.algorithms.backbones import save_random_weights
+    from vprbench.algorithms.descriptors import descriptor_similarity
+    from vprbench.dataset import folder_pair
+    from vprbench.runner import run_method
+
+    monkeypatch.setenv("VPRBENCH_CACHE", str(tmp_path / "cache"))
+    weights = save_random_weights("resnet18", tmp_path / "resnet18.pth")
+    config = {"arch": "resnet18", "weights": str(weights), "width": 64, "height": 64}
+    run = run_method("cnn", config, folder_pair(*tiny_folders, tolerance=0), warmup=0)
+    ref, query = run.descriptors
+    assert ref.shape == (12, 512) and query.shape == (12, 512) and ref.dtype == np.float32
+    S = descriptor_similarity(query, ref, "cosine").astype(np.float32)
+    assert np.allclose(S, run.result.scores, atol=1e-6)  # the descriptors are the ones it matched
