@@ -115,10 +115,16 @@ def test_bad_hloc_files_are_one_line(tmp_path, capsys, h5py):
         fh.create_group(ref_names[0]).create_dataset("keypoints", data=np.zeros((3, 2)))
     code, _, err = _run_desc(capsys, tmp_path / "x4", empty, good)
     assert_user_error(code, err, "global_descriptor")
+    strings = tmp_path / "strings.h5"
+    with h5py.File(strings, "w") as fh:
+        for name in ref_names:
+            fh.create_group(name).create_dataset("global_descriptor", data=np.array([b"a", b"b"]))
+    code, _, err = _run_desc(capsys, tmp_path / "x6", strings, good)
+    assert_user_error(code, err, "expected numbers")
     (tmp_path / "junk.h5").write_bytes(b"not hdf5 at all")
     code, _, err = _run_desc(capsys, tmp_path / "x5", tmp_path / "junk.h5", good)
     assert_user_error(code, err, "HDF5")
-    assert not any((tmp_path / f"x{i}").exists() for i in range(1, 6))
+    assert not any((tmp_path / f"x{i}").exists() for i in range(1, 7))
 
 
 # ---- VPR-Bench ------------------------------------------------------------------------------------
@@ -204,6 +210,9 @@ def test_bad_vprbench_files_are_one_line(tmp_path, capsys):
     obj = _precomputed(S, order)
     obj[3] = {"S": 1}
     cases["dict"] = (obj, "refused")
+    obj = _precomputed(S, order)
+    obj[3] = [["high"] * N] * N
+    cases["strings"] = (obj, "not numbers")
     obj = np.empty(2, dtype=object)
     obj[0], obj[1] = order, S
     cases["two"] = (obj, "4 to 6 items")
