@@ -78,16 +78,16 @@ def test_many_curves_legend_sorted_by_auc_and_png_size(tmp_path: Path) -> None:
     ]
     fig = draw_pr(lines, "x")
     rendered = legend_labels(fig)
-    assert rendered == ["seqslam  AUC 0.988", "flynet  AUC 0.432", "prior  AUC 0.000"]
+    assert rendered == ["seqslam  AUC 0.988", "flynet  AUC 0.432", "prior  AUC 1.00e-04"]
     assert len(fig.axes) == 1 + 3  # the shared panel and one small panel per method
     titles = [ax.get_title() for ax in fig.axes[1:]]
-    assert titles == ["flynet  AUC 0.432", "seqslam  AUC 0.988", "prior  AUC 0.000"]
+    assert titles == ["flynet  AUC 0.432", "seqslam  AUC 0.988", "prior  AUC 1.00e-04"]
     expected = fig_px(fig)
     path = tmp_path / "pr.png"
     assert plot_pr_curves(lines, path, "x") == rendered
     assert png_size(path) == expected == (1000, round(100 * (4.6 + 2.0 + 0.5)))
     # a dict of curves gets each auc_pr computed from its curve
-    assert legend_labels(draw_pr({"a": HALF, "b": PERFECT})) == ["b  AUC 1.000", f"a  AUC {auc_pr(HALF):.3f}"]
+    assert legend_labels(draw_pr({"a": HALF, "b": PERFECT})) == ["b  AUC 1.00", f"a  AUC {auc_pr(HALF):.3f}"]
 
 
 def _colour_pixels(fig, ax, colour: str) -> int:
@@ -155,7 +155,8 @@ def test_bars_are_the_means_and_error_bars_the_sds(tmp_path: Path) -> None:
         "sad": 0.8,
         "flynet+cann": 0.9,
     }
-    assert by_label["flynet"].get_y() > by_label["flynet+cann"].get_y()  # the first method on top
+    # highest auc_pr on top, as the PR legend orders them
+    assert by_label["flynet+cann"].get_y() > by_label["sad"].get_y() > by_label["flynet"].get_y()
     (err,) = [c for c in ax.containers if isinstance(c, ErrorbarContainer)]
     segments = err.lines[2][0].get_segments()
     spans = sorted((round((s[1][0] - s[0][0]) / 2, 9), round((s[1][0] + s[0][0]) / 2, 9)) for s in segments)
@@ -220,14 +221,15 @@ def test_sweep_series_draw_the_median_seed_bold_and_spread_over_seeds() -> None:
     ]
     one = [CellResult(None, 0.8, PERFECT, 0, 0)]
     lines, bars, points = pair_series({"flynet": seeds, "sad": one})
-    assert lines[0].curve is seeds[2].curve and lines[0].auc == 0.6  # the median seed, bold
+    # the median seed's curve, bold; the legend's AUC is the mean over seeds, as the bars'
+    assert lines[0].curve is seeds[2].curve and lines[0].auc == pytest.approx(0.6)
     assert [c is s.curve for c, s in zip(lines[0].others, seeds[:2])] == [True, True]
-    assert lines[0].note == "seed 2, median of 3" and lines[1].note == "" and lines[1].others == ()
+    assert lines[0].note == "mean of 3 seeds; bold: seed 2" and lines[1].note == "" and lines[1].others == ()
     assert bars[0].mean == pytest.approx(0.6) and bars[0].sd == pytest.approx(0.3)  # sd with n - 1
     assert bars[0].values == [0.9, 0.3, 0.6] and bars[1].values == [] and np.isnan(bars[1].sd)
     assert points[0].auc == pytest.approx(0.6) and points[0].params == 6400 and points[1].params == 0
     assert legend_labels(draw_pr(lines))[0] == "sad  AUC 0.800"
-    assert legend_labels(draw_pr(lines))[1] == "flynet  AUC 0.600  (seed 2, median of 3)"
+    assert legend_labels(draw_pr(lines))[1] == "flynet  AUC 0.600  (mean of 3 seeds; bold: seed 2)"
 
 
 # ---- the command line -------------------------------------------------------------------------------

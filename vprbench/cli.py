@@ -10,7 +10,7 @@ from contextlib import nullcontext
 
 import click
 
-from .cli_options import PairChoice, _output_path, dataset_options
+from .cli_options import PairChoice, _output_path, dataset_options, full_axes_option
 from .cli_prepare import _check_run_settings, _prepare, handle_errors
 from .config import safe_name as _safe
 from .errors import UserError
@@ -81,8 +81,11 @@ def run_cmd(method_name, repeats, warmup, recall_at, no_cache, output, force, **
 )
 @dataset_options
 @sweep_options  # --seeds, --workers, --scheduler, --bootstrap: through the sweep engine (sweep_cli)
+@full_axes_option
 @handle_errors
-def compare_cmd(method_names, robustness, repeats, warmup, recall_at, no_cache, output, force, **options):
+def compare_cmd(
+    method_names, robustness, repeats, warmup, recall_at, no_cache, output, force, full_axes, **options
+):
     """Run several methods on one pair: a run folder each, summary.csv and report.md."""
     from .compare_report import write_compare_files
     from .output import atomic_folder, write_policy, write_run_files
@@ -115,6 +118,7 @@ def compare_cmd(method_names, robustness, repeats, warmup, recall_at, no_cache, 
             output=_output_path(output, "compare"),
             force=force,
             recall_at=recall_at,
+            full_axes=full_axes,
             **sweep,
         )
     out = _output_path(output, "compare")
@@ -144,6 +148,7 @@ def compare_cmd(method_names, robustness, repeats, warmup, recall_at, no_cache, 
                 seen,
                 seeds,
                 recall_at,
+                full_axes,
             )
     progress, factory = progress_factory()
     runs = []
@@ -165,7 +170,7 @@ def compare_cmd(method_names, robustness, repeats, warmup, recall_at, no_cache, 
                 folder.mkdir()
                 write_run_files(run, folder)
                 runs.append((run, folder))
-        write_compare_files(tmp, runs, pair, seed, repeats, warmup)
+        write_compare_files(tmp, runs, pair, seed, repeats, warmup, full_axes)
     from rich.markup import escape
 
     make_console().print(

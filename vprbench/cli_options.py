@@ -36,6 +36,15 @@ class PairChoice:
         return cls(**{f.name: options.pop(f.name) for f in fields(cls) if f.name in options})
 
 
+def full_axes_option(func: Callable) -> Callable:
+    """``--full-axes``: figures on the full 0-1 frame instead of axes fitted to the data."""
+    return click.option(
+        "--full-axes",
+        is_flag=True,
+        help="Draw the figures' score axes over the full 0-1 range (default: fitted to the data).",
+    )(func)
+
+
 def dataset_options(func: Callable) -> Callable:
     """Options shared by ``run`` and ``compare`` that choose the pair and the run settings."""
     options = [

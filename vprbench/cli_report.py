@@ -29,7 +29,11 @@ MAX_TABLE_BYTES = 16 << 20
 @click.command("report")
 @click.argument("run_dirs", nargs=-1, required=True, type=click.Path(), metavar="FOLDER...")
 @click.option(
-    "--format", "fmt", type=click.Choice(["markdown", "csv", "json"]), default="markdown", show_default=True
+    "--format",
+    "fmt",
+    type=click.Choice(["markdown", "csv", "json"]),
+    default=None,
+    help="Output format [default: a table on a terminal, markdown when piped or with --output].",
 )
 @click.option("--output", type=click.Path(dir_okay=False), help="Write to this file instead of stdout.")
 @click.option("--force", is_flag=True, help="Replace an existing --output file (one vprbench wrote).")
@@ -45,6 +49,13 @@ def report_cmd(run_dirs, fmt, output, force) -> None:
     from .report import render_found
 
     found = [collect(d) for d in run_dirs]
+    if fmt is None and not output and stdout_is_terminal():
+        from .report import terminal_report
+        from .terminal import make_console
+
+        make_console().print(terminal_report(found))
+        return
+    fmt = fmt or "markdown"
     if output:
         inputs = [("result folder", d) for d in run_dirs]
         check_new_file(output, force, inputs, recognise=_is_report_file, what="--output")
@@ -56,6 +67,13 @@ def report_cmd(run_dirs, fmt, output, force) -> None:
         click.echo(f"wrote {output}")
     else:
         click.echo(text, nl=False)
+
+
+def stdout_is_terminal() -> bool:
+    """Whether the report goes to a terminal (a rich table) rather than a pipe or file (markdown)."""
+    import sys
+
+    return sys.stdout.isatty()
 
 
 #: how each report vprbench writes begins: per-run markdown, a grouped or sweep report, tidy CSV

@@ -42,6 +42,7 @@ def robustness_compare(
     seen,
     seeds=None,
     recall_at=(1, 5, 10),
+    full_axes=False,
 ) -> None:
     from rich.markup import escape
     from rich.table import Table
@@ -85,7 +86,7 @@ def robustness_compare(
         (tmp / "robustness.md").write_text(
             markdown(full, pair.label, seeds) + "\n![auc_pr](robustness.png)\n"
         )
-        plot(full, tmp / "robustness.png", pair.label, seeds)
+        plot(full, tmp / "robustness.png", pair.label, seeds, full_axes)
     title = f"auc_pr under query resampling: {pair.label}" + (f", seeds {seeds_text(seeds)}" if seeds else "")
     table = Table(title=escape(title), title_style="bold")
     p = cells(full, "auc_pr", brief=True)  # min and max: robustness.md

@@ -15,8 +15,10 @@ def write_compare_files(
     seed: int,
     repeats: int,
     warmup: int,
+    full_axes: bool = False,
 ) -> None:
-    """summary.csv, the figures and report.md of a compare folder whose run folders are written."""
+    """summary.csv, the figures and report.md of a compare folder whose run folders are written
+    (figure axes fitted to the data unless ``full_axes``)."""
     from .report import markdown_table, tidy_table, wide_table
 
     wide = wide_table([sub for _, sub in runs])
@@ -29,23 +31,26 @@ def write_compare_files(
         "warm-up.\n",
         markdown_table(wide),
     ]
-    sections += figure_sections(folder, runs, pair)
+    sections += figure_sections(folder, runs, pair, full_axes)
     sections += inspect_sections(folder, runs, pair)
     (folder / "report.md").write_text("\n".join(sections))
 
 
-def figure_sections(folder: Path, runs: list[tuple[RunResult, Path]], pair: DatasetPair) -> list[str]:
+def figure_sections(
+    folder: Path, runs: list[tuple[RunResult, Path]], pair: DatasetPair, full_axes: bool = False
+) -> list[str]:
     """Write the compare figures into ``folder``; the markdown that shows them."""
     from .plots import AucBar, PRLine, SizePoint, plot_auc_bars, plot_auc_vs_size, plot_pr_curves
     from .plots.captions import compare_captions
 
     aucs = [(r, r.method.label, r.metrics["auc_pr"]) for r, _ in runs]
     lines = [PRLine(label, r.curve, auc) for r, label, auc in aucs]
-    plot_pr_curves(lines, folder / "pr_curves.png", pair.label)
-    plot_auc_bars([AucBar(label, auc) for _, label, auc in aucs], folder / "auc_bars.png", pair.label)
+    plot_pr_curves(lines, folder / "pr_curves.png", pair.label, full_axes=full_axes)
+    bars = [AucBar(label, auc) for _, label, auc in aucs]
+    plot_auc_bars(bars, folder / "auc_bars.png", pair.label, full_axes)
     points = [SizePoint(label, auc, r.model.get("params"), r.model.get("layers")) for r, label, auc in aucs]
-    plot_auc_vs_size(points, folder / "auc_vs_size.png", pair.label)
-    return compare_captions()
+    plot_auc_vs_size(points, folder / "auc_vs_size.png", pair.label, full_axes=full_axes)
+    return compare_captions(full_axes)
 
 
 def inspect_sections(folder: Path, runs: list[tuple[RunResult, Path]], pair: DatasetPair) -> list[str]:

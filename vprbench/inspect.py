@@ -94,7 +94,7 @@ def _read_matches(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             f"cannot read {str(path)!r} ({' '.join(str(exc).split())[:80]}); expected "
             "query_index,ref_index,score,correct rows as vprbench writes them: re-run"
         ) from None
-    return best, np.nan_to_num(conf, nan=-np.inf), correct
+    return best, np.where(np.isnan(conf), -np.inf, conf), correct
 
 
 def _load_npy(path: Path, shape: tuple[int, ...], what: str) -> np.ndarray | None:

@@ -15,13 +15,10 @@ MAX_CELLS = 1500
 PNG_TAG = "vprbench inspect"
 
 
-def _pyplot():
-    import matplotlib
+def _figure(figsize: tuple[float, float]):
+    from .plots.style import new_figure
 
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
+    return new_figure(figsize)
 
 
 def _png(fig, dpi: int, method: int | None = 2) -> bytes:
@@ -32,7 +29,6 @@ def _png(fig, dpi: int, method: int | None = 2) -> bytes:
     fig.set_dpi(dpi)
     fig.canvas.draw()  # straight to pixels: no PNG encoded and decoded on the way
     image = Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[:, :, :3].copy())
-    _pyplot().close(fig)
     if method is not None:
         image = image.quantize(256, method=Image.Quantize(method))
     info = PngImagePlugin.PngInfo()
@@ -43,7 +39,9 @@ def _png(fig, dpi: int, method: int | None = 2) -> bytes:
 
 
 def _fmt(value: float | None, digits: int = 3) -> str:
-    return "–" if value is None or not math.isfinite(value) else f"{value:.{digits}g}"
+    from .formatting import fmt_metric
+
+    return fmt_metric(value, digits)
 
 
 # ---- strips ----------------------------------------------------------------------------------------
@@ -71,13 +69,13 @@ def strip_png(
 ) -> bytes:
     """One row per pick: query | chosen reference | nearest true reference, titled with index and
     score; frames without a thumbnail are grey placeholders showing ``notes[role]``."""
-    plt = _pyplot()
     shapes = [t.shape for t in thumbs.values()]
     aspect = float(np.median([h / w for h, w, _ in shapes])) if shapes else 0.6
     rows = max(1, len(picks))
     cell_w, cell_h, gap, head = 2.3, 2.3 * aspect, 0.3, 0.4  # inches; a title gap above each row
     width, height = 3 * cell_w + 0.5, rows * (cell_h + gap) + head + 0.05
-    fig, axes = plt.subplots(rows, 3, figsize=(width, height), squeeze=False)
+    fig = _figure((width, height))
+    axes = fig.subplots(rows, 3, squeeze=False)
     fig.subplots_adjust(  # fixed margins: much faster than a layout engine, and the same every time
         left=0.1 / width,
         right=1 - 0.1 / width,
@@ -160,7 +158,7 @@ def truth_mask(run: RunData, shape: tuple[int, int], fq: int, fr: int) -> np.nda
 def scores_png(run: RunData, selection: Selection) -> tuple[bytes, str]:
     """similarity.npy as an image (queries down, references across) with the ground-truth band and
     the chosen matches over it; the PNG and its caption."""
-    plt = _pyplot()
+    import matplotlib
     from matplotlib import patheffects
     from matplotlib.colors import to_rgba
     from matplotlib.lines import Line2D
@@ -175,12 +173,13 @@ def scores_png(run: RunData, selection: Selection) -> tuple[bytes, str]:
     shape = (math.ceil(n_q / fq), math.ceil(n_r / fr))
     extent = (-0.5, shape[1] * fr - 0.5, shape[0] * fq - 0.5, -0.5)
     height = float(np.clip(6.4 * n_q / max(n_r, 1), 3.2, 9.0))
-    fig, ax = plt.subplots(figsize=(7.6, height + 1.3))
+    fig = _figure((7.6, height + 1.3))
+    ax = fig.subplots()
     if image is not None:
         finite = image[np.isfinite(image)]
         # the finite values' 1st to 99.9th percentile: a few outliers must not wash the picture out
         lo, hi = (float(v) for v in np.percentile(finite, [1, 99.9])) if finite.size else (0.0, 1.0)
-        cmap = plt.get_cmap("Greys_r").with_extremes(bad="#d8c8e8")  # -inf (unmatched rows): violet
+        cmap = matplotlib.colormaps["Greys_r"].with_extremes(bad="#d8c8e8")  # -inf (unmatched rows): violet
         shown = ax.imshow(
             np.ma.masked_invalid(np.where(np.isfinite(image), image, np.nan)),
             cmap=cmap,
@@ -243,14 +242,33 @@ def scores_png(run: RunData, selection: Selection) -> tuple[bytes, str]:
     ax.legend(
         handles=handles, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=4, frameon=False
     )
-    caption = scores_caption(run, fq, fr)
+    caption = scores_caption(run, fq, fr, image)
     fig.text(0.5, 0.01, caption, ha="center", va="bottom", fontsize=7, wrap=True)
     fig.tight_layout(rect=(0, 0.06, 1, 1))
     return _png(fig, dpi=110, method=None), caption  # full colour: smooth greys, true dot colours
 
 
-def scores_caption(run: RunData, fq: int, fr: int) -> str:
-    """What the score-matrix picture shows, in one or two sentences."""
+def filled_edges(image: np.ndarray | None) -> tuple[int, int]:
+    """How many columns at the left and right edge of the (reduced) score image hold nothing but the
+    image's lowest finite value: references a sequence search could not reach, which SeqSLAM fills
+    with ``min(S) - 1`` (the unmatched rows, all -inf, are left out)."""
+    if image is None or image.size == 0:
+        return 0, 0
+    rows = np.isfinite(image).any(axis=1)
+    finite = image[rows]
+    if not finite.size or not np.isfinite(finite).any():
+        return 0, 0
+    floor = float(finite[np.isfinite(finite)].min())
+    filled = (finite == floor).all(axis=0)
+    if filled.all():
+        return 0, 0
+    left = int(np.argmin(filled))
+    right = int(np.argmin(filled[::-1]))
+    return left, right
+
+
+def scores_caption(run: RunData, fq: int, fr: int, image: np.ndarray | None = None) -> str:
+    """What the score-matrix picture shows, in one or two sentences (``image``: the reduced S drawn)."""
     n_q, n_r = run.truth.n_query, run.truth.n_ref
     if run.similarity is None:
         text = (
@@ -269,4 +287,13 @@ def scores_caption(run: RunData, fq: int, fr: int) -> str:
     unmatched = int((run.best < 0).sum())
     if unmatched:
         text += f"; {unmatched} unmatched queries have no dot"
+    left, right = filled_edges(image)
+    if left or right:
+        n_ref = run.truth.n_ref
+        left, right = min(left * fr, n_ref), min(right * fr, n_ref)
+        text += (
+            f". The first {left} and last {right} reference columns are filled with S's lowest value "
+            "(black): no sequence of the search fits inside the reference traverse there, so a "
+            "sequence method such as SeqSLAM cannot score them (it writes min(S) - 1)"
+        )
     return text + "."

@@ -23,7 +23,7 @@ RECALL_ALWAYS = ("recall_at_1", "recall_at_5", "recall_at_10")
 BEFORE_RECALL = ("auc_pr", "average_precision")
 AFTER_RECALL = ("recall_at_100_precision", "max_f1")
 #: metrics shown only where some run has them
-OPTIONAL_METRICS = ("extended_precision",)
+OPTIONAL_METRICS = ("extended_precision", "n_unmatched")
 TIMING_COLUMNS = ("extract_s", "match_s", "per_query_s", "peak_rss_mb")
 MODEL_COLUMNS = ("params", "layers", "neurons")
 WIDE_COLUMNS = (
@@ -219,11 +219,9 @@ def report_table(found: list[Found]) -> pd.DataFrame:
 
 
 def _fmt(value) -> str:
-    if value is None or value is pd.NA or (isinstance(value, float) and value != value):
-        return "–"
-    if isinstance(value, float):
-        return f"{value:.3f}" if abs(value) >= 0.001 or value == 0 else f"{value:.2e}"
-    return str(value)
+    from .formatting import fmt_metric
+
+    return fmt_metric(value)
 
 
 def _cell(row: pd.Series, column: str) -> str:
@@ -316,6 +314,41 @@ def grouped_markdown(wide: pd.DataFrame, found: list[Found]) -> str:
     if failed:
         parts += [f"{len(failed)} sweep cell(s) failed and are left out: see each sweep's report.md.", ""]
     return "\n".join(parts)
+
+
+def terminal_report(found: list[Found], width: int | None = None):
+    """The report as a rich table for a terminal: a single sweep's methods x pairs (mean ± sd over
+    seeds), else one row per run (method, pair, condition, seed, every metric that fits)."""
+    from .tables import Column, fitted_table, run_columns
+    from .terminal import table_width
+
+    width = width or table_width()
+    if len(found) == 1 and found[0].kind == "sweep":
+        from .sweep.report import read_summary, terminal_table
+
+        return terminal_table(read_summary(Path(found[0].path)), f"sweep {found[0].path}", width)
+    wide = report_table(found)
+    rows = [{k: (None if v is pd.NA else v) for k, v in row.items()} for row in wide.to_dict("records")]
+    names, same = [Column("method", "method", 100, label=True)], []
+    for key, column in (
+        ("pair", Column("pair", "pair", 99, label=True)),
+        ("condition", Column("condition", "condition", 99, label=True)),
+        ("seed", Column("seed", "seed", 98)),
+    ):
+        values = {_fmt(row.get(key)) for row in rows}
+        if len(values) > 1:
+            names.append(column)
+        elif values - {"–", ""}:  # one value for every run: said once, in the title
+            same.append(f"{key} {values.pop()}")
+    folders = ", ".join(str(f.path) for f in found)
+    return fitted_table(
+        f"{len(rows)} run(s) from {folders}" + (f" ({', '.join(same)})" if same else ""),
+        run_columns(rows, tuple(names)),
+        rows,
+        width,
+        text=lambda row, key: _fmt(row.get(key)),
+        group=lambda row: (row.get("pair"), row.get("condition")),
+    )
 
 
 def render_found(found: list[Found], fmt: str) -> str:

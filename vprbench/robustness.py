@@ -239,25 +239,33 @@ def markdown(table: pd.DataFrame, title: str, seeds: list[int] | None = None) ->
     return "\n".join(sections)
 
 
-def plot(table: pd.DataFrame, path: Path, title: str, seeds: list[int] | None = None) -> None:
-    """Conditions x methods heat map of auc_pr (the mean over seeds), each cell annotated (± sd)."""
-    import matplotlib
+def plot(
+    table: pd.DataFrame, path: Path, title: str, seeds: list[int] | None = None, full_axes: bool = False
+) -> None:
+    """Write :func:`heat_map` as PNG to ``path``."""
+    heat_map(table, title, seeds, full_axes).savefig(path)
 
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
+
+def heat_map(table: pd.DataFrame, title: str, seeds: list[int] | None = None, full_axes: bool = False) -> Any:
+    """Conditions x methods heat map of auc_pr (the mean over seeds), each cell annotated (± sd); the
+    colour scale spans the values shown (rounded out to 0.1; ``full_axes``: 0-1), stated in the title."""
+    from .formatting import fmt_like, fmt_metric
+    from .plots.style import data_span, new_figure
 
     p = pivot(table, "auc_pr")
     sd = _grid(table[table["metric"] == "auc_pr"], "auc_pr", lambda r: r.sd if r.n > 1 else None)
     spread = bool(sd.notna().to_numpy().any())
     row_h = 0.62 if spread else 0.45
-    fig, ax = plt.subplots(figsize=(max(4.8, 1.6 + 1.05 * p.shape[0]), 1.4 + row_h * p.shape[1]), dpi=110)
-    im = ax.imshow(p.T.values.astype(float), vmin=0, vmax=1, cmap="viridis", aspect="auto")
+    fig = new_figure((max(4.8, 1.6 + 1.05 * p.shape[0]), 1.4 + row_h * p.shape[1]), dpi=110)
+    ax = fig.subplots()
+    lo, hi = data_span(p.to_numpy(dtype=float), full_axes, floor=True)
+    im = ax.imshow(p.T.values.astype(float), vmin=lo, vmax=hi, cmap="viridis", aspect="auto")
     ax.set_xticks(range(p.shape[0]), p.index, rotation=30, ha="right", fontsize=8)
     ax.set_yticks(range(p.shape[1]), p.columns, fontsize=8)
     for i in range(p.shape[0]):
         for j in range(p.shape[1]):
             v, s = p.iloc[i, j], sd.iloc[i, j]
-            text = "–" if pd.isna(v) else f"{v:.2f}" + ("" if pd.isna(s) else f"\n±{s:.2f}")
+            text = fmt_metric(v) + ("" if pd.isna(s) or pd.isna(v) else f"\n±{fmt_like(s, fmt_metric(v))}")
             ax.text(
                 i,
                 j,
@@ -266,11 +274,12 @@ def plot(table: pd.DataFrame, path: Path, title: str, seeds: list[int] | None = 
                 va="center",
                 fontsize=7,
                 **({} if pd.isna(s) else {"linespacing": 0.95}),
-                color="white" if (not pd.isna(v) and v < 0.6) else "black",
+                color="white" if (not pd.isna(v) and v < lo + 0.6 * (hi - lo)) else "black",
             )
     what = f"mean ± sd over seeds {seeds_text(seeds)}" if seeds and spread else ""
-    ax.set_title("auc_pr under query resampling" + (f" ({what})" if what else "") + f"\n{title}", fontsize=9)
-    fig.colorbar(im, ax=ax, fraction=0.04)
+    scale = f"colours span {lo:.1f}–{hi:.1f}" + ("" if (lo, hi) == (0.0, 1.0) else ", fitted to the values")
+    heading = "auc_pr under query resampling" + (f" ({what})" if what else "")
+    ax.set_title(f"{heading}\n{title}\n{scale}", fontsize=9)
+    fig.colorbar(im, ax=ax, fraction=0.04, label="auc_pr")
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    return fig

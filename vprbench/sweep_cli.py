@@ -9,7 +9,7 @@ from typing import Callable
 
 import click
 
-from .cli_options import PairChoice
+from .cli_options import PairChoice, full_axes_option
 from .cli_prepare import handle_errors
 from .errors import UserError
 
@@ -56,6 +56,7 @@ def execute(
     command: str,
     title: str,
     redo: bool = False,
+    full_axes: bool = False,
 ) -> None:
     """Run ``spec`` into ``out`` and print the table; shared by ``sweep`` and ``compare --seeds``."""
     from rich.markup import escape
@@ -93,6 +94,7 @@ def execute(
             bootstrap=bootstrap,
             command=command,
             redo=redo,
+            full_axes=full_axes,
         )
         outcome = run_sweep(spec, out, opts, before_run=before)
     except BaseException as exc:  # Ctrl-C, SIGTERM (the CLI raises them): say how to resume
@@ -135,8 +137,9 @@ def execute(
 @click.option(
     "--dry-run", is_flag=True, help="Print the planned cells and what is already done; run nothing."
 )
+@full_axes_option
 @handle_errors
-def sweep_cmd(spec_file, output, workers, scheduler, retry_failed, bootstrap, dry_run) -> None:
+def sweep_cmd(spec_file, output, workers, scheduler, retry_failed, bootstrap, dry_run, full_axes) -> None:
     """Run a grid of methods x pairs x seeds from a TOML spec (see benchmarks/sweep_example.toml).
 
     Each cell (method options, pair, seed) gets an ordinary run folder under OUTPUT/cells/, named
@@ -156,7 +159,8 @@ def sweep_cmd(spec_file, output, workers, scheduler, retry_failed, bootstrap, dr
         if len(sys.argv) > 2
         else f"vprbench sweep {spec_file}"
     )
-    execute(spec, out, workers, scheduler, retry_failed, bootstrap, command, f"sweep {spec.name}")
+    title = f"sweep {spec.name}"
+    execute(spec, out, workers, scheduler, retry_failed, bootstrap, command, title, full_axes=full_axes)
 
 
 def _dry_run(spec, out: Path) -> None:
@@ -190,6 +194,7 @@ def compare_sweep(
     bootstrap: int = 0,
     retry_failed: bool = False,
     recall_at: tuple[int, ...] = (1, 5, 10),
+    full_axes: bool = False,
 ) -> None:
     """``vprbench compare --seeds/--workers/--scheduler``: the compare as a one-pair sweep.
 
@@ -248,4 +253,5 @@ def compare_sweep(
         command,
         f"compare {pairs[0].name}",
         redo=force,
+        full_axes=full_axes,
     )

@@ -2,19 +2,27 @@
 
 from __future__ import annotations
 
-import re
+import os
 import shutil
 import sys
 from typing import Any, Callable
+
+
+def table_width(stderr: bool = False) -> int:
+    """The width tables are fitted to: ``COLUMNS`` where set, else the terminal's width, else 132
+    (pipes and CI logs get full tables)."""
+    stream = sys.stderr if stderr else sys.stdout
+    columns = os.environ.get("COLUMNS", "")
+    if columns.isdigit() and int(columns) > 0:
+        return int(columns)
+    return shutil.get_terminal_size().columns if stream.isatty() else 132
 
 
 def make_console(stderr: bool = False):
     """A rich console on stdout (or stderr) that never interprets markup in our strings."""
     from rich.console import Console
 
-    stream = sys.stderr if stderr else sys.stdout
-    width = None if stream.isatty() else 132  # pipes and CI logs get full tables
-    return Console(stderr=stderr, highlight=False, width=width)
+    return Console(stderr=stderr, highlight=False, width=table_width(stderr))
 
 
 def progress_factory() -> tuple[Any, Callable[[str, int], Callable[[int], None]] | None]:
@@ -47,43 +55,19 @@ def progress_factory() -> tuple[Any, Callable[[str, int], Callable[[int], None]]
     return progress, factory
 
 
-def metrics_table(rows: list[dict], title: str):
-    """The metrics and timing of one or more runs as a rich table."""
-    from rich.markup import escape
-    from rich.table import Table
+def metrics_table(rows: list[dict], title: str, width: int | None = None):
+    """The metrics and timing of one or more runs as a rich table fitted to ``width`` (default:
+    :func:`table_width`): one row per method, the best value of each column marked."""
+    from .tables import fitted_table, run_columns
 
-    table = Table(title=escape(title), title_style="bold", show_lines=False)
-    ks = sorted({int(k[10:]) for row in rows for k in row if re.fullmatch(r"recall_at_\d+", k)} | {1})
-    cols = [
-        ("method", "method"),
-        ("auc_pr", "AUC-PR"),
-        ("average_precision", "AP"),
-        *[(f"recall_at_{k}", f"R@{k}") for k in ks],
-        ("recall_at_100_precision", "R@100%P"),
-        ("max_f1", "maxF1"),
-        ("extract_s", "extract s"),
-        ("match_s", "match s"),
-        ("per_query_s", "s/query"),
-    ]
-    if sys.stdout.isatty() and shutil.get_terminal_size().columns < 120:  # a narrow terminal
-        narrow = {"average_precision", "recall_at_10", "extract_s", "match_s"}
-        cols = [c for c in cols if c[0] not in narrow]
-    for key, head in cols:
-        table.add_column(
-            head, justify="left" if key == "method" else "right", no_wrap=key != "method", overflow="fold"
-        )
-    for row in rows:
-        table.add_row(*[escape(cell(row.get(key))) for key, _ in cols])
-    return table
+    return fitted_table(title, run_columns(rows), rows, width or table_width())
 
 
 def cell(value) -> str:
-    """A number as the tables show it (3 decimals, or scientific when tiny)."""
-    if value is None:
-        return "–"
-    if isinstance(value, float):
-        return f"{value:.3f}" if abs(value) >= 0.001 or value == 0 else f"{value:.1e}"
-    return str(value)
+    """A number as the tables show it (:func:`vprbench.formatting.fmt_metric`)."""
+    from .formatting import fmt_metric
+
+    return fmt_metric(value)
 
 
 def metrics_row(run) -> dict:

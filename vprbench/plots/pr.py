@@ -10,7 +10,7 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from ..evaluate import PRCurve, auc_pr
-from .style import DPI, auc_label, caption, looks, pyplot, save, short
+from .style import auc_label, caption, data_span, looks, new_figure, save, short, span_note
 
 #: markers sit every MARK_STEP of the panel diagonal along a line, each method starting a bit later
 MARK_STEP = 0.14
@@ -44,30 +44,42 @@ def legend_order(lines: list[PRLine]) -> list[PRLine]:
     return sorted(lines, key=lambda ln: -ln.auc if math.isfinite(ln.auc) else math.inf)
 
 
-def _frame(ax: Any, small: bool = False) -> None:
-    # a little room around [0, 1] so that a curve along R = 0 or P = 1 is not hidden by the axes' frame
-    ax.set_xlim(-0.02, 1.02)
-    ax.set_ylim(-0.03, 1.05)
+def spans(lines: list[PRLine], full: bool = False) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The recall and precision ranges the panels show: fitted to every curve drawn (bold and thin),
+    or the full 0-1 frame with ``full``."""
+    curves = [c for ln in lines for c in (ln.curve, *ln.others)]
+    recall = np.concatenate([np.asarray(c.recall, float) for c in curves]) if curves else []
+    precision = np.concatenate([np.asarray(c.precision, float) for c in curves]) if curves else []
+    return data_span(recall, full), data_span(precision, full, floor=True)
+
+
+def _frame(ax: Any, x: tuple[float, float], y: tuple[float, float], small: bool = False) -> None:
+    # a little room around the ranges so that a curve along R = 0 or P = 1 is not hidden by the frame
+    ax.set_xlim(x[0] - 0.02 * (x[1] - x[0]), x[1] + 0.02 * (x[1] - x[0]))
+    ax.set_ylim(y[0] - 0.03 * (y[1] - y[0]), y[1] + 0.05 * (y[1] - y[0]))
     ax.grid(alpha=0.3, linewidth=0.6)
     ax.tick_params(labelsize=6 if small else 8)
 
 
-def draw_pr(curves: dict[str, PRCurve] | list[PRLine], title: str = "", note: str = "") -> Any:
+def draw_pr(
+    curves: dict[str, PRCurve] | list[PRLine], title: str = "", note: str = "", full_axes: bool = False
+) -> Any:
     """The PR figure (not saved): one panel with every curve, and with two or more methods one small
-    panel per method. ``note`` is added to the caption."""
-    plt = pyplot()
+    panel per method, all on the same ranges (fitted to the data unless ``full_axes``). ``note`` is
+    added to the caption."""
     lines = as_lines(curves)
+    x, y = spans(lines, full_axes)
     look = looks([ln.label for ln in lines])
     order = legend_order(lines)
     n = len(lines)
     if n <= 1:
-        fig = plt.figure(figsize=(5.6, 4.4), dpi=DPI)
+        fig = new_figure((5.6, 4.4))
         main = fig.add_axes((0.12, 0.2, 0.84, 0.7))
     else:
         ncols = min(n, 4)
         nrows = math.ceil(n / ncols)
         height = 4.6 + 2.0 * nrows + 0.5
-        fig = plt.figure(figsize=(10.0, height), dpi=DPI)
+        fig = new_figure((10.0, height))
         gs = fig.add_gridspec(
             nrows,
             ncols,
@@ -99,7 +111,7 @@ def draw_pr(curves: dict[str, PRCurve] | list[PRLine], title: str = "", note: st
             markevery=(0.01 + MARK_STEP * (i % n) / n, MARK_STEP),
             label=auc_label(ln.label, ln.auc, ln.note),
         )
-    _frame(main)
+    _frame(main, x, y)
     main.set_xlabel("recall (share of all queries)", fontsize=9)
     main.set_ylabel("precision", fontsize=9)
     if title:
@@ -121,13 +133,15 @@ def draw_pr(curves: dict[str, PRCurve] | list[PRLine], title: str = "", note: st
             ax.plot(ln.curve.recall, ln.curve.precision, color=lk.colour, linewidth=1.6)
             # where the curve ends (all queries accepted): findable even for a curve squeezed against R = 0
             ax.plot(ln.curve.recall[-1:], ln.curve.precision[-1:], "o", color=lk.colour, markersize=4)
-            _frame(ax, small=True)
+            _frame(ax, x, y, small=True)
             ax.set_title(auc_label(short(ln.label, 30), ln.auc), fontsize=7.5, color=lk.colour)
             if k % ncols:
                 ax.tick_params(labelleft=False)
             if k < n - ncols:
                 ax.tick_params(labelbottom=False)
-    caption(fig, PR_CAPTION + (PR_CAPTION_MANY if n > 1 else "") + (" " + note if note else ""))
+    fitted = " ".join(t for t in (span_note("Recall", x), span_note("Precision", y)) if t)
+    parts = [PR_CAPTION + (PR_CAPTION_MANY if n > 1 else ""), note, fitted]
+    caption(fig, " ".join(p for p in parts if p))
     return fig
 
 
@@ -141,9 +155,10 @@ def plot_pr_curves(
     path: str | os.PathLike | BinaryIO,
     title: str = "",
     note: str = "",
+    full_axes: bool = False,
 ) -> list[str]:
     """Write the PR figure of :func:`draw_pr` as PNG; returns its legend entries."""
-    fig = draw_pr(curves, title, note)
+    fig = draw_pr(curves, title, note, full_axes)
     labels = legend_labels(fig)
     save(fig, path)
     return labels

@@ -8,7 +8,7 @@ import os
 from dataclasses import dataclass
 from typing import Any, BinaryIO
 
-from .style import DPI, caption, fmt_auc, looks, pyplot, save, short
+from .style import caption, data_span, fmt_auc, looks, new_figure, save, short, span_note
 
 SIZE_CAPTION = (
     "x: learned parameters (log scale); methods with none (0 or not reported) sit in the left panel. "
@@ -110,15 +110,18 @@ def _place_labels(fig: Any, items: list[tuple[Any, float, float, str, str, float
             )
 
 
-def draw_auc_vs_size(points: list[SizePoint], title: str = "", over_seeds: bool = False) -> Any:
+def draw_auc_vs_size(
+    points: list[SizePoint], title: str = "", over_seeds: bool = False, full_axes: bool = False
+) -> Any:
     """The figure (not saved): a left panel for methods without learned parameters, a log-x panel for
-    the others, sharing the AUC axis."""
-    plt = pyplot()
+    the others, sharing the AUC axis (fitted to the data unless ``full_axes``)."""
+    sd = [p.sd if math.isfinite(p.sd) else 0.0 for p in points]
+    span = data_span([v for p, s in zip(points, sd) for v in (p.auc - s, p.auc + s)], full_axes, floor=True)
     look = looks([p.label for p in points])
     none = [p for p in points if not _positive(p.params)]
     some = [p for p in points if _positive(p.params)]
     unit = _area_unit(points)
-    fig = plt.figure(figsize=(8.4, 5.2), dpi=DPI)
+    fig = new_figure((8.4, 5.2))
     left_w = (max(1.3, 0.3 * len(none) + 0.8) if none else 0.0) / 8.4
     longest = max((len(f"{short(p.label, 22)}  AUC 0.000") for p in points), default=10)
     key_w = 0.055 * longest + 0.5  # inches the key beside the panels needs (7 pt text)
@@ -156,8 +159,9 @@ def draw_auc_vs_size(points: list[SizePoint], title: str = "", over_seeds: bool 
         ]
         if none:
             ax1.tick_params(labelleft=False)
+    height = span[1] - span[0]
     for ax in axes:
-        ax.set_ylim(-0.04, 1.1)
+        ax.set_ylim(span[0] - 0.04 * height, span[1] + 0.1 * height)
         ax.grid(alpha=0.3, axis="y")
         ax.tick_params(labelsize=8)
     axes[0].set_ylabel("auc_pr" + (" (mean over seeds)" if over_seeds else ""), fontsize=9)
@@ -169,7 +173,7 @@ def draw_auc_vs_size(points: list[SizePoint], title: str = "", over_seeds: bool 
         over=" (mean over seeds)" if over_seeds else "",
         sd="; error bars ± 1 sd over seeds" if any(math.isfinite(p.sd) for p in points) else "",
     )
-    caption(fig, text)
+    caption(fig, " ".join(t for t in (text, span_note("The auc_pr", span)) if t))
     return fig
 
 
@@ -224,7 +228,11 @@ def _legend(fig: Any, ax: Any, points: list[SizePoint], unit: float, x: float) -
 
 
 def plot_auc_vs_size(
-    points: list[SizePoint], path: str | os.PathLike | BinaryIO, title: str = "", over_seeds: bool = False
+    points: list[SizePoint],
+    path: str | os.PathLike | BinaryIO,
+    title: str = "",
+    over_seeds: bool = False,
+    full_axes: bool = False,
 ) -> None:
     """Write the figure of :func:`draw_auc_vs_size` as PNG."""
-    save(draw_auc_vs_size(points, title, over_seeds), path)
+    save(draw_auc_vs_size(points, title, over_seeds, full_axes), path)

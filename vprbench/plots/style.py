@@ -45,8 +45,10 @@ def looks(labels: list[str]) -> dict[str, Look]:
 
 
 def fmt_auc(value: float) -> str:
-    """An AUC to 3 decimals (``–`` when unknown)."""
-    return "–" if value is None or not math.isfinite(float(value)) else f"{float(value):.3f}"
+    """An AUC as every table writes it (:func:`vprbench.formatting.fmt_metric`; ``–`` when unknown)."""
+    from ..formatting import fmt_metric
+
+    return "–" if value is None or not math.isfinite(float(value)) else fmt_metric(value)
 
 
 def auc_label(label: str, auc: float, note: str = "") -> str:
@@ -54,14 +56,45 @@ def auc_label(label: str, auc: float, note: str = "") -> str:
     return f"{label}  AUC {fmt_auc(auc)}" + (f"  ({note})" if note else "")
 
 
-def pyplot():
-    """matplotlib.pyplot on the Agg backend (no display needed), imported only when a figure is drawn."""
-    import matplotlib
+def new_figure(figsize: tuple[float, float], dpi: float = DPI) -> Any:
+    """An empty figure on matplotlib's Agg canvas (its object API: no pyplot, no display, no global
+    state); matplotlib is imported here, when a figure is drawn, never before."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
+    fig = Figure(figsize=figsize, dpi=dpi)
+    FigureCanvasAgg(fig)
+    return fig
 
-    return plt
+
+def _nice_up(value: float) -> float:
+    step = 0.05 if value <= 0.3 else 0.1
+    return min(1.0, max(step, math.ceil(value / step - 1e-9) * step))
+
+
+def data_span(values: Any, full: bool = False, floor: bool = False) -> tuple[float, float]:
+    """The part of [0, 1] that a score axis shows: the whole of it with ``full`` (or without data),
+    else from 0 (``floor``: from the lowest value, rounded down to 0.1) up to the highest value
+    rounded up (to 0.05 below 0.3, to 0.1 above), at least 0.1 wide."""
+    import numpy as np
+
+    data = np.asarray(values, dtype=np.float64).ravel()
+    data = np.clip(data[np.isfinite(data)], 0.0, 1.0)
+    if full or not data.size:
+        return 0.0, 1.0
+    hi = _nice_up(float(data.max()))
+    lo = math.floor(float(data.min()) * 10 + 1e-9) / 10 if floor else 0.0
+    if hi - lo < 0.1:
+        lo = max(0.0, hi - 0.1)
+        hi = max(hi, lo + 0.1)
+    return lo, hi
+
+
+def span_note(name: str, span: tuple[float, float]) -> str:
+    """A caption's words for a fitted axis (nothing for the full 0-1 frame)."""
+    if span == (0.0, 1.0):
+        return ""
+    return f"{name} axis fitted to the data ({span[0]:.2f}–{span[1]:.2f}; --full-axes draws 0–1)."
 
 
 def short(label: str, width: int = 34) -> str:
@@ -81,9 +114,5 @@ def caption(fig: Any, text: str) -> None:
 
 
 def save(fig: Any, out: str | os.PathLike | BinaryIO) -> None:
-    """Write ``fig`` as PNG to a path or a binary file object (fixed size: figsize x DPI), then close it."""
-    plt = pyplot()
-    try:
-        fig.savefig(out, format="png", dpi=DPI)
-    finally:
-        plt.close(fig)
+    """Write ``fig`` as PNG to a path or a binary file object (fixed size: figsize x DPI)."""
+    fig.savefig(out, format="png", dpi=DPI)

@@ -19,6 +19,10 @@ from .pr import PRLine, plot_pr_curves, read_pr_csv
 from .size import SizePoint, plot_auc_vs_size
 
 FIGURES = "figures"
+SEEDS_NOTE = (
+    "Legend: each method's mean auc_pr over its seeds (the statistic of the bars and the tables); "
+    "bold: the seed whose auc_pr is the median, thin: the other seeds."
+)
 
 
 @dataclass
@@ -54,30 +58,33 @@ def median_index(results: list[CellResult]) -> int:
 
 def pair_series(methods: dict[str, list[CellResult]]) -> tuple[list[PRLine], list[AucBar], list[SizePoint]]:
     """One pair's PR lines (bold: the median seed, thin: the others), AUC bars (mean, sd with n - 1,
-    each seed) and size points (mean AUC), a method each."""
+    each seed) and size points, a method each. One statistic in all three figures and the tables:
+    the mean auc_pr over seeds (the PR legend too, which orders the methods by it)."""
     lines, bars, points = [], [], []
     for label, results in methods.items():
         aucs = [r.auc for r in results]
         mid = median_index(results)
         others = tuple(r.curve for i, r in enumerate(results) if i != mid)
-        note = f"seed {results[mid].seed}, median of {len(results)}" if len(results) > 1 else ""
-        lines.append(PRLine(label, results[mid].curve, results[mid].auc, others, note))
         sd = float(np.std(aucs, ddof=1)) if len(aucs) > 1 else math.nan
         mean = float(np.mean(aucs))
+        note = f"mean of {len(results)} seeds; bold: seed {results[mid].seed}" if len(results) > 1 else ""
+        lines.append(PRLine(label, results[mid].curve, mean, others, note))
         bars.append(AucBar(label, mean, sd, aucs if len(aucs) > 1 else []))
         points.append(SizePoint(label, mean, results[mid].params, results[mid].layers, sd))
     return lines, bars, points
 
 
-def pair_figures(pair: str, methods: dict[str, list[CellResult]]) -> dict[str, Callable[[Any], Any]]:
+def pair_figures(
+    pair: str, methods: dict[str, list[CellResult]], full_axes: bool = False
+) -> dict[str, Callable[[Any], Any]]:
     """The three figures of one pair: kind -> a function that draws it into a file object."""
     lines, bars, points = pair_series(methods)
     seeds = any(len(r) > 1 for r in methods.values())
-    note = "Bold: the seed with the median auc_pr; thin: the other seeds." if seeds else ""
+    note = SEEDS_NOTE if seeds else ""
     return {
-        "pr": lambda fh: plot_pr_curves(lines, fh, pair, note),
-        "auc": lambda fh: plot_auc_bars(bars, fh, pair),
-        "size": lambda fh: plot_auc_vs_size(points, fh, pair, over_seeds=seeds),
+        "pr": lambda fh: plot_pr_curves(lines, fh, pair, note, full_axes),
+        "auc": lambda fh: plot_auc_bars(bars, fh, pair, full_axes),
+        "size": lambda fh: plot_auc_vs_size(points, fh, pair, over_seeds=seeds, full_axes=full_axes),
     }
 
 
@@ -94,7 +101,9 @@ def file_stems(pairs: list[str]) -> dict[str, str]:
     return out
 
 
-def sweep_figures(done: list[tuple[Any, Path, dict]], write: Callable[[str, bytes], None]) -> list[str]:
+def sweep_figures(
+    done: list[tuple[Any, Path, dict]], write: Callable[[str, bytes], None], full_axes: bool = False
+) -> list[str]:
     """Draw ``figures/pr_<pair>.png``, ``auc_<pair>.png`` and ``size_<pair>.png`` for every pair of the
     complete cells ``done`` ((cell, folder, marker) in plan order) through ``write(name, png_bytes)``;
     returns the report.md section that shows them (nothing when no cell is complete)."""
@@ -108,7 +117,7 @@ def sweep_figures(done: list[tuple[Any, Path, dict]], write: Callable[[str, byte
     shown = []
     for pair, methods in by_pair.items():
         files = {}
-        for kind, draw in pair_figures(pair, methods).items():
+        for kind, draw in pair_figures(pair, methods, full_axes).items():
             buf = io.BytesIO()
             draw(buf)
             name = f"{kind}_{stems[pair]}.png"
@@ -116,4 +125,4 @@ def sweep_figures(done: list[tuple[Any, Path, dict]], write: Callable[[str, byte
             files[kind] = f"{FIGURES}/{name}"
         shown.append((pair, files))
     seeds = any(len(r) > 1 for m in by_pair.values() for r in m.values())
-    return sweep_captions(shown, seeds)
+    return sweep_captions(shown, seeds, full_axes)

@@ -33,6 +33,8 @@ class SweepOptions:
     bootstrap: int = 0
     command: str = ""
     progress: bool = True
+    #: figures on the full 0-1 frame instead of axes fitted to the data
+    full_axes: bool = False
 
 
 @dataclass

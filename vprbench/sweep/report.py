@@ -28,22 +28,21 @@ SECTIONS = (
 PARALLEL_MARK = "‡"
 
 
-def _num(v: float) -> str:
-    if v is None or (isinstance(v, float) and math.isnan(v)):
-        return "–"
-    return f"{v:.3f}" if abs(v) >= 0.001 or v == 0 else f"{v:.2e}"
+def spread(row: Any, ci: bool = True, brief: bool = False) -> str:
+    """``mean ± sd [min, max]`` of a summary row (its value alone for one cell; ``brief``: without
+    ``[min, max]``), + bootstrap; all in the mean's notation (:mod:`vprbench.formatting`)."""
+    from ..formatting import fmt_like, fmt_spread
 
-
-def spread(row: Any, ci: bool = True) -> str:
-    """``mean ± sd [min, max]`` of a summary row (its value alone for one cell), + bootstrap."""
-    text = (
-        _num(row["mean"])
-        if row["n"] <= 1
-        else f"{_num(row['mean'])} ± {_num(row['sd'])} [{_num(row['min'])}, {_num(row['max'])}]"
-    )
+    if row["n"] <= 1:
+        text = fmt_spread(row["mean"])
+    elif brief:
+        text = fmt_spread(row["mean"], row["sd"])
+    else:
+        text = fmt_spread(row["mean"], row["sd"], row["min"], row["max"])
     lo, hi = row.get("boot_low"), row.get("boot_high")
     if ci and lo is not None and not (isinstance(lo, float) and math.isnan(lo)):
-        text += f" (95% CI {_num(lo)}–{_num(hi)})"
+        head = fmt_spread(row["mean"])
+        text += f" (95% CI {fmt_like(lo, head)}–{fmt_like(hi, head)})"
     return text
 
 
@@ -139,7 +138,7 @@ def write_reports(store: Store, spec: Any, cells: list[Cell], opts: Any) -> tupl
         intro.append(f"Cells ran on Dask with {', '.join(map(str, workers))} worker(s) at once.")
     if opts.command:
         intro += ["", "```sh", opts.command, "```"]
-    figures = _write_figures(store, done)
+    figures = _write_figures(store, done, opts.full_axes)
     report = markdown_report(summary, failed, f"vprbench sweep: {spec.name}", intro)
     store.write_text("report.md", report + ("\n" + "\n".join(figures) if figures else ""))
     doc = report_document(
@@ -158,7 +157,7 @@ def write_reports(store: Store, spec: Any, cells: list[Cell], opts: Any) -> tupl
     return results, summary
 
 
-def _write_figures(store: Store, done: list[tuple[Cell, Path, dict]]) -> list[str]:
+def _write_figures(store: Store, done: list[tuple[Cell, Path, dict]], full_axes: bool = False) -> list[str]:
     """figures/pr_, auc_ and size_<pair>.png from the complete cells; the report.md section showing them."""
     from ..plots.sweep import FIGURES, sweep_figures
 
@@ -166,7 +165,7 @@ def _write_figures(store: Store, done: list[tuple[Cell, Path, dict]]) -> list[st
     folder.mkdir(exist_ok=True)
     for stale in folder.glob(".*.tmp"):  # left by a sweep killed while it wrote a figure
         stale.unlink(missing_ok=True)
-    return sweep_figures(done, lambda name, data: store.write_bytes(f"{FIGURES}/{name}", data))
+    return sweep_figures(done, lambda name, data: store.write_bytes(f"{FIGURES}/{name}", data), full_axes)
 
 
 def _machine(workers: list[int]) -> dict:
@@ -179,36 +178,55 @@ def _machine(workers: list[int]) -> dict:
     } | {"parallel_workers": workers}
 
 
-def terminal_table(summary: pd.DataFrame, title: str):
-    """Methods x pairs with mean ± sd over seeds, as a rich table."""
-    from rich.markup import escape
-    from rich.table import Table
+def terminal_table(summary: pd.DataFrame, title: str, width: int | None = None):
+    """Methods x pairs with mean ± sd over seeds, as a rich table fitted to ``width`` (default: the
+    terminal's): every metric that fits in a fixed order, the best mean per pair marked."""
+    from dataclasses import replace
 
-    table = Table(title=escape(title), title_style="bold")
-    cols = [
-        ("auc_pr", "AUC-PR"),
-        ("recall_at_1", "R@1"),
-        ("recall_at_100_precision", "R@100%P"),
-        ("per_query_s", "s/query"),
-    ]
-    for head in ("method", "pair", "n"):
-        table.add_column(head, justify="right" if head == "n" else "left", overflow="fold")
+    from ..tables import Column, fitted_table, run_columns
+    from ..terminal import table_width
+
     parallel = bool(summary[summary["metric"] == "per_query_s"]["timing_parallel"].any())
-    for _, head in cols:
-        mark = f" {PARALLEL_MARK}" if head == "s/query" and parallel else ""
-        table.add_column(head + mark, justify="right")
+    names = (
+        Column("method", "method", 100, label=True),
+        Column("pair", "pair", 99, label=True),
+        Column("n", "n", 98),
+    )
     index = {(r["method_label"], r["pair"], r["metric"]): r for _, r in summary.iterrows()}
+    rows = []
     for method in dict.fromkeys(summary["method_label"]):
         for pair in dict.fromkeys(summary["pair"]):
-            if (method, pair, "auc_pr") not in index:
-                continue
-            n = int(index[(method, pair, "auc_pr")]["n"])
-            values = [
-                spread(index[(method, pair, m)], ci=n <= 1) if (method, pair, m) in index else "–"
-                for m, _ in cols
-            ]
-            table.add_row(escape(method), escape(pair), str(n), *map(escape, values))
-    return table
+            if (method, pair, "auc_pr") in index:
+                stats = {m: r for (a, b, m), r in index.items() if (a, b) == (method, pair)}
+                rows.append({"method": method, "pair": pair, "n": int(stats["auc_pr"]["n"]), **stats})
+    pairs = list(dict.fromkeys(summary["pair"]))
+    if len(pairs) == 1:  # one pair: said once, in the title
+        names, title = names[:1] + names[2:], f"{title}  ({pairs[0]})"
+    metrics = {m for (_, _, m) in index}
+    columns = [c for c in run_columns([dict.fromkeys(metrics)], names) if c.key in metrics or c in names]
+    if parallel:
+        columns = [
+            replace(c, head=c.head + f" {PARALLEL_MARK}") if c.key.endswith("_s") else c for c in columns
+        ]
+
+    def text(row: dict, key: str) -> str:
+        if key in ("method", "pair", "n"):
+            return str(row[key])
+        stat = row.get(key)
+        return "–" if stat is None else spread(stat, ci=row["n"] <= 1, brief=True)
+
+    def value(row: dict, key: str):
+        stat = row.get(key)
+        return stat["mean"] if stat is not None and key not in ("method", "pair", "n") else None
+
+    note = (
+        "mean ± sd over seeds (sd with n - 1); report.md adds [min, max]"
+        if any(r["n"] > 1 for r in rows)
+        else ""
+    )
+    return fitted_table(
+        title, columns, rows, width or table_width(), text, value, group=lambda r: r["pair"], note=note
+    )
 
 
 def is_sweep_folder(path: str | Path) -> bool:
@@ -216,17 +234,22 @@ def is_sweep_folder(path: str | Path) -> bool:
     return (Path(path) / "sweep.json").is_file() and (Path(path) / "cells").is_dir()
 
 
-def render_sweep(folder: str | Path, fmt: str) -> str:
-    """``vprbench report SWEEP_DIR``: methods x pairs with mean ± sd, as markdown, CSV or JSON."""
-    folder = Path(folder)
+def read_summary(folder: Path) -> pd.DataFrame:
+    """A sweep folder's summary.csv; a one-line :class:`UserError` where it is missing or unreadable."""
     path = folder / "summary.csv"
     if not path.is_file():
         raise UserError(f"{str(folder)!r} has no summary.csv yet; rerun the sweep to finish it")
     try:
-        summary = pd.read_csv(path)
+        return pd.read_csv(path)
     except (OSError, ValueError) as exc:
         why = " ".join(str(exc).split())[:120]
         raise UserError(f"cannot read {str(path)!r} ({why}); rerun the sweep to rebuild it") from None
+
+
+def render_sweep(folder: str | Path, fmt: str) -> str:
+    """``vprbench report SWEEP_DIR``: methods x pairs with mean ± sd, as markdown, CSV or JSON."""
+    folder = Path(folder)
+    summary = read_summary(folder)
     if fmt == "csv":
         return summary.to_csv(index=False)
     if fmt == "json":
