@@ -123,7 +123,7 @@ def draw_auc_vs_size(
     unit = _area_unit(points)
     fig = new_figure((8.4, 5.2))
     left_w = (max(1.3, 0.3 * len(none) + 0.8) if none else 0.0) / 8.4
-    longest = max((len(f"{short(p.label, 22)}  AUC 0.000") for p in points), default=10)
+    longest = max((len(f"{short(p.label, 22)}  AUC {fmt_auc(p.auc)}") for p in points), default=10)
     key_w = 0.055 * longest + 0.5  # inches the key beside the panels needs (7 pt text)
     x0, top, bottom, right = 0.08, 0.9, 0.24, 1 - key_w / 8.4
     axes = []
