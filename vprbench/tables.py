@@ -134,12 +134,17 @@ def fit_columns(
             break
         least = min(optional, key=lambda c: c.keep)
         shown.remove(least)
-        dropped.append(least.head)
+        dropped.append(least)
+    for col in sorted(dropped, key=lambda c: -c.keep):  # a narrower column left out early may fit again
+        trial = [c for c in columns if c in shown or c is col]
+        if _width(trial, cells) <= width:
+            shown = trial
+            dropped.remove(col)
     cap = LABEL_CAP
     while _width(shown, cells) > width and cap > LABEL_MIN:
         cap -= 1
         cells = cut(cells, cap)
-    return shown, cells, dropped
+    return shown, cells, [c.head for c in dropped]
 
 
 def fitted_table(

@@ -7,7 +7,8 @@ import os
 from dataclasses import dataclass, field
 from typing import Any, BinaryIO
 
-from .style import caption, data_span, fmt_auc, looks, new_figure, save, short, span_note
+from ..formatting import fmt_spread
+from .style import caption, data_span, looks, new_figure, save, short, span_note
 
 BARS_CAPTION = (
     "Bars: auc_pr per method, highest first as in the PR legend (over seeds: the mean, error bar ± 1 sd "
@@ -81,7 +82,7 @@ def draw_auc_bars(bars: list[AucBar], title: str = "", full_axes: bool = False) 
             ax.scatter(
                 b.values, [y + d for d in dy], s=14, color="white", edgecolor="black", linewidth=0.8, zorder=3
             )
-        text = fmt_auc(b.mean) + (f" ± {fmt_auc(b.sd)}" if _has_sd(b) else "")
+        text = fmt_spread(b.mean, b.sd if _has_sd(b) else None)
         ax.text(_end(b) + 0.015 * span[1], y, text, va="center", fontsize=7.5)
     ax.set_yticks(ys, [short(b.label) for b in bars], fontsize=8)
     ax.set_xlim(0, 1.25 * span[1])  # the room right of the longest bar holds its value

@@ -201,7 +201,8 @@ def terminal_table(summary: pd.DataFrame, title: str, width: int | None = None):
                 rows.append({"method": method, "pair": pair, "n": int(stats["auc_pr"]["n"]), **stats})
     pairs = list(dict.fromkeys(summary["pair"]))
     if len(pairs) == 1:  # one pair: said once, in the title
-        names, title = names[:1] + names[2:], f"{title}  ({pairs[0]})"
+        names = names[:1] + names[2:]
+        title = title if pairs[0] in title else f"{title}  ({pairs[0]})"
     metrics = {m for (_, _, m) in index}
     columns = [c for c in run_columns([dict.fromkeys(metrics)], names) if c.key in metrics or c in names]
     if parallel:
@@ -213,7 +214,11 @@ def terminal_table(summary: pd.DataFrame, title: str, width: int | None = None):
         if key in ("method", "pair", "n"):
             return str(row[key])
         stat = row.get(key)
-        return "–" if stat is None else spread(stat, ci=row["n"] <= 1, brief=True)
+        if stat is None:
+            return "–"
+        if key == "n_unmatched" and float(stat["mean"]).is_integer() and not stat["sd"] > 0:
+            return str(int(stat["mean"]))  # a count, the same for every seed
+        return spread(stat, ci=row["n"] <= 1, brief=True)
 
     def value(row: dict, key: str):
         stat = row.get(key)
