@@ -348,6 +348,7 @@ def terminal_report(found: list[Found], width: int | None = None):
         width,
         text=lambda row, key: _fmt(row.get(key)),
         group=lambda row: (row.get("pair"), row.get("condition")),
+        per="pair and condition" if "condition" in {c.key for c in names} else "pair",
     )
 
 

@@ -156,10 +156,12 @@ def fitted_table(
     value: Callable[[dict, str], Any] | None = None,
     group: Callable[[dict], Any] = lambda row: None,
     note: str = "",
+    per: str = "pair",
 ):
     """A rich table of ``rows`` (dicts) in ``columns``, fitted to ``width``. ``text(row, key)``
     writes a cell (default: the formatter), ``value(row, key)`` gives the number that decides the
-    best (default: the row's value); best values are marked within each ``group(row)``."""
+    best (default: the row's value); best values are marked within each ``group(row)`` (``per``
+    names what a group is)."""
     from rich.markup import escape
     from rich.table import Table
 
@@ -174,7 +176,7 @@ def fitted_table(
     notes = [note] if note else []
     if any(key in {c.key for c in shown} for _, key in marks):
         notes.append(
-            f"{MARK} best in its column" + (" per pair" if len({group(r) for r in rows}) > 1 else "")
+            f"{MARK} best in its column" + (f" per {per}" if len({group(r) for r in rows}) > 1 else "")
         )
     if dropped:
         notes.append(
