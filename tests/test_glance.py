@@ -336,3 +336,36 @@ def test_no_pyplot_anywhere_in_vprbench() -> None:
     root = Path(__file__).resolve().parents[1] / "vprbench"
     users = [p.name for p in root.rglob("*.py") if "import matplotlib.pyplot" in p.read_text()]
     assert users == []
+
+
+def test_full_axes_reaches_the_figures_of_compare_and_sweep(compare_folder, tmp_path: Path) -> None:
+    from click.testing import CliRunner
+    from test_sweep import write_spec
+
+    from vprbench.cli import cli
+    from vprbench.plots.captions import FITTED
+
+    assert FITTED.strip() in (compare_folder / "report.md").read_text()  # fitted by default
+    out = tmp_path / "full"
+    args = ["compare", "--dataset", "synthetic", "--set", "n=40", "--method", "sad", "--full-axes"]
+    result = CliRunner().invoke(cli, [*args, "--warmup", "0", "--output", str(out)])
+    assert result.exit_code == 0, result.output
+    assert FITTED.strip() not in (out / "report.md").read_text()
+    spec = write_spec(
+        tmp_path,
+        """
+        [sweep]
+        warmup = 0
+        [[method]]
+        name = "sad"
+        [[pair]]
+        dataset = "synthetic"
+        options = { n = 30 }
+    """,
+    )
+    for flag, fitted in (("--full-axes", False), (None, True)):
+        folder = tmp_path / f"sweep-{fitted}"
+        args = ["sweep", str(spec), "--output", str(folder), *([flag] if flag else [])]
+        result = CliRunner().invoke(cli, args)
+        assert result.exit_code == 0, result.output
+        assert (FITTED.strip() in (folder / "report.md").read_text()) is fitted
