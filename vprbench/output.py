@@ -377,6 +377,7 @@ def run_metrics(run: RunResult, similarity_note: str | None) -> dict:
 
 def write_run_files(run: RunResult, folder: Path) -> None:
     """Write every file of the run contract into ``folder`` (which must exist), the marker last."""
+    from .formatting import fmt_metric
     from .plots import plot_pr_curves
     from .truth_file import NAME as TRUTH_NAME
     from .truth_file import write_truth
@@ -406,7 +407,7 @@ def write_run_files(run: RunResult, folder: Path) -> None:
     plot_pr_curves(
         {run.method.label: run.curve},
         folder / "pr_curve.png",
-        title=f"{run.pair.label}  (auc_pr {run.metrics['auc_pr']:.3f})",
+        title=f"{run.pair.label}  (auc_pr {fmt_metric(run.metrics['auc_pr'])})",
     )
     write_marker(folder, "run")
 
