@@ -369,3 +369,15 @@ def test_full_axes_reaches_the_figures_of_compare_and_sweep(compare_folder, tmp_
         result = CliRunner().invoke(cli, args)
         assert result.exit_code == 0, result.output
         assert (FITTED.strip() in (folder / "report.md").read_text()) is fitted
+
+
+def test_sweep_report_marks_the_best_mean_per_pair_and_counts_unmatched_queries() -> None:
+    from vprbench.sweep.report import markdown_report
+
+    text = markdown_report(summary_frame(), [], "x", [])
+    auc = text.split("## auc_pr")[1].split("##")[0]
+    assert "| `sad` | **0.300** | **0.350** |" in auc and auc.count("**") == 4
+    timing = text.split("## seconds per query")[1].split("##")[0]
+    assert "| `flynet` | **0.100 ± 0.001 [0.099, 0.101]** |" in timing  # lower is better
+    unmatched = text.split("## unmatched queries")[1]
+    assert "| `sad` | 3 | 3 |" in unmatched and "**" not in unmatched

@@ -24,7 +24,10 @@ SECTIONS = (
     ("recall_at_1", "recall@1"),
     ("recall_at_100_precision", "recall@100% precision"),
     ("per_query_s", "seconds per query"),
+    ("n_unmatched", "unmatched queries (the method gave no match)"),
 )
+#: which way is better in the pivot tables (the best cell of each pair is bold)
+LOWER_IS_BETTER = ("per_query_s",)
 PARALLEL_MARK = "‡"
 
 
@@ -33,6 +36,9 @@ def spread(row: Any, ci: bool = True, brief: bool = False) -> str:
     ``[min, max]``), + bootstrap; all in the mean's notation (:mod:`vprbench.formatting`)."""
     from ..formatting import fmt_like, fmt_spread
 
+    mean, sd = row["mean"], row.get("sd")
+    if row.get("metric") == "n_unmatched" and float(mean).is_integer() and not (row["n"] > 1 and sd > 0):
+        return str(int(mean))  # a count, the same for every seed
     if row["n"] <= 1:
         text = fmt_spread(row["mean"])
     elif brief:
@@ -51,8 +57,21 @@ def pivot_markdown(summary: pd.DataFrame, metric: str, methods: list[str], pairs
     cells = {(r["method_label"], r["pair"]): r for _, r in sel.iterrows()}
     mark = f" {PARALLEL_MARK}" if bool(sel["timing_parallel"].any()) else ""
     lines = ["| method | " + " | ".join(pairs) + " |", "|---" * (len(pairs) + 1) + "|"]
+    best = set()
+    if metric in LOWER_IS_BETTER or metric in ("auc_pr", "recall_at_1", "recall_at_100_precision"):
+        from ..tables import Column, best_cells
+
+        rows = [{"pair": p, metric: r["mean"]} for (_, p), r in cells.items()]
+        col = Column(metric, metric, 0, "low" if metric in LOWER_IS_BETTER else "high")
+        keys = list(cells)
+        best = {keys[i] for i, _ in best_cells(rows, [col], lambda r, k: r[k], lambda r: r["pair"])}
     for m in methods:
-        row = [spread(cells[(m, p)]) + mark if (m, p) in cells else "–" for p in pairs]
+        row = [
+            ("**{}**" if (m, p) in best else "{}").format(spread(cells[(m, p)]) + mark)
+            if (m, p) in cells
+            else "–"
+            for p in pairs
+        ]
         lines.append(f"| `{m}` | " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 
@@ -127,7 +146,8 @@ def write_reports(store: Store, spec: Any, cells: list[Cell], opts: Any) -> tupl
         f"{', '.join(map(str, spec.seeds))}; unseeded methods once per pair), {len(done)} complete, "
         f"{len(failed)} failed" + (f", {n_missing} not run" if n_missing else "") + ".",
         f"Each cell: {spec.repeats} timed repeat(s) after {spec.warmup} warm-up. Cells as "
-        "`mean ± sd [min, max]` over seeds (sd with n - 1); a single value where there is one cell.",
+        "`mean ± sd [min, max]` over seeds (sd with n - 1); a single value where there is one cell; "
+        "bold: the best mean of each pair.",
     ]
     if opts.bootstrap:
         intro.append(
@@ -216,8 +236,6 @@ def terminal_table(summary: pd.DataFrame, title: str, width: int | None = None):
         stat = row.get(key)
         if stat is None:
             return "–"
-        if key == "n_unmatched" and float(stat["mean"]).is_integer() and not stat["sd"] > 0:
-            return str(int(stat["mean"]))  # a count, the same for every seed
         return spread(stat, ci=row["n"] <= 1, brief=True)
 
     def value(row: dict, key: str):
