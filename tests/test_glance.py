@@ -381,3 +381,14 @@ def test_sweep_report_marks_the_best_mean_per_pair_and_counts_unmatched_queries(
     assert "| `flynet` | **0.100 ± 0.001 [0.099, 0.101]** |" in timing  # lower is better
     unmatched = text.split("## unmatched queries")[1]
     assert "| `sad` | 3 | 3 |" in unmatched and "**" not in unmatched
+
+
+def test_robustness_cells_never_show_minus_zero() -> None:
+    from types import SimpleNamespace
+
+    from vprbench.robustness import cell
+
+    one = SimpleNamespace(mean=-0.0001, n=1, sd=math.nan, min=-0.0001, max=-0.0001)
+    assert cell(one, signed=True) == "0.000" and cell(one) == "0.000"
+    seeds = SimpleNamespace(mean=-0.0002, n=3, sd=0.002, min=-0.0031, max=-0.0004)
+    assert cell(seeds, signed=True) == "0.000 ± 0.002 [-0.003, 0.000]"

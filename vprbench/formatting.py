@@ -36,6 +36,11 @@ def _unsigned_zero(text: str) -> str:
     return _ZERO.sub("", text, count=1) if text.startswith("-") else text
 
 
+def no_minus_zero(text: str) -> str:
+    """``text`` without the sign of each number in it that reads as zero (``-0.000`` -> ``0.000``)."""
+    return re.sub(r"(?<![\w.])-(?=0(\.0+)?(?![\d.e]))", "", text)
+
+
 def decimals(value: float, digits: int = DIGITS) -> int | None:
     """How many decimals ``value`` shows with ``digits`` significant digits (None: scientific)."""
     if value == 0:

@@ -188,13 +188,15 @@ def pivot(table: pd.DataFrame, metric: str) -> pd.DataFrame:
 def cell(row: Any, signed: bool = False, brief: bool = False) -> str:
     """A summary row as a table cell: its value for one run, ``mean ± sd [min, max]`` over seeds
     (``brief``: ``mean ± sd``)."""
+    from .formatting import no_minus_zero
+
     fmt = "+.3f" if signed else ".3f"
     if pd.isna(row.mean):
         return "–"
     if row.n <= 1:
-        return f"{row.mean:{fmt}}"
+        return no_minus_zero(f"{row.mean:{fmt}}")
     text = f"{row.mean:{fmt}} ± {row.sd:.3f}"
-    return text if brief else f"{text} [{row.min:{fmt}}, {row.max:{fmt}}]"
+    return no_minus_zero(text if brief else f"{text} [{row.min:{fmt}}, {row.max:{fmt}}]")
 
 
 def cells(table: pd.DataFrame, metric: str, brief: bool = False) -> pd.DataFrame:
