@@ -15,12 +15,12 @@ import pytest
 from rich.console import Console
 
 from vprbench.evaluate import pr_curve
+from vprbench.fitted_table import abbreviate
 from vprbench.formatting import fmt_metric, fmt_spread
 from vprbench.plots import AucBar, PRLine, SizePoint
 from vprbench.plots.bars import draw_auc_bars
 from vprbench.plots.pr import draw_pr, legend_labels
 from vprbench.plots.size import draw_auc_vs_size
-from vprbench.tables import abbreviate
 
 
 def render(table, width: int = 80) -> list[str]:

@@ -319,7 +319,7 @@ def grouped_markdown(wide: pd.DataFrame, found: list[Found]) -> str:
 def terminal_report(found: list[Found], width: int | None = None):
     """The report as a rich table for a terminal: a single sweep's methods x pairs (mean ± sd over
     seeds), else one row per run (method, pair, condition, seed, every metric that fits)."""
-    from .tables import Column, fitted_table, run_columns
+    from .fitted_table import Column, fitted_table, run_columns
     from .terminal import table_width
 
     width = width or table_width()

@@ -58,7 +58,7 @@ def progress_factory() -> tuple[Any, Callable[[str, int], Callable[[int], None]]
 def metrics_table(rows: list[dict], title: str, width: int | None = None):
     """The metrics and timing of one or more runs as a rich table fitted to ``width`` (default:
     :func:`table_width`): one row per method, the best value of each column marked."""
-    from .tables import fitted_table, run_columns
+    from .fitted_table import fitted_table, run_columns
 
     return fitted_table(title, run_columns(rows), rows, width or table_width())
 

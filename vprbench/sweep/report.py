@@ -59,7 +59,7 @@ def pivot_markdown(summary: pd.DataFrame, metric: str, methods: list[str], pairs
     lines = ["| method | " + " | ".join(pairs) + " |", "|---" * (len(pairs) + 1) + "|"]
     best = set()
     if metric in LOWER_IS_BETTER or metric in ("auc_pr", "recall_at_1", "recall_at_100_precision"):
-        from ..tables import Column, best_cells
+        from ..fitted_table import Column, best_cells
 
         rows = [{"pair": p, metric: r["mean"]} for (_, p), r in cells.items()]
         col = Column(metric, metric, 0, "low" if metric in LOWER_IS_BETTER else "high")
@@ -203,7 +203,7 @@ def terminal_table(summary: pd.DataFrame, title: str, width: int | None = None):
     terminal's): every metric that fits in a fixed order, the best mean per pair marked."""
     from dataclasses import replace
 
-    from ..tables import Column, fitted_table, run_columns
+    from ..fitted_table import Column, fitted_table, run_columns
     from ..terminal import table_width
 
     parallel = bool(summary[summary["metric"] == "per_query_s"]["timing_parallel"].any())
