@@ -392,3 +392,11 @@ def test_robustness_cells_never_show_minus_zero() -> None:
     assert cell(one, signed=True) == "0.000" and cell(one) == "0.000"
     seeds = SimpleNamespace(mean=-0.0002, n=3, sd=0.002, min=-0.0031, max=-0.0004)
     assert cell(seeds, signed=True) == "0.000 ± 0.002 [-0.003, 0.000]"
+
+
+def test_counts_read_as_floats_show_as_whole_numbers() -> None:
+    from vprbench.fitted_table import cell_text
+
+    assert cell_text({"n_unmatched": 10.0}, "n_unmatched") == "10"
+    assert cell_text({"n_unmatched": float("nan")}, "n_unmatched") == "–"
+    assert cell_text({"auc_pr": 10.0}, "auc_pr") == "10.0"

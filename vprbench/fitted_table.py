@@ -109,6 +109,16 @@ def best_cells(
     return marks
 
 
+def cell_text(row: dict, key: str) -> str:
+    """A cell as :func:`fmt_metric` writes it; a count (``n_...``) that is whole as a whole number
+    (a count read beside a missing one arrives as a float)."""
+    value = row.get(key)
+    number = _number(value)
+    if key.startswith("n_") and number is not None and number.is_integer():
+        return str(int(number))
+    return fmt_metric(value)
+
+
 def _width(columns: list[Column], cells: list[dict[str, str]]) -> int:
     """The characters a rich table with the default box needs: each column, its padding and borders."""
     widths = [max([len(c.head), *(len(row[c.key]) for row in cells)]) for c in columns]
@@ -165,7 +175,7 @@ def fitted_table(
     from rich.markup import escape
     from rich.table import Table
 
-    text = text or (lambda row, key: fmt_metric(row.get(key)))
+    text = text or cell_text
     value = value or (lambda row, key: row.get(key))
     marks = best_cells(rows, columns, value, group) if len(rows) > 1 else set()
     cells = [

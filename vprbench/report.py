@@ -346,7 +346,6 @@ def terminal_report(found: list[Found], width: int | None = None):
         run_columns(rows, tuple(names)),
         rows,
         width,
-        text=lambda row, key: _fmt(row.get(key)),
         group=lambda row: (row.get("pair"), row.get("condition")),
         per="pair and condition" if "condition" in {c.key for c in names} else "pair",
     )
