@@ -10,7 +10,7 @@ from contextlib import nullcontext
 
 import click
 
-from .cli_options import PairChoice, _output_path, dataset_options, export_options
+from .cli_options import PairChoice, _output_path, dataset_options, export_options, full_axes_option
 from .cli_prepare import _check_run_settings, _prepare, handle_errors
 from .config import safe_name as _safe
 from .errors import UserError
@@ -106,6 +106,7 @@ def run_cmd(
 @dataset_options
 @export_options
 @sweep_options  # --seeds, --workers, --scheduler, --bootstrap: through the sweep engine (sweep_cli)
+@full_axes_option
 @handle_errors
 def compare_cmd(
     method_names,
@@ -119,6 +120,7 @@ def compare_cmd(
     top_k,
     no_descriptors,
     as_json,
+    full_axes,
     **options,
 ):
     """Run several methods on one pair: a run folder each, summary.csv and report.md."""
@@ -127,13 +129,24 @@ def compare_cmd(
 
     with exporting(top_k, not no_descriptors), human_to_stderr(as_json):
         out = _compare(
-            method_names, robustness, repeats, warmup, recall_at, no_cache, output, force, **options
+            method_names,
+            robustness,
+            repeats,
+            warmup,
+            recall_at,
+            no_cache,
+            output,
+            force,
+            full_axes,
+            **options,
         )
     if as_json:
         emit(result_document("compare", out))
 
 
-def _compare(method_names, robustness, repeats, warmup, recall_at, no_cache, output, force, **options):
+def _compare(
+    method_names, robustness, repeats, warmup, recall_at, no_cache, output, force, full_axes, **options
+):
     """``compare`` itself; returns the folder it wrote."""
     from .compare_report import write_compare_files
     from .exports import export_k
@@ -168,6 +181,7 @@ def _compare(method_names, robustness, repeats, warmup, recall_at, no_cache, out
             output=sweep_out,
             force=force,
             recall_at=recall_at,
+            full_axes=full_axes,
             **sweep,
         )
         return sweep_out
@@ -199,6 +213,7 @@ def _compare(method_names, robustness, repeats, warmup, recall_at, no_cache, out
                 seen,
                 seeds,
                 recall_at,
+                full_axes,
             )
             return out
     progress, factory = progress_factory()
@@ -221,7 +236,7 @@ def _compare(method_names, robustness, repeats, warmup, recall_at, no_cache, out
                 folder.mkdir()
                 write_run_files(run, folder)
                 runs.append((run, folder))
-        write_compare_files(tmp, runs, pair, seed, repeats, warmup)
+        write_compare_files(tmp, runs, pair, seed, repeats, warmup, full_axes)
     from rich.markup import escape
 
     make_console().print(

@@ -425,12 +425,13 @@ def write_run_files(run: RunResult, folder: Path, figure: bool = True) -> None:
 
 def draw_run_figure(run: RunResult, target: str | os.PathLike | BinaryIO) -> None:
     """The run's ``pr_curve.png`` (to a path or a binary file object)."""
+    from .formatting import fmt_metric
     from .plots import plot_pr_curves
 
     plot_pr_curves(
         {run.method.label: run.curve},
         target,
-        title=f"{run.pair.label}  (auc_pr {run.metrics['auc_pr']:.3f})",
+        title=f"{run.pair.label}  (auc_pr {fmt_metric(run.metrics['auc_pr'])})",
     )
 
 

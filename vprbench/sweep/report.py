@@ -25,26 +25,31 @@ SECTIONS = (
     ("recall_at_1", "recall@1"),
     ("recall_at_100_precision", "recall@100% precision"),
     ("per_query_s", "seconds per query"),
+    ("n_unmatched", "unmatched queries (the method gave no match)"),
 )
+#: which way is better in the pivot tables (the best cell of each pair is bold)
+LOWER_IS_BETTER = ("per_query_s",)
 PARALLEL_MARK = "‡"
 
 
-def _num(v: float) -> str:
-    if v is None or (isinstance(v, float) and math.isnan(v)):
-        return "–"
-    return f"{v:.3f}" if abs(v) >= 0.001 or v == 0 else f"{v:.2e}"
+def spread(row: Any, ci: bool = True, brief: bool = False) -> str:
+    """``mean ± sd [min, max]`` of a summary row (its value alone for one cell; ``brief``: without
+    ``[min, max]``), + bootstrap; all in the mean's notation (:mod:`vprbench.formatting`)."""
+    from ..formatting import fmt_like, fmt_spread
 
-
-def spread(row: Any, ci: bool = True) -> str:
-    """``mean ± sd [min, max]`` of a summary row (its value alone for one cell), + bootstrap."""
-    text = (
-        _num(row["mean"])
-        if row["n"] <= 1
-        else f"{_num(row['mean'])} ± {_num(row['sd'])} [{_num(row['min'])}, {_num(row['max'])}]"
-    )
+    mean, sd = row["mean"], row.get("sd")
+    if row.get("metric") == "n_unmatched" and float(mean).is_integer() and not (row["n"] > 1 and sd > 0):
+        return str(int(mean))  # a count, the same for every seed
+    if row["n"] <= 1:
+        text = fmt_spread(row["mean"])
+    elif brief:
+        text = fmt_spread(row["mean"], row["sd"])
+    else:
+        text = fmt_spread(row["mean"], row["sd"], row["min"], row["max"])
     lo, hi = row.get("boot_low"), row.get("boot_high")
     if ci and lo is not None and not (isinstance(lo, float) and math.isnan(lo)):
-        text += f" (95% CI {_num(lo)}–{_num(hi)})"
+        head = fmt_spread(row["mean"])
+        text += f" (95% CI {fmt_like(lo, head)}–{fmt_like(hi, head)})"
     return text
 
 
@@ -53,8 +58,21 @@ def pivot_markdown(summary: pd.DataFrame, metric: str, methods: list[str], pairs
     cells = {(r["method_label"], r["pair"]): r for _, r in sel.iterrows()}
     mark = f" {PARALLEL_MARK}" if bool(sel["timing_parallel"].any()) else ""
     lines = ["| method | " + " | ".join(pairs) + " |", "|---" * (len(pairs) + 1) + "|"]
+    best = set()
+    if metric in LOWER_IS_BETTER or metric in ("auc_pr", "recall_at_1", "recall_at_100_precision"):
+        from ..fitted_table import Column, best_cells
+
+        rows = [{"pair": p, metric: r["mean"]} for (_, p), r in cells.items()]
+        col = Column(metric, metric, 0, "low" if metric in LOWER_IS_BETTER else "high")
+        keys = list(cells)
+        best = {keys[i] for i, _ in best_cells(rows, [col], lambda r, k: r[k], lambda r: r["pair"])}
     for m in methods:
-        row = [spread(cells[(m, p)]) + mark if (m, p) in cells else "–" for p in pairs]
+        row = [
+            ("**{}**" if (m, p) in best else "{}").format(spread(cells[(m, p)]) + mark)
+            if (m, p) in cells
+            else "–"
+            for p in pairs
+        ]
         lines.append(f"| `{m}` | " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 
@@ -129,7 +147,8 @@ def write_reports(store: Store, spec: Any, cells: list[Cell], opts: Any) -> tupl
         f"{', '.join(map(str, spec.seeds))}; unseeded methods once per pair), {len(done)} complete, "
         f"{len(failed)} failed" + (f", {n_missing} not run" if n_missing else "") + ".",
         f"Each cell: {spec.repeats} timed repeat(s) after {spec.warmup} warm-up. Cells as "
-        "`mean ± sd [min, max]` over seeds (sd with n - 1); a single value where there is one cell.",
+        "`mean ± sd [min, max]` over seeds (sd with n - 1); a single value where there is one cell; "
+        "bold: the best mean of each pair.",
     ]
     if opts.bootstrap:
         intro.append(
@@ -140,7 +159,7 @@ def write_reports(store: Store, spec: Any, cells: list[Cell], opts: Any) -> tupl
         intro.append(f"Cells ran on Dask with {', '.join(map(str, workers))} worker(s) at once.")
     if opts.command:
         intro += ["", "```sh", opts.command, "```"]
-    figures = _write_figures(store, done)
+    figures = _write_figures(store, done, opts.full_axes)
     report = markdown_report(summary, failed, f"vprbench sweep: {spec.name}", intro)
     store.write_text("report.md", report + ("\n" + "\n".join(figures) if figures else ""))
     doc = report_document(
@@ -159,7 +178,7 @@ def write_reports(store: Store, spec: Any, cells: list[Cell], opts: Any) -> tupl
     return results, summary
 
 
-def _write_figures(store: Store, done: list[tuple[Cell, Path, dict]]) -> list[str]:
+def _write_figures(store: Store, done: list[tuple[Cell, Path, dict]], full_axes: bool = False) -> list[str]:
     """figures/pr_, auc_ and size_<pair>.png from the complete cells; the report.md section showing them."""
     from ..plots.sweep import FIGURES, sweep_figures
 
@@ -167,7 +186,7 @@ def _write_figures(store: Store, done: list[tuple[Cell, Path, dict]]) -> list[st
     folder.mkdir(exist_ok=True)
     for stale in folder.glob(".*.tmp"):  # left by a sweep killed while it wrote a figure
         stale.unlink(missing_ok=True)
-    return sweep_figures(done, lambda name, data: store.write_bytes(f"{FIGURES}/{name}", data))
+    return sweep_figures(done, lambda name, data: store.write_bytes(f"{FIGURES}/{name}", data), full_axes)
 
 
 def _machine(workers: list[int]) -> dict:
@@ -180,37 +199,58 @@ def _machine(workers: list[int]) -> dict:
     } | {"parallel_workers": workers}
 
 
-def terminal_table(summary: pd.DataFrame, title: str):
-    """Methods x pairs with mean ± sd over seeds, as a rich table."""
-    from rich.markup import escape
-    from rich.table import Table
+def terminal_table(summary: pd.DataFrame, title: str, width: int | None = None):
+    """Methods x pairs with mean ± sd over seeds, as a rich table fitted to ``width`` (default: the
+    terminal's): every metric that fits in a fixed order, the best mean per pair marked."""
+    from dataclasses import replace
 
-    table = Table(title=escape(title), title_style="bold")
-    cols = [
-        ("auc_pr", "AUC-PR"),
-        ("auc_pr_multi", "AUC multi"),
-        ("recall_at_1", "R@1"),
-        ("recall_at_100_precision", "R@100%P"),
-        ("per_query_s", "s/query"),
-    ]
-    for head in ("method", "pair", "n"):
-        table.add_column(head, justify="right" if head == "n" else "left", overflow="fold")
+    from ..fitted_table import Column, fitted_table, run_columns
+    from ..terminal import table_width
+
     parallel = bool(summary[summary["metric"] == "per_query_s"]["timing_parallel"].any())
-    for _, head in cols:
-        mark = f" {PARALLEL_MARK}" if head == "s/query" and parallel else ""
-        table.add_column(head + mark, justify="right")
+    names = (
+        Column("method", "method", 100, label=True),
+        Column("pair", "pair", 99, label=True),
+        Column("n", "n", 98),
+    )
     index = {(r["method_label"], r["pair"], r["metric"]): r for _, r in summary.iterrows()}
+    rows = []
     for method in dict.fromkeys(summary["method_label"]):
         for pair in dict.fromkeys(summary["pair"]):
-            if (method, pair, "auc_pr") not in index:
-                continue
-            n = int(index[(method, pair, "auc_pr")]["n"])
-            values = [
-                spread(index[(method, pair, m)], ci=n <= 1) if (method, pair, m) in index else "–"
-                for m, _ in cols
-            ]
-            table.add_row(escape(method), escape(pair), str(n), *map(escape, values))
-    return table
+            if (method, pair, "auc_pr") in index:
+                stats = {m: r for (a, b, m), r in index.items() if (a, b) == (method, pair)}
+                rows.append({"method": method, "pair": pair, "n": int(stats["auc_pr"]["n"]), **stats})
+    pairs = list(dict.fromkeys(summary["pair"]))
+    if len(pairs) == 1:  # one pair: said once, in the title
+        names = names[:1] + names[2:]
+        title = title if pairs[0] in title else f"{title}  ({pairs[0]})"
+    metrics = {m for (_, _, m) in index}
+    columns = [c for c in run_columns([dict.fromkeys(metrics)], names) if c.key in metrics or c in names]
+    if parallel:
+        columns = [
+            replace(c, head=c.head + f" {PARALLEL_MARK}") if c.key.endswith("_s") else c for c in columns
+        ]
+
+    def text(row: dict, key: str) -> str:
+        if key in ("method", "pair", "n"):
+            return str(row[key])
+        stat = row.get(key)
+        if stat is None:
+            return "–"
+        return spread(stat, ci=row["n"] <= 1, brief=True)
+
+    def value(row: dict, key: str):
+        stat = row.get(key)
+        return stat["mean"] if stat is not None and key not in ("method", "pair", "n") else None
+
+    note = (
+        "mean ± sd over seeds (sd with n - 1); report.md adds [min, max]"
+        if any(r["n"] > 1 for r in rows)
+        else ""
+    )
+    return fitted_table(
+        title, columns, rows, width or table_width(), text, value, group=lambda r: r["pair"], note=note
+    )
 
 
 def is_sweep_folder(path: str | Path) -> bool:
@@ -218,17 +258,22 @@ def is_sweep_folder(path: str | Path) -> bool:
     return (Path(path) / "sweep.json").is_file() and (Path(path) / "cells").is_dir()
 
 
-def render_sweep(folder: str | Path, fmt: str) -> str:
-    """``vprbench report SWEEP_DIR``: methods x pairs with mean ± sd, as markdown, CSV or JSON."""
-    folder = Path(folder)
+def read_summary(folder: Path) -> pd.DataFrame:
+    """A sweep folder's summary.csv; a one-line :class:`UserError` where it is missing or unreadable."""
     path = folder / "summary.csv"
     if not path.is_file():
         raise UserError(f"{str(folder)!r} has no summary.csv yet; rerun the sweep to finish it")
     try:
-        summary = pd.read_csv(path)
+        return pd.read_csv(path)
     except (OSError, ValueError) as exc:
         why = " ".join(str(exc).split())[:120]
         raise UserError(f"cannot read {str(path)!r} ({why}); rerun the sweep to rebuild it") from None
+
+
+def render_sweep(folder: str | Path, fmt: str) -> str:
+    """``vprbench report SWEEP_DIR``: methods x pairs with mean ± sd, as markdown, CSV or JSON."""
+    folder = Path(folder)
+    summary = read_summary(folder)
     if fmt == "csv":
         return summary.to_csv(index=False)
     if fmt == "json":
