@@ -242,17 +242,48 @@ def _traverse_folder(record: dict, images_root: str | None) -> str:
     if images_root is None:
         return folder
     inner = os.path.join(images_root, os.path.basename(folder.rstrip("/\\")))
-    first = record["files"][0] if record["files"] else ""
+    first = record["files"][0] if isinstance(record["files"][0], str) else ""
     return inner if os.path.isfile(os.path.join(inner, first)) else images_root
 
 
+def _bad_record(role: str, field: str, why: str) -> UserError:
+    return UserError(
+        f"config.json field traverses.{role}.{field} {why}; inspect reads only image files inside the "
+        "traverse folders recorded at run time (or under --images-root): re-run to rebuild the folder"
+    )
+
+
+def _confined(folder: str, name: object, role: str, i: int) -> str:
+    """``folder/name`` when ``name`` is a relative image path that stays inside ``folder`` once every
+    symbolic link is resolved; else a :class:`UserError` naming the field."""
+    from .traverse import IMAGE_SUFFIXES
+
+    field = f"files[{i}]"
+    if not isinstance(name, str) or not name or "\0" in name:
+        raise _bad_record(role, field, f"is {name!r}, not a file name")
+    parts = name.replace("\\", "/").split("/")
+    if os.path.isabs(name) or name.startswith(("/", "\\")) or ".." in parts:
+        raise _bad_record(role, field, f"is {name!r}, a path that leaves the traverse folder")
+    if os.path.splitext(name)[1].lower() not in IMAGE_SUFFIXES:
+        raise _bad_record(role, field, f"is {name!r}, not an image file name")
+    path = os.path.join(folder, name)
+    if not Path(os.path.realpath(path)).is_relative_to(os.path.realpath(folder)):
+        raise _bad_record(role, field, f"is {name!r}, which a symbolic link leads out of {folder!r}")
+    return path
+
+
 def image_paths(config: dict, role: str, images_root: str | None = None) -> list[str] | None:
-    """The frame files of the run's ``role`` traverse, or None when it has none recorded."""
-    record = (config.get("traverses") or {}).get(role)
+    """The frame files of the run's ``role`` traverse, or None when it has none recorded; every one
+    checked to lie inside its traverse folder (see :func:`_confined`)."""
+    record = (config.get("traverses") or {}).get(role) if isinstance(config.get("traverses"), dict) else None
     if not isinstance(record, dict) or not record.get("files") or not record.get("folder"):
         return None
+    if not isinstance(record["folder"], str) or not os.path.isabs(record["folder"]):
+        raise _bad_record(role, "folder", f"is {record['folder']!r}, not an absolute folder path")
+    if not isinstance(record["files"], list):
+        raise _bad_record(role, "files", f"is a {type(record['files']).__name__}, not a list of file names")
     folder = _traverse_folder(record, images_root)
-    return [os.path.join(folder, f) for f in record["files"]]
+    return [_confined(folder, f, role, i) for i, f in enumerate(record["files"])]
 
 
 def no_images_reason(config: dict, role: str) -> str:
@@ -287,6 +318,8 @@ def check_images(config: dict, picks: list[Pick], images_root: str | None = None
         if paths is None:
             continue
         for i in indices:
+            if i >= len(paths):
+                raise _bad_record(role, "files", f"lists {len(paths)} frames, but the run has frame {i}")
             if not os.path.isfile(paths[i]):
                 record = config["traverses"][role]
                 where = f"under --images-root {images_root!r}" if images_root else f"in {record['folder']!r}"

@@ -90,11 +90,13 @@ def inspect_run(
 
     When a frame to show is missing, inspect_scores.png is still written and a :class:`UserError`
     names the missing file (the strips and inspect.md are not written)."""
-    from .inspect import load_run, load_thumbnails, no_images_reason, select
+    from .inspect import image_paths, load_run, load_thumbnails, no_images_reason, select
     from .inspect_plots import scores_png, strip_png
     from .output_checks import check_not_input
 
     run = load_run(run_dir)
+    for role in ("query", "reference"):  # recorded frame paths checked before anything is written
+        image_paths(run.config, role, images_root)
     out = Path(output) if output is not None else run.folder
     inputs = [
         (f"(folder of {role} images)", rec["folder"])
