@@ -63,6 +63,30 @@ def check_targets(out: Path, force: bool) -> None:
             )
 
 
+def check_inspect_output(out: Path, inputs: list) -> None:
+    """An ``--output`` other than the run folder follows the rules of every output folder
+    (:func:`~vprbench.output_checks.check_location`): it is not, or inside, another result or an
+    input, and holds nothing but files an earlier inspect wrote."""
+    from .output_checks import _is_hidden_temp, check_location
+    from .result_marker import is_result, is_sweep_folder
+
+    check_location(out, inputs, "--output")
+    if is_result(out) or is_sweep_folder(out):
+        raise UserError(
+            f"--output {str(out)!r} is another vprbench result folder; results are never changed "
+            "after they are written: give a new folder for the pictures"
+        )
+    if out.is_dir():
+        foreign = sorted(
+            e.name for e in os.scandir(out) if e.name not in FILES.values() and not _is_hidden_temp(e.name)
+        )
+        if foreign:
+            raise UserError(
+                f"--output {str(out)!r} holds {len(foreign)} file(s) vprbench did not write "
+                f"({', '.join(foreign[:3])}); give a new or empty folder for the pictures"
+            )
+
+
 def write_bytes(path: Path, data: bytes, force: bool) -> None:
     """Write ``data`` atomically (over an earlier inspect file only with ``force``), into a finished
     run folder too: inspect adds pictures there and changes no result."""
@@ -105,6 +129,8 @@ def inspect_run(
     ]
     check_not_input(out, inputs, "--output")
     check_targets(out, force)
+    if os.path.realpath(out) != os.path.realpath(run.folder):
+        check_inspect_output(out, inputs)
     selection = select(run, n)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -238,5 +264,7 @@ def inspect_any(
     outs = [sub if output is None else Path(output) / sub.name for sub in subs]
     for out in outs:  # every target before any is written
         check_targets(out, force)
+        if output is not None:
+            check_inspect_output(out, [])
     cache: dict = {}
     return [inspect_run(sub, out, n, force, images_root, cache) for sub, out in zip(subs, outs)]

@@ -11,7 +11,7 @@ from typing import Iterable
 
 from .errors import UserError
 from .output_consts import MARKER, MAX_NAME_BYTES, SIMILARITY_LIMIT, InputPath
-from .result_marker import is_result, read_marker
+from .result_marker import SWEEP_NAMES, is_result, is_sweep_folder, read_marker
 from .safe_io import _real, _why, remove_stale
 
 # ---- paths and inputs ------------------------------------------------------------------------------
@@ -121,9 +121,9 @@ def _size(n: int) -> str:
 
 
 def _enclosing_result(path: Path) -> Path | None:
-    """The nearest existing ancestor of ``path`` that is a vprbench result folder, if any."""
+    """The nearest existing ancestor of ``path`` that is a vprbench result or sweep folder, if any."""
     for parent in _real(path).parents:
-        if os.path.isdir(parent) and read_marker(parent) is not None:
+        if os.path.isdir(parent) and (read_marker(parent) is not None or is_sweep_folder(parent)):
             return parent
     return None
 
@@ -142,6 +142,29 @@ def check_output(
     """
     raw = os.fspath(path)
     path = Path(raw)
+    check_location(path, inputs, what)
+    if not _is_empty(path, raw, what):
+        if not is_result(path):
+            what_it_is = "a sweep folder" if is_sweep_folder(path) else f"no {MARKER} marker"
+            raise UserError(
+                f"{what} {raw!r} holds files that vprbench did not write here ({what_it_is}); "
+                "vprbench never replaces such a folder, even with --force: choose another --output"
+            )
+        if not force:
+            raise UserError(
+                f"output folder {raw!r} already holds results; choose another --output "
+                "or pass --force to replace them"
+            )
+    remove_stale(path)
+
+
+def check_location(path: str | os.PathLike, inputs: Iterable[InputPath] = (), what: str = "--output") -> None:
+    """The rules every output folder of every command obeys (``run``, ``compare``, ``sweep``,
+    ``compare --seeds``, ``inspect --output``): a usable name that is not the current folder nor a
+    symbolic link; not, inside or around an input; not inside another result or sweep folder; not a
+    file; a parent that can be written."""
+    raw = os.fspath(path)
+    path = Path(raw)
     _check_name(path, raw, what, "folder")
     if os.path.islink(path):
         raise UserError(f"{what} {raw!r} is a symbolic link; give the folder itself or a new path")
@@ -152,29 +175,68 @@ def check_output(
             f"{what} {raw!r} lies inside the vprbench result folder {str(outer)!r}; results "
             "are never changed after they are written: choose a path outside it"
         )
-    if os.path.lexists(path):
-        if not path.is_dir():
-            raise UserError(f"{what} {raw!r} is a file; give a folder path for the results")
-        try:
-            empty = not any(os.scandir(path))
-        except OSError as exc:
-            raise UserError(f"{what} {raw!r} cannot be read ({_why(exc)}); choose another --output") from None
-        if not empty:
-            if not is_result(path):
-                raise UserError(
-                    f"{what} {raw!r} holds files that vprbench did not write (it has no {MARKER} marker); "
-                    "vprbench never replaces such a folder, even with --force: choose another --output"
-                )
-            if not force:
-                raise UserError(
-                    f"output folder {raw!r} already holds results; choose another --output "
-                    "or pass --force to replace them"
-                )
+    if os.path.lexists(path) and not path.is_dir():
+        raise UserError(f"{what} {raw!r} is a file; give a folder path for the results")
     check_parent_writable(path, what)
-    remove_stale(path)
+
+
+def _is_empty(path: Path, raw: str, what: str) -> bool:
+    """Whether the folder ``path`` is new or empty (one line when it cannot be read)."""
+    if not os.path.lexists(path):
+        return True
+    try:
+        return not any(os.scandir(path))
+    except OSError as exc:
+        raise UserError(f"{what} {raw!r} cannot be read ({_why(exc)}); choose another --output") from None
+
+
+def _is_hidden_temp(name: str) -> bool:
+    return name.startswith(".") and (".tmp-" in name or ".old-" in name or name.endswith(".tmp"))
+
+
+def check_sweep_output(
+    path: str | os.PathLike, inputs: Iterable[InputPath] = (), what: str = "--output"
+) -> None:
+    """:func:`check_location`, and the folder is new, empty, or a sweep folder vprbench wrote
+    (resumed) holding nothing else; never a run or compare result, nor a folder with other files."""
+    raw = os.fspath(path)
+    path = Path(raw)
+    check_location(path, inputs, what)
+    if _is_empty(path, raw, what):
+        return
+    if is_result(path):
+        raise UserError(
+            f"{what} {raw!r} is a vprbench {read_marker(path)['kind']} folder, not a sweep folder; "
+            "it is never replaced by a sweep: choose another --output"
+        )
+    if not is_sweep_folder(path) and not _sweep_started(path):
+        raise UserError(
+            f"{what} {raw!r} holds files that vprbench did not write and is not a sweep folder (no "
+            "sweep.json of a vprbench sweep); a sweep never writes into it: choose an empty or new --output"
+        )
+    foreign = sorted(
+        e.name for e in os.scandir(path) if e.name not in SWEEP_NAMES and not _is_hidden_temp(e.name)
+    )
+    if foreign:
+        raise UserError(
+            f"{what} {raw!r} is a sweep folder but also holds {len(foreign)} file(s) vprbench did not "
+            f"write ({', '.join(foreign[:3])}); move them out, then run again to resume"
+        )
 
 
 def result_id(path: str | os.PathLike) -> str | None:
     """The id in the marker of the result at ``path`` (None: no result there)."""
     marker = read_marker(path) if is_result(path) else None
     return None if marker is None else str(marker.get("id", marker.get("created")))
+
+
+def _sweep_started(path: Path) -> bool:
+    """A sweep killed before its plan was written: only ``.lock`` and a ``cells/`` folder holding
+    nothing but hidden temporary folders (real folders, no symbolic links)."""
+    names = {e.name for e in os.scandir(path) if not _is_hidden_temp(e.name)}
+    cells = path / "cells"
+    if not names <= {".lock", "cells"} or os.path.islink(cells):
+        return False
+    if not cells.is_dir():
+        return "cells" not in names
+    return all(_is_hidden_temp(e.name) and not e.is_symlink() for e in os.scandir(cells))

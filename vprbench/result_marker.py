@@ -38,6 +38,45 @@ def read_marker(folder: str | os.PathLike) -> dict | None:
     return None
 
 
+#: every name a sweep folder holds (hidden temporary names aside); see vprbench.sweep.store
+SWEEP_NAMES = frozenset(
+    {
+        "sweep.json",
+        "cells",
+        "figures",
+        "results.parquet",
+        "results.csv",
+        "failed.csv",
+        "summary.csv",
+        "report.md",
+        "report.json",
+        ".lock",
+    }
+)
+
+
+def is_sweep_folder(folder: str | os.PathLike) -> bool:
+    """Whether ``folder`` is a sweep folder vprbench wrote: a real folder (no symbolic link) whose
+    ``sweep.json`` is a regular file holding the plan vprbench writes (version, spec, cells)."""
+    path = Path(folder) / "sweep.json"
+    try:
+        if os.path.islink(folder) or not os.path.isdir(folder):
+            return False
+        st = os.lstat(path)
+        if not stat.S_ISREG(st.st_mode) or st.st_size > 256 * 2**20:
+            return False
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return False
+    return (
+        isinstance(data, dict)
+        and isinstance(data.get("vprbench"), str)
+        and isinstance(data.get("schema_version"), int)
+        and isinstance(data.get("spec"), dict)
+        and isinstance(data.get("cells"), list)
+    )
+
+
 def is_result(folder: str | os.PathLike) -> bool:
     """Whether ``folder`` is a complete result folder written by vprbench."""
     return os.path.isdir(folder) and not os.path.islink(folder) and read_marker(folder) is not None

@@ -129,6 +129,22 @@ def quick_sizes(spec: Spec) -> dict[str, tuple[int, int]]:
     return out
 
 
+def sweep_inputs(spec: Spec, resolved: bool = False) -> list[tuple[str, str]]:
+    """Every input of the sweep a folder must keep away from: the spec file, each pair's paths as
+    the spec gives them and (``resolved``: the pairs are built) their image folders, ground-truth
+    files and method options that name files."""
+    from ..cli_prepare import _arg_inputs, _pair_inputs
+    from .worker import resolved_pair
+
+    out = [("spec file", spec.source)] if spec.source else []
+    for pair in spec.pairs:
+        out += _arg_inputs(pair.root, pair.reference, pair.query, pair.ground_truth)
+        if resolved:
+            configs = {m.label: m.config for m in spec.methods}
+            out += _pair_inputs(resolved_pair(pair.resolve_args()), configs)
+    return out
+
+
 def resolve_sizes(spec: Spec) -> dict[str, tuple[int, int]]:
     """(n_ref, n_query) of every pair, resolving it here (also checks the pairs up front)."""
     from .worker import resolved_pair
@@ -237,7 +253,10 @@ def run_sweep(
         raise UserError("give --workers N or --scheduler ADDRESS, not both")
     if opts.workers is not None and opts.workers < 1:
         raise UserError(f"--workers must be at least 1, got {opts.workers}")
+    from ..output_checks import check_sweep_output
+
     start = time.perf_counter()
+    check_sweep_output(out, sweep_inputs(spec))  # before any pair is built
     cells = spec.cells()
     local_workers = opts.workers or 1
     if opts.scheduler is None:  # refuse what cannot fit before building anything big
@@ -250,7 +269,7 @@ def run_sweep(
         check_memory(cells, sizes, local_workers, mem_available(), "this machine")
     outcome = SweepOutcome(cells=cells)
     store = Store(out)
-    outcome.stale_removed = store.open()
+    outcome.stale_removed = store.open(sweep_inputs(spec, resolved=True))
     try:
         markers = store.markers()
         todo = []

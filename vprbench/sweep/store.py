@@ -29,7 +29,7 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Iterable, Iterator
 
 from ..errors import UserError
 from .spec import Cell
@@ -72,20 +72,13 @@ class Store:
 
     # ---- opening ------------------------------------------------------------------------------
 
-    def open(self) -> list[str]:
-        """Create the folder, take the lock and remove stale temporary folders (returned)."""
-        if self.root.exists() and not self.root.is_dir():
-            raise UserError(f"output {str(self.root)!r} is a file; give a folder for the sweep")
-        if (
-            self.root.is_dir()
-            and any(self.root.iterdir())
-            and not (self.root / "sweep.json").is_file()
-            and not self.cells_dir.is_dir()
-        ):
-            raise UserError(
-                f"output folder {str(self.root)!r} holds other files and is not a sweep "
-                "folder; choose an empty or new --output"
-            )
+    def open(self, inputs: Iterable[Any] = ()) -> list[str]:
+        """Check the folder by the output rules of every command (new, empty or a sweep folder
+        vprbench wrote; away from ``inputs``), create it, take the lock and remove stale temporary
+        folders (returned)."""
+        from ..output_checks import check_sweep_output
+
+        check_sweep_output(self.root, inputs)
         self.cells_dir.mkdir(parents=True, exist_ok=True)
         self._lock_fh = open(self.root / ".lock", "a+")
         try:
