@@ -49,12 +49,17 @@ def run_folder(tmp_path: Path, capsys) -> Path:
     return out
 
 
-@pytest.fixture
-def sweep_folder(tmp_path: Path, capsys) -> Path:
+def make_sweep(tmp_path: Path, capsys) -> Path:
+    """A finished one-cell sweep folder."""
     out = tmp_path / "a-sweep"
     code, _, err = run_cli(capsys, "sweep", str(write_spec(tmp_path, SYNTH)), "--output", str(out))
     assert code == 0, err
     return out
+
+
+@pytest.fixture
+def sweep_folder(tmp_path: Path, capsys) -> Path:
+    return make_sweep(tmp_path, capsys)
 
 
 def test_sweep_output_inside_or_around_an_input_is_refused(tmp_path: Path, capsys, images) -> None:

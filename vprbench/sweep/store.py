@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any, Iterable, Iterator
 
 from ..errors import UserError
+from .nofollow import open_dir, open_lock, read_at, refuse_links, write_at
 from .spec import Cell
 
 MARKER = "cell.json"
@@ -63,47 +64,70 @@ def _atomic_write_bytes(path: Path, data: bytes) -> None:
 
 
 class Store:
-    """A sweep folder: which cells are done or failed, writing cells, and the lock."""
+    """A sweep folder: which cells are done or failed, writing cells, and the lock. Files are opened
+    relative to the folder's descriptor without following links (:mod:`vprbench.sweep.nofollow`)."""
 
     def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
         self.cells_dir = self.root / CELLS
-        self._lock_fh = None
+        self._lock_fd: int | None = None
+        self._fd: int | None = None
 
     # ---- opening ------------------------------------------------------------------------------
 
     def open(self, inputs: Iterable[Any] = ()) -> list[str]:
         """Check the folder by the output rules of every command (new, empty or a sweep folder
-        vprbench wrote; away from ``inputs``), create it, take the lock and remove stale temporary
-        folders (returned)."""
+        vprbench wrote; away from ``inputs``; no symbolic link in it), create it, take the lock and
+        remove stale temporary folders (returned)."""
         from ..output_checks import check_sweep_output
 
         check_sweep_output(self.root, inputs)
-        self.cells_dir.mkdir(parents=True, exist_ok=True)
-        self._lock_fh = open(self.root / ".lock", "a+")
+        refuse_links(self.root)
         try:
-            fcntl.flock(self._lock_fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            self.root.mkdir(parents=True, exist_ok=True)
+            self._fd = open_dir(self.root)
+            if not os.path.lexists(self.cells_dir):
+                os.mkdir(CELLS, dir_fd=self._fd)
+            lock = open_lock(self._fd)
+        except OSError as exc:
+            self._close_fd()
+            raise UserError(
+                f"cannot open the sweep folder {str(self.root)!r} ({exc.strerror or exc}); a link "
+                "planted in it is never followed: remove it or choose another --output"
+            ) from None
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
-            self._lock_fh.close()
-            self._lock_fh = None
+            os.close(lock)
+            self._close_fd()
             raise UserError(
                 f"another sweep is writing to {str(self.root)!r}; wait for it to finish "
                 "or choose another --output"
             ) from None
+        self._lock_fd = lock
         stale = []
-        for path in list(self.cells_dir.iterdir()) + list(self.root.iterdir()):
-            if path.name.startswith(".") and (
-                ".tmp-" in path.name or ".old-" in path.name or path.name.endswith(".tmp")
-            ):
-                shutil.rmtree(path, ignore_errors=True) if path.is_dir() else path.unlink(missing_ok=True)
-                stale.append(path.name)
+        for folder in (self.cells_dir, self.root):
+            for entry in list(os.scandir(folder)):
+                name = entry.name
+                if name.startswith(".") and (".tmp-" in name or ".old-" in name or name.endswith(".tmp")):
+                    if entry.is_dir(follow_symlinks=False):
+                        shutil.rmtree(entry.path, ignore_errors=True)
+                    else:
+                        Path(entry.path).unlink(missing_ok=True)
+                    stale.append(name)
         return stale
 
+    def _close_fd(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
     def close(self) -> None:
-        if self._lock_fh is not None:
-            fcntl.flock(self._lock_fh, fcntl.LOCK_UN)
-            self._lock_fh.close()
-            self._lock_fh = None
+        if self._lock_fd is not None:
+            fcntl.flock(self._lock_fd, fcntl.LOCK_UN)
+            os.close(self._lock_fd)
+            self._lock_fd = None
+        self._close_fd()
 
     def __enter__(self) -> "Store":
         self.open()
@@ -115,16 +139,32 @@ class Store:
     # ---- reading ------------------------------------------------------------------------------
 
     def markers(self) -> dict[str, tuple[Path, dict]]:
-        """key -> (folder, marker) of every cell folder with a readable marker."""
-        out = {}
+        """key -> (folder, marker) of every cell folder with a readable marker (a symbolic link
+        anywhere in the folder's layout is refused in one line)."""
+        out: dict[str, tuple[Path, dict]] = {}
         if not self.cells_dir.is_dir():
             return out
-        for folder in sorted(self.cells_dir.iterdir()):
-            if folder.name.startswith(".") or not folder.is_dir():
-                continue
-            marker = read_marker(folder)
-            if marker is not None and marker.get("key") == folder.name.rsplit("-", 1)[-1]:
-                out[marker["key"]] = (folder, marker)
+        refuse_links(self.root)
+        try:
+            cells_fd = open_dir(self.cells_dir)
+        except OSError:
+            return out
+        try:
+            for name in sorted(os.listdir(cells_fd)):
+                if name.startswith("."):
+                    continue
+                try:
+                    fd = open_dir(name, dir_fd=cells_fd)
+                except OSError:  # not a folder, or a link
+                    continue
+                try:
+                    marker = _parse_marker(read_at(fd, MARKER))
+                finally:
+                    os.close(fd)
+                if marker is not None and marker.get("key") == name.rsplit("-", 1)[-1]:
+                    out[marker["key"]] = (self.cells_dir / name, marker)
+        finally:
+            os.close(cells_fd)
         return out
 
     # ---- writing ------------------------------------------------------------------------------
@@ -171,17 +211,31 @@ class Store:
             raise
 
     def write_text(self, name: str, text: str) -> None:
-        _atomic_write_text(self.root / name, text)
+        self.write_bytes(name, text.encode("utf-8"))
 
     def write_bytes(self, name: str, data: bytes) -> None:
-        _atomic_write_bytes(self.root / name, data)
+        """Write ``name`` (or ``SUB/name``) of the sweep folder, relative to its descriptor."""
+        if self._fd is None:
+            raise RuntimeError("the sweep folder is not open")
+        sub, _, base = name.rpartition("/")
+        if not sub:
+            write_at(self._fd, base, data)
+            return
+        if not os.path.lexists(self.root / sub):
+            os.mkdir(sub, dir_fd=self._fd)
+        fd = open_dir(sub, dir_fd=self._fd)
+        try:
+            write_at(fd, base, data)
+        finally:
+            os.close(fd)
 
 
-def read_marker(folder: Path) -> dict | None:
+def _parse_marker(data: bytes | None) -> dict | None:
     try:
-        return json.loads((folder / MARKER).read_text())
-    except (OSError, ValueError):
+        marker = json.loads(data) if data is not None else None
+    except (ValueError, RecursionError):
         return None
+    return marker if isinstance(marker, dict) and isinstance(marker.get("key"), str) else None
 
 
 def marker_for(cell: Cell, outcome: dict) -> dict:
