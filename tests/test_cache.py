@@ -34,9 +34,7 @@ def test_round_trip_and_damage_of_every_kind_is_rebuilt(cache_folder):
     good = path.read_bytes()
     damaged = {
         "flipped byte": good[:-7] + bytes([good[-7] ^ 1]) + good[-6:],
-        "empty": b"",
         "truncated": good[: len(good) // 2],
-        "foreign file": b"\x93NUMPY" + good[6:],
         "flipped digest": good[:10] + bytes([good[10] ^ 1]) + good[11:],
     }
     for what, data in damaged.items():
@@ -44,6 +42,13 @@ def test_round_trip_and_damage_of_every_kind_is_rebuilt(cache_folder):
         with pytest.warns(UserWarning, match="damaged"):
             assert cache.read_entry(entry("a"), 5) is None, what
         assert not path.exists(), f"{what}: the damaged entry is removed"
+    # files without the magic are not entries: never used, never removed, never replaced
+    for what, data in {"empty": b"", "foreign file": b"\x93NUMPY" + good[6:]}.items():
+        path.write_bytes(data)
+        with pytest.warns(UserWarning, match="not a vprbench cache entry"):
+            assert cache.read_entry(entry("a"), 5) is None, what
+        cache.write_entry(entry("a"), array)
+        assert path.read_bytes() == data, f"{what}: a foreign file is kept"
 
 
 def test_a_full_disk_leaves_no_temporary_file(cache_folder, monkeypatch):
@@ -69,9 +74,10 @@ def test_size_cap_removes_the_least_recently_used(cache_folder, monkeypatch):
 def test_clear_removes_only_the_cache_files_and_cli(cache_folder):
     cache.write_entry(entry("f"), np.ones((2, 2, 2), np.uint8))
     (cache_folder / "notes.txt").write_text("mine")
+    from vprbench.algorithms.command import save_entry
+
     command = cache_folder / "external-command" / entry("1")
-    command.mkdir(parents=True)
-    (command / "descriptors.npy").write_bytes(b"x" * 10)
+    save_entry(command, np.zeros((3, 4), np.float32), {"seconds": 0.5})
     runner = CliRunner()
     info = runner.invoke(cli, ["cache", "info"])
     assert info.exit_code == 0 and "1 entries" in info.output and str(cache_folder) in info.output
@@ -93,3 +99,81 @@ def test_a_damaged_entry_does_not_change_a_result(cache_folder, tmp_path):
     assert second.exit_code == 0, second.output
     assert "damaged" in second.output
     assert (tmp_path / "a" / "matches.csv").read_text() == (tmp_path / "b" / "matches.csv").read_text()
+
+
+def test_only_the_caches_own_files_are_touched_whatever_their_names(cache_folder, monkeypatch):
+    """Foreign files named like entries, temporary files or command entries, links and older
+    plain-.npy entries survive ``cache clear`` and the size cap, which say how many they left."""
+    from vprbench.algorithms.command import save_entry
+
+    cache.write_entry(entry("a"), np.ones((4, 8, 8), np.uint8))
+    outside = cache_folder.parent / "outside.bin"
+    outside.write_bytes(cache.MAGIC + b"\0" * 100)
+    foreign = {
+        f"{entry('b')}.vpc": b"my own notes",
+        f"{entry('c')}.npy": b"\x93NUMPY\x01\x00v\x00{'descr': '|u1', 'fortran_order': False, "
+        b"'shape': (1,), }",
+        "tmp-mine.tmp": b"precious",
+        "holiday.jpg": b"\xff\xd8 a picture",
+    }
+    for name, data in foreign.items():
+        (cache_folder / name).write_bytes(data)
+    os.utime(cache_folder / "tmp-mine.tmp", (time.time() - 7200, time.time() - 7200))
+    os.symlink(outside, cache_folder / f"{entry('d')}.vpc")
+    theirs = cache_folder / "external-command" / entry("2")
+    theirs.mkdir(parents=True)
+    (theirs / "descriptors.npy").write_bytes(b"x" * 10)
+    save_entry(cache_folder / "external-command" / entry("3"), np.zeros((2, 2), np.float32), {"seconds": 1})
+    assert len(cache.entries()) == 1 and len(cache.foreign_files()) == 6
+    with pytest.warns(UserWarning, match="6 file"):
+        cache.enforce_cap(limit=1)
+    assert cache.entries() == []
+    cache.write_entry(entry("a"), np.ones((4, 8, 8), np.uint8))
+    result = CliRunner().invoke(cli, ["cache", "clear"])
+    assert result.exit_code == 0 and "left 6 file(s) vprbench did not write" in result.output
+    for name, data in foreign.items():
+        assert (cache_folder / name).read_bytes() == data, name
+    assert (
+        outside.read_bytes() == cache.MAGIC + b"\0" * 100
+        and (cache_folder / f"{entry('d')}.vpc").is_symlink()
+    )
+    assert (theirs / "descriptors.npy").exists() and not (
+        cache_folder / "external-command" / entry("3")
+    ).exists()
+    info = CliRunner().invoke(cli, ["cache", "info"])
+    assert "left alone: 6 file(s)" in info.output
+
+
+@pytest.mark.parametrize("value", ["lots", "-1", "nan", "inf", "1e400", "4 GB"])
+def test_cache_size_setting_that_is_not_a_size_is_one_line(cache_folder, monkeypatch, capsys, value):
+    from test_cli import assert_user_error, run_cli
+
+    monkeypatch.setenv("VPRBENCH_CACHE_MAX_MB", value)
+    code, _, err = run_cli(capsys, "cache", "info")
+    assert_user_error(code, err, "VPRBENCH_CACHE_MAX_MB", repr(value), "fix or unset it")
+    code, _, err = run_cli(
+        capsys, "run", "--dataset", "synthetic", "--set", "n=8", "--output", str(cache_folder.parent / "r")
+    )
+    assert_user_error(code, err, "VPRBENCH_CACHE_MAX_MB")
+    assert not (cache_folder.parent / "r").exists()
+
+
+@pytest.mark.parametrize(
+    "name, value, needle",
+    [
+        ("VPRBENCH_CACHE", "", "is empty"),
+        ("VPRBENCH_CACHE", __file__, "not a folder"),
+        ("VPRBENCH_DATA", __file__, "not a folder"),
+        ("VPRBENCH_DEBUG", "maybe", "not a switch"),
+    ],
+)
+def test_other_settings_are_validated_and_typos_named(monkeypatch, capsys, name, value, needle):
+    from test_cli import assert_user_error, run_cli
+
+    monkeypatch.setenv(name, value)
+    code, _, err = run_cli(capsys, "list")
+    assert_user_error(code, err, name, needle)
+    monkeypatch.undo()
+    monkeypatch.setenv("VPRBENCH_CACHE_MAXMB", "10")
+    code, _, err = run_cli(capsys, "list")
+    assert code == 0 and "did you mean VPRBENCH_CACHE_MAX_MB" in err

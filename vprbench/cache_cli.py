@@ -33,6 +33,10 @@ def cache_info_cmd(as_json: bool) -> None:
         f"  external-command outputs: {info['external_command_entries']} entries, "
         f"{_mib(info['external_command_bytes'])}"
     )
+    if info["foreign_files"]:
+        click.echo(f"  not written by vprbench, left alone: {len(info['foreign_files'])} file(s)")
+        for path in info["foreign_files"][:20]:
+            click.echo(f"    {path}")
 
 
 @cache_cmd.command("clear")
@@ -40,5 +44,10 @@ def cache_clear_cmd() -> None:
     """Remove every cache entry (only the cache's own files; other files in the folder stay)."""
     from .cache import cache_dir, clear_cache
 
-    freed = clear_cache()
-    click.echo(f"cleared {cache_dir()}: {_mib(freed)} freed")
+    freed, foreign = clear_cache()
+    left = (
+        f"; left {foreign} file(s) vprbench did not write (`vprbench cache info` lists them)"
+        if foreign
+        else ""
+    )
+    click.echo(f"cleared {cache_dir()}: {_mib(freed)} freed{left}")

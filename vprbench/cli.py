@@ -22,6 +22,12 @@ from .terminal import make_console, metrics_row, metrics_table, progress_factory
 @click.version_option(package_name="vprbench")
 def cli() -> None:
     """Benchmark visual place recognition methods on reference-query traverse pairs."""
+    from .environment import check_environment
+
+    try:
+        check_environment()  # every VPRBENCH_* setting, like an option, before any command starts
+    except UserError as exc:
+        raise click.ClickException(str(exc)) from None
 
 
 @cli.command("run")
