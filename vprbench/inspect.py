@@ -18,7 +18,6 @@ when present), picks the queries to show and loads their thumbnails; the drawing
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
 from dataclasses import dataclass, field
@@ -125,12 +124,14 @@ def load_run(folder: str | os.PathLike) -> RunData:
     for name in ("config.json", "matches.csv", NAME):
         if not (folder / name).is_file():
             raise _not_a_run(folder, f"{name} is missing; runs of older vprbench versions lack it: re-run")
-    try:
-        config = json.loads((folder / "config.json").read_text(encoding="utf-8"))
-        metrics_path = folder / "metrics.json"
-        metrics = json.loads(metrics_path.read_text(encoding="utf-8")) if metrics_path.is_file() else {}
-    except (OSError, ValueError) as exc:
-        raise UserError(f"cannot read the JSON files of {str(folder)!r} ({exc}); re-run") from None
+    from .report import read_json_object
+    from .result_schema import check_metrics
+
+    config = read_json_object(folder / "config.json")
+    metrics_path = folder / "metrics.json"
+    metrics = check_metrics(read_json_object(metrics_path), metrics_path) if metrics_path.is_file() else {}
+    if not isinstance(config.get("traverses", {}), (dict, type(None))):
+        raise UserError(f"{str(folder / 'config.json')!r}: field 'traverses' is not an object; re-run")
     best, conf, correct = _read_matches(folder / "matches.csv")
     truth = read_truth(folder / NAME)
     if truth.n_query != best.size or (best >= truth.n_ref).any():

@@ -117,7 +117,9 @@ def read_run(folder: str | Path, origin: dict | None = None) -> dict:
         raise UserError(
             f"{str(folder)!r} is not a run folder: it has no metrics.json (make one with vprbench run)"
         )
-    metrics = read_json_object(path)
+    from .result_schema import check_metrics
+
+    metrics = check_metrics(read_json_object(path), path)
     for key in ("timing", "model"):
         if not isinstance(metrics.get(key, {}), dict):
             raise UserError(

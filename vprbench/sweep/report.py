@@ -222,8 +222,10 @@ def render_sweep(folder: str | Path, fmt: str) -> str:
     path = folder / "summary.csv"
     if not path.is_file():
         raise UserError(f"{str(folder)!r} has no summary.csv yet; rerun the sweep to finish it")
+    from ..result_schema import check_summary
+
     try:
-        summary = pd.read_csv(path)
+        summary = check_summary(pd.read_csv(path), path)
     except (OSError, ValueError) as exc:
         why = " ".join(str(exc).split())[:120]
         raise UserError(f"cannot read {str(path)!r} ({why}); rerun the sweep to rebuild it") from None
@@ -233,7 +235,13 @@ def render_sweep(folder: str | Path, fmt: str) -> str:
         return json.dumps(json.loads(summary.to_json(orient="records")), indent=2) + "\n"
     if fmt == "markdown":
         failed_csv = folder / "failed.csv"
-        failed = pd.read_csv(failed_csv).to_dict("records") if failed_csv.is_file() else []
+        try:
+            failed = pd.read_csv(failed_csv).to_dict("records") if failed_csv.is_file() else []
+        except (OSError, ValueError) as exc:
+            why = " ".join(str(exc).split())[:120]
+            raise UserError(
+                f"cannot read {str(failed_csv)!r} ({why}); rerun the sweep to rebuild it"
+            ) from None
         from ..report import read_json_object
 
         plan = read_json_object(folder / "sweep.json")

@@ -158,7 +158,7 @@ class Store:
                 except OSError:  # not a folder, or a link
                     continue
                 try:
-                    marker = _parse_marker(read_at(fd, MARKER))
+                    marker = _parse_marker(read_at(fd, MARKER), self.cells_dir / name / MARKER)
                 finally:
                     os.close(fd)
                 if marker is not None and marker.get("key") == name.rsplit("-", 1)[-1]:
@@ -230,12 +230,18 @@ class Store:
             os.close(fd)
 
 
-def _parse_marker(data: bytes | None) -> dict | None:
-    try:
-        marker = json.loads(data) if data is not None else None
-    except (ValueError, RecursionError):
+def _parse_marker(data: bytes | None, path: Path) -> dict | None:
+    """A cell's marker, schema-checked (a damaged one is one line naming the file and field); None
+    when the folder has none."""
+    from ..result_schema import check_cell_marker, damaged
+
+    if data is None:
         return None
-    return marker if isinstance(marker, dict) and isinstance(marker.get("key"), str) else None
+    try:
+        marker = json.loads(data)
+    except (ValueError, RecursionError):
+        raise damaged(path, "(the whole file)", data[:20], "the JSON object vprbench writes") from None
+    return check_cell_marker(marker, path)
 
 
 def marker_for(cell: Cell, outcome: dict) -> dict:

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..errors import UserError
 from ..evaluate import METRIC_KEYS
 from .spec import Cell
 
@@ -47,7 +48,10 @@ RESULT_COLUMNS = (
 
 def cell_rows(cell: Cell, folder: Path, marker: dict) -> list[dict[str, Any]]:
     """The tidy rows of one complete cell, from its metrics.json."""
-    metrics = json.loads((folder / "metrics.json").read_text())
+    from ..report import read_json_object
+    from ..result_schema import check_metrics
+
+    metrics = check_metrics(read_json_object(folder / "metrics.json"), folder / "metrics.json")
     timing, model = metrics.get("timing", {}), metrics.get("model", {})
     workers = int((marker.get("parallel") or {}).get("workers", 1))
     base = {
@@ -140,7 +144,13 @@ def summary_table(results: pd.DataFrame, boot: dict | None = None) -> pd.DataFra
 
 def read_queries(folder: Path, marker: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Per query from matches.csv and the marker: correct, confidence, counted, in the PR curve."""
-    table = pd.read_csv(folder / "matches.csv")
+    from ..result_schema import check_matches
+
+    path = folder / "matches.csv"
+    try:
+        table = check_matches(pd.read_csv(path), path)
+    except (OSError, ValueError) as exc:
+        raise UserError(f"cannot read {str(path)!r} ({' '.join(str(exc).split())[:80]}); re-run") from None
     correct = table["correct"].to_numpy().astype(bool)
     conf = pd.to_numeric(table["score"], errors="coerce").to_numpy(dtype=np.float64)
     conf = np.where((table["ref_index"].to_numpy() >= 0) & ~np.isnan(conf), conf, -np.inf)
