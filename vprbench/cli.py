@@ -109,7 +109,7 @@ def compare_cmd(method_names, robustness, repeats, warmup, recall_at, no_cache, 
 
         names = method_set(names)
         seeds = robustness_seeds(**sweep)  # --seeds runs here, one after the other
-    elif any(v is not None for v in sweep.values()):
+    elif any(v is not None for k, v in sweep.items() if k not in ("scheduler_timeout", "oversubscribe")):
         from .sweep_cli import compare_sweep
 
         return compare_sweep(

@@ -15,7 +15,20 @@ from .errors import UserError
 
 
 def parallel_options(func: Callable) -> Callable:
-    """``--workers`` and ``--scheduler``, shared by ``sweep`` and ``compare``."""
+    """``--workers``, ``--scheduler`` and their limits, shared by ``sweep`` and ``compare``."""
+    func = click.option(
+        "--oversubscribe",
+        is_flag=True,
+        default=None,
+        help="Allow --workers above this machine's cores (each worker then shares a core).",
+    )(func)
+    func = click.option(
+        "--scheduler-timeout",
+        type=click.FloatRange(min=0.1, max=3600),
+        metavar="SECONDS",
+        help="How long to wait for the --scheduler to answer and to have a worker, and for a "
+        "worker to come back when none is left (default 10).",
+    )(func)
     func = click.option(
         "--scheduler",
         metavar="tcp://HOST:PORT",
@@ -56,6 +69,8 @@ def execute(
     command: str,
     title: str,
     redo: bool = False,
+    scheduler_timeout: float | None = None,
+    oversubscribe: bool | None = None,
 ) -> None:
     """Run ``spec`` into ``out`` and print the table; shared by ``sweep`` and ``compare --seeds``."""
     from rich.markup import escape
@@ -93,7 +108,10 @@ def execute(
             bootstrap=bootstrap,
             command=command,
             redo=redo,
+            oversubscribe=bool(oversubscribe),
         )
+        if scheduler_timeout is not None:
+            opts.scheduler_timeout = scheduler_timeout
         outcome = run_sweep(spec, out, opts, before_run=before)
     except BaseException as exc:  # Ctrl-C, SIGTERM (the CLI raises them): say how to resume
         if not isinstance(exc, (Exception, SystemExit)):
@@ -136,7 +154,9 @@ def execute(
     "--dry-run", is_flag=True, help="Print the planned cells and what is already done; run nothing."
 )
 @handle_errors
-def sweep_cmd(spec_file, output, workers, scheduler, retry_failed, bootstrap, dry_run) -> None:
+def sweep_cmd(
+    spec_file, output, workers, scheduler, scheduler_timeout, oversubscribe, retry_failed, bootstrap, dry_run
+) -> None:
     """Run a grid of methods x pairs x seeds from a TOML spec (see benchmarks/sweep_example.toml).
 
     Each cell (method options, pair, seed) gets an ordinary run folder under OUTPUT/cells/, named
@@ -156,7 +176,18 @@ def sweep_cmd(spec_file, output, workers, scheduler, retry_failed, bootstrap, dr
         if len(sys.argv) > 2
         else f"vprbench sweep {spec_file}"
     )
-    execute(spec, out, workers, scheduler, retry_failed, bootstrap, command, f"sweep {spec.name}")
+    execute(
+        spec,
+        out,
+        workers,
+        scheduler,
+        retry_failed,
+        bootstrap,
+        command,
+        f"sweep {spec.name}",
+        scheduler_timeout=scheduler_timeout,
+        oversubscribe=oversubscribe,
+    )
 
 
 def _dry_run(spec, out: Path) -> None:
@@ -190,6 +221,8 @@ def compare_sweep(
     bootstrap: int = 0,
     retry_failed: bool = False,
     recall_at: tuple[int, ...] = (1, 5, 10),
+    scheduler_timeout: float | None = None,
+    oversubscribe: bool | None = None,
 ) -> None:
     """``vprbench compare --seeds/--workers/--scheduler``: the compare as a one-pair sweep.
 
@@ -248,4 +281,6 @@ def compare_sweep(
         command,
         f"compare {pairs[0].name}",
         redo=force,
+        scheduler_timeout=scheduler_timeout,
+        oversubscribe=oversubscribe,
     )

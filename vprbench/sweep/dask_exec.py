@@ -15,6 +15,8 @@ paths, but no shared file system.
 from __future__ import annotations
 
 import logging
+import threading
+import time
 from contextlib import contextmanager
 from typing import Any, Callable, Iterator
 from urllib.parse import urlparse
@@ -22,9 +24,62 @@ from urllib.parse import urlparse
 from ..errors import UserError
 from .worker import cpu_count, run_cell, thread_env
 
+#: seconds to wait for a scheduler to answer, and for it to have a worker (``--scheduler-timeout``)
+DEFAULT_TIMEOUT = 10.0
+SCHEMES = ("tcp", "tls")
+_START = "start one with `dask scheduler` and workers with `dask worker ADDRESS`"
+
+
+def check_address(address: str) -> str:
+    """``address`` when it is ``tcp://HOST:PORT`` (or ``tls://``) with a port in 1-65535."""
+    what = f"--scheduler {address!r}"
+    if "://" not in address:
+        raise UserError(f"{what} has no scheme; give it as tcp://HOST:PORT, e.g. tcp://127.0.0.1:8786")
+    url = urlparse(address)
+    if url.scheme not in SCHEMES:
+        raise UserError(f"{what}: the scheme must be one of {', '.join(SCHEMES)}, got {url.scheme!r}")
+    try:
+        port = url.port
+    except ValueError:
+        raise UserError(f"{what}: the port must be a number from 1 to 65535; e.g. tcp://HOST:8786") from None
+    if not url.hostname or port is None or not 1 <= port <= 65535 or url.path not in ("", "/"):
+        raise UserError(f"{what} is not HOST:PORT with a port from 1 to 65535; e.g. tcp://127.0.0.1:8786")
+    return address
+
+
+def connect(address: str, timeout: float) -> Any:
+    """A ``distributed.Client`` of the scheduler at ``address``, in bounded time: a server that
+    never answers, answers something else, or is not there is one line naming the address."""
+    from distributed import Client
+
+    check_address(address)
+    got: dict[str, Any] = {}
+
+    def attempt() -> None:
+        try:
+            got["client"] = Client(address, timeout=f"{timeout}s")
+        except BaseException as exc:  # noqa: BLE001 (reported below, in the caller's thread)
+            got["error"] = exc
+
+    thread = threading.Thread(target=attempt, name="vprbench-dask-connect", daemon=True)
+    thread.start()
+    thread.join(timeout + 2.0)
+    if thread.is_alive():
+        raise UserError(
+            f"the Dask scheduler at {address!r} did not answer within {timeout:g} s (is a Dask scheduler "
+            f"listening there?); {_START}, or raise --scheduler-timeout"
+        )
+    if "error" in got:
+        exc = got["error"]
+        why = " ".join(f"{type(exc).__name__}: {exc}".split())[:160]
+        raise UserError(f"could not connect to the Dask scheduler at {address!r} ({why}); {_START}")
+    return got["client"]
+
 
 @contextmanager
-def dask_client(workers: int | None = None, scheduler: str | None = None) -> Iterator[Any]:
+def dask_client(
+    workers: int | None = None, scheduler: str | None = None, timeout: float = DEFAULT_TIMEOUT
+) -> Iterator[Any]:
     """A connected ``distributed.Client``; a local cluster is shut down on leaving."""
     try:
         from distributed import Client, LocalCluster
@@ -34,13 +89,7 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
         ) from None
     cluster = None
     if scheduler:
-        try:
-            client = Client(scheduler, timeout="30s")
-        except (OSError, TimeoutError) as exc:
-            raise UserError(
-                f"could not reach the Dask scheduler at {scheduler!r} ({exc}); start one with "
-                "`dask scheduler` and workers with `dask worker ADDRESS`"
-            ) from None
+        client = connect(scheduler, timeout)
     else:
         threads = max(1, cpu_count() // max(1, workers or 1))
         env = thread_env(threads)
@@ -79,13 +128,18 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
                 cluster.close()
 
 
-def worker_layout(client: Any, wait_s: float = 30.0) -> tuple[int, dict[str, int], list[int]]:
-    """(worker count, workers per host, memory limits in bytes) of the cluster; waits for one worker."""
+def worker_layout(
+    client: Any, wait_s: float = 30.0, n_cells: int | None = None
+) -> tuple[int, dict[str, int], list[int]]:
+    """(worker count, workers per host, memory limits in bytes) of the cluster; waits ``wait_s``
+    seconds for one worker."""
     try:
         client.wait_for_workers(1, timeout=wait_s)
-    except TimeoutError:
+    except (TimeoutError, OSError):
+        cells = f"; none of the {n_cells} cell(s) to run was started" if n_cells else ""
         raise UserError(
-            "the Dask cluster has no workers; start some with `dask worker SCHEDULER_ADDRESS`"
+            f"the Dask cluster has no workers after {wait_s:g} s{cells} (finished cells are kept); start "
+            "some with `dask worker SCHEDULER_ADDRESS`, or raise --scheduler-timeout"
         ) from None
     info = client.scheduler_info(n_workers=-1) if _takes_n_workers(client) else client.scheduler_info()
     workers = info.get("workers", {})
@@ -108,10 +162,28 @@ def _takes_n_workers(client: Any) -> bool:
         return False
 
 
-def run_on_dask(client: Any, tasks: list[tuple[Any, dict]], on_done: Callable[[Any, dict], None]) -> None:
+def _n_workers(client: Any) -> int | None:
+    try:
+        return (
+            len(client.scheduler_info(n_workers=-1)["workers"])
+            if _takes_n_workers(client)
+            else len(client.scheduler_info()["workers"])
+        )
+    except Exception:  # noqa: BLE001 (the scheduler itself is gone: no worker either)
+        return 0
+
+
+def run_on_dask(
+    client: Any,
+    tasks: list[tuple[Any, dict]],
+    on_done: Callable[[Any, dict], None],
+    no_worker_s: float = DEFAULT_TIMEOUT,
+) -> None:
     """Submit every (cell, task) and call ``on_done(cell, outcome)`` as each one finishes.
 
-    A worker that dies on a cell (out of memory, killed) makes that cell a failed one.
+    A worker that dies on a cell (out of memory, killed) makes that cell a failed one. When the
+    cluster has had no worker for ``no_worker_s`` seconds (all died or left), every cell still
+    waiting fails with that reason, in bounded time; finished cells are kept.
     """
     from distributed import as_completed
 
@@ -119,19 +191,37 @@ def run_on_dask(client: Any, tasks: list[tuple[Any, dict]], on_done: Callable[[A
     for cell, task in tasks:
         future = client.submit(run_cell, task, key=f"vprbench-cell-{cell.key}", pure=False)
         futures[future] = cell
+    pending = as_completed(list(futures))
+    alone_since: float | None = None
+    last_look = 0.0
     try:
-        for future in as_completed(list(futures)):
-            cell = futures.pop(future)
-            try:
-                outcome = future.result()
-            except Exception as exc:  # the worker, not the method, failed
-                outcome = {
-                    "key": cell.key,
-                    "status": "failed",
-                    "error": f"the Dask worker failed: {type(exc).__name__}: {exc}",
-                }
-            future.release()
-            on_done(cell, outcome)
+        while futures:
+            batch = pending.next_batch(block=False)
+            if not batch:
+                now = time.monotonic()
+                if now - last_look >= 0.5:
+                    last_look = now
+                    alone_since = (alone_since or now) if _n_workers(client) == 0 else None
+                if alone_since is not None and now - alone_since >= no_worker_s:
+                    why = f"no Dask worker was left to run it for {no_worker_s:g} s (all died or left)"
+                    for future, cell in list(futures.items()):
+                        del futures[future]
+                        on_done(cell, {"key": cell.key, "status": "failed", "error": why})
+                    break
+                time.sleep(0.05)
+                continue
+            for future in batch:
+                cell = futures.pop(future)
+                try:
+                    outcome = future.result()
+                except Exception as exc:  # the worker, not the method, failed
+                    outcome = {
+                        "key": cell.key,
+                        "status": "failed",
+                        "error": f"the Dask worker failed: {type(exc).__name__}: {exc}",
+                    }
+                future.release()
+                on_done(cell, outcome)
     finally:
         for future in futures:
             future.cancel()

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from ..errors import UserError
+from .limits import check_bootstrap
 from .spec import Cell, Spec
 from .store import Store
 
@@ -33,6 +34,10 @@ class SweepOptions:
     bootstrap: int = 0
     command: str = ""
     progress: bool = True
+    #: seconds to wait for a --scheduler to answer / have a worker, and for a worker to come back
+    scheduler_timeout: float = 10.0
+    #: allow more local workers than cores
+    oversubscribe: bool = False
 
 
 @dataclass
@@ -251,13 +256,13 @@ def run_sweep(
 
     if opts.workers is not None and opts.scheduler:
         raise UserError("give --workers N or --scheduler ADDRESS, not both")
-    if opts.workers is not None and opts.workers < 1:
-        raise UserError(f"--workers must be at least 1, got {opts.workers}")
+    check_parallel(opts)
     from ..output_checks import check_sweep_output
 
     start = time.perf_counter()
     check_sweep_output(out, sweep_inputs(spec))  # before any pair is built
     cells = spec.cells()
+    check_bootstrap(opts.bootstrap, len(cells))
     local_workers = opts.workers or 1
     if opts.scheduler is None:  # refuse what cannot fit before building anything big
         quick = quick_sizes(spec)
@@ -297,8 +302,9 @@ def run_sweep(
             if todo and (opts.workers is not None or opts.scheduler):
                 from .dask_exec import dask_client, run_on_dask, worker_layout
 
-                with dask_client(opts.workers, opts.scheduler) as client:
-                    n_workers, per_host, limits = worker_layout(client)
+                with dask_client(opts.workers, opts.scheduler, opts.scheduler_timeout) as client:
+                    wait = opts.scheduler_timeout if opts.scheduler else 60.0
+                    n_workers, per_host, limits = worker_layout(client, wait, len(todo))
                     if opts.scheduler and limits:
                         check_memory(todo, sizes, 1, max(limits), "the largest Dask worker")
                     outcome.parallel = {
@@ -307,7 +313,8 @@ def run_sweep(
                         "workers_by_host": per_host,
                     }
                     parallel = {"workers": n_workers, "scheduler": opts.scheduler or "local"}
-                    run_on_dask(client, [(c, make_task(c, spec, parallel, per_host)) for c in todo], on_done)
+                    tasks = [(c, make_task(c, spec, parallel, per_host)) for c in todo]
+                    run_on_dask(client, tasks, on_done, no_worker_s=max(opts.scheduler_timeout, 10.0))
             else:
                 outcome.parallel = {"workers": 1, "scheduler": None}
                 for cell in todo:
@@ -325,6 +332,26 @@ def run_sweep(
         store.close()
     outcome.wall_s = time.perf_counter() - start
     return outcome
+
+
+def check_parallel(opts: SweepOptions) -> None:
+    """``--workers`` and ``--scheduler`` before any work: one of them, a usable address, and no more
+    local workers than cores unless ``oversubscribe`` says so knowingly."""
+    from .worker import cpu_count
+
+    if opts.workers is not None and opts.workers < 1:
+        raise UserError(f"--workers must be at least 1, got {opts.workers}")
+    if opts.scheduler:
+        from .dask_exec import check_address
+
+        check_address(opts.scheduler)
+    cores = cpu_count()
+    if opts.workers is not None and opts.workers > cores and not opts.oversubscribe:
+        raise UserError(
+            f"--workers {opts.workers} is more than the {cores} cores this process may use; each worker "
+            "runs one cell at a time on its own core: give --workers at most "
+            f"{cores}, or add --oversubscribe to run them anyway"
+        )
 
 
 def write_plan(store: Store, spec: Spec, cells: list[Cell], opts: SweepOptions) -> None:

@@ -47,6 +47,7 @@ from typing import Any
 
 from ..errors import UserError
 from ..evaluate import DEFAULT_RECALL_AT, parse_recall_at
+from .limits import check_cell_count, check_seed_count, check_variant_count
 
 #: part of every cell key: bump when the meaning of a key's fields changes
 KEY_VERSION = 1
@@ -150,6 +151,7 @@ class Spec:
 
     def cells(self) -> list[Cell]:
         """Every cell, methods outermost, then pairs, then seeds; unseeded methods once per pair."""
+        check_cell_count(self)
         out, seen = [], {}
         for method in self.methods:
             for pair in self.pairs:
@@ -203,6 +205,7 @@ def parse_seeds(value: Any) -> list[int]:
                 lo, hi = int(m.group(1)), int(m.group(2))
                 if hi < lo:
                     raise UserError(f"seeds: range {part!r} runs backwards; write {hi}-{lo}")
+                check_seed_count(hi - lo + 1 + len(items), part)
                 items.extend(range(lo, hi + 1))
             elif part.isdigit():
                 items.append(int(part))
@@ -210,6 +213,7 @@ def parse_seeds(value: Any) -> list[int]:
                 raise UserError(f"seeds: expected integers such as 0-4 or 0,1,2, got {part!r}")
     else:
         raise UserError(f"seeds: expected integers such as 0-4 or 0,1,2, got {value!r}")
+    check_seed_count(len(items), "")
     seeds = []
     for s in items:
         if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < 2**32:
@@ -230,13 +234,29 @@ def _check_keys(where: str, table: Any, allowed: tuple[str, ...]) -> dict:
     return table
 
 
+def _check_table(where: str, table: Any) -> dict:
+    """``table`` when it is a TOML table (absent: empty); keys are checked by the caller."""
+    if table is None:
+        return {}
+    if not isinstance(table, dict):
+        raise UserError(f"{where}: expected a table such as {{ key = value }}, got {_shown(table)}")
+    return table
+
+
+def _shown(value: Any) -> str:
+    """A value as a message shows it: its repr, cut to 60 characters."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def _expand(where: str, base: Any, grid: Any, variants: Any) -> list[dict]:
     """``base`` updated by each combination of ``grid`` and/or each entry of ``variants``."""
-    base = dict(_check_keys(f"{where}.options", base or {}, tuple(base or {})))
-    grid = _check_keys(f"{where}.grid", grid or {}, tuple(grid or {}))
+    base = dict(_check_table(f"{where}.options", base))
+    grid = _check_table(f"{where}.grid", grid)
     for key, values in grid.items():
         if not isinstance(values, list) or not values:
             raise UserError(f"{where}.grid.{key}: expected a non-empty list of values, got {values!r}")
+    check_variant_count(where, [len(v) for v in grid.values()], variants)
     combos = [dict(zip(grid, values)) for values in itertools.product(*grid.values())] if grid else [{}]
     if variants is None:
         extra = [{}]
@@ -348,8 +368,13 @@ def pair_specs(entry: dict, index: int, base: Path) -> list[PairSpec]:
             "resampling": full_resampling,
         }
         name = entry.get("name")
-        if name is not None and not isinstance(name, str):
-            raise UserError(f"{where}: name must be a string, got {name!r}")
+        if name is not None and (
+            not isinstance(name, str) or not name.strip() or len(name) > 200 or not name.isprintable()
+        ):
+            raise UserError(
+                f"{where}: name must be a short printable text (letters of any script; no control "
+                f"characters), got {_shown(name)}"
+            )
         varied = {k: options[k] for k in (entry.get("grid") or {})}
         if name is None:
             label = config_name(f"{dataset or 'folders'}:{Path(reference).name}->{Path(query).name}", options)
@@ -385,9 +410,15 @@ def parse_spec(data: dict, base: Path, source: str = "", default_name: str = "sw
     dup = next((n for n in names if names.count(n) > 1), None)
     if dup is not None:
         raise UserError(f"two pairs are both labelled {dup!r}; give them different names")
-    name = str(sweep.get("name", default_name))
+    name = sweep.get("name", default_name)
+    if not isinstance(name, str) or not name.strip() or len(name) > 200 or not name.isprintable():
+        raise UserError(f"[sweep]: name must be a short printable text, got {_shown(name)}")
     recall_at = parse_recall_at(sweep.get("recall_at", list(DEFAULT_RECALL_AT)))
     return Spec(methods, pairs, seeds, repeats, warmup, cache, name, source, data, recall_at)
+
+
+#: a spec larger than this is not one (it would only be slow to parse)
+MAX_SPEC_BYTES = 1 << 20
 
 
 def load_spec(path: str | Path) -> Spec:
@@ -403,7 +434,13 @@ def load_spec(path: str | Path) -> Spec:
             f"sweep spec {str(path)!r} does not exist; give a .toml file (see benchmarks/sweep_example.toml)"
         )
     try:
-        data = tomllib.loads(path.read_text())
+        if path.stat().st_size > MAX_SPEC_BYTES:
+            raise UserError(f"sweep spec {str(path)!r} is {path.stat().st_size:,} bytes; a spec is a few KiB")
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise UserError(f"sweep spec {str(path)!r} is not valid TOML: {exc}") from None
+        raise UserError(f"sweep spec {str(path)!r} is not valid TOML: {' '.join(str(exc).split())}") from None
+    except RecursionError:
+        raise UserError(f"sweep spec {str(path)!r} nests arrays or tables too deeply to be a spec") from None
+    except OSError as exc:
+        raise UserError(f"cannot read the sweep spec {str(path)!r} ({exc.strerror or exc})") from None
     return parse_spec(data, path.resolve().parent, str(path), path.stem)
