@@ -70,3 +70,28 @@ def test_relative_or_wrong_type_folder_and_short_file_lists(capsys, run_dir):  #
     _edit_config(run_dir, "reference", files=["0000.png"])
     code, _, err = run_cli(capsys, "inspect", str(run_dir), "--force")
     assert_user_error(code, err, "traverses.reference.files", "lists 1 frames")
+
+
+@pytest.mark.parametrize(
+    "name", ["metrics.json", "config.json", "matches.csv", "similarity.npy", "ground_truth.npz"]
+)
+def test_files_of_the_run_folder_are_never_read_through_a_link(capsys, run_dir, tmp_path, name):  # noqa: F811
+    outside = tmp_path / f"outside-{name}"
+    (run_dir / name).rename(outside)
+    os.symlink(outside, run_dir / name)
+    code, _, err = run_cli(capsys, "inspect", str(run_dir))
+    assert_user_error(code, err, name, "symbolic link")
+    if name in ("metrics.json", "config.json"):
+        code, _, err = run_cli(capsys, "report", str(run_dir))
+        assert_user_error(code, err, name, "symbolic link")
+
+
+@pytest.mark.parametrize(
+    "array, needle",
+    [(np.full((12, 12), np.nan, np.float32), "NaN"), (np.full((12, 12), "x"), "expected numbers")],
+    ids=["nan", "strings"],
+)
+def test_damaged_similarity_is_one_line(capsys, run_dir, array, needle):  # noqa: F811
+    np.save(run_dir / "similarity.npy", array)
+    code, _, err = run_cli(capsys, "inspect", str(run_dir))
+    assert_user_error(code, err, "similarity.npy", needle)

@@ -82,6 +82,9 @@ def _not_a_run(folder: Path, why: str) -> UserError:
 
 
 def _read_matches(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    from .result_schema import own_file
+
+    own_file(path)
     try:
         with open(path, newline="", encoding="utf-8") as fh:
             rows = list(csv.DictReader(fh))
@@ -97,14 +100,21 @@ def _read_matches(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _load_npy(path: Path, shape: tuple[int, ...], what: str) -> np.ndarray | None:
-    if not path.is_file():
+    from .result_schema import own_file
+
+    if not os.path.lexists(path):
         return None
+    own_file(path)
     try:
         data = np.load(path, mmap_mode="r", allow_pickle=False)
     except (OSError, ValueError) as exc:
         raise UserError(f"cannot read {str(path)!r} ({' '.join(str(exc).split())[:80]}); re-run") from None
     if data.shape != shape:
         raise UserError(f"{str(path)!r} is {data.shape}, expected {what} {shape}; re-run to rebuild it")
+    if data.dtype.kind not in ("f", "b", "i", "u"):
+        raise UserError(f"{str(path)!r} holds {data.dtype} values, expected numbers; re-run to rebuild it")
+    if data.dtype.kind == "f" and np.isnan(data).any():
+        raise UserError(f"{str(path)!r} holds NaN scores; vprbench writes none: re-run to rebuild it")
     return data
 
 
@@ -125,7 +135,7 @@ def load_run(folder: str | os.PathLike) -> RunData:
         if not (folder / name).is_file():
             raise _not_a_run(folder, f"{name} is missing; runs of older vprbench versions lack it: re-run")
     from .report import read_json_object
-    from .result_schema import check_metrics
+    from .result_schema import check_metrics, own_file
 
     config = read_json_object(folder / "config.json")
     metrics_path = folder / "metrics.json"
@@ -133,7 +143,7 @@ def load_run(folder: str | os.PathLike) -> RunData:
     if not isinstance(config.get("traverses", {}), (dict, type(None))):
         raise UserError(f"{str(folder / 'config.json')!r}: field 'traverses' is not an object; re-run")
     best, conf, correct = _read_matches(folder / "matches.csv")
-    truth = read_truth(folder / NAME)
+    truth = read_truth(own_file(folder / NAME))
     if truth.n_query != best.size or (best >= truth.n_ref).any():
         raise UserError(
             f"{str(folder)!r}: matches.csv has {best.size} queries but {NAME} is for {truth.n_query} "

@@ -52,6 +52,9 @@ def _scalar(value) -> bool:
 
 def read_json_object(path: Path) -> dict:
     """A JSON object from a file vprbench wrote; anything else is a one-line :class:`UserError`."""
+    from .result_schema import own_file
+
+    own_file(path)
     try:
         if path.stat().st_size > MAX_METRICS_BYTES:
             raise UserError(

@@ -41,6 +41,17 @@ def damaged(path: str | os.PathLike, field: str, value: Any, expected: str) -> U
     )
 
 
+def own_file(path: str | os.PathLike) -> str | os.PathLike:
+    """``path`` when it is not a symbolic link: a result folder's files are read as they are, never
+    through a link that may lead out of it."""
+    if os.path.islink(path):
+        raise UserError(
+            f"{os.fspath(path)!r} is a symbolic link; vprbench reads only the files of a result folder "
+            "itself, never through a link: replace it by the file or re-run"
+        )
+    return path
+
+
 def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
