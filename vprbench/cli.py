@@ -253,7 +253,7 @@ def main() -> None:
         click.echo("error: out of memory; use a smaller pair or smaller options", err=True)
         sys.exit(2)
     except Exception as exc:  # noqa: BLE001 (never a traceback; VPRBENCH_DEBUG=1 shows it)
-        if os.environ.get("VPRBENCH_DEBUG"):
+        if os.environ.get("VPRBENCH_DEBUG", "0").strip().lower() not in ("", "0", "false", "no", "off"):
             raise
         text = " ".join(str(exc).split())[:300]
         click.echo(
