@@ -227,3 +227,81 @@ def test_compare_seeds_and_bootstrap_ranges(tmp_path, capsys):
     code, _, err = run_cli(capsys, *base, "--seeds", "0-1", "--bootstrap", "10000000")
     one_line_error(code, err, "--bootstrap 10,000,000", "hours of work")
     assert not (tmp_path / "c").exists()
+
+
+def test_a_worker_killed_mid_sweep_fails_the_waiting_cells_in_bounded_time(tmp_path, empty_scheduler):
+    """A real worker process (no nanny, so nothing restarts it) is killed while the sweep runs on it:
+    the sweep ends in bounded time, the waiting cells failed with the reason, the finished cell kept."""
+    import signal
+    import subprocess
+    import sys
+
+    from test_output_everywhere import _snapshot
+
+    bin_dir = Path(sys.executable).parent
+    spec = write_spec(tmp_path, SYNTH)
+    out = tmp_path / "sw"
+    subprocess.run(
+        [str(bin_dir / "vprbench"), "sweep", str(spec), "--output", str(out)], check=True, capture_output=True
+    )
+    kept = _snapshot(out / "cells")
+    slow = (
+        SYNTH.replace("seeds = [0]", 'seeds = "0-3"')
+        + '\n[[method]]\nname = "flynet"\noptions = { epochs = 400 }\n'
+    )
+    address = empty_scheduler.scheduler_address
+    worker = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "distributed.cli.dask_worker",
+            address,
+            "--nthreads",
+            "1",
+            "--no-nanny",
+            "--no-dashboard",
+            "--host",
+            "127.0.0.1",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    sweep = None
+    try:
+        deadline = time.monotonic() + 120
+        while not empty_scheduler.scheduler.workers and time.monotonic() < deadline:
+            time.sleep(0.2)
+        sweep = subprocess.Popen(
+            [
+                str(bin_dir / "vprbench"),
+                "sweep",
+                str(write_spec(tmp_path, slow, "slow.toml")),
+                "--output",
+                str(out),
+                "--scheduler",
+                address,
+                "--scheduler-timeout",
+                "5",
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        deadline = time.monotonic() + 120
+        while not any(empty_scheduler.scheduler.tasks) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert empty_scheduler.scheduler.tasks, "the sweep never submitted its cells"
+        worker.send_signal(signal.SIGKILL)
+        start = time.monotonic()
+        _, err = sweep.communicate(timeout=120)
+        took = time.monotonic() - start
+    finally:
+        for proc in (worker, sweep):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait(10)
+    assert sweep.returncode != 0 and "4 cell(s) failed" in err, err
+    assert took < 90, took
+    failed = (out / "failed.csv").read_text()
+    assert failed.count("no Dask worker was left") == 4
+    assert {k: v for k, v in _snapshot(out / "cells").items() if k in kept} == kept
