@@ -22,6 +22,12 @@ from .terminal import make_console, metrics_row, metrics_table, progress_factory
 @click.version_option(package_name="vprbench")
 def cli() -> None:
     """Benchmark visual place recognition methods on reference-query traverse pairs."""
+    from .environment import check_environment
+
+    try:
+        check_environment()  # every VPRBENCH_* setting, like an option, before any command starts
+    except UserError as exc:
+        raise click.ClickException(str(exc)) from None
 
 
 @cli.command("run")
@@ -168,7 +174,7 @@ def _compare(
 
         names = method_set(names)
         seeds = robustness_seeds(**sweep)  # --seeds runs here, one after the other
-    elif any(v is not None for v in sweep.values()):
+    elif any(v is not None for k, v in sweep.items() if k not in ("scheduler_timeout", "oversubscribe")):
         from .sweep_cli import compare_sweep
 
         sweep_out = _output_path(output, "compare")
@@ -319,7 +325,7 @@ def main() -> None:
         click.echo("error: out of memory; use a smaller pair or smaller options", err=True)
         sys.exit(2)
     except Exception as exc:  # noqa: BLE001 (never a traceback; VPRBENCH_DEBUG=1 shows it)
-        if os.environ.get("VPRBENCH_DEBUG"):
+        if os.environ.get("VPRBENCH_DEBUG", "0").strip().lower() not in ("", "0", "false", "no", "off"):
             raise
         text = " ".join(str(exc).split())[:300]
         click.echo(

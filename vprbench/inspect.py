@@ -18,7 +18,6 @@ when present), picks the queries to show and loads their thumbnails; the drawing
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
 from dataclasses import dataclass, field
@@ -83,6 +82,9 @@ def _not_a_run(folder: Path, why: str) -> UserError:
 
 
 def _read_matches(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    from .result_schema import own_file
+
+    own_file(path)
     try:
         with open(path, newline="", encoding="utf-8") as fh:
             rows = list(csv.DictReader(fh))
@@ -98,14 +100,21 @@ def _read_matches(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _load_npy(path: Path, shape: tuple[int, ...], what: str) -> np.ndarray | None:
-    if not path.is_file():
+    from .result_schema import own_file
+
+    if not os.path.lexists(path):
         return None
+    own_file(path)
     try:
         data = np.load(path, mmap_mode="r", allow_pickle=False)
     except (OSError, ValueError) as exc:
         raise UserError(f"cannot read {str(path)!r} ({' '.join(str(exc).split())[:80]}); re-run") from None
     if data.shape != shape:
         raise UserError(f"{str(path)!r} is {data.shape}, expected {what} {shape}; re-run to rebuild it")
+    if data.dtype.kind not in ("f", "b", "i", "u"):
+        raise UserError(f"{str(path)!r} holds {data.dtype} values, expected numbers; re-run to rebuild it")
+    if data.dtype.kind == "f" and np.isnan(data).any():
+        raise UserError(f"{str(path)!r} holds NaN scores; vprbench writes none: re-run to rebuild it")
     return data
 
 
@@ -125,14 +134,16 @@ def load_run(folder: str | os.PathLike) -> RunData:
     for name in ("config.json", "matches.csv", NAME):
         if not (folder / name).is_file():
             raise _not_a_run(folder, f"{name} is missing; runs of older vprbench versions lack it: re-run")
-    try:
-        config = json.loads((folder / "config.json").read_text(encoding="utf-8"))
-        metrics_path = folder / "metrics.json"
-        metrics = json.loads(metrics_path.read_text(encoding="utf-8")) if metrics_path.is_file() else {}
-    except (OSError, ValueError) as exc:
-        raise UserError(f"cannot read the JSON files of {str(folder)!r} ({exc}); re-run") from None
+    from .report import read_json_object
+    from .result_schema import check_metrics, own_file
+
+    config = read_json_object(folder / "config.json")
+    metrics_path = folder / "metrics.json"
+    metrics = check_metrics(read_json_object(metrics_path), metrics_path) if metrics_path.is_file() else {}
+    if not isinstance(config.get("traverses", {}), (dict, type(None))):
+        raise UserError(f"{str(folder / 'config.json')!r}: field 'traverses' is not an object; re-run")
     best, conf, correct = _read_matches(folder / "matches.csv")
-    truth = read_truth(folder / NAME)
+    truth = read_truth(own_file(folder / NAME))
     if truth.n_query != best.size or (best >= truth.n_ref).any():
         raise UserError(
             f"{str(folder)!r}: matches.csv has {best.size} queries but {NAME} is for {truth.n_query} "
@@ -242,17 +253,48 @@ def _traverse_folder(record: dict, images_root: str | None) -> str:
     if images_root is None:
         return folder
     inner = os.path.join(images_root, os.path.basename(folder.rstrip("/\\")))
-    first = record["files"][0] if record["files"] else ""
+    first = record["files"][0] if isinstance(record["files"][0], str) else ""
     return inner if os.path.isfile(os.path.join(inner, first)) else images_root
 
 
+def _bad_record(role: str, field: str, why: str) -> UserError:
+    return UserError(
+        f"config.json field traverses.{role}.{field} {why}; inspect reads only image files inside the "
+        "traverse folders recorded at run time (or under --images-root): re-run to rebuild the folder"
+    )
+
+
+def _confined(folder: str, name: object, role: str, i: int) -> str:
+    """``folder/name`` when ``name`` is a relative image path that stays inside ``folder`` once every
+    symbolic link is resolved; else a :class:`UserError` naming the field."""
+    from .traverse import IMAGE_SUFFIXES
+
+    field = f"files[{i}]"
+    if not isinstance(name, str) or not name or "\0" in name:
+        raise _bad_record(role, field, f"is {name!r}, not a file name")
+    parts = name.replace("\\", "/").split("/")
+    if os.path.isabs(name) or name.startswith(("/", "\\")) or ".." in parts:
+        raise _bad_record(role, field, f"is {name!r}, a path that leaves the traverse folder")
+    if os.path.splitext(name)[1].lower() not in IMAGE_SUFFIXES:
+        raise _bad_record(role, field, f"is {name!r}, not an image file name")
+    path = os.path.join(folder, name)
+    if not Path(os.path.realpath(path)).is_relative_to(os.path.realpath(folder)):
+        raise _bad_record(role, field, f"is {name!r}, which a symbolic link leads out of {folder!r}")
+    return path
+
+
 def image_paths(config: dict, role: str, images_root: str | None = None) -> list[str] | None:
-    """The frame files of the run's ``role`` traverse, or None when it has none recorded."""
-    record = (config.get("traverses") or {}).get(role)
+    """The frame files of the run's ``role`` traverse, or None when it has none recorded; every one
+    checked to lie inside its traverse folder (see :func:`_confined`)."""
+    record = (config.get("traverses") or {}).get(role) if isinstance(config.get("traverses"), dict) else None
     if not isinstance(record, dict) or not record.get("files") or not record.get("folder"):
         return None
+    if not isinstance(record["folder"], str) or not os.path.isabs(record["folder"]):
+        raise _bad_record(role, "folder", f"is {record['folder']!r}, not an absolute folder path")
+    if not isinstance(record["files"], list):
+        raise _bad_record(role, "files", f"is a {type(record['files']).__name__}, not a list of file names")
     folder = _traverse_folder(record, images_root)
-    return [os.path.join(folder, f) for f in record["files"]]
+    return [_confined(folder, f, role, i) for i, f in enumerate(record["files"])]
 
 
 def no_images_reason(config: dict, role: str) -> str:
@@ -287,6 +329,8 @@ def check_images(config: dict, picks: list[Pick], images_root: str | None = None
         if paths is None:
             continue
         for i in indices:
+            if i >= len(paths):
+                raise _bad_record(role, "files", f"lists {len(paths)} frames, but the run has frame {i}")
             if not os.path.isfile(paths[i]):
                 record = config["traverses"][role]
                 where = f"under --images-root {images_root!r}" if images_root else f"in {record['folder']!r}"

@@ -52,6 +52,9 @@ def _scalar(value) -> bool:
 
 def read_json_object(path: Path) -> dict:
     """A JSON object from a file vprbench wrote; anything else is a one-line :class:`UserError`."""
+    from .result_schema import own_file
+
+    own_file(path)
     try:
         if path.stat().st_size > MAX_METRICS_BYTES:
             raise UserError(
@@ -120,7 +123,9 @@ def read_run(folder: str | Path, origin: dict | None = None) -> dict:
         raise UserError(
             f"{str(folder)!r} is not a run folder: it has no metrics.json (make one with vprbench run)"
         )
-    metrics = read_json_object(path)
+    from .result_schema import check_metrics
+
+    metrics = check_metrics(read_json_object(path), path)
     for key in ("timing", "model"):
         if not isinstance(metrics.get(key, {}), dict):
             raise UserError(

@@ -15,7 +15,20 @@ from .errors import UserError
 
 
 def parallel_options(func: Callable) -> Callable:
-    """``--workers`` and ``--scheduler``, shared by ``sweep`` and ``compare``."""
+    """``--workers``, ``--scheduler`` and their limits, shared by ``sweep`` and ``compare``."""
+    func = click.option(
+        "--oversubscribe",
+        is_flag=True,
+        default=None,
+        help="Allow --workers above this machine's cores (each worker then shares a core).",
+    )(func)
+    func = click.option(
+        "--scheduler-timeout",
+        type=click.FloatRange(min=0.1, max=3600),
+        metavar="SECONDS",
+        help="How long to wait for the --scheduler to answer and to have a worker, and for a "
+        "worker to come back when none is left (default 10).",
+    )(func)
     func = click.option(
         "--scheduler",
         metavar="tcp://HOST:PORT",
@@ -57,6 +70,8 @@ def execute(
     title: str,
     redo: bool = False,
     full_axes: bool = False,
+    scheduler_timeout: float | None = None,
+    oversubscribe: bool | None = None,
 ) -> None:
     """Run ``spec`` into ``out`` and print the table; shared by ``sweep`` and ``compare --seeds``."""
     from rich.markup import escape
@@ -95,7 +110,10 @@ def execute(
             command=command,
             redo=redo,
             full_axes=full_axes,
+            oversubscribe=bool(oversubscribe),
         )
+        if scheduler_timeout is not None:
+            opts.scheduler_timeout = scheduler_timeout
         outcome = run_sweep(spec, out, opts, before_run=before)
     except BaseException as exc:  # Ctrl-C, SIGTERM (the CLI raises them): say how to resume
         if not isinstance(exc, (Exception, SystemExit)):
@@ -141,7 +159,17 @@ def execute(
 @full_axes_option
 @handle_errors
 def sweep_cmd(
-    spec_file, output, workers, scheduler, retry_failed, bootstrap, dry_run, as_json, full_axes
+    spec_file,
+    output,
+    workers,
+    scheduler,
+    scheduler_timeout,
+    oversubscribe,
+    retry_failed,
+    bootstrap,
+    dry_run,
+    as_json,
+    full_axes,
 ) -> None:
     """Run a grid of methods x pairs x seeds from a TOML spec (see benchmarks/sweep_example.toml).
 
@@ -164,9 +192,20 @@ def sweep_cmd(
     )
     from .json_out import emit, human_to_stderr, result_document
 
-    title = f"sweep {spec.name}"
     with human_to_stderr(as_json):
-        execute(spec, out, workers, scheduler, retry_failed, bootstrap, command, title, full_axes=full_axes)
+        execute(
+            spec,
+            out,
+            workers,
+            scheduler,
+            retry_failed,
+            bootstrap,
+            command,
+            f"sweep {spec.name}",
+            full_axes=full_axes,
+            scheduler_timeout=scheduler_timeout,
+            oversubscribe=oversubscribe,
+        )
     if as_json:
         emit(result_document("sweep", out))
 
@@ -203,6 +242,8 @@ def compare_sweep(
     retry_failed: bool = False,
     recall_at: tuple[int, ...] = (1, 5, 10),
     full_axes: bool = False,
+    scheduler_timeout: float | None = None,
+    oversubscribe: bool | None = None,
 ) -> None:
     """``vprbench compare --seeds/--workers/--scheduler``: the compare as a one-pair sweep.
 
@@ -262,4 +303,6 @@ def compare_sweep(
         f"compare {pairs[0].name}",
         redo=force,
         full_axes=full_axes,
+        scheduler_timeout=scheduler_timeout,
+        oversubscribe=oversubscribe,
     )

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from ..errors import UserError
+from .limits import check_bootstrap
 from .spec import Cell, Spec
 from .store import Store
 
@@ -35,6 +36,10 @@ class SweepOptions:
     progress: bool = True
     #: figures on the full 0-1 frame instead of axes fitted to the data
     full_axes: bool = False
+    #: seconds to wait for a --scheduler to answer / have a worker, and for a worker to come back
+    scheduler_timeout: float = 10.0
+    #: allow more local workers than cores
+    oversubscribe: bool = False
 
 
 @dataclass
@@ -128,6 +133,22 @@ def quick_sizes(spec: Spec) -> dict[str, tuple[int, int]]:
             speed = float(resampling.get("speed", 1.0)) or 1.0
             extra = int(resampling.get("pauses", 0)) * int(resampling.get("pause_length", 0))
             out[pair.name] = (n, int(n / speed) + 1 + extra)
+    return out
+
+
+def sweep_inputs(spec: Spec, resolved: bool = False) -> list[tuple[str, str]]:
+    """Every input of the sweep a folder must keep away from: the spec file, each pair's paths as
+    the spec gives them and (``resolved``: the pairs are built) their image folders, ground-truth
+    files and method options that name files."""
+    from ..cli_prepare import _arg_inputs, _pair_inputs
+    from .worker import resolved_pair
+
+    out = [("spec file", spec.source)] if spec.source else []
+    for pair in spec.pairs:
+        out += _arg_inputs(pair.root, pair.reference, pair.query, pair.ground_truth)
+        if resolved:
+            configs = {m.label: m.config for m in spec.methods}
+            out += _pair_inputs(resolved_pair(pair.resolve_args()), configs)
     return out
 
 
@@ -237,10 +258,13 @@ def run_sweep(
 
     if opts.workers is not None and opts.scheduler:
         raise UserError("give --workers N or --scheduler ADDRESS, not both")
-    if opts.workers is not None and opts.workers < 1:
-        raise UserError(f"--workers must be at least 1, got {opts.workers}")
+    check_parallel(opts)
+    from ..output_checks import check_sweep_output
+
     start = time.perf_counter()
+    check_sweep_output(out, sweep_inputs(spec))  # before any pair is built
     cells = spec.cells()
+    check_bootstrap(opts.bootstrap, len(cells))
     local_workers = opts.workers or 1
     if opts.scheduler is None:  # refuse what cannot fit before building anything big
         quick = quick_sizes(spec)
@@ -252,7 +276,7 @@ def run_sweep(
         check_memory(cells, sizes, local_workers, mem_available(), "this machine")
     outcome = SweepOutcome(cells=cells)
     store = Store(out)
-    outcome.stale_removed = store.open()
+    outcome.stale_removed = store.open(sweep_inputs(spec, resolved=True))
     try:
         markers = store.markers()
         todo = []
@@ -280,8 +304,9 @@ def run_sweep(
             if todo and (opts.workers is not None or opts.scheduler):
                 from .dask_exec import dask_client, run_on_dask, worker_layout
 
-                with dask_client(opts.workers, opts.scheduler) as client:
-                    n_workers, per_host, limits = worker_layout(client)
+                with dask_client(opts.workers, opts.scheduler, opts.scheduler_timeout) as client:
+                    wait = opts.scheduler_timeout if opts.scheduler else 60.0
+                    n_workers, per_host, limits = worker_layout(client, wait, len(todo))
                     if opts.scheduler and limits:
                         check_memory(todo, sizes, 1, max(limits), "the largest Dask worker")
                     outcome.parallel = {
@@ -290,7 +315,8 @@ def run_sweep(
                         "workers_by_host": per_host,
                     }
                     parallel = {"workers": n_workers, "scheduler": opts.scheduler or "local"}
-                    run_on_dask(client, [(c, make_task(c, spec, parallel, per_host)) for c in todo], on_done)
+                    tasks = [(c, make_task(c, spec, parallel, per_host)) for c in todo]
+                    run_on_dask(client, tasks, on_done, no_worker_s=max(opts.scheduler_timeout, 10.0))
             else:
                 outcome.parallel = {"workers": 1, "scheduler": None}
                 for cell in todo:
@@ -308,6 +334,26 @@ def run_sweep(
         store.close()
     outcome.wall_s = time.perf_counter() - start
     return outcome
+
+
+def check_parallel(opts: SweepOptions) -> None:
+    """``--workers`` and ``--scheduler`` before any work: one of them, a usable address, and no more
+    local workers than cores unless ``oversubscribe`` says so knowingly."""
+    from .worker import cpu_count
+
+    if opts.workers is not None and opts.workers < 1:
+        raise UserError(f"--workers must be at least 1, got {opts.workers}")
+    if opts.scheduler:
+        from .dask_exec import check_address
+
+        check_address(opts.scheduler)
+    cores = cpu_count()
+    if opts.workers is not None and opts.workers > cores and not opts.oversubscribe:
+        raise UserError(
+            f"--workers {opts.workers} is more than the {cores} cores this process may use; each worker "
+            "runs one cell at a time on its own core: give --workers at most "
+            f"{cores}, or add --oversubscribe to run them anyway"
+        )
 
 
 def write_plan(store: Store, spec: Spec, cells: list[Cell], opts: SweepOptions) -> None:
