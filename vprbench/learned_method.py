@@ -95,9 +95,12 @@ class LearnedMethod(Method):
         cached = weights_dir() / self.release_file()
         if cached.is_file():
             return str(cached)
+        from .weights import DEFAULT_FILES
+
+        get = self.name if DEFAULT_FILES.get(self.name) == self.release_file() else self.release_file()
         raise UserError(
             f"{self.name} needs its weights file {self.release_file()} (published at "
-            f"{self.release_url()}): `vprbench weights get {self.release_file()}` or --set weights=FILE"
+            f"{self.release_url()}): `vprbench weights get {get}` or --set weights=FILE"
         )
 
     @functools.cached_property
