@@ -188,6 +188,16 @@ def test_a_wrong_file_is_refused_in_one_line(tmp_path):
         get_method("cosplace", weights=str(tmp_path / "missing.pth"))
     with pytest.raises(UserError, match="multiples of 16"):
         get_method("mixvpr", width=330)
+    with pytest.raises(UserError, match="device 'gpu0' is not a torch device"):
+        cls(**config, weights=str(r18), device="gpu0").setup()
+    if not torch.cuda.is_available():
+        with pytest.raises(UserError, match="device 'cuda' is not available here"):
+            cls(**config, weights=str(r18), device="cuda").setup()
+    from scipy.io import savemat
+
+    savemat(str(tmp_path / "other.mat"), {"net": {"layers": np.zeros(3)}})
+    with pytest.raises(UserError, match="not a MatConvNet NetVLAD struct as hloc reads it"):
+        get_method("netvlad", weights=str(tmp_path / "other.mat")).setup()
 
 
 @pytest.mark.parametrize("name", LEARNED)

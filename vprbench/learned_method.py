@@ -110,6 +110,7 @@ class LearnedMethod(Method):
 
         from .algorithms.weights_io import load_strict
 
+        check_device(self.name, self.opts.device)
         path = self.weights_path()
         net = self.build()
         load_strict(net, self.read_weights(path, net), path, self.expected())
@@ -190,6 +191,24 @@ class LearnedMethod(Method):
         if not path.is_file():
             save_random(cls(**config), path)
         return {**config, "weights": str(path)}
+
+
+def check_device(owner: str, device: str) -> None:
+    """A torch device this machine has, else a :class:`UserError` (one line)."""
+    import torch
+
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError) as exc:
+        raise UserError(
+            f"{owner}: device {device!r} is not a torch device ({exc}); use cpu or cuda:0"
+        ) from None
+    if dev.type == "cuda" and (
+        not torch.cuda.is_available() or (dev.index or 0) >= torch.cuda.device_count()
+    ):
+        raise UserError(
+            f"{owner}: device {device!r} is not available here (no CUDA GPU seen by torch); use cpu"
+        )
 
 
 def save_random(method: LearnedMethod, path: Path, seed: int = 0) -> Path:
