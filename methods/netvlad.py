@@ -69,6 +69,8 @@ class NetVLAD(LearnedMethod):
             mean = None if mean is None else tuple(float(m) for m in mean.reshape(-1)[:3])
         if mean is not None:
             net.set_mean(mean)
+        if not hasattr(net, "whiten") and path.lower().endswith(".mat"):  # whiten_dim=0: the raw descriptor
+            state = {k: v for k, v in state.items() if not k.startswith("whiten.")}
         return state
 
     @classmethod

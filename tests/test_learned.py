@@ -153,6 +153,12 @@ def test_round_trip_netvlad_matconvnet_struct(tmp_path):
     got = method.extract(images, None, "r")
     assert method.network.mean == writer.mean
     assert np.abs(got - reference_descriptors(writer, images)).max() == 0.0
+    raw = cls(**{**config, "whiten_dim": 0}, weights=str(tmp_path / "Pitts30K_struct.mat"))
+    x = torch.from_numpy(np.ascontiguousarray(images[..., ::-1])).permute(0, 3, 1, 2).float() / 255.0
+    with torch.inference_mode():
+        feats = torch.nn.functional.normalize(writer.backbone(writer.normalise(x)).flatten(2), dim=1)
+        unwhitened = writer.netvlad(feats).numpy()
+    np.testing.assert_allclose(raw.extract(images, None, "r"), unwhitened, atol=1e-5)  # whiten_dim=0
     # a torch file carries the mean as preprocess.mean
     state = torch.load(pth, weights_only=True) | {"preprocess.mean": torch.tensor([122.5, 116.0, 104.25])}
     torch.save(state, tmp_path / "with_mean.pth")
