@@ -36,6 +36,15 @@ ROWS = {
 }
 
 
+TITLE = "# Learned baselines: extraction speed"
+
+
+def ours(path: Path) -> bool:
+    """A report this script wrote earlier (replaced on a rerun; any other file is never touched)."""
+    text = path.read_text(errors="replace")[:4096]
+    return text.startswith(TITLE) or '"command": "python benchmarks/bench_learned.py' in text
+
+
 def yardstick_s() -> float:
     import torch
 
@@ -138,9 +147,10 @@ def main() -> None:
         "rows": rows,
     }
     args.out.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(args.out / "learned_benchmark.json", json.dumps(doc, indent=2) + "\n")
+    report = json.dumps(doc, indent=2) + "\n"
+    write_text_atomic(args.out / "learned_benchmark.json", report, force=True, recognise=ours)
     md = [
-        "# Learned baselines: extraction speed",
+        TITLE,
         "",
         f"`{doc['command']}` on {doc['machine']['platform']}, {doc['machine']['cpu_count']} cores, torch "
         f"{doc['machine']['torch']} ({doc['machine']['torch_threads']} threads). Random weights in each "
@@ -160,7 +170,7 @@ def main() -> None:
         )
     if doc["machine"]["cuda"] is None:
         md += ["", "No GPU on this machine: no CUDA rows (they are added when torch sees one)."]
-    write_text_atomic(args.out / "learned_benchmark.md", "\n".join(md) + "\n")
+    write_text_atomic(args.out / "learned_benchmark.md", "\n".join(md) + "\n", force=True, recognise=ours)
 
 
 if __name__ == "__main__":
