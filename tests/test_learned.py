@@ -153,6 +153,12 @@ def test_round_trip_netvlad_matconvnet_struct(tmp_path):
     got = method.extract(images, None, "r")
     assert method.network.mean == writer.mean
     assert np.abs(got - reference_descriptors(writer, images)).max() == 0.0
+    raw = cls(**{**config, "whiten_dim": 0}, weights=str(tmp_path / "Pitts30K_struct.mat"))
+    x = torch.from_numpy(np.ascontiguousarray(images[..., ::-1])).permute(0, 3, 1, 2).float() / 255.0
+    with torch.inference_mode():
+        feats = torch.nn.functional.normalize(writer.backbone(writer.normalise(x)).flatten(2), dim=1)
+        unwhitened = writer.netvlad(feats).numpy()
+    np.testing.assert_allclose(raw.extract(images, None, "r"), unwhitened, atol=1e-5)  # whiten_dim=0
     # a torch file carries the mean as preprocess.mean
     state = torch.load(pth, weights_only=True) | {"preprocess.mean": torch.tensor([122.5, 116.0, 104.25])}
     torch.save(state, tmp_path / "with_mean.pth")
@@ -188,6 +194,16 @@ def test_a_wrong_file_is_refused_in_one_line(tmp_path):
         get_method("cosplace", weights=str(tmp_path / "missing.pth"))
     with pytest.raises(UserError, match="multiples of 16"):
         get_method("mixvpr", width=330)
+    with pytest.raises(UserError, match="device 'gpu0' is not a torch device"):
+        cls(**config, weights=str(r18), device="gpu0").setup()
+    if not torch.cuda.is_available():
+        with pytest.raises(UserError, match="device 'cuda' is not available here"):
+            cls(**config, weights=str(r18), device="cuda").setup()
+    from scipy.io import savemat
+
+    savemat(str(tmp_path / "other.mat"), {"net": {"layers": np.zeros(3)}})
+    with pytest.raises(UserError, match="not a MatConvNet NetVLAD struct as hloc reads it"):
+        get_method("netvlad", weights=str(tmp_path / "other.mat")).setup()
 
 
 @pytest.mark.parametrize("name", LEARNED)
