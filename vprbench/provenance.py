@@ -123,7 +123,12 @@ def provenance() -> dict:
 
 
 def _sad_kernel() -> str:
-    """The exact uint8 SAD kernel runs use here (``avx2``, ``avx512bw`` or ``opencv``)."""
+    """The exact uint8 SAD kernel runs use here (``avx2``, ``avx512bw`` or ``opencv``); a bad
+    ``VPRBENCH_SAD_KERNEL`` is recorded as such (it stops only the methods that compute a SAD)."""
     from .algorithms.sad import sad_kernel
+    from .errors import UserError
 
-    return sad_kernel()
+    try:
+        return sad_kernel()
+    except UserError as exc:
+        return f"none ({exc})"

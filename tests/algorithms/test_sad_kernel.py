@@ -144,3 +144,12 @@ def test_info_and_config_name_the_kernel_and_opencv_gives_the_same_result(tmp_pa
     for other in rest:
         assert (first / "matches.csv").read_text() == (other / "matches.csv").read_text()
         np.testing.assert_array_equal(np.load(first / "similarity.npy"), np.load(other / "similarity.npy"))
+
+
+def test_provenance_records_a_bad_kernel_variable_without_failing(monkeypatch):
+    from vprbench.provenance import provenance
+
+    monkeypatch.setenv("VPRBENCH_SAD_KERNEL", "sse9")
+    assert provenance()["sad_kernel"].startswith("none (VPRBENCH_SAD_KERNEL='sse9'")
+    monkeypatch.setenv("VPRBENCH_SAD_KERNEL", "opencv")
+    assert provenance()["sad_kernel"] == "opencv"
