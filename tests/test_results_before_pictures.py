@@ -44,6 +44,8 @@ def test_a_run_is_finished_and_reported_before_its_figure(tmp_path, monkeypatch)
     assert isinstance(result.exception, RuntimeError)
     assert "AUC-PR" in result.output and "wrote" in result.output  # reported before the figure
     assert seen["marker"] is not None and seen["marker"]["kind"] == "run"
+    assert seen["marker"]["pending"] == ["pr_curve.png"]  # finished, and it says what is still to come
+    assert read_marker(tmp_path / "r")["pending"] == ["pr_curve.png"]
     assert "pr_curve.png" not in seen["files"] and "matches.csv" in seen["files"]
     assert "auc_pr" in seen["metrics"]
     # the finished result stands without its picture, and no temporary file is left
@@ -57,4 +59,26 @@ def test_the_figure_is_drawn_into_the_finished_folder(tmp_path):
     assert result.exit_code == 0, result.output
     png = tmp_path / "r" / "pr_curve.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert read_marker(tmp_path / "r")["kind"] == "run"
+    marker = read_marker(tmp_path / "r")
+    assert marker["kind"] == "run" and "pending" not in marker
+    newest = max(p.stat().st_mtime_ns for p in (tmp_path / "r").iterdir())
+    assert (tmp_path / "r" / ".vprbench-result").stat().st_mtime_ns == newest  # still the last file
+
+
+def test_the_marker_keeps_its_id_when_the_figure_is_done(tmp_path, monkeypatch):
+    seen = {}
+    draw = output.draw_run_figure
+
+    def recording(run, target):
+        seen["marker"] = read_marker(tmp_path / "r")
+        draw(run, target)
+
+    monkeypatch.setattr(output, "draw_run_figure", recording)
+    result = CliRunner().invoke(
+        cli, ["run", "--method", "sad", "--warmup", "0", "--output", str(tmp_path / "r")]
+    )
+    assert result.exit_code == 0, result.output
+    after = read_marker(tmp_path / "r")
+    assert seen["marker"]["pending"] == ["pr_curve.png"] and "pending" not in after
+    assert after == {k: v for k, v in seen["marker"].items() if k != "pending"}
+    assert output.result_id(tmp_path / "r") == seen["marker"]["id"]

@@ -117,6 +117,7 @@ def atomic_folder(
     kind: str = "run",
     inputs: Iterable[InputPath] = (),
     seen: str | None = _UNSET,
+    pending: tuple[str, ...] = (),
 ) -> Iterator[Path]:
     """Yield a temporary folder that becomes ``path`` only if the block finishes.
 
@@ -125,7 +126,8 @@ def atomic_folder(
     :class:`UserError`. On any error or interrupt the temporary folder is removed; an I/O error
     while writing (disk full, read-only) becomes a one-line :class:`UserError`. ``seen`` is
     :func:`result_id` of ``path`` when the caller checked it before its work (None: nothing there):
-    a different result there now was written by another run meanwhile.
+    a different result there now was written by another run meanwhile. ``pending`` goes into the
+    marker: files (figures) drawn into the finished folder afterwards.
     """
     inputs = list(inputs)
     shown = os.fspath(path)
@@ -146,7 +148,7 @@ def atomic_folder(
         yield tmp
         with signals_deferred():
             _fsync_tree(tmp)
-            write_marker(tmp, kind)
+            write_marker(tmp, kind, pending)
             _fsync_dir(tmp)
             _install(tmp, path, force, shown, expected)
     except BaseException as exc:
@@ -375,6 +377,10 @@ def run_metrics(run: RunResult, similarity_note: str | None) -> dict:
     return data
 
 
+#: figures of a run folder that ``write_run(figure=False)`` leaves to :func:`add_run_figure`
+RUN_FIGURES = ("pr_curve.png",)
+
+
 def write_run_files(run: RunResult, folder: Path, figure: bool = True) -> None:
     """Write every file of the run contract into ``folder`` (which must exist), the marker last;
     without ``figure``, all but ``pr_curve.png`` (:func:`add_run_figure` draws it later)."""
@@ -405,7 +411,7 @@ def write_run_files(run: RunResult, folder: Path, figure: bool = True) -> None:
             fh.write(f"{_num(t)},{_num(p)},{_num(r)}\n")
     if figure:
         draw_run_figure(run, folder / "pr_curve.png")
-    write_marker(folder, "run")
+    write_marker(folder, "run", () if figure else RUN_FIGURES)
 
 
 def draw_run_figure(run: RunResult, target: str | os.PathLike | BinaryIO) -> None:
@@ -424,11 +430,16 @@ def add_run_figure(run: RunResult, folder: str | os.PathLike) -> Path:
 
     The figure is the one file a run adds after its marker: it is drawn from the result already
     on disk and written atomically, so a run folder is never half-written, and its results are
-    safe (and reported) before matplotlib is imported. An interrupted drawing leaves a finished
-    run without its picture; ``vprbench report`` redraws figures from ``pr_curve.csv``."""
-    return write_file_atomic(
+    safe (and reported) before matplotlib is imported. Until it is written the marker lists it as
+    ``pending``; then the marker is rewritten without it (same id), the folder's last file again.
+    An interrupted drawing leaves a finished run whose marker says its picture is pending."""
+    from .result_marker import clear_pending
+
+    path = write_file_atomic(
         Path(folder) / "pr_curve.png", lambda fh: draw_run_figure(run, fh), what="figure", into_result=True
     )
+    clear_pending(folder, "pr_curve.png")
+    return path
 
 
 def _num(value: float) -> str:
@@ -448,6 +459,6 @@ def write_run(
 ) -> Path:
     """Write a run folder atomically (see :func:`atomic_folder`); without ``figure``, all but the
     PR figure, which :func:`add_run_figure` draws once the result is safe."""
-    with atomic_folder(path, force, "run", inputs, seen) as tmp:
+    with atomic_folder(path, force, "run", inputs, seen, () if figure else RUN_FIGURES) as tmp:
         write_run_files(run, tmp, figure)
     return Path(path)

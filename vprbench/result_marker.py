@@ -43,8 +43,9 @@ def is_result(folder: str | os.PathLike) -> bool:
     return os.path.isdir(folder) and not os.path.islink(folder) and read_marker(folder) is not None
 
 
-def write_marker(folder: str | os.PathLike, kind: str) -> None:
-    """Write the marker (the last file of every result folder)."""
+def write_marker(folder: str | os.PathLike, kind: str, pending: tuple[str, ...] = ()) -> None:
+    """Write the marker (the last file of every result folder). ``pending`` names files (figures)
+    still to be drawn into the finished result; :func:`clear_pending` removes them when they are."""
     from . import __version__
 
     if kind not in RESULT_KINDS:
@@ -57,10 +58,33 @@ def write_marker(folder: str | os.PathLike, kind: str) -> None:
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "id": secrets.token_hex(8),
     }
+    if pending:
+        data["pending"] = list(pending)
     with open(Path(folder) / MARKER, "w", encoding="utf-8") as fh:
         fh.write(json.dumps(data) + "\n")
         fh.flush()
         os.fsync(fh.fileno())
+
+
+def clear_pending(folder: str | os.PathLike, name: str) -> None:
+    """Rewrite the marker of the finished result ``folder`` (atomically, same id) without ``name``
+    in its ``pending`` list: the marker stays the folder's last file and says it is complete."""
+    from .output import write_file_atomic
+
+    data = read_marker(folder)
+    if data is None or name not in data.get("pending", []):
+        return
+    rest = [n for n in data["pending"] if n != name]
+    data = {k: v for k, v in data.items() if k != "pending"} | ({"pending": rest} if rest else {})
+    text = (json.dumps(data) + "\n").encode("utf-8")
+    write_file_atomic(
+        Path(folder) / MARKER,
+        lambda fh: fh.write(text),
+        force=True,
+        recognise=lambda path: read_marker(path.parent) is not None,
+        what="result marker",
+        into_result=True,
+    )
 
 
 def is_vprbench_npz(path: str | os.PathLike) -> bool:
