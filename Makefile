@@ -8,7 +8,8 @@ BIN := $(VENV)/bin
 
 venv: $(VENV)/.installed
 
-$(VENV)/.installed: requirements.txt pyproject.toml
+# the C kernels (vprbench/algorithms/*.c) are built by the editable install: rebuild when they change
+$(VENV)/.installed: requirements.txt pyproject.toml setup.py $(wildcard vprbench/algorithms/*.c)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q -r requirements.txt
 	$(BIN)/python -m pip install -q --no-deps -e .
