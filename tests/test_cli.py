@@ -68,6 +68,9 @@ def test_run_without_options_uses_embedded_pair(capsys, tmp_path, monkeypatch):
         "similarity.npy",
         "pr_curve.csv",
         "pr_curve.png",
+        "pr_curve_multi.csv",
+        "retrievals.npz",
+        "pairs.txt",
         ".vprbench-result",
     }
 
