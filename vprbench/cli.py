@@ -30,7 +30,7 @@ def cli() -> None:
 @handle_errors
 def run_cmd(method_name, repeats, warmup, recall_at, no_cache, output, force, **pair_options):
     """Run one method on one pair and write its run folder."""
-    from .output import write_policy, write_run
+    from .output import FreeName, write_policy, write_run
     from .runner import run_method
 
     choice = PairChoice(**pair_options)
@@ -52,7 +52,9 @@ def run_cmd(method_name, repeats, warmup, recall_at, no_cache, output, force, **
                 progress=factory,
                 recall_at=recall_at,
             )
-        write_run(run, out, force=force, inputs=inputs, seen=seen)
+        out = write_run(
+            run, out, force=force, inputs=inputs, seen=seen, free=FreeName(out) if output is None else None
+        )
     from rich.markup import escape
 
     console = make_console()
@@ -85,7 +87,7 @@ def run_cmd(method_name, repeats, warmup, recall_at, no_cache, output, force, **
 def compare_cmd(method_names, robustness, repeats, warmup, recall_at, no_cache, output, force, **options):
     """Run several methods on one pair: a run folder each, summary.csv and report.md."""
     from .compare_report import write_compare_files
-    from .output import atomic_folder, write_policy, write_run_files
+    from .output import FreeName, atomic_folder, write_policy, write_run_files
     from .registry import list_methods, method_class
     from .runner import run_method
 
@@ -118,6 +120,7 @@ def compare_cmd(method_names, robustness, repeats, warmup, recall_at, no_cache, 
             **sweep,
         )
     out = _output_path(output, "compare")
+    free = FreeName(out) if output is None else None
     configs, pair, inputs, seen = _prepare(
         out,
         force,
@@ -144,10 +147,11 @@ def compare_cmd(method_names, robustness, repeats, warmup, recall_at, no_cache, 
                 seen,
                 seeds,
                 recall_at,
+                free,
             )
     progress, factory = progress_factory()
     runs = []
-    with write_policy(force, inputs, [out]), atomic_folder(out, force, "compare", inputs, seen) as tmp:
+    with write_policy(force, inputs, [out]), atomic_folder(out, force, "compare", inputs, seen, free) as tmp:
         with progress or nullcontext():
             for name in names:
                 run = run_method(
@@ -166,6 +170,7 @@ def compare_cmd(method_names, robustness, repeats, warmup, recall_at, no_cache, 
                 write_run_files(run, folder)
                 runs.append((run, folder))
         write_compare_files(tmp, runs, pair, seed, repeats, warmup)
+    out = free.path if free is not None else out
     from rich.markup import escape
 
     make_console().print(

@@ -42,6 +42,7 @@ def robustness_compare(
     seen,
     seeds=None,
     recall_at=(1, 5, 10),
+    free=None,
 ) -> None:
     from rich.markup import escape
     from rich.table import Table
@@ -50,7 +51,7 @@ def robustness_compare(
     from .robustness import cells, derived, markdown, plot, run_robustness, seeds_text, summarise
 
     progress, factory = progress_factory()
-    with atomic_folder(out, force, "robustness", inputs, seen) as tmp:
+    with atomic_folder(out, force, "robustness", inputs, seen, free) as tmp:
 
         def keep(condition: str, run, run_seed: int | None) -> None:
             folder = tmp / "runs" / _safe(condition) / _safe(run.method.label)
@@ -86,6 +87,7 @@ def robustness_compare(
             markdown(full, pair.label, seeds) + "\n![auc_pr](robustness.png)\n"
         )
         plot(full, tmp / "robustness.png", pair.label, seeds)
+    out = free.path if free is not None else out
     title = f"auc_pr under query resampling: {pair.label}" + (f", seeds {seeds_text(seeds)}" if seeds else "")
     table = Table(title=escape(title), title_style="bold")
     p = cells(full, "auc_pr", brief=True)  # min and max: robustness.md

@@ -81,6 +81,39 @@ def _taken(shown: str) -> UserError:
 _UNSET: Any = object()
 
 
+class FreeName:
+    """The place of a result whose name vprbench chose (no ``--output``): if another run took that
+    name while this one worked, the result goes to the next free ``NAME-2``, ``NAME-3``, ...
+    instead of being discarded; :attr:`path` is where it went."""
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+
+
+def _free_names(path: Path) -> Iterator[Path]:
+    yield path
+    n = 1
+    while True:
+        n += 1
+        yield path.with_name(f"{path.name}-{n}")
+
+
+def _first_free(path: Path) -> Path:
+    return next(p for p in _free_names(path) if not os.path.lexists(p))
+
+
+def _install_free(tmp: Path, path: Path, where: FreeName) -> None:
+    """Put ``tmp`` at ``path`` or, when that was taken meanwhile, at the next free ``path-N``."""
+    for candidate in _free_names(path):
+        try:
+            _place_folder(tmp, candidate)
+            break
+        except FileExistsError:
+            continue
+    _fsync_dir(path.parent)
+    where.path = where.path.with_name(candidate.name)
+
+
 def _install(tmp: Path, path: Path, force: bool, shown: str, expected: str | None) -> None:
     """Put the finished ``tmp`` at ``path``. With ``force`` the result that was there when the run
     began (``expected``, its marker id) is moved aside first and removed after; any other folder
@@ -117,6 +150,7 @@ def atomic_folder(
     kind: str = "run",
     inputs: Iterable[InputPath] = (),
     seen: str | None = _UNSET,
+    free: FreeName | None = None,
 ) -> Iterator[Path]:
     """Yield a temporary folder that becomes ``path`` only if the block finishes.
 
@@ -125,11 +159,20 @@ def atomic_folder(
     :class:`UserError`. On any error or interrupt the temporary folder is removed; an I/O error
     while writing (disk full, read-only) becomes a one-line :class:`UserError`. ``seen`` is
     :func:`result_id` of ``path`` when the caller checked it before its work (None: nothing there):
-    a different result there now was written by another run meanwhile.
+    a different result there now was written by another run meanwhile. With ``free`` (a name
+    vprbench chose) a name taken meanwhile moves the result to the next free one instead.
     """
     inputs = list(inputs)
+    if free is not None and not force:
+        path = free.path = free.path.with_name(_first_free(Path(os.path.abspath(path))).name)
     shown = os.fspath(path)
-    if seen is not _UNSET and os.path.isdir(path) and any(os.scandir(path)) and result_id(path) != seen:
+    if (
+        free is None
+        and seen is not _UNSET
+        and os.path.isdir(path)
+        and any(os.scandir(path))
+        and result_id(path) != seen
+    ):
         raise _taken(shown)
     check_output(path, force, inputs)
     path = Path(os.path.abspath(path))
@@ -148,7 +191,10 @@ def atomic_folder(
             _fsync_tree(tmp)
             write_marker(tmp, kind)
             _fsync_dir(tmp)
-            _install(tmp, path, force, shown, expected)
+            if free is not None and not force:
+                _install_free(tmp, path, free)
+            else:
+                _install(tmp, path, force, shown, expected)
     except BaseException as exc:
         with signals_deferred():
             shutil.rmtree(tmp, ignore_errors=True)
@@ -424,8 +470,9 @@ def write_run(
     force: bool = False,
     inputs: Iterable[InputPath] = (),
     seen: str | None = _UNSET,
+    free: FreeName | None = None,
 ) -> Path:
-    """Write a run folder atomically (see :func:`atomic_folder`)."""
-    with atomic_folder(path, force, "run", inputs, seen) as tmp:
+    """Write a run folder atomically (see :func:`atomic_folder`); returns where it went."""
+    with atomic_folder(path, force, "run", inputs, seen, free) as tmp:
         write_run_files(run, tmp)
-    return Path(path)
+    return free.path if free is not None else Path(path)

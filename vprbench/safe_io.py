@@ -58,6 +58,29 @@ def _temp_path(path: Path, role: str) -> Path:
     return path.parent / f".{path.name}.{role}-{_host_tag()}-{os.getpid()}-{secrets.token_hex(4)}"
 
 
+def make_temp_folder(folder: str | os.PathLike, prefix: str) -> Path:
+    """A new hidden folder ``PREFIXRANDOM`` in ``folder``, with the permissions the umask gives any
+    folder (``tempfile.mkdtemp`` would make it 0700, and so every result built in it)."""
+    while True:
+        path = Path(folder) / f"{prefix}{secrets.token_hex(6)}"
+        try:
+            os.mkdir(path, 0o777)
+            return path
+        except FileExistsError:
+            continue
+
+
+def make_temp_file(folder: str | os.PathLike, prefix: str, suffix: str = ".tmp") -> tuple[int, Path]:
+    """A new hidden file ``PREFIXRANDOMSUFFIX`` in ``folder``, open for writing (its descriptor and
+    path), with the permissions the umask gives any file (``tempfile.mkstemp`` would make it 0600)."""
+    while True:
+        path = Path(folder) / f"{prefix}{secrets.token_hex(6)}{suffix}"
+        try:
+            return os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666), path
+        except FileExistsError:
+            continue
+
+
 _TEMP_TAIL = re.compile(r"(?P<role>tmp|old)-(?P<host>[0-9a-f]{8})-(?P<pid>[0-9]{1,10})-[0-9a-f]{8}")
 
 

@@ -27,11 +27,11 @@ import fcntl
 import json
 import os
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Any, Iterator
 
 from ..errors import UserError
+from ..safe_io import make_temp_file, make_temp_folder
 from .spec import Cell
 
 MARKER = "cell.json"
@@ -39,7 +39,7 @@ CELLS = "cells"
 
 
 def _atomic_write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = make_temp_file(path.parent, f".{path.name}.")
     try:
         with os.fdopen(fd, "w") as fh:
             fh.write(text)
@@ -52,7 +52,7 @@ def _atomic_write_text(path: Path, text: str) -> None:
 
 
 def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = make_temp_file(path.parent, f".{path.name}.")
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
@@ -138,7 +138,7 @@ class Store:
 
     def new_temp(self, cell: Cell) -> Path:
         """A fresh hidden folder beside the cell's final one."""
-        return Path(tempfile.mkdtemp(prefix=f".{cell.key}.tmp-", dir=self.cells_dir))
+        return make_temp_folder(self.cells_dir, f".{cell.key}.tmp-")
 
     def commit(self, cell: Cell, tmp: Path, marker: dict) -> Path:
         """Write the marker last into ``tmp`` and rename it to the cell's folder (replacing a failed
@@ -152,7 +152,7 @@ class Store:
         ]
         trash = None
         if old:
-            trash = Path(tempfile.mkdtemp(prefix=f".{cell.key}.old-", dir=self.cells_dir))
+            trash = make_temp_folder(self.cells_dir, f".{cell.key}.old-")
             for i, path in enumerate(old):
                 os.replace(path, trash / str(i))
         os.replace(tmp, final)
