@@ -93,3 +93,51 @@ def test_every_result_gets_the_umask_permissions(tmp_path: Path, capsys, umask_0
         code, _, err = run_cli(capsys, *args, "--output", str(tmp_path / name))
         assert code == 0, err
         assert _modes(tmp_path / name) == {"files": {"0o644"}, "folders": {"0o755"}}, name
+
+
+def test_provenance_records_the_working_directory_and_absolute_paths(
+    tmp_path: Path, capsys, monkeypatch, tiny_folders
+) -> None:
+    import json
+
+    monkeypatch.chdir(tmp_path)
+    Path("gt.csv").write_text("query_index,ref_index\n" + "".join(f"{i},{i}\n" for i in range(12)))
+    code, _, err = run_cli(
+        capsys,
+        "run",
+        "--reference",
+        "ref",
+        "--query",
+        "query",
+        "--ground-truth",
+        "gt.csv",
+        "--warmup",
+        "0",
+        "--output",
+        "out",
+    )
+    assert code == 0, err
+    config = json.loads((tmp_path / "out" / "config.json").read_text())
+    assert config["provenance"]["working_directory"] == str(tmp_path)
+    assert config["dataset"]["ground_truth_file"] == "gt.csv"  # as given, and absolute beside it
+    assert config["dataset"]["absolute_paths"] == {
+        "reference": str(tmp_path / "ref"),
+        "query": str(tmp_path / "query"),
+        "ground_truth_file": str(tmp_path / "gt.csv"),
+    }
+
+
+def test_report_output_never_goes_into_another_result(tmp_path: Path, capsys) -> None:
+    spec = tmp_path / "spec.toml"
+    spec.write_text(
+        '[sweep]\nseeds = "0"\nwarmup = 0\n[[method]]\nname = "sad"\n'
+        '[[pair]]\ndataset = "synthetic"\noptions = { n = 30 }\n'
+    )
+    assert run_cli(capsys, "sweep", str(spec), "--output", str(tmp_path / "sweep"))[0] == 0
+    assert run_cli(capsys, "run", *SMALL, "--output", str(tmp_path / "run"))[0] == 0
+    before = sorted(p.name for p in (tmp_path / "sweep").iterdir())
+    for target in ("sweep/r.md", "sweep/cells/r.md", "run/r.md"):
+        code, _, err = run_cli(capsys, "report", str(tmp_path / "run"), "--output", str(tmp_path / target))
+        assert code == 2 and "lies inside the" in err, (target, err)
+    assert sorted(p.name for p in (tmp_path / "sweep").iterdir()) == before
+    assert not (tmp_path / "sweep" / "cells" / "r.md").exists()

@@ -121,9 +121,13 @@ def _size(n: int) -> str:
 
 
 def _enclosing_result(path: Path) -> Path | None:
-    """The nearest existing ancestor of ``path`` that is a vprbench result folder, if any."""
+    """The nearest existing ancestor of ``path`` that is a vprbench result folder (one with the
+    marker, or a sweep folder: sweep.json beside cells/), if any."""
     for parent in _real(path).parents:
-        if os.path.isdir(parent) and read_marker(parent) is not None:
+        if os.path.isdir(parent) and (
+            read_marker(parent) is not None
+            or ((parent / "sweep.json").is_file() and (parent / "cells").is_dir())
+        ):
             return parent
     return None
 

@@ -110,6 +110,7 @@ def provenance() -> dict:
         "git_commit": source["commit"],
         "commit_from": source["commit_from"],
         "command": command_line(),
+        "working_directory": os.getcwd(),
         "python": platform.python_version(),
         "numpy": _pkg("numpy"),
         "torch": _pkg("torch"),

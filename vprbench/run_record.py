@@ -40,3 +40,18 @@ def traverse_one(trav: Traverse) -> dict:
 def traverse_record(pair: DatasetPair) -> dict:
     """``{"reference": ..., "query": ...}``: each traverse's name, folder and files (or null)."""
     return {"reference": traverse_one(pair.reference), "query": traverse_one(pair.query)}
+
+
+_PATH_KEYS = ("reference", "query", "ground_truth_file")
+
+
+def absolute_paths(config: dict) -> dict:
+    """The absolute form of every path of a pair's configuration given relative to the working
+    directory (its folders, ``ground_truth_file``, the dataset option ``root``), keyed as there."""
+    found = {key: config.get(key) for key in _PATH_KEYS}
+    found["root"] = (config.get("options") or {}).get("root")
+    return {
+        key: os.path.abspath(value)
+        for key, value in found.items()
+        if isinstance(value, str) and value and not os.path.isabs(value) and os.path.exists(value)
+    }
