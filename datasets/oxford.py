@@ -106,9 +106,12 @@ class OxfordRobotCar(Dataset):
             return
         if name and "/" not in name and name not in (".", "..") and (self.root / name).is_dir():
             return
+        from vprbench.suggest import did_you_mean
+
         runs = sorted(p.name for p in self.root.iterdir() if p.is_dir())
         raise UserError(
-            f"dataset {self.name!r} has no traverse {name!r}; choose a preset "
+            f"dataset {self.name!r} has no traverse {name!r}{did_you_mean(name, [*PRESETS, *runs])}; "
+            "choose a preset "
             f"({', '.join(PRESETS)}) or a run folder of {self.root}: {', '.join(runs) or '(none)'}"
         )
 

@@ -153,8 +153,6 @@ def test_compare_and_report(capsys, tiny_folders, tmp_path):
         "compare",
         "--method",
         "sad",
-        "--method",
-        "sad",
         "--reference",
         str(ref),
         "--query",
@@ -167,7 +165,7 @@ def test_compare_and_report(capsys, tiny_folders, tmp_path):
         "0",
     )
     assert code == 0, err
-    assert [p.name for p in out.iterdir() if p.is_dir()] == ["sad"]  # a repeated --method runs once
+    assert [p.name for p in out.iterdir() if p.is_dir()] == ["sad"]
     out = tmp_path / "cmp2"
     code, stdout, err = run_cli(
         capsys,

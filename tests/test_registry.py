@@ -61,7 +61,9 @@ def test_wildcards_unknown_names_and_duplicates():
 
 
 def test_method_option_errors():
-    with pytest.raises(UserError, match="has no option 'wdith'; valid options: .*width"):
+    with pytest.raises(
+        UserError, match=r"has no option 'wdith' \(did you mean 'width'\?\); valid options: .*width"
+    ):
         registry.get_method("sad", wdith=3)
     with pytest.raises(UserError, match="expects an integer"):
         registry.get_method("sad", width="wide")

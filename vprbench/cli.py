@@ -95,6 +95,13 @@ def compare_cmd(method_names, robustness, repeats, warmup, recall_at, no_cache, 
     sweep = options  # --seeds, --workers, --scheduler, --bootstrap
     seed = choice.seed
     _check_run_settings(seed, choice.tolerance)
+    twice = sorted({n for n in method_names if method_names.count(n) > 1})
+    if twice:
+        raise UserError(
+            f"--method {twice[0]} is given more than once; a compare runs each method once, under one "
+            "label: give each method once (to compare settings of one method, use vprbench sweep with "
+            "variants)"
+        )
     names = list(dict.fromkeys(method_names)) or [
         n for n in list_methods() if method_class(n).in_default_compare
     ]

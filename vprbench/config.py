@@ -56,7 +56,10 @@ def merge_config(name: str, defaults: Mapping[str, Any], overrides: Mapping[str,
     unknown = sorted(set(overrides) - set(defaults))
     if unknown:
         valid = ", ".join(sorted(defaults)) or "(none)"
-        raise UserError(f"{name} has no option {unknown[0]!r}; valid options: {valid}")
+        from .suggest import did_you_mean
+
+        hint = did_you_mean(unknown[0], defaults)
+        raise UserError(f"{name} has no option {unknown[0]!r}{hint}; valid options: {valid}")
     merged = dict(defaults)
     for key, value in overrides.items():
         merged[key] = coerce(key, value, defaults[key])
@@ -113,13 +116,17 @@ def split_set_options(
     a ``method.`` key to the method (in a comparison: to at least one of the methods, whose
     options ``method_defaults`` then joins). ``methods`` names them in messages. ``dataset.`` keys
     are checked by the dataset."""
+    from .suggest import did_you_mean
+
     method, dataset = {}, {}
     for scope, key, value in parsed:
         if scope == "method":
             if key not in method_defaults:
                 valid = ", ".join(f"method.{k}" for k in sorted(method_defaults)) or "(none)"
+                hint = did_you_mean(key, [f"{k}" for k in method_defaults])
                 raise UserError(
-                    f"--set method.{key}=...: no option {key!r} in {methods}; valid method options: {valid}"
+                    f"--set method.{key}=...: no option {key!r} in {methods}{hint}; "
+                    f"valid method options: {valid}"
                 )
             method[key] = value
         elif scope == "dataset":
@@ -139,6 +146,7 @@ def split_set_options(
                     )
                     or "(none)"
                 )
-                raise UserError(f"--set {key}=...: no such option; valid options: {valid}")
+                hint = did_you_mean(key, [*method_defaults, *dataset_defaults])
+                raise UserError(f"--set {key}=...: no such option{hint}; valid options: {valid}")
             (method if in_method else dataset)[key] = value
     return method, dataset

@@ -77,6 +77,8 @@ class Dataset:
     any_subfolder: ClassVar[bool] = False
 
     def check_traverse_name(self, name: str) -> None:
+        from .suggest import did_you_mean
+
         if name in self.traverses:
             return
         if self.any_subfolder:
@@ -85,12 +87,14 @@ class Dataset:
                 return
             folders = sorted(p.name for p in root.iterdir() if p.is_dir())
             raise UserError(
-                f"dataset {self.name!r} has no traverse {name!r}; choose a folder of {root}: "
+                f"dataset {self.name!r} has no traverse {name!r}{did_you_mean(name, folders)}; "
+                f"choose a folder of {root}: "
                 f"{', '.join(folders) or '(none)'}"
             )
         if name not in self.traverses:
             raise UserError(
-                f"dataset {self.name!r} has no traverse {name!r}; choose one of: {', '.join(self.traverses)}"
+                f"dataset {self.name!r} has no traverse {name!r}{did_you_mean(name, self.traverses)}; "
+                f"choose one of: {', '.join(self.traverses)}"
             )
 
     def traverse(self, name: str) -> Traverse:

@@ -112,7 +112,9 @@ class GroundTruth:
                 if out_of_range == "error":
                     raise UserError(
                         f"ground truth for query {q} names reference {int(bad[0])}, but the reference "
-                        f"traverse has {n_ref} images (0..{n_ref - 1}); give the ground truth of this pair"
+                        f"traverse has {n_ref} images (0..{n_ref - 1}); give the ground truth of this pair, "
+                        "or pass --clip-ground-truth to drop indices past the ends (VPR-Bench files "
+                        "pad their tolerance bands)"
                     )
                 arr = arr[(arr >= 0) & (arr < n_ref)]
             chunks.append(arr)

@@ -76,7 +76,10 @@ def parse_options(owner: str, specs: Mapping[str, Option], given: Mapping[str, A
     unknown = sorted(set(given) - set(specs))
     if unknown:
         valid = ", ".join(sorted(specs)) or "(none)"
-        raise UserError(f"{owner} has no option {unknown[0]!r}; valid options: {valid}")
+        from .suggest import did_you_mean
+
+        hint = did_you_mean(unknown[0], specs)
+        raise UserError(f"{owner} has no option {unknown[0]!r}{hint}; valid options: {valid}")
     values = {key: spec.default for key, spec in specs.items()}
     for key, value in given.items():
         values[key] = specs[key].check(owner, key, value)

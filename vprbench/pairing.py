@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from numbers import Real
 
 from .errors import UserError
@@ -52,6 +53,7 @@ def resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth, 
 
         resampling = merge_config("resampling", RESAMPLE_DEFAULTS, resampling)
     if dataset_name is None and (reference or query):
+        _hint_traverse_names(reference, query)
         if not (reference and query):
             raise UserError("give both --reference DIR and --query DIR (or name a --dataset)")
         if own:
@@ -78,6 +80,26 @@ def resolve_pair(dataset_name, root, reference, query, tolerance, ground_truth, 
             config=pair.config | {"ground_truth": gt.description, "ground_truth_file": str(ground_truth)},
         )
     return resample_pair(_tolerance_where_used(pair, ground_truth, tolerance), resampling)
+
+
+def _hint_traverse_names(reference: str | None, query: str | None) -> None:
+    """Without ``--dataset``, ``--reference``/``--query`` name folders: one that is no path but a
+    traverse of a dataset (the default one first), e.g. ``--reference summer``, is refused with the
+    ``--dataset`` that has it."""
+    from .registry import dataset_class, list_datasets
+
+    names = [DEFAULT_DATASET] + [n for n in list_datasets() if n != DEFAULT_DATASET]
+    for flag, value in (("--reference", reference), ("--query", query)):
+        if not value or os.path.lexists(value):
+            continue
+        having = [n for n in names if value in (getattr(dataset_class(n), "traverses", ()) or ())]
+        if having:
+            default = " (the default dataset)" if having[0] == DEFAULT_DATASET else ""
+            raise UserError(
+                f"{flag} {value!r} is not a folder; without --dataset, --reference and --query name "
+                f"image folders. Dataset {having[0]!r}{default} has a traverse {value!r}: "
+                f"add --dataset {having[0]}"
+            )
 
 
 def _tolerance_where_used(pair, ground_truth, tolerance):

@@ -69,7 +69,10 @@ class Registry:
             return self._entries[name]
         except KeyError:
             choices = ", ".join(self.names()) or "(none registered)"
-            raise UserError(f"unknown {self.kind} {name!r}; choose one of: {choices}") from None
+            from .suggest import did_you_mean
+
+            hint = did_you_mean(name, self.names())
+            raise UserError(f"unknown {self.kind} {name!r}{hint}; choose one of: {choices}") from None
 
 
 METHODS = Registry("method", GROUPS["method"])

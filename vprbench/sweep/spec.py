@@ -257,8 +257,10 @@ def method_variants(entry: dict, index: int, device: str | None) -> list[MethodV
     _check_keys(where, entry, METHOD_KEYS)
     name = entry.get("name")
     if not isinstance(name, str) or name not in list_methods():
+        from ..suggest import did_you_mean
+
         raise UserError(
-            f"{where}: name must be a registered method, got {name!r}; "
+            f"{where}: name must be a registered method, got {name!r}{did_you_mean(name, list_methods())}; "
             f"choose one of: {', '.join(list_methods())}"
         )
     cls = method_class(name)
@@ -305,8 +307,11 @@ def pair_specs(entry: dict, index: int, base: Path) -> list[PairSpec]:
     if dataset is None and not folders:
         dataset = DEFAULT_DATASET
     if dataset is not None and dataset not in list_datasets():
+        from ..suggest import did_you_mean
+
         raise UserError(
-            f"{where}: dataset must be a registered dataset, got {dataset!r}; "
+            f"{where}: dataset must be a registered dataset, got {dataset!r}"
+            f"{did_you_mean(dataset, list_datasets())}; "
             f"choose one of: {', '.join(list_datasets())}"
         )
     tolerance = entry.get("tolerance")
