@@ -7,7 +7,13 @@ from typing import Any
 
 import numpy as np
 
-from vprbench.algorithms.descriptors import check_rows, descriptor_similarity, load_array, simple_descriptors
+from vprbench.algorithms.descriptors import (
+    SIMILARITY_LIMIT,
+    check_rows,
+    descriptor_similarity,
+    load_array,
+    simple_descriptors,
+)
 from vprbench.algorithms.external_base import ExternalMethod, shared_options
 from vprbench.errors import UserError
 from vprbench.method import MatchResult
@@ -56,7 +62,9 @@ class ExternalSimilarity(ExternalMethod):
                 f"similarity {spec!r} has {matrix.shape[1]} columns but the reference has "
                 f"{n_ref} images; expected shape {n_query} x {n_ref}"
             )
-        matrix = check_rows(matrix, n_query, f"query traverse {traverse.name!r}", f"similarity {spec!r}")
+        matrix = check_rows(
+            matrix, n_query, f"query traverse {traverse.name!r}", f"similarity {spec!r}", SIMILARITY_LIMIT
+        )
         return matrix if self.config["higher_is_better"] else -matrix
 
     def match(self, reference_features, query_features) -> MatchResult:

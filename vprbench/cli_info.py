@@ -70,7 +70,7 @@ def list_cmd(kind: str, as_json: bool) -> None:
 @click.argument("name")
 @click.option(
     "--n-ref",
-    type=int,
+    type=click.IntRange(min=1),
     default=1000,
     show_default=True,
     help="Number of reference places for the model size.",

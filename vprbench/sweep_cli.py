@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shlex
 import sys
 from pathlib import Path
@@ -149,6 +150,7 @@ def sweep_cmd(spec_file, output, workers, scheduler, retry_failed, bootstrap, dr
     out = Path(output) if output else Path("runs") / f"sweep-{Path(spec_file).stem}"
     if workers and scheduler:
         raise UserError("give --workers N or --scheduler ADDRESS, not both")
+    check_pairs(spec)  # the same checks in --dry-run as in the run, in the spec's words
     if dry_run:
         return _dry_run(spec, out)
     command = (
@@ -157,6 +159,23 @@ def sweep_cmd(spec_file, output, workers, scheduler, retry_failed, bootstrap, dr
         else f"vprbench sweep {spec_file}"
     )
     execute(spec, out, workers, scheduler, retry_failed, bootstrap, command, f"sweep {spec.name}")
+
+
+_FLAGS = re.compile(r"--(clip-ground-truth|ground-truth|tolerance|reference|query|root)\b( [0-9][^\s;,)]*)?")
+
+
+def check_pairs(spec) -> None:
+    """Resolve every pair of a spec as its cells will (unknown traverses, tolerances, ground-truth
+    files), so that ``--dry-run`` refuses what the run would; an error names the pair and the spec's
+    keys (``tolerance``, ``ground_truth``), not the command-line flags."""
+    from .sweep.worker import resolved_pair
+
+    for pair in spec.pairs:
+        try:
+            resolved_pair(pair.resolve_args())
+        except UserError as exc:
+            text = _FLAGS.sub(lambda m: m[1].replace("-", "_") + (f" ={m[2]}" if m[2] else ""), str(exc))
+            raise UserError(f"[[pair]] {pair.name!r}: {text}") from None
 
 
 def _dry_run(spec, out: Path) -> None:

@@ -52,8 +52,18 @@ def load_array(spec: str, option: str) -> np.ndarray:
         raise UserError(f"{option}: {path!r} is not a .npy/.npz/.csv file ({exc})") from None
 
 
-def check_rows(array: np.ndarray, n: int, what: str, where: str) -> np.ndarray:
-    """Float32 (n, D): the right row count and finite values, else a one-line user error."""
+#: the largest descriptor magnitude accepted: every metric's score of two such sets stays finite
+#: (and float32) for any width, where values near 1e300 would overflow the distances to inf
+DESCRIPTOR_LIMIT = 1e18
+#: the largest similarity accepted: float32's, in which S is kept
+SIMILARITY_LIMIT = float(np.finfo(np.float32).max)
+
+
+def check_rows(
+    array: np.ndarray, n: int, what: str, where: str, limit: float = DESCRIPTOR_LIMIT
+) -> np.ndarray:
+    """Float32 (n, D), D >= 1: the right row count and finite values of magnitude at most ``limit``,
+    else a one-line user error."""
     if not np.issubdtype(array.dtype, np.number) or np.issubdtype(array.dtype, np.complexfloating):
         raise UserError(f"{where} holds {array.dtype} values; expected real numbers, one row per image")
     if array.ndim != 2:
@@ -70,6 +80,16 @@ def check_rows(array: np.ndarray, n: int, what: str, where: str) -> np.ndarray:
         rows = ", ".join(map(str, bad[:5])) + (", ..." if bad.size > 5 else "")
         raise UserError(
             f"{where}: {bad.size} row(s) hold NaN or inf (rows {rows}); fix the descriptors of those images"
+        )
+    if array.shape[1] == 0:
+        raise UserError(f"{where} has shape {array.shape}: rows of width 0; expected ({n}, D) with D >= 1")
+    big = np.flatnonzero((np.abs(array) > limit).any(axis=1)) if array.size else np.zeros(0, int)
+    if big.size:
+        rows = ", ".join(map(str, big[:5])) + (", ..." if big.size > 5 else "")
+        raise UserError(
+            f"{where}: {big.size} row(s) hold values beyond +-{limit:.3g} (rows {rows}, largest "
+            f"{float(np.abs(array).max()):.3g}); scores would overflow: rescale the values (e.g. divide "
+            "them all by the largest)"
         )
     return np.ascontiguousarray(array, dtype=np.float32)
 

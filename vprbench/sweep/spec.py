@@ -337,6 +337,16 @@ def pair_specs(entry: dict, index: int, base: Path) -> list[PairSpec]:
             tol = tolerance
         else:
             cls = dataset_class(dataset)
+            unknown = sorted(set(own) - set(cls.options))
+            if unknown:
+                from ..suggest import did_you_mean
+
+                hint = did_you_mean(unknown[0], [*cls.options, *RESAMPLE_DEFAULTS])
+                raise UserError(
+                    f"{where}: options: dataset {dataset!r} has no option {unknown[0]!r}{hint}; valid: "
+                    f"its own ({', '.join(sorted(cls.options)) or 'none'}) and the query resampling's "
+                    f"({', '.join(sorted(RESAMPLE_DEFAULTS))})"
+                )
             full_own = parse_options(f"dataset {dataset!r}", cls.options, own)
             reference, query = ref or cls.default_reference, qry or cls.default_query
             tol = cls.default_tolerance if tolerance is None else tolerance
