@@ -138,7 +138,8 @@ def execute(
 )
 @handle_errors
 def sweep_cmd(spec_file, output, workers, scheduler, retry_failed, bootstrap, dry_run) -> None:
-    """Run a grid of methods x pairs x seeds from a TOML spec (see benchmarks/sweep_example.toml).
+    """Run a grid of methods x pairs x seeds from a TOML spec (every key: the README's Sweeps section;
+    a checkout holds a commented example in benchmarks/sweep_example.toml).
 
     Each cell (method options, pair, seed) gets an ordinary run folder under OUTPUT/cells/, named
     by a hash of its configuration; results.parquet/.csv, summary.csv (mean, sd, min, max over

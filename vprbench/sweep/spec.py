@@ -415,7 +415,9 @@ def load_spec(path: str | Path) -> Spec:
     path = Path(path)
     if not path.is_file():
         raise UserError(
-            f"sweep spec {str(path)!r} does not exist; give a .toml file (see benchmarks/sweep_example.toml)"
+            f"sweep spec {str(path)!r} does not exist; give a .toml file, at least a [[method]] with a "
+            'name and a [[pair]], e.g. [[method]] name = "sad" / [[pair]] dataset = "synthetic" '
+            "(every key: the README's Sweeps section)"
         )
     try:
         data = tomllib.loads(path.read_text())
