@@ -138,3 +138,41 @@ def test_sweep_dry_run_checks_what_the_run_checks_in_the_specs_words(
         assert_user_error(code, err, *needles)
         assert "--tolerance" not in err and "valid options: (none)" not in err
     assert not (tmp_path / "sw").exists()
+
+
+@pytest.fixture
+def jpeg_folders(tmp_path: Path) -> tuple[Path, Path, Path]:
+    """Reference and query folders of 8 JPEGs; query 3 is damaged in the middle of its data."""
+    import cv2
+
+    rng = np.random.default_rng(0)
+    for role in ("ref", "query"):
+        (tmp_path / role).mkdir()
+        for i in range(8):
+            image = (rng.random((48, 64, 3)) * 255).astype(np.uint8)
+            assert cv2.imwrite(str(tmp_path / role / f"{i}.jpg"), image)
+    bad = tmp_path / "query" / "3.jpg"
+    data = bytearray(bad.read_bytes())
+    for i in range(len(data) // 2, len(data) // 2 + 40):
+        data[i] = 0xFF if i % 7 == 0 else data[i] ^ 0x5A
+    bad.write_bytes(bytes(data))
+    return tmp_path / "ref", tmp_path / "query", bad
+
+
+def test_a_damaged_jpeg_is_refused_naming_it_or_decoded_with_a_recorded_warning(
+    capsys, tmp_path: Path, jpeg_folders, monkeypatch
+) -> None:
+    import json
+
+    monkeypatch.setenv("VPRBENCH_DAMAGED_IMAGES", "refuse")  # restored after the test
+    ref, qry, bad = jpeg_folders
+    args = ["run", "--reference", str(ref), "--query", str(qry), "--tolerance", "1", "--warmup", "0"]
+    code, _, err = run_cli(capsys, *args, "--output", str(tmp_path / "a"))
+    assert_user_error(code, err, f"image {str(bad)!r} is damaged", "--damaged-images warn")
+    assert "Corrupt JPEG data" not in err.split("libjpeg:")[0]  # libjpeg's own line never leaks
+    assert not (tmp_path / "a").exists()
+    code, _, err = run_cli(capsys, *args, "--damaged-images", "warn", "--output", str(tmp_path / "b"))
+    assert code == 0, err
+    assert f"warning: image {str(bad)!r} is damaged" in err
+    config = json.loads((tmp_path / "b" / "config.json").read_text())
+    assert list(config["dataset"]["damaged_images"]) == [str(bad)]

@@ -11,6 +11,7 @@ from typing import Any, Callable
 import click
 
 from .config import safe_name as _safe
+from .damaged import set_policy
 from .errors import UserError
 
 
@@ -99,6 +100,15 @@ def dataset_options(func: Callable) -> Callable:
             help="The K of recall@K (recall@1 is always reported).",
         ),
         click.option("--no-cache", is_flag=True, help="Decode images again instead of using the cache."),
+        click.option(
+            "--damaged-images",
+            type=click.Choice(["refuse", "warn"]),
+            default=None,
+            expose_value=False,
+            callback=set_policy,
+            help="A JPEG that libjpeg reports as damaged: refuse it (default) or decode it with a "
+            "warning recorded in config.json.",
+        ),
         click.option("--output", type=click.Path(), help="Folder for the results (default: runs/...)."),
         click.option("--force", is_flag=True, help="Replace an existing result folder."),
     ]

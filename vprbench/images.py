@@ -109,5 +109,8 @@ def load_traverse(
         for i in range(len(traverse)):
             work(i)
     if key:
-        write_entry(key, out)
+        from .damaged import damaged_among
+
+        if not damaged_among([str(f) for f in traverse.frames]):  # a damaged frame is never cached
+            write_entry(key, out)
     return out

@@ -391,7 +391,7 @@ def write_json(path: Path, data: dict) -> None:
 
 
 def run_config(run: RunResult) -> dict:
-    from .run_record import absolute_paths, traverse_record
+    from .run_record import absolute_paths, damaged_record, traverse_record
     from .schema import SCHEMA_VERSION
 
     return {
@@ -399,7 +399,8 @@ def run_config(run: RunResult) -> dict:
         "method": {"name": run.method.name, "label": run.method.label, "config": run.method.config},
         "dataset": run.pair.config
         | {"label": run.pair.label, "n_reference": len(run.pair.reference), "n_query": len(run.pair.query)}
-        | {"absolute_paths": absolute_paths(run.pair.config)},
+        | {"absolute_paths": absolute_paths(run.pair.config)}
+        | damaged_record(run.pair),
         **run.settings,
         "traverses": traverse_record(run.pair),
         "provenance": provenance(),

@@ -55,3 +55,12 @@ def absolute_paths(config: dict) -> dict:
         for key, value in found.items()
         if isinstance(value, str) and value and not os.path.isabs(value) and os.path.exists(value)
     }
+
+
+def damaged_record(pair: DatasetPair) -> dict:
+    """``{"damaged_images": {path: libjpeg's words}}`` for the pair's frames decoded with
+    ``--damaged-images warn``; empty when there are none."""
+    from .damaged import damaged_among
+
+    found = damaged_among([str(f) for t in (pair.reference, pair.query) for f in t.frames])
+    return {"damaged_images": found} if found else {}

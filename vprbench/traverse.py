@@ -65,7 +65,10 @@ def read_image(path: str | Path) -> np.ndarray:
     data = np.fromfile(str(path), dtype=np.uint8) if Path(path).is_file() else None
     if data is None:
         raise UserError(f"image {str(path)!r} does not exist")
-    image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    if data.size >= 2 and data[0] == 0xFF and data[1] == 0xD8:  # a JPEG: libjpeg may call it damaged
+        image = _decode_jpeg(data, path)
+    else:
+        image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
     if image is None:
         raise UserError(
             f"could not decode image {str(path)!r}: expected a readable image file; replace or remove it"
@@ -74,6 +77,30 @@ def read_image(path: str | Path) -> np.ndarray:
         image = (image.astype(np.float64) * (255.0 / np.iinfo(image.dtype).max)).round().astype(np.uint8)
     if image.ndim == 3 and image.shape[2] == 4:
         image = image[:, :, :3]
+    return image
+
+
+def _decode_jpeg(data: np.ndarray, path: str | Path) -> np.ndarray | None:
+    """Decode a JPEG; one libjpeg reports as damaged is refused, or (``--damaged-images warn``)
+    kept with a warning and recorded in :data:`vprbench.damaged.DECODED_DAMAGED`."""
+    import warnings
+
+    import cv2
+
+    from .damaged import DECODED_DAMAGED, libjpeg_warnings, policy
+
+    with libjpeg_warnings() as said:
+        image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    if not said or image is None:
+        return image
+    words = "; ".join(dict.fromkeys(said))
+    if policy() != "warn":
+        raise UserError(
+            f"image {str(path)!r} is damaged (libjpeg: {words}); replace it, or pass "
+            "--damaged-images warn to decode what it holds"
+        )
+    DECODED_DAMAGED[str(path)] = words
+    warnings.warn(f"image {str(path)!r} is damaged (libjpeg: {words}); decoded what it holds", stacklevel=2)
     return image
 
 
