@@ -70,3 +70,31 @@ def test_compare_refuses_a_method_given_twice(capsys, tmp_path: Path) -> None:
     )
     assert_user_error(code, err, "--method sad is given more than once")
     assert not (tmp_path / "c").exists()
+
+
+def test_third_party_warnings_stay_out_unless_verbose(capsys, tmp_path: Path, monkeypatch) -> None:
+    import warnings
+
+    import vprbench.runner
+
+    original = vprbench.runner.run_method
+
+    def chatty(*args, **kwargs):
+        # as Dask's scheduler says it, from inside the library
+        warnings.warn_explicit(
+            "Port 8787 is already in use.", UserWarning, "node.py", 1, module="distributed.node"
+        )
+        warnings.warn("vprbench's own warning")
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(vprbench.runner, "run_method", chatty)
+    monkeypatch.delenv("VPRBENCH_VERBOSE", raising=False)
+    args = ("run", "--method", "sad", "--dataset", "synthetic", "--set", "n=20", "--warmup", "0")
+    with warnings.catch_warnings():
+        code, _, err = run_cli(capsys, *args, "--output", str(tmp_path / "a"))
+    assert code == 0, err
+    assert "Port 8787" not in err and "vprbench's own warning" in err
+    monkeypatch.setenv("VPRBENCH_VERBOSE", "")  # restored after the test
+    with warnings.catch_warnings():
+        code, _, err = run_cli(capsys, "--verbose", *args, "--output", str(tmp_path / "b"))
+    assert code == 0 and "warning: Port 8787 is already in use." in err, err

@@ -20,8 +20,29 @@ from .terminal import make_console, metrics_row, metrics_table, progress_factory
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="vprbench")
-def cli() -> None:
+@click.option(
+    "--verbose",
+    is_flag=True,
+    help="Also show the warnings of the libraries vprbench uses (Dask, torch, OpenCV).",
+)
+def cli(verbose: bool) -> None:
     """Benchmark visual place recognition methods on reference-query traverse pairs."""
+    if verbose:
+        os.environ[VERBOSE_ENV] = "1"  # also for Dask workers started later
+    elif not os.environ.get(VERBOSE_ENV):
+        quiet_libraries()
+
+
+#: set (by --verbose) to show third-party libraries' warnings
+VERBOSE_ENV = "VPRBENCH_VERBOSE"
+#: the libraries whose own warnings stay out of the output unless --verbose ("Port 8787 is already
+#: in use", torch's deprecation notes)
+THIRD_PARTY = r"(distributed|dask|tornado|torch|torchvision|cv2|PIL|numba)(\.|$)"
+
+
+def quiet_libraries() -> None:
+    """Ignore the warnings raised inside third-party libraries (not vprbench's own)."""
+    warnings.filterwarnings("ignore", module=THIRD_PARTY)
 
 
 @cli.command("run")
