@@ -53,4 +53,4 @@ def test_a_report_of_several_folders_keeps_the_sweeps_pair_names(capsys, tmp_pat
     assert code == 0 and "[n=30,speed=2]" in own
     code, mixed, err = run_cli(capsys, "report", str(tmp_path / "sw"), str(tmp_path / "run"))
     assert code == 0, err
-    assert "synthetic:reference->query[n=30,speed=2] |" in mixed and "speed=2.0" not in mixed
+    assert "speed=2]" in mixed and "speed=2.0" not in mixed

@@ -189,11 +189,8 @@ def _sweep_runs(folder: Path) -> Found:
         run, marker = markers[cell["key"]]
         seed = marker.get("seed") if type(marker.get("seed")) is int else None
         if marker.get("status") == "ok" and (run / "metrics.json").is_file():
-            workers, pair = dig(marker, "parallel", "workers"), dig(marker, "pair", "name")
-            origin = _origin("sweep", seed=seed, parallel_workers=workers)
-            if isinstance(pair, str) and pair:
-                origin["pair"] = pair  # as the sweep's own report names it (speed=2, not speed=2.0)
-            found.runs.append((run, origin))
+            workers = dig(marker, "parallel", "workers")
+            found.runs.append((run, _origin("sweep", seed=seed, parallel_workers=workers)))
         else:
             label, pair = dig(marker, "method", "label"), dig(marker, "pair", "name")
             found.failed.append(

@@ -106,7 +106,10 @@ def resample_pair(pair: DatasetPair, options: dict[str, Any]) -> DatasetPair:
     if is_identity(options):
         return pair
     idx = query_indices(len(pair.query), options)
-    described = ",".join(f"{k}={v}" for k, v in options.items() if RESAMPLE_DEFAULTS[k] != v)
+    from .config import _short
+
+    # as config_name writes them (speed=2, not speed=2.0), so a run and a sweep name a pair alike
+    described = ",".join(f"{k}={_short(v)}" for k, v in options.items() if RESAMPLE_DEFAULTS[k] != v)
     query = pair.query.subset(idx, name=f"{pair.query.name}[{described}]", share_decode=True)
     gt = select_queries(pair.ground_truth, idx)
     config = {**pair.config, "resample": {k: v for k, v in options.items() if RESAMPLE_DEFAULTS[k] != v}}
