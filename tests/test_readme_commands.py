@@ -13,7 +13,7 @@ fence is marked by an HTML comment on the line just above it (invisible on GitHu
 Without the real data (``VPRBENCH_SHARED_DATA``), the commands that need it, and those that read what
 they would have written, are skipped. The numbers the README prints beside its commands are checked
 against what the commands print. The whole test is marked ``docs`` (``pytest -m "not docs"`` leaves it
-out); it took 6-8 minutes on 2 shared cores (see the README's Development section).
+out).
 """
 
 from __future__ import annotations
