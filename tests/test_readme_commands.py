@@ -10,6 +10,8 @@ fence is marked by an HTML comment on the line just above it (invisible on GitHu
 * ``<!-- docs-test: slow REASON -->`` -- runs only with ``VPRBENCH_DOCS_SLOW=1`` (the full results
   and robustness tables: tens of minutes on two cores), so that CI stays bounded.
 
+``VPRBENCH_DOCS_LINES=FIRST-LAST`` runs only the commands on those README lines.
+
 Without the real data (``VPRBENCH_SHARED_DATA``), the commands that need it, and those that read what
 they would have written, are skipped. The numbers the README prints beside its commands are checked
 against what the commands print. The whole test is marked ``docs`` (``pytest -m "not docs"`` leaves it
@@ -33,6 +35,8 @@ from conftest import REPO, SHARED_DATA
 README = REPO / "README.md"
 MARKER = re.compile(r"<!--\s*docs-test:\s*(skip|slow)\b\s*(.*?)\s*-->")
 SLOW = os.environ.get("VPRBENCH_DOCS_SLOW") == "1"
+#: ``FIRST-LAST``: run only the commands on these README lines (while working on one section)
+LINES = os.environ.get("VPRBENCH_DOCS_LINES", "")
 
 
 @dataclass
@@ -139,8 +143,11 @@ def test_every_readme_command_runs_in_order_and_prints_what_the_readme_says(tmp_
     env_lines: list[str] = []
     skipped_outputs: set[str] = set()
     ran: dict[str, subprocess.CompletedProcess] = {}
+    first, _, last = LINES.partition("-")
     for cmd in commands:
         if cmd.mark == "skip" or (cmd.mark == "slow" and not SLOW):
+            continue
+        if LINES and not int(first) <= cmd.line <= int(last or first):
             continue
         if re.fullmatch(r"[A-Z_]+=\S.*", cmd.text):
             env_lines.append(cmd.text)
