@@ -20,14 +20,35 @@ from .terminal import make_console, metrics_row, metrics_table, progress_factory
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="vprbench")
-def cli() -> None:
+@click.option(
+    "--verbose",
+    is_flag=True,
+    help="Also show the warnings of the libraries vprbench uses (Dask, torch, OpenCV).",
+)
+def cli(verbose: bool) -> None:
     """Benchmark visual place recognition methods on reference-query traverse pairs."""
-    from .environment import check_environment
+    from .environment import check_environment, flag
 
+    if verbose:
+        os.environ[VERBOSE_ENV] = "1"  # also for Dask workers started later
     try:
         check_environment()  # every VPRBENCH_* setting, like an option, before any command starts
+        if not flag(VERBOSE_ENV):
+            quiet_libraries()
     except UserError as exc:
         raise click.ClickException(str(exc)) from None
+
+
+#: set (by --verbose) to show third-party libraries' warnings
+VERBOSE_ENV = "VPRBENCH_VERBOSE"
+#: the libraries whose own warnings stay out of the output unless --verbose ("Port 8787 is already
+#: in use", torch's deprecation notes)
+THIRD_PARTY = r"(distributed|dask|tornado|torch|torchvision|cv2|PIL|numba)(\.|$)"
+
+
+def quiet_libraries() -> None:
+    """Ignore the warnings raised inside third-party libraries (not vprbench's own)."""
+    warnings.filterwarnings("ignore", module=THIRD_PARTY)
 
 
 @cli.command("run")
@@ -50,7 +71,7 @@ def run_cmd(
 ):
     """Run one method on one pair and write its run folder."""
     from .exports import exporting
-    from .output import add_run_figure, write_policy, write_run
+    from .output import FreeName, add_run_figure, write_policy, write_run
     from .runner import run_method
     from .timing import loaded_note
 
@@ -75,7 +96,15 @@ def run_cmd(
                 progress=factory,
                 recall_at=recall_at,
             )
-        write_run(run, out, force=force, inputs=inputs, seen=seen, figure=False)
+        out = write_run(
+            run,
+            out,
+            force=force,
+            inputs=inputs,
+            seen=seen,
+            free=FreeName(out) if output is None else None,
+            figure=False,
+        )
     from rich.markup import escape
 
     with human_to_stderr(as_json):
@@ -156,7 +185,7 @@ def _compare(
     """``compare`` itself; returns the folder it wrote."""
     from .compare_report import write_compare_files
     from .exports import export_k
-    from .output import atomic_folder, write_policy, write_run_files
+    from .output import FreeName, atomic_folder, write_policy, write_run_files
     from .registry import list_methods, method_class
     from .runner import run_method
 
@@ -164,6 +193,13 @@ def _compare(
     sweep = options  # --seeds, --workers, --scheduler, --bootstrap
     seed = choice.seed
     _check_run_settings(seed, choice.tolerance)
+    twice = sorted({n for n in method_names if method_names.count(n) > 1})
+    if twice:
+        raise UserError(
+            f"--method {twice[0]} is given more than once; a compare runs each method once, under one "
+            "label: give each method once (to compare settings of one method, use vprbench sweep with "
+            "variants)"
+        )
     names = list(dict.fromkeys(method_names)) or [
         n for n in list_methods() if method_class(n).in_default_compare
     ]
@@ -192,6 +228,7 @@ def _compare(
         )
         return sweep_out
     out = _output_path(output, "compare")
+    free = FreeName(out) if output is None else None
     configs, pair, inputs, seen = _prepare(
         out,
         force,
@@ -220,11 +257,15 @@ def _compare(
                 seeds,
                 recall_at,
                 full_axes,
+                free,
             )
-            return out
+            return free.path if free is not None else out
     progress, factory = progress_factory()
     runs = []
-    with write_policy(force, inputs, [out]), atomic_folder(out, force, "compare", inputs, seen) as tmp:
+    with (
+        write_policy(force, inputs, [out]),
+        atomic_folder(out, force, "compare", inputs, seen, free=free) as tmp,
+    ):
         with progress or nullcontext():
             for name in names:
                 run = run_method(
@@ -243,6 +284,7 @@ def _compare(
                 write_run_files(run, folder)
                 runs.append((run, folder))
         write_compare_files(tmp, runs, pair, seed, repeats, warmup, full_axes)
+    out = free.path if free is not None else out
     from rich.markup import escape
 
     make_console().print(

@@ -43,6 +43,7 @@ def robustness_compare(
     seeds=None,
     recall_at=(1, 5, 10),
     full_axes=False,
+    free=None,
 ) -> None:
     from rich.markup import escape
     from rich.table import Table
@@ -51,7 +52,7 @@ def robustness_compare(
     from .robustness import cells, derived, markdown, plot, run_robustness, seeds_text, summarise
 
     progress, factory = progress_factory()
-    with atomic_folder(out, force, "robustness", inputs, seen) as tmp:
+    with atomic_folder(out, force, "robustness", inputs, seen, free=free) as tmp:
 
         def keep(condition: str, run, run_seed: int | None) -> None:
             folder = tmp / "runs" / _safe(condition) / _safe(run.method.label)
@@ -87,6 +88,7 @@ def robustness_compare(
             markdown(full, pair.label, seeds) + "\n![auc_pr](robustness.png)\n"
         )
         plot(full, tmp / "robustness.png", pair.label, seeds, full_axes)
+    out = free.path if free is not None else out
     title = f"auc_pr under query resampling: {pair.label}" + (f", seeds {seeds_text(seeds)}" if seeds else "")
     table = Table(title=escape(title), title_style="bold")
     p = cells(full, "auc_pr", brief=True)  # min and max: robustness.md

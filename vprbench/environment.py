@@ -22,6 +22,16 @@ SETTINGS = {
     "VPRBENCH_DEBUG": "show tracebacks of internal errors (1 or 0)",
     "VPRBENCH_SHARED_DATA": "the real data the test suite uses (a folder path)",
     "VPRBENCH_KEEP_CACHE": "the test suite keeps $VPRBENCH_CACHE (1 or 0)",
+    "VPRBENCH_VERBOSE": "show the warnings of the libraries vprbench uses (1 or 0; --verbose sets it)",
+    "VPRBENCH_SAD_KERNEL": "the exact SAD kernel (auto, avx2, avx512bw or opencv; default auto)",
+    "VPRBENCH_DAMAGED_IMAGES": "damaged JPEG frames: refuse or warn (default refuse; --damaged-images)",
+    "VPRBENCH_DOCS_SLOW": "the README test also runs fences marked slow (1 or 0)",
+    "VPRBENCH_DOCS_LINES": "the README test runs only the fences in these lines (A-B)",
+}
+#: settings that take one of a few words (an empty value: the default)
+CHOICES = {
+    "VPRBENCH_SAD_KERNEL": ("auto", "avx2", "avx512bw", "opencv"),
+    "VPRBENCH_DAMAGED_IMAGES": ("refuse", "warn"),
 }
 
 
@@ -77,8 +87,12 @@ def check_environment() -> None:
     size_mb()
     for name in ("VPRBENCH_CACHE", "VPRBENCH_DATA", "VPRBENCH_SHARED_DATA"):
         folder(name)
-    for name in ("VPRBENCH_DEBUG", "VPRBENCH_KEEP_CACHE"):
+    for name in ("VPRBENCH_DEBUG", "VPRBENCH_KEEP_CACHE", "VPRBENCH_VERBOSE", "VPRBENCH_DOCS_SLOW"):
         flag(name)
+    for name, words in CHOICES.items():
+        text = os.environ.get(name, "").strip().lower()
+        if text and text not in words:
+            raise _bad(name, os.environ[name], f"is not one of {', '.join(words)}")
     for name in sorted(os.environ):
         if name.startswith("VPRBENCH_") and name not in SETTINGS:
             close = difflib.get_close_matches(name, list(SETTINGS), n=1)

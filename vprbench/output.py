@@ -82,6 +82,39 @@ def _taken(shown: str) -> UserError:
 _UNSET: Any = object()
 
 
+class FreeName:
+    """The place of a result whose name vprbench chose (no ``--output``): if another run took that
+    name while this one worked, the result goes to the next free ``NAME-2``, ``NAME-3``, ...
+    instead of being discarded; :attr:`path` is where it went."""
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+
+
+def _free_names(path: Path) -> Iterator[Path]:
+    yield path
+    n = 1
+    while True:
+        n += 1
+        yield path.with_name(f"{path.name}-{n}")
+
+
+def _first_free(path: Path) -> Path:
+    return next(p for p in _free_names(path) if not os.path.lexists(p))
+
+
+def _install_free(tmp: Path, path: Path, where: FreeName) -> None:
+    """Put ``tmp`` at ``path`` or, when that was taken meanwhile, at the next free ``path-N``."""
+    for candidate in _free_names(path):
+        try:
+            _place_folder(tmp, candidate)
+            break
+        except FileExistsError:
+            continue
+    _fsync_dir(path.parent)
+    where.path = where.path.with_name(candidate.name)
+
+
 def _install(tmp: Path, path: Path, force: bool, shown: str, expected: str | None) -> None:
     """Put the finished ``tmp`` at ``path``. With ``force`` the result that was there when the run
     began (``expected``, its marker id) is moved aside first and removed after; any other folder
@@ -119,6 +152,7 @@ def atomic_folder(
     inputs: Iterable[InputPath] = (),
     seen: str | None = _UNSET,
     pending: tuple[str, ...] = (),
+    free: FreeName | None = None,
 ) -> Iterator[Path]:
     """Yield a temporary folder that becomes ``path`` only if the block finishes.
 
@@ -128,11 +162,20 @@ def atomic_folder(
     while writing (disk full, read-only) becomes a one-line :class:`UserError`. ``seen`` is
     :func:`result_id` of ``path`` when the caller checked it before its work (None: nothing there):
     a different result there now was written by another run meanwhile. ``pending`` goes into the
-    marker: files (figures) drawn into the finished folder afterwards.
+    marker: files (figures) drawn into the finished folder afterwards. With ``free`` (a name
+    vprbench chose) a name taken meanwhile moves the result to the next free one instead.
     """
     inputs = list(inputs)
+    if free is not None and not force:
+        path = free.path = free.path.with_name(_first_free(Path(os.path.abspath(path))).name)
     shown = os.fspath(path)
-    if seen is not _UNSET and os.path.isdir(path) and any(os.scandir(path)) and result_id(path) != seen:
+    if (
+        free is None
+        and seen is not _UNSET
+        and os.path.isdir(path)
+        and any(os.scandir(path))
+        and result_id(path) != seen
+    ):
         raise _taken(shown)
     check_output(path, force, inputs)
     path = Path(os.path.abspath(path))
@@ -151,7 +194,10 @@ def atomic_folder(
             _fsync_tree(tmp)
             write_marker(tmp, kind, pending)
             _fsync_dir(tmp)
-            _install(tmp, path, force, shown, expected)
+            if free is not None and not force:
+                _install_free(tmp, path, free)
+            else:
+                _install(tmp, path, force, shown, expected)
     except BaseException as exc:
         with signals_deferred():
             shutil.rmtree(tmp, ignore_errors=True)
@@ -348,7 +394,7 @@ def write_json(path: Path, data: dict) -> None:
 
 
 def run_config(run: RunResult) -> dict:
-    from .run_record import traverse_record
+    from .run_record import absolute_paths, damaged_record, traverse_record
     from .schema import SCHEMA_VERSION
 
     return {
@@ -360,7 +406,9 @@ def run_config(run: RunResult) -> dict:
             **run.method.record(),
         },
         "dataset": run.pair.config
-        | {"label": run.pair.label, "n_reference": len(run.pair.reference), "n_query": len(run.pair.query)},
+        | {"label": run.pair.label, "n_reference": len(run.pair.reference), "n_query": len(run.pair.query)}
+        | {"absolute_paths": absolute_paths(run.pair.config)}
+        | damaged_record(run.pair),
         **run.settings,
         "traverses": traverse_record(run.pair),
         "provenance": provenance() | ({"load_average": run.load} if run.load else {}),
@@ -471,10 +519,11 @@ def write_run(
     force: bool = False,
     inputs: Iterable[InputPath] = (),
     seen: str | None = _UNSET,
+    free: FreeName | None = None,
     figure: bool = True,
 ) -> Path:
-    """Write a run folder atomically (see :func:`atomic_folder`); without ``figure``, all but the
-    PR figure, which :func:`add_run_figure` draws once the result is safe."""
-    with atomic_folder(path, force, "run", inputs, seen, () if figure else RUN_FIGURES) as tmp:
+    """Write a run folder atomically (see :func:`atomic_folder`) and return where it went; without
+    ``figure``, all but the PR figure, which :func:`add_run_figure` draws once the result is safe."""
+    with atomic_folder(path, force, "run", inputs, seen, () if figure else RUN_FIGURES, free=free) as tmp:
         write_run_files(run, tmp, figure)
-    return Path(path)
+    return free.path if free is not None else Path(path)

@@ -277,8 +277,10 @@ def method_variants(entry: dict, index: int, device: str | None) -> list[MethodV
     _check_keys(where, entry, METHOD_KEYS)
     name = entry.get("name")
     if not isinstance(name, str) or name not in list_methods():
+        from ..suggest import did_you_mean
+
         raise UserError(
-            f"{where}: name must be a registered method, got {name!r}; "
+            f"{where}: name must be a registered method, got {name!r}{did_you_mean(name, list_methods())}; "
             f"choose one of: {', '.join(list_methods())}"
         )
     cls = method_class(name)
@@ -325,8 +327,11 @@ def pair_specs(entry: dict, index: int, base: Path) -> list[PairSpec]:
     if dataset is None and not folders:
         dataset = DEFAULT_DATASET
     if dataset is not None and dataset not in list_datasets():
+        from ..suggest import did_you_mean
+
         raise UserError(
-            f"{where}: dataset must be a registered dataset, got {dataset!r}; "
+            f"{where}: dataset must be a registered dataset, got {dataset!r}"
+            f"{did_you_mean(dataset, list_datasets())}; "
             f"choose one of: {', '.join(list_datasets())}"
         )
     tolerance = entry.get("tolerance")
@@ -352,6 +357,16 @@ def pair_specs(entry: dict, index: int, base: Path) -> list[PairSpec]:
             tol = tolerance
         else:
             cls = dataset_class(dataset)
+            unknown = sorted(set(own) - set(cls.options))
+            if unknown:
+                from ..suggest import did_you_mean
+
+                hint = did_you_mean(unknown[0], [*cls.options, *RESAMPLE_DEFAULTS])
+                raise UserError(
+                    f"{where}: options: dataset {dataset!r} has no option {unknown[0]!r}{hint}; valid: "
+                    f"its own ({', '.join(sorted(cls.options)) or 'none'}) and the query resampling's "
+                    f"({', '.join(sorted(RESAMPLE_DEFAULTS))})"
+                )
             full_own = parse_options(f"dataset {dataset!r}", cls.options, own)
             reference, query = ref or cls.default_reference, qry or cls.default_query
             tol = cls.default_tolerance if tolerance is None else tolerance
@@ -431,7 +446,9 @@ def load_spec(path: str | Path) -> Spec:
     path = Path(path)
     if not path.is_file():
         raise UserError(
-            f"sweep spec {str(path)!r} does not exist; give a .toml file (see benchmarks/sweep_example.toml)"
+            f"sweep spec {str(path)!r} does not exist; give a .toml file, at least a [[method]] with a "
+            'name and a [[pair]], e.g. [[method]] name = "sad" / [[pair]] dataset = "synthetic" '
+            "(every key: the README's Sweeps section)"
         )
     try:
         if path.stat().st_size > MAX_SPEC_BYTES:
