@@ -400,3 +400,28 @@ def test_counts_read_as_floats_show_as_whole_numbers() -> None:
     assert cell_text({"n_unmatched": 10.0}, "n_unmatched") == "10"
     assert cell_text({"n_unmatched": float("nan")}, "n_unmatched") == "–"
     assert cell_text({"auc_pr": 10.0}, "auc_pr") == "10.0"
+
+
+def test_robustness_table_fits_80_columns_and_names_the_conditions_left_out() -> None:
+    from vprbench.cli_robustness import terminal_table
+
+    conditions = ["original", "speed 0.5", "speed 1.5", "speed 2", "offset 10", "pauses", "reverse"]
+    grid = pd.DataFrame(
+        [
+            ["0.829", "0.412 ± 0.0100", "0.700", "0.650", "0.801", "0.790", "0.120"],
+            ["0.579", "0.300 ± 0.0200", "0.710", "0.500", "0.560", "0.570", "0.579"],
+            ["0.903", "–", "0.100", "0.0500", "0.880", "0.870", "0.0300"],
+        ],
+        index=["seqslam", "sad", "flynet+seqslam[ds=10,vmax=1.2]"],
+        columns=conditions,
+    )
+    lines = render(terminal_table(grid, "auc_pr under query resampling: nordland-100:summer->winter", 80))
+    assert max(map(len, lines)) <= 80
+    text = "\n".join(lines)
+    header = [h.strip() for h in next(line for line in lines if "┃ method" in line).split("┃")[1:-1]]
+    shown = header[1:]
+    assert shown == conditions[: len(shown)] and len(shown) < len(conditions)  # rightmost left out first
+    assert "left out to fit 80 columns: " + conditions[-1] in text.replace("\n", " ")
+    assert "0.903*" in text and "0.710*" in text  # best of its column, per condition
+    wide = "\n".join(render(terminal_table(grid, "t", 200), 200))
+    assert "left out" not in wide and "reverse" in wide and "0.579*" in wide

@@ -46,7 +46,6 @@ def robustness_compare(
     free=None,
 ) -> None:
     from rich.markup import escape
-    from rich.table import Table
 
     from .output import atomic_folder, write_run_files
     from .robustness import cells, derived, markdown, plot, run_robustness, seeds_text, summarise
@@ -90,12 +89,30 @@ def robustness_compare(
         plot(full, tmp / "robustness.png", pair.label, seeds, full_axes)
     out = free.path if free is not None else out
     title = f"auc_pr under query resampling: {pair.label}" + (f", seeds {seeds_text(seeds)}" if seeds else "")
-    table = Table(title=escape(title), title_style="bold")
-    p = cells(full, "auc_pr", brief=True)  # min and max: robustness.md
-    table.add_column("method", no_wrap=True)
-    for col in p.columns:
-        table.add_column(escape(str(col)), justify="right")
-    for method, row in p.iterrows():
-        table.add_row(escape(str(method)), *[escape(v) for v in row])
-    make_console().print(table)
+    make_console().print(terminal_table(cells(full, "auc_pr", brief=True), title))
     make_console().print(escape(f"wrote {out}/ ({written})"))
+
+
+def terminal_table(grid, title: str, width: int | None = None):
+    """Methods x conditions of formatted auc_pr cells as a table fitted to the terminal: the
+    conditions furthest right are left out first (the caption names them), the best per column
+    marked."""
+    from .fitted_table import Column, fitted_table
+    from .terminal import table_width
+
+    conditions = [str(c) for c in grid.columns]
+    columns = [Column("method", "method", 100, label=True)] + [
+        Column(c, c, 90 - i, "high") for i, c in enumerate(conditions)
+    ]
+    rows = [{"method": str(m), **dict(zip(conditions, map(str, r)))} for m, r in grid.iterrows()]
+
+    def value(row: dict, key: str):
+        head = row.get(key, "").split(" ")[0]
+        try:
+            return None if key == "method" else float(head)
+        except ValueError:
+            return None
+
+    return fitted_table(
+        title, columns, rows, width or table_width(), text=lambda row, key: row.get(key, "–"), value=value
+    )
