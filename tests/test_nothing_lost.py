@@ -141,3 +141,20 @@ def test_report_output_never_goes_into_another_result(tmp_path: Path, capsys) ->
         assert code == 2 and "lies inside the" in err, (target, err)
     assert sorted(p.name for p in (tmp_path / "sweep").iterdir()) == before
     assert not (tmp_path / "sweep" / "cells" / "r.md").exists()
+
+
+def test_a_default_name_taken_between_choosing_and_checking_moves_to_the_next_free_one(
+    capsys, tmp_path: Path, monkeypatch
+) -> None:
+    # another run finished in runs/STAMP-sad after this one chose that name, before it checked it
+    monkeypatch.chdir(tmp_path)
+    args = ["run", "--method", "sad", "--dataset", "synthetic", "--set", "n=20", "--warmup", "0"]
+    code, _, err = run_cli(capsys, *args, "--output", "runs/20260102-030405-sad")
+    assert code == 0, err
+    import vprbench.cli_options as options
+
+    monkeypatch.setattr(options, "_default_output", lambda stem: Path("runs/20260102-030405-sad"))
+    code, out, err = run_cli(capsys, *args)
+    assert code == 0, err
+    assert "wrote runs/20260102-030405-sad-2/" in out
+    assert (tmp_path / "runs" / "20260102-030405-sad-2" / ".vprbench-result").is_file()

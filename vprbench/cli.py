@@ -79,7 +79,9 @@ def run_cmd(
     seed = choice.seed
     _check_run_settings(seed, choice.tolerance)
     out = _output_path(output, method_name)
-    configs, pair, inputs, seen = _prepare(out, force, [method_name], choice, k=top_k or max(recall_at))
+    configs, pair, inputs, seen = _prepare(
+        out, force, [method_name], choice, k=top_k or max(recall_at), chosen=output is None
+    )
     progress, factory = progress_factory()
     from .json_out import emit, human_to_stderr, result_document
 
@@ -237,6 +239,7 @@ def _compare(
         runs=(n_runs(names, seeds) if robustness else len(names)) + 1,
         query_factor=2 if robustness else 1,
         k=export_k(recall_at),
+        chosen=output is None,
     )
     if robustness:
         with write_policy(force, inputs, [out]):

@@ -126,19 +126,31 @@ def _check_model_files(configs: dict[str, dict], force: bool, inputs: list, out:
 
 
 def _prepare(
-    out: Path, force: bool, names, choice: PairChoice, runs: int = 1, query_factor: int = 1, k: int = 10
+    out: Path,
+    force: bool,
+    names,
+    choice: PairChoice,
+    runs: int = 1,
+    query_factor: int = 1,
+    k: int = 10,
+    chosen: bool = False,
 ):
     """Check the settings and the output, resolve configurations and pair, check the output again
     against every input and the free space for ``runs`` run folders (queries up to
-    ``query_factor`` times longer, ``k`` retrievals each): all before any image is decoded.
+    ``query_factor`` times longer, ``k`` retrievals each): all before any image is decoded. A name
+    vprbench ``chosen`` (no --output) that another run took meanwhile is no error: the checks look at
+    the next free name beside it, where the result will go (:class:`vprbench.output.FreeName`).
     Returns (configs, pair, inputs, the id of the result --force may replace)."""
-    from .output import check_free_space, check_output, result_id, run_size_estimate
+    from .output import check_free_space, check_output, first_free, result_id, run_size_estimate
+
+    def where() -> Path:
+        return first_free(out) if chosen else out
 
     early = _arg_inputs(choice.root, choice.reference, choice.query, choice.ground_truth)
-    check_output(out, force, early)
+    check_output(where(), force, early)
     configs, pair = _configs_and_pair(names, choice)
     inputs = early + _pair_inputs(pair, configs)
-    check_output(out, force, inputs)
+    check_output(where(), force, inputs)
     _check_model_files(configs, force, inputs, out)
     size = run_size_estimate(len(pair.query) * query_factor, len(pair.reference), k)
     check_free_space(out, runs * size)

@@ -99,7 +99,8 @@ def _free_names(path: Path) -> Iterator[Path]:
         yield path.with_name(f"{path.name}-{n}")
 
 
-def _first_free(path: Path) -> Path:
+def first_free(path: Path) -> Path:
+    """``path`` or, where it is taken, the first free ``path-2``, ``path-3``, ..."""
     return next(p for p in _free_names(path) if not os.path.lexists(p))
 
 
@@ -167,7 +168,7 @@ def atomic_folder(
     """
     inputs = list(inputs)
     if free is not None and not force:
-        path = free.path = free.path.with_name(_first_free(Path(os.path.abspath(path))).name)
+        path = free.path = free.path.with_name(first_free(Path(os.path.abspath(path))).name)
     shown = os.fspath(path)
     if (
         free is None
