@@ -118,6 +118,7 @@ def main() -> None:
     import torch
 
     from vprbench.output import write_text_atomic
+    from vprbench.schema import SCHEMA_VERSION
 
     devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
     rows = []
@@ -133,6 +134,8 @@ def main() -> None:
                 )
                 rows.append(row)
     doc = {
+        "schema_version": SCHEMA_VERSION,
+        "report": "learned_benchmark",
         "machine": {
             "platform": platform.platform(),
             "cpu_count": os.cpu_count(),
@@ -143,8 +146,11 @@ def main() -> None:
         "command": "python benchmarks/bench_learned.py "
         + f"--frames {args.frames} --repeats {args.repeats} --threads {args.threads} "
         + f"--methods {' '.join(args.methods)}",
-        "weights": "seeded random weights in each published format (throughput only)",
-        "rows": rows,
+        "results": rows,
+        "notes": [
+            "seeded random weights in each published format (throughput only)",
+            "load = 1-minute load average before / after each row; the machine may be shared",
+        ],
     }
     args.out.mkdir(parents=True, exist_ok=True)
     report = json.dumps(doc, indent=2) + "\n"
