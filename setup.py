@@ -61,4 +61,12 @@ ENHANCE_KERNEL = Extension(
     optional=True,
 )
 
-setup(cmdclass={"build_py": BuildPyWithCommit}, ext_modules=[SAD_KERNEL, ENHANCE_KERNEL])
+#: FlyNet+CANN's filter over a query sequence in one call (bit-identical to the NumPy code: no FMA)
+CANN_KERNEL = Extension(
+    "vprbench.algorithms._cann",
+    sources=["vprbench/algorithms/_cann.c"],
+    extra_compile_args=["-O3", "-ffp-contract=off"],
+    optional=True,
+)
+
+setup(cmdclass={"build_py": BuildPyWithCommit}, ext_modules=[SAD_KERNEL, ENHANCE_KERNEL, CANN_KERNEL])

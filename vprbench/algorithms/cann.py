@@ -16,6 +16,14 @@ from ..errors import UserError
 from ..options import Option
 from .ratio import second_outside, window
 
+try:  # optional compiled filter (setup.py); the NumPy steps below are the reference
+    from . import _cann as _cann_kernel
+except ImportError:  # pragma: no cover - depends on the build
+    _cann_kernel = None
+
+#: which code runs CANN.run by default: "c" (the compiled filter) or "numpy"
+KERNEL = "numpy" if _cann_kernel is None else "c"
+
 #: the network's options (the keyword arguments of :class:`CANN`)
 CANN_OPTIONS: dict[str, Option] = {
     "velocity": Option(1.0, "places moved per query frame (any sign, fractions split)", low=-1e6, high=1e6),
@@ -39,6 +47,20 @@ def cann_kernel(
     exc = np.exp(-0.5 * (d / excite_sigma) ** 2)
     inh = np.exp(-0.5 * (d / inhibit_sigma) ** 2)
     return exc / exc.sum() - inhibition * inh / inh.sum()
+
+
+def local_weights(activity: np.ndarray, kernel: np.ndarray) -> np.ndarray:
+    """``np.convolve(activity, kernel, mode="same")`` (zeros beyond either end), as a sum of the
+    taps in a fixed order, so that its float64 rounding does not depend on the BLAS (NumPy's
+    convolve hands the partial windows at the two ends to BLAS's dot)."""
+    n, r = activity.shape[0], (len(kernel) - 1) // 2
+    padded = np.zeros(n + 2 * r)
+    padded[r : r + n] = activity
+    taps = kernel[::-1]
+    out = padded[:n] * taps[0]
+    for m in range(1, len(taps)):
+        out += padded[m : m + n] * taps[m]
+    return out
 
 
 def shift_activity(activity: np.ndarray, velocity: float) -> np.ndarray:
@@ -124,21 +146,39 @@ class CANN:
         if self.velocity != 0:
             activity = shift_activity(activity, self.velocity)
         activity = activity + self.inject * scores
-        activity = np.convolve(activity, self.kernel, mode="same") * self.edge_gain(n)
+        activity = local_weights(activity, self.kernel) * self.edge_gain(n)
         np.maximum(activity, 0.0, out=activity)
         total = activity.sum()
         if total > 0:
             activity /= total
         return activity
 
-    def run(self, scores: np.ndarray) -> np.ndarray:
+    def run(self, scores: np.ndarray, kernel: str = KERNEL) -> np.ndarray:
         """Filter (n_query, N) scores (queries in time order, rows summing to 1 or 0); returns the
-        activity after every frame, (n_query, N) float32, starting from an empty network."""
-        scores = np.asarray(scores, dtype=np.float64)
+        activity after every frame, (n_query, N) float32, starting from an empty network.
+
+        ``kernel="c"`` runs the compiled filter (``_cann.c``: the float64 operations of
+        :meth:`step` in the same order, bit-identical) where it is built; ``"numpy"`` runs
+        :meth:`step` frame by frame."""
+        scores = np.asarray(scores)
+        if scores.dtype != np.float32:
+            scores = scores.astype(np.float64)
         out = np.empty(scores.shape, dtype=np.float32)
+        n = scores.shape[1] if scores.ndim == 2 else 0
+        if kernel == "c" and _cann_kernel is not None and 0 < len(self.kernel) <= n:
+            _cann_kernel.run_f64(
+                np.ascontiguousarray(scores),
+                out,
+                self.kernel,
+                self.edge_gain(n),
+                self.velocity,
+                self.inject,
+                self.global_inhibition,
+            )
+            return out
         activity = np.zeros(scores.shape[1])
         for t in range(scores.shape[0]):
-            activity = self.step(activity, scores[t])
+            activity = self.step(activity, scores[t].astype(np.float64))
             out[t] = activity
         return out
 
