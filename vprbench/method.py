@@ -174,14 +174,23 @@ def top_k(scores: np.ndarray, k: int = TOP_K) -> np.ndarray:
         block = scores[lo : lo + 4096]
         part = np.argpartition(-block, kk - 1, axis=1)[:, :kk]
         kth = np.take_along_axis(block, part, axis=1).min(axis=1, keepdims=True)
-        above = block > kth
-        tied = block == kth
-        need = kk - above.sum(axis=1, keepdims=True)
-        chosen = above | (tied & (np.cumsum(tied, axis=1) <= need))
-        idx = np.nonzero(chosen)[1].reshape(len(block), kk)  # ascending index within each row
+        # where exactly kk scores reach the k-th, the partition holds them all: no tie to break
+        idx = np.sort(part, axis=1)  # ascending index within each row
+        tied_rows = np.flatnonzero((block >= kth).sum(axis=1) != kk)
+        if tied_rows.size:
+            idx[tied_rows] = _tied_top(block[tied_rows], kth[tied_rows], kk)
         order = np.argsort(-np.take_along_axis(block, idx, axis=1), axis=1, kind="stable")
         out[lo : lo + len(block), :kk] = np.take_along_axis(idx, order, axis=1)
     return out
+
+
+def _tied_top(block: np.ndarray, kth: np.ndarray, kk: int) -> np.ndarray:
+    """The kk indices per row above ``kth`` plus the lowest-index ones equal to it, ascending."""
+    above = block > kth
+    tied = block == kth
+    need = kk - above.sum(axis=1, keepdims=True)
+    chosen = above | (tied & (np.cumsum(tied, axis=1) <= need))
+    return np.nonzero(chosen)[1].reshape(len(block), kk)
 
 
 class Method:
