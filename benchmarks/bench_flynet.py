@@ -7,12 +7,17 @@ timed by the harness (``vprbench.runner.run_method``): extract (reference + trai
 match, and per query = (extract + match) / 1 000 as in the paper, medians over repeats after a
 warm-up (flynet+rnn, whose training takes minutes on 2 cores, runs ``--rnn-repeats`` times with
 no warm-up). Decoding is reported apart. Then FlyNet+CANN's throughput after training: with the
-model trained once, ``extract(query) + match`` over all 1 000 queries, median of ``--repeats``.
+model trained once, ``extract(query) + match`` over all 1 000 queries, median of ``--repeats``
+(at least 5), beside the same stage with the CANN's NumPy steps and the CANN filter alone, all
+interleaved in the same run; ``--cann-only`` measures only that.
 
     .venv/bin/python benchmarks/bench_flynet.py                 # 3 repeats (rnn: 1)
     .venv/bin/python benchmarks/bench_flynet.py --repeats 5 --rnn-repeats 3 --device cpu
 
-Writes reports/flynet_table1.md, reports/flynet_table3.md and reports/flynet_table3.json.
+    .venv/bin/python benchmarks/bench_flynet.py --cann-only --repeats 15
+
+Writes reports/flynet_table1.md, reports/flynet_table3.md and reports/flynet_table3.json
+(``--cann-only``: reports/flynet_cann_speed.md and .json).
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ import sys
 import time
 from pathlib import Path
 
+from vprbench.output import write_text_atomic
 from vprbench.schema import report_document
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -35,7 +41,7 @@ PAPER_TABLE3 = {
     "seqslam": ("50s", "40s", "0.09s (11.11 Hz)"),
 }
 N = 1000
-TARGET_QPS = 1000.0
+TARGET_QPS = 30_000.0
 
 
 def machine(device: str) -> dict:
@@ -109,9 +115,14 @@ def table3(repeats: int, rnn_repeats: int, device: str) -> list[dict]:
 
 
 def cann_throughput(repeats: int, device: str) -> dict:
-    """Queries/s of flynet+cann after training: extract(query) + match, median of repeats."""
+    """Queries/s of flynet+cann after training: extract(query) + match, median of repeats.
+
+    Beside it, in the same run and interleaved with it (so they share the machine's load): the
+    same stage with the CANN's NumPy steps (``CANN.run(kernel="numpy")``, the yardstick) and the
+    CANN filter alone on both paths; the two paths' outputs are compared bit for bit."""
     import numpy as np
 
+    from vprbench.algorithms import cann as cann_module
     from vprbench.images import load_traverse
     from vprbench.registry import get_dataset, get_method
 
@@ -121,26 +132,112 @@ def cann_throughput(repeats: int, device: str) -> dict:
     ref_img, qry_img = load_traverse(pair.reference, prep), load_traverse(pair.query, prep)
     ref = method.extract(ref_img, pair.reference, "reference")
     method.fit(ref)
-    method.match(ref, method.extract(qry_img, pair.query, "query"))  # warm-up
-    total, cann = [], []
-    for _ in range(repeats):
-        method.timer.times.clear()
-        start = time.perf_counter()
-        with method.timer("match"):
-            method.match(ref, method.extract(qry_img, pair.query, "query"))
-        total.append(time.perf_counter() - start)
-        cann.append(method.timer.times["match/cann"])
-    med, med_cann = float(np.median(total)), float(np.median(cann))
+    probs = method.probabilities(method.extract(qry_img, pair.query, "query"))
+    cann = method.cann
+    kernels = [cann_module.KERNEL] + (["numpy"] if cann_module.KERNEL != "numpy" else [])
+    stage: dict[str, list[float]] = {k: [] for k in kernels}
+    alone: dict[str, list[float]] = {k: [] for k in kernels}
+    results = {}
+    default = cann_module.KERNEL
+    try:
+        for rep in range(repeats + 1):  # the first round is a warm-up
+            for kernel in kernels:
+                cann_module.KERNEL = kernel
+                start = time.perf_counter()
+                result = method.match(ref, method.extract(qry_img, pair.query, "query"))
+                took = time.perf_counter() - start
+                start = time.perf_counter()
+                cann.run(probs)
+                took_alone = time.perf_counter() - start
+                if rep:
+                    stage[kernel].append(took)
+                    alone[kernel].append(took_alone)
+                results[kernel] = result
+    finally:
+        cann_module.KERNEL = default
+    n_query = len(pair.query)
+    qps = {k: n_query / float(np.median(v)) for k, v in stage.items()}
+    qps_alone = {k: n_query / float(np.median(v)) for k, v in alone.items()}
+    first = results[kernels[0]]
     return {
-        "n_query": len(pair.query),
+        "n_query": n_query,
         "repeats": repeats,
-        "seconds_median": med,
-        "seconds_all": total,
-        "queries_per_s": len(pair.query) / med,
-        "cann_only_queries_per_s": len(pair.query) / med_cann,
+        "kernel": kernels[0],
+        "seconds_median": float(np.median(stage[kernels[0]])),
+        "seconds_all": stage[kernels[0]],
+        "queries_per_s": qps[kernels[0]],
+        "cann_only_queries_per_s": qps_alone[kernels[0]],
+        "numpy_path": None
+        if len(kernels) == 1
+        else {
+            "seconds_median": float(np.median(stage["numpy"])),
+            "seconds_all": stage["numpy"],
+            "queries_per_s": qps["numpy"],
+            "cann_only_queries_per_s": qps_alone["numpy"],
+            "speedup": qps[kernels[0]] / qps["numpy"],
+            "identical": all(
+                np.array_equal(getattr(first, f), getattr(results["numpy"], f))
+                for f in ("best", "confidence", "topk", "scores")
+            ),
+        },
         "target_queries_per_s": TARGET_QPS,
-        "meets_target": len(pair.query) / med > TARGET_QPS,
+        "meets_target": qps[kernels[0]] >= TARGET_QPS,
+        "load_average_end": list(os.getloadavg()),
     }
+
+
+def cann_lines(qps: dict) -> list[str]:
+    """The report's paragraph on FlyNet+CANN after training."""
+    lines = [
+        f"With the model trained once, `extract(query) + match` for all {qps['n_query']} queries "
+        f"(FNA codes, FC softmax, CANN filtering, best match and top-k): median "
+        f"{fmt_s(qps['seconds_median'])} over {qps['repeats']} runs = **{qps['queries_per_s']:,.0f} "
+        f"queries/s** with the {'compiled' if qps['kernel'] == 'c' else 'NumPy'} CANN filter "
+        f"(target: {qps['target_queries_per_s']:,.0f} or more; "
+        f"{'met' if qps['meets_target'] else 'NOT met'}). The CANN filter alone runs at "
+        f"{qps['cann_only_queries_per_s']:,.0f} queries/s.",
+    ]
+    ref = qps.get("numpy_path")
+    if ref:
+        lines += [
+            "",
+            f"Yardstick, interleaved with it in the same run: the same stage with the CANN's NumPy "
+            f"steps, {ref['queries_per_s']:,.0f} queries/s "
+            f"(CANN alone {ref['cann_only_queries_per_s']:,.0f}); "
+            f"the compiled path is {ref['speedup']:.2f}x faster, and its results (best match, "
+            f"confidence, top-k, S) are {'bit-identical' if ref['identical'] else 'NOT identical'}.",
+        ]
+    lines += [
+        "",
+        f"Load average at the end: {', '.join(f'{x:.2f}' for x in qps['load_average_end'])}. "
+        "The paper reports 16.66 Hz for FlyNet+CANN on a GTX 1080 Ti, training included in its 35 s "
+        "of feature extraction.",
+    ]
+    return lines
+
+
+def write_cann_report(out: Path, qps: dict, info: dict, command: str) -> None:
+    """reports/flynet_cann_speed.md and .json: the after-training throughput alone."""
+    out.mkdir(parents=True, exist_ok=True)
+    lines = [
+        "# FlyNet+CANN after training: queries per second, synthetic route, N = 1 000",
+        "",
+        f"Command: `{command}`",
+        "",
+        f"Machine: {info['cpu']}, {info['cpu_count']} cores (torch threads {info['torch_threads']}), "
+        f"device {info['device']}; Python {info['python']}, numpy {info['numpy']}, torch {info['torch']}; "
+        f"git {info['git_commit']}; {info['date']}. Load average at start: "
+        f"{', '.join(f'{x:.2f}' for x in info['load_average_start'])} (the machine is shared, so "
+        "timings are noisy; the two paths are interleaved so that they share its load).",
+        "",
+        *cann_lines(qps),
+        "",
+    ]
+    write_text_atomic(out / "flynet_cann_speed.md", "\n".join(lines))
+    document = report_document(
+        "flynet_cann_speed", command, {"n": N, "cann_after_training": qps}, machine=info
+    )
+    write_text_atomic(out / "flynet_cann_speed.json", json.dumps(document, indent=2) + "\n")
 
 
 def fmt_s(x: float) -> str:
@@ -224,12 +321,7 @@ def write_reports(out: Path, t1: list[dict], t3: list[dict], qps: dict, info: di
         "",
         "## FlyNet+CANN after training",
         "",
-        f"With the model trained once, `extract(query) + match` for all {qps['n_query']} queries "
-        f"(FNA codes, FC softmax, CANN filtering): median {fmt_s(qps['seconds_median'])} over "
-        f"{qps['repeats']} runs = **{qps['queries_per_s']:,.0f} queries/s** (target: over "
-        f"{qps['target_queries_per_s']:,.0f}; {'met' if qps['meets_target'] else 'NOT met'}). "
-        f"The CANN alone runs at {qps['cann_only_queries_per_s']:,.0f} queries/s. The paper reports "
-        "16.66 Hz for FlyNet+CANN on a GTX 1080 Ti, training included in its 35 s of feature extraction.",
+        *cann_lines(qps),
         "",
     ]
     (out / "flynet_table3.md").write_text("\n".join(lines))
@@ -253,9 +345,20 @@ def main() -> None:
     parser.add_argument("--rnn-repeats", type=int, default=1)
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--output", type=Path, default=ROOT / "reports")
+    parser.add_argument(
+        "--cann-only",
+        action="store_true",
+        help="only FlyNet+CANN after training (reports/flynet_cann_speed.*), not Tables I and III",
+    )
     args = parser.parse_args()
     command = "python benchmarks/bench_flynet.py " + " ".join(sys.argv[1:])
     info = machine(args.device)
+    if args.cann_only:
+        write_cann_report(
+            args.output, cann_throughput(max(args.repeats, 5), args.device), info, command.strip()
+        )
+        print((args.output / "flynet_cann_speed.md").read_text())
+        return
     print("Table I", file=sys.stderr)
     t1 = table1()
     print("Table III", file=sys.stderr)

@@ -153,13 +153,14 @@ class CANN:
             activity /= total
         return activity
 
-    def run(self, scores: np.ndarray, kernel: str = KERNEL) -> np.ndarray:
+    def run(self, scores: np.ndarray, kernel: str | None = None) -> np.ndarray:
         """Filter (n_query, N) scores (queries in time order, rows summing to 1 or 0); returns the
         activity after every frame, (n_query, N) float32, starting from an empty network.
 
         ``kernel="c"`` runs the compiled filter (``_cann.c``: the float64 operations of
         :meth:`step` in the same order, bit-identical) where it is built; ``"numpy"`` runs
-        :meth:`step` frame by frame."""
+        :meth:`step` frame by frame; None takes the module's :data:`KERNEL`."""
+        kernel = KERNEL if kernel is None else kernel
         scores = np.asarray(scores)
         if scores.dtype != np.float32:
             scores = scores.astype(np.float64)
