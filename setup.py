@@ -68,5 +68,15 @@ CANN_KERNEL = Extension(
     extra_compile_args=["-O3", "-ffp-contract=off"],
     optional=True,
 )
+#: the exact top-k per row of a float32 S in one pass (vprbench.method.top_k)
+RANK_KERNEL = Extension(
+    "vprbench.algorithms._rank",
+    sources=["vprbench/algorithms/_rank.c"],
+    extra_compile_args=["-O3"],
+    optional=True,
+)
 
-setup(cmdclass={"build_py": BuildPyWithCommit}, ext_modules=[SAD_KERNEL, ENHANCE_KERNEL, CANN_KERNEL])
+setup(
+    cmdclass={"build_py": BuildPyWithCommit},
+    ext_modules=[SAD_KERNEL, ENHANCE_KERNEL, CANN_KERNEL, RANK_KERNEL],
+)

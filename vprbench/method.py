@@ -23,6 +23,14 @@ from .options import Option, options_from_defaults, options_type, parse_options
 from .timing import StageTimer
 from .traverse import Traverse
 
+try:  # optional compiled top-k (setup.py); the NumPy code of top_k is the reference
+    from .algorithms import _rank as _rank_kernel
+except ImportError:  # pragma: no cover - depends on the build
+    _rank_kernel = None
+
+#: the compiled top-k keeps k scores per row in order: used up to this k
+RANK_KERNEL_MAX_K = 64
+
 TOP_K = 10
 #: above this many entries (n_query x n_ref) methods do not keep S by default (recall@5/10 then
 #: come from the top ``TOP_K``)
@@ -154,18 +162,23 @@ class MatchResult:
             self.scores[unmatched] = -np.inf
 
 
-def top_k(scores: np.ndarray, k: int = TOP_K) -> np.ndarray:
+def top_k(scores: np.ndarray, k: int = TOP_K, compiled: bool = True) -> np.ndarray:
     """Indices of the k highest scores per row, highest first (-1 padded when n_ref < k).
 
     Ties go to the lower reference index, at every rank and at the k-th place: the result equals
     ``np.argsort(-scores, axis=1, kind="stable")[:, :k]`` (the tie rule of metric spec v1.1), in
-    O(n_ref) per row rather than a full sort.
+    O(n_ref) per row rather than a full sort. float32 scores without NaN and k up to
+    :data:`RANK_KERNEL_MAX_K` go through the compiled one-pass kernel (``algorithms/_rank.c``)
+    where it is built and ``compiled`` is True; the NumPy code below gives the same result.
     """
     scores = np.asarray(scores)
     n_query, n_ref = scores.shape
     kk = min(k, n_ref)
     out = np.full((n_query, k), -1, dtype=np.int64)
     if kk == 0 or n_query == 0:
+        return out
+    fast = compiled and _rank_kernel is not None and scores.dtype == np.float32 and k <= RANK_KERNEL_MAX_K
+    if fast and _rank_kernel.top_k_f32(np.ascontiguousarray(scores), out):
         return out
     if kk == n_ref:
         out[:, :kk] = np.argsort(-scores, axis=1, kind="stable")
