@@ -118,10 +118,12 @@ def cann_throughput(repeats: int, device: str) -> dict:
     """Queries/s of flynet+cann after training: extract(query) + match, median of repeats.
 
     Beside it, in the same run and interleaved with it (so they share the machine's load): the
-    same stage with the CANN's NumPy steps (``CANN.run(kernel="numpy")``, the yardstick) and the
-    CANN filter alone on both paths; the two paths' outputs are compared bit for bit."""
+    same stage on the NumPy code (``CANN.run(kernel="numpy")`` and NumPy ``top_k``, the
+    yardstick) and the CANN filter alone on both paths; the two paths' results are compared bit
+    for bit."""
     import numpy as np
 
+    from vprbench import method as method_module
     from vprbench.algorithms import cann as cann_module
     from vprbench.images import load_traverse
     from vprbench.registry import get_dataset, get_method
@@ -136,29 +138,45 @@ def cann_throughput(repeats: int, device: str) -> dict:
     cann = method.cann
     kernels = [cann_module.KERNEL] + (["numpy"] if cann_module.KERNEL != "numpy" else [])
     stage: dict[str, list[float]] = {k: [] for k in kernels}
+    steps: dict[str, dict[str, list[float]]] = {k: {} for k in kernels}
     alone: dict[str, list[float]] = {k: [] for k in kernels}
     results = {}
-    default = cann_module.KERNEL
+    default, rank = cann_module.KERNEL, method_module._rank_kernel
     try:
         for rep in range(repeats + 1):  # the first round is a warm-up
             for kernel in kernels:
                 cann_module.KERNEL = kernel
+                method_module._rank_kernel = rank if kernel == "c" else None
+                method.timer.times.clear()
                 start = time.perf_counter()
-                result = method.match(ref, method.extract(qry_img, pair.query, "query"))
+                with method.timer("extract"):
+                    codes = method.extract(qry_img, pair.query, "query")
+                with method.timer("match"):
+                    result = method.match(ref, codes)
                 took = time.perf_counter() - start
+                parts = method.timer.times
+                split = {
+                    "extract": parts["extract"],
+                    "fc": parts["match/fc"],
+                    "cann": parts["match/cann"],
+                    "best_and_top_k": parts["match"] - parts["match/fc"] - parts["match/cann"],
+                }
                 start = time.perf_counter()
                 cann.run(probs)
                 took_alone = time.perf_counter() - start
                 if rep:
                     stage[kernel].append(took)
                     alone[kernel].append(took_alone)
+                    for name, seconds in split.items():
+                        steps[kernel].setdefault(name, []).append(seconds)
                 results[kernel] = result
     finally:
-        cann_module.KERNEL = default
+        cann_module.KERNEL, method_module._rank_kernel = default, rank
     n_query = len(pair.query)
     qps = {k: n_query / float(np.median(v)) for k, v in stage.items()}
     qps_alone = {k: n_query / float(np.median(v)) for k, v in alone.items()}
     first = results[kernels[0]]
+    split_ms = {k: {name: 1e3 * float(np.median(v)) for name, v in steps[k].items()} for k in kernels}
     return {
         "n_query": n_query,
         "repeats": repeats,
@@ -167,6 +185,7 @@ def cann_throughput(repeats: int, device: str) -> dict:
         "seconds_all": stage[kernels[0]],
         "queries_per_s": qps[kernels[0]],
         "cann_only_queries_per_s": qps_alone[kernels[0]],
+        "steps_ms_median": split_ms[kernels[0]],
         "numpy_path": None
         if len(kernels) == 1
         else {
@@ -175,6 +194,7 @@ def cann_throughput(repeats: int, device: str) -> dict:
             "queries_per_s": qps["numpy"],
             "cann_only_queries_per_s": qps_alone["numpy"],
             "speedup": qps[kernels[0]] / qps["numpy"],
+            "steps_ms_median": split_ms["numpy"],
             "identical": all(
                 np.array_equal(getattr(first, f), getattr(results["numpy"], f))
                 for f in ("best", "confidence", "topk", "scores")
@@ -192,7 +212,7 @@ def cann_lines(qps: dict) -> list[str]:
         f"With the model trained once, `extract(query) + match` for all {qps['n_query']} queries "
         f"(FNA codes, FC softmax, CANN filtering, best match and top-k): median "
         f"{fmt_s(qps['seconds_median'])} over {qps['repeats']} runs = **{qps['queries_per_s']:,.0f} "
-        f"queries/s** with the {'compiled' if qps['kernel'] == 'c' else 'NumPy'} CANN filter "
+        f"queries/s** with the {'compiled' if qps['kernel'] == 'c' else 'NumPy'} CANN filter and top-k "
         f"(target: {qps['target_queries_per_s']:,.0f} or more; "
         f"{'met' if qps['meets_target'] else 'NOT met'}). The CANN filter alone runs at "
         f"{qps['cann_only_queries_per_s']:,.0f} queries/s.",
@@ -201,12 +221,23 @@ def cann_lines(qps: dict) -> list[str]:
     if ref:
         lines += [
             "",
-            f"Yardstick, interleaved with it in the same run: the same stage with the CANN's NumPy "
-            f"steps, {ref['queries_per_s']:,.0f} queries/s "
+            "Yardstick, interleaved with it in the same run: the same stage on the NumPy code "
+            f"(CANN.step per frame, NumPy top-k), {ref['queries_per_s']:,.0f} queries/s "
             f"(CANN alone {ref['cann_only_queries_per_s']:,.0f}); "
             f"the compiled path is {ref['speedup']:.2f}x faster, and its results (best match, "
             f"confidence, top-k, S) are {'bit-identical' if ref['identical'] else 'NOT identical'}.",
         ]
+    lines += ["", "Median milliseconds per step (all 1 000 queries):", ""]
+    lines += [
+        "| path | FNA codes | FC softmax (torch) | CANN | best match + top-k |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for label, part in (("compiled", qps["steps_ms_median"]), ("NumPy", (ref or {}).get("steps_ms_median"))):
+        if part:
+            lines.append(
+                f"| {label} | {part['extract']:.1f} | {part['fc']:.1f} | {part['cann']:.1f} "
+                f"| {part['best_and_top_k']:.1f} |"
+            )
     lines += [
         "",
         f"Load average at the end: {', '.join(f'{x:.2f}' for x in qps['load_average_end'])}. "
@@ -216,11 +247,20 @@ def cann_lines(qps: dict) -> list[str]:
     return lines
 
 
+CANN_TITLE = "# FlyNet+CANN after training: queries per second"
+
+
+def ours(path: Path) -> bool:
+    """A CANN report this script wrote earlier (replaced on a rerun; any other file is never touched)."""
+    text = path.read_text(errors="replace")[:4096]
+    return text.startswith(CANN_TITLE) or '"report": "flynet_cann_speed"' in text
+
+
 def write_cann_report(out: Path, qps: dict, info: dict, command: str) -> None:
     """reports/flynet_cann_speed.md and .json: the after-training throughput alone."""
     out.mkdir(parents=True, exist_ok=True)
     lines = [
-        "# FlyNet+CANN after training: queries per second, synthetic route, N = 1 000",
+        f"{CANN_TITLE}, synthetic route, N = 1 000",
         "",
         f"Command: `{command}`",
         "",
@@ -233,11 +273,12 @@ def write_cann_report(out: Path, qps: dict, info: dict, command: str) -> None:
         *cann_lines(qps),
         "",
     ]
-    write_text_atomic(out / "flynet_cann_speed.md", "\n".join(lines))
+    write_text_atomic(out / "flynet_cann_speed.md", "\n".join(lines), force=True, recognise=ours)
     document = report_document(
         "flynet_cann_speed", command, {"n": N, "cann_after_training": qps}, machine=info
     )
-    write_text_atomic(out / "flynet_cann_speed.json", json.dumps(document, indent=2) + "\n")
+    text = json.dumps(document, indent=2) + "\n"
+    write_text_atomic(out / "flynet_cann_speed.json", text, force=True, recognise=ours)
 
 
 def fmt_s(x: float) -> str:
