@@ -392,7 +392,9 @@ def main() -> None:
         help="only FlyNet+CANN after training (reports/flynet_cann_speed.*), not Tables I and III",
     )
     args = parser.parse_args()
-    command = "python benchmarks/bench_flynet.py " + " ".join(sys.argv[1:])
+    threads = os.environ.get("OMP_NUM_THREADS")
+    command = (f"OMP_NUM_THREADS={threads} " if threads else "") + "python benchmarks/bench_flynet.py "
+    command += " ".join(sys.argv[1:])
     info = machine(args.device)
     if args.cann_only:
         write_cann_report(
