@@ -1,5 +1,7 @@
 """Torch plumbing of the FlyNet family: full-batch Adam, the FC softmax, the RNN, the base class."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -145,3 +147,60 @@ def test_size_is_the_fc():
         "trainable_params": 1600,
         "fixed_params": 0,
     }
+
+
+RNN_PINNED = Path(__file__).parent / "data" / "rnn_trained_seed7.npz"
+
+
+def pinned_rnn_setup():
+    """The small synthetic pair and network of ``data/rnn_trained_seed7.npz`` (48 places, seed 7)."""
+    rng = np.random.default_rng(19)
+    ref = (rng.random((48, 16)) < 0.3).astype(np.float32)
+    qry = np.where(rng.random((48, 16)) < 0.1, 1 - ref, ref).astype(np.float32)
+    return ref, qry, rnn_classifier(16, 24, 32, 48, seed=7, device="cpu")
+
+
+def sliced_forward(net, x):
+    """FlyNet+RNN's forward as first written (steps sliced out of u), the reference of the fast path."""
+    r = net.rnn
+    u = x @ (r.weight_ih_l0 @ net.fc.weight).T + (r.bias_ih_l0 + r.bias_hh_l0)
+    h = torch.tanh(u[:, 0])
+    for t in range(1, u.shape[1]):
+        h = torch.tanh(u[:, t] + h @ r.weight_hh_l0.T)
+    return net.out(h)
+
+
+def train_pinned(net, ref, forward, adam):
+    x, labels, loss = causal_windows(ref, 6, "cpu"), torch.arange(48), torch.nn.CrossEntropyLoss()
+    adam(net.parameters(), lambda: loss(forward(net, x), labels), 40, 0.01)
+    return {k: v.detach().numpy() for k, v in net.state_dict().items()}
+
+
+def per_tensor_adam(params, loss_fn, epochs, lr):
+    opt = torch.optim.Adam(params, lr=lr, foreach=False)
+    for _ in range(epochs):
+        opt.zero_grad(set_to_none=True)
+        loss_fn().backward()
+        opt.step()
+
+
+def test_rnn_training_is_bit_identical_to_the_sliced_per_tensor_path():
+    ref, _, fast = pinned_rnn_setup()
+    _, _, slow = pinned_rnn_setup()
+    got = train_pinned(fast, ref, lambda net, x: net(x), adam_full_batch)
+    want = train_pinned(slow, ref, sliced_forward, per_tensor_adam)
+    assert sorted(got) == sorted(want)
+    for k in want:
+        np.testing.assert_array_equal(got[k], want[k], err_msg=k)
+
+
+def test_rnn_training_matches_the_pinned_weights_and_scores():
+    ref, qry, net = pinned_rnn_setup()
+    got = train_pinned(net, ref, lambda net, x: net(x), adam_full_batch)
+    with np.load(RNN_PINNED) as pinned:
+        for k in got:  # bit-identical on the machine that wrote the file; BLAS kernels differ elsewhere
+            np.testing.assert_allclose(got[k], pinned[k], rtol=1e-4, atol=1e-5, err_msg=k)
+        with torch.no_grad():
+            scores = torch.softmax(net(causal_windows(qry, 6, "cpu")), dim=1).numpy()
+        np.testing.assert_allclose(scores, pinned["scores"], rtol=1e-4, atol=1e-5)
+        np.testing.assert_array_equal(scores.argmax(axis=1), pinned["scores"].argmax(axis=1))

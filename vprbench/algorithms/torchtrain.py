@@ -43,10 +43,13 @@ def check_device(owner: str, device: str) -> None:
 
 
 def adam_full_batch(params: Iterable[Any], loss_fn: Callable[[], Any], epochs: int, lr: float) -> None:
-    """``epochs`` Adam steps on the whole batch: ``loss_fn()`` gives the loss of the current parameters."""
+    """``epochs`` Adam steps on the whole batch: ``loss_fn()`` gives the loss of the current parameters.
+
+    ``foreach=True``: one multi-tensor update per step (bit-identical to the per-tensor loop on CPU).
+    """
     import torch
 
-    opt = torch.optim.Adam(params, lr=lr)
+    opt = torch.optim.Adam(params, lr=lr, foreach=True)
     for _ in range(epochs):
         opt.zero_grad(set_to_none=True)
         loss = loss_fn()
@@ -103,10 +106,13 @@ def rnn_classifier(n_in: int, fc_units: int, rnn_units: int, n_out: int, seed: i
             # FC has no activation or bias, so rnn(fc(x)) = tanh(x (W_ih W_fc)^T + ...): the same
             # function and gradients, with the 1000-wide product taken once per step, not per frame
             r = self.rnn
-            u = x @ (r.weight_ih_l0 @ self.fc.weight).T + (r.bias_ih_l0 + r.bias_hh_l0)
-            h = torch.tanh(u[:, 0])
-            for t in range(1, u.shape[1]):
-                h = torch.tanh(u[:, t] + h @ r.weight_hh_l0.T)
+            # unbind, not u[:, t]: one backward node stacks the step gradients, where slicing made
+            # a zero-filled gradient of all of u per step (the same values, most of the time)
+            u = (x @ (r.weight_ih_l0 @ self.fc.weight).T + (r.bias_ih_l0 + r.bias_hh_l0)).unbind(1)
+            w_hh = r.weight_hh_l0.T
+            h = torch.tanh(u[0])
+            for u_t in u[1:]:
+                h = torch.tanh(u_t + h @ w_hh)
             return self.out(h)
 
     with torch.random.fork_rng(devices=[]):
