@@ -60,6 +60,7 @@ def run_cmd(
     method_name,
     repeats,
     warmup,
+    threads,
     recall_at,
     no_cache,
     output,
@@ -95,6 +96,7 @@ def run_cmd(
                 use_cache=not no_cache,
                 progress=factory,
                 recall_at=recall_at,
+                threads=threads,
             )
         out = write_run(
             run,
@@ -188,7 +190,9 @@ def _compare(
     from .output import FreeName, atomic_folder, write_policy, write_run_files
     from .registry import list_methods, method_class
     from .runner import run_method
+    from .threads import resolve_threads
 
+    threads = options.pop("threads", None)
     choice = PairChoice.pop_from(options)
     sweep = options  # --seeds, --workers, --scheduler, --bootstrap
     seed = choice.seed
@@ -204,13 +208,20 @@ def _compare(
         n for n in list_methods() if method_class(n).in_default_compare
     ]
     seeds = None
+    parallel = any(v is not None for k, v in sweep.items() if k not in ("scheduler_timeout", "oversubscribe"))
+    if threads is not None and (robustness or parallel):
+        raise UserError(
+            f"--threads {threads} applies to a plain compare's runs; with --robustness or --seeds, "
+            "--workers, --scheduler the runs choose their own (each worker its share of the cores): "
+            "drop --threads"
+        )
     if robustness:
         from .cli_robustness import robustness_seeds
         from .robustness import method_set, n_runs
 
         names = method_set(names)
         seeds = robustness_seeds(**sweep)  # --seeds runs here, one after the other
-    elif any(v is not None for k, v in sweep.items() if k not in ("scheduler_timeout", "oversubscribe")):
+    elif parallel:
         from .sweep_cli import compare_sweep
 
         sweep_out = _output_path(output, "compare")
@@ -262,6 +273,7 @@ def _compare(
             return free.path if free is not None else out
     progress, factory = progress_factory()
     runs = []
+    policy = resolve_threads(threads)  # chosen once, before this compare's own runs load the machine
     with (
         write_policy(force, inputs, [out]),
         atomic_folder(out, force, "compare", inputs, seen, free=free) as tmp,
@@ -278,6 +290,7 @@ def _compare(
                     use_cache=not no_cache,
                     progress=factory,
                     recall_at=recall_at,
+                    threads=policy,
                 )
                 folder = tmp / _safe(run.method.label)
                 folder.mkdir()

@@ -100,6 +100,13 @@ def dataset_options(func: Callable) -> Callable:
             help="Untimed runs before the timed ones.",
         ),
         click.option(
+            "--threads",
+            type=click.IntRange(min=1),
+            default=None,
+            help="Threads for torch, BLAS, OpenCV and vprbench's own pools, set once per run "
+            "(default: the cores no other process is busy on, chosen when the command starts).",
+        ),
+        click.option(
             "--recall-at",
             "recall_at",
             default="1,5,10",

@@ -13,6 +13,7 @@ from .exports import descriptor_pair, export_k, export_settings
 from .images import load_traverse
 from .method import MatchResult, Method, ranking_width
 from .registry import method_class
+from .threads import applied_counts, set_torch_threads, thread_policy
 from .timing import StageTimer, load_average, peak_rss_mb, reset_peak_rss, rss_mb, summarise
 from .traverse import DatasetPair
 
@@ -64,23 +65,45 @@ def run_method(
     use_cache: bool = True,
     progress: ProgressFactory | None = None,
     recall_at: tuple[int, ...] = DEFAULT_RECALL_AT,
+    threads: int | dict[str, Any] | None = None,
 ) -> RunResult:
     """Run ``method_name`` with ``config`` on ``pair``: ``warmup`` untimed and ``repeats`` timed runs.
 
     Each repeat builds a fresh method instance from the same seed, so training is timed every time
     and the results are identical; the metrics come from the last repeat. Methods rank the top K of
     the exports (:func:`vprbench.exports.export_k`, ``--top-k``) or the largest recall@K, whichever
-    is larger, so both are exact without S.
+    is larger, so both are exact without S. Torch, BLAS, OpenCV and vprbench's own pools use
+    ``threads`` threads (a count, a record of :func:`vprbench.threads.resolve_threads` chosen once for
+    several runs, or None: chosen now), recorded in ``settings["threads"]``.
+
+    Images are decoded (and resized) once, before the passes, and every pass reuses them; each pass
+    (warm-up or timed) builds, trains and matches anew, because training is part of the timed
+    ``extract`` stage.
     """
     exports = export_settings()
     k = export_k(recall_at, exports)
-    with ranking_width(max(k, *recall_at)):
-        return _run(
-            method_name, config, pair, seed, repeats, warmup, use_cache, progress, recall_at, k, exports
+    with ranking_width(max(k, *recall_at)), thread_policy(threads) as policy:
+        run = _run(
+            method_name,
+            config,
+            pair,
+            seed,
+            repeats,
+            warmup,
+            use_cache,
+            progress,
+            recall_at,
+            k,
+            exports,
+            policy["threads"],
         )
+        run.settings["threads"] = policy | applied_counts()
+        return run
 
 
-def _run(method_name, config, pair, seed, repeats, warmup, use_cache, progress, recall_at, k, exports):
+def _run(
+    method_name, config, pair, seed, repeats, warmup, use_cache, progress, recall_at, k, exports, threads
+):
     cls = method_class(method_name)
     load_start = load_average()
     per_run_peak = reset_peak_rss()
@@ -101,6 +124,7 @@ def _run(method_name, config, pair, seed, repeats, warmup, use_cache, progress, 
         else:
             method = cls(seed=seed, timer=StageTimer(sync=sync), **config)
             method.setup()
+        set_torch_threads(threads)  # where the method imported torch since the pools were set
         timer = method.timer
         with timer("extract"):
             ref_feats = method.extract(ref_images, pair.reference, "reference")

@@ -20,55 +20,14 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-#: environment variables that size the thread pools of BLAS, OpenMP and friends
-THREAD_VARS = (
-    "OMP_NUM_THREADS",
-    "OPENBLAS_NUM_THREADS",
-    "MKL_NUM_THREADS",
-    "BLIS_NUM_THREADS",
-    "VECLIB_MAXIMUM_THREADS",
-    "NUMEXPR_NUM_THREADS",
-)
-
-
-def cpu_count() -> int:
-    """The cores this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
-
-
-def thread_env(threads: int) -> dict[str, str]:
-    """Environment for a worker process that should use ``threads`` threads."""
-    return {var: str(threads) for var in THREAD_VARS}
+from ..threads import cpu_count, set_pools, thread_env  # noqa: F401 (cpu_count, thread_env: the sweep's)
 
 
 def limit_threads(threads: int) -> None:
     """Limit this (worker) process to ``threads`` threads: BLAS/OpenMP through threadpoolctl and the
     environment, torch, OpenCV, and code that sizes its own pools from ``os.cpu_count()`` (SeqSLAM's
     search, SAD, image decoding), which from then on reports the share."""
-    os.environ.update(thread_env(threads))
-    os.cpu_count = lambda: threads  # only ever called in a worker process that runs cells
-    try:
-        from threadpoolctl import threadpool_limits
-
-        threadpool_limits(limits=threads)
-    except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn
-        pass
-    try:
-        import torch
-
-        if torch.get_num_threads() != threads:
-            torch.set_num_threads(threads)
-    except ImportError:  # pragma: no cover
-        pass
-    try:
-        import cv2
-
-        cv2.setNumThreads(threads)
-    except ImportError:  # pragma: no cover
-        pass
+    set_pools(threads)
 
 
 def relax_malloc_trim() -> None:
@@ -159,6 +118,7 @@ def run_cell(task: dict[str, Any], folder: str | None = None) -> dict[str, Any]:
             warmup=task["warmup"],
             use_cache=task.get("cache", True),
             recall_at=tuple(task.get("recall_at") or DEFAULT_RECALL_AT),
+            threads=parallel.get("threads_per_worker"),
         )
         run.settings["parallel"] = parallel
         run.settings["sweep"] = {"key": task["key"], "pair": task["pair_name"], "seeded": task["seeded"]}

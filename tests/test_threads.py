@@ -1,0 +1,130 @@
+"""The thread policy (set once per run, recorded in config.json) and the warm-up's reuse of decoding."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import cv2
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import vprbench.runner as runner
+from vprbench import threads as thr
+from vprbench.cli import cli
+from vprbench.images import Preprocess
+from vprbench.method import MatchResult, Method
+from vprbench.registry import register_method
+from vprbench.testing import hard_pair
+
+SEEN: list[dict] = []
+
+
+@register_method
+class ThreadProbe(Method):
+    """Records, inside each pass, the pools it runs under and the images it was given."""
+
+    name = "test-thread-probe"
+
+    def preprocess(self):
+        return Preprocess(width=8, height=4)
+
+    def extract(self, images, traverse, role):
+        import torch  # imported by the method, as torch-based methods do
+
+        SEEN.append(
+            {
+                "stage": "extract",
+                "role": role,
+                "images": id(images),
+                "torch": torch.get_num_threads(),
+                "opencv": cv2.getNumThreads(),
+                "cpu_count": os.cpu_count(),
+                "omp": os.environ.get("OMP_NUM_THREADS"),
+            }
+        )
+        return images.reshape(len(images), -1).astype(np.float32)
+
+    def fit(self, reference_features):
+        SEEN.append({"stage": "fit"})
+
+    def match(self, ref, query):
+        return MatchResult.from_scores(-np.abs(query[:, None, :] - ref[None, :, :]).sum(-1))
+
+
+@pytest.fixture(autouse=True)
+def _clear():
+    SEEN.clear()
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_pools_are_set_inside_the_run_recorded_and_restored(threads):
+    import torch
+
+    before = (torch.get_num_threads(), cv2.getNumThreads(), os.cpu_count(), os.environ.get("OMP_NUM_THREADS"))
+    run = runner.run_method("test-thread-probe", {}, hard_pair(), warmup=1, repeats=2, threads=threads)
+    extracts = [s for s in SEEN if s["stage"] == "extract"]
+    assert len(extracts) == 6
+    # the timed passes (after the warm-up) run with every pool at the count asked for
+    for seen in extracts[2:]:
+        assert (seen["torch"], seen["opencv"], seen["cpu_count"], seen["omp"]) == (threads,) * 3 + (
+            str(threads),
+        )
+    record = run.settings["threads"]
+    assert record["policy"] == "fixed" and record["threads"] == threads
+    assert record["torch"] == threads and record["opencv"] == threads
+    assert record.get("blas", threads) == threads
+    after = (torch.get_num_threads(), cv2.getNumThreads(), os.cpu_count(), os.environ.get("OMP_NUM_THREADS"))
+    assert after == before
+
+
+def test_auto_threads_leave_out_the_busy_cores(monkeypatch):
+    monkeypatch.setattr(thr, "cpu_count", lambda: 4)
+    monkeypatch.setattr(thr, "_loadavg_now", lambda: (0.1, 0))
+    assert thr.auto_threads() == {"policy": "auto", "threads": 4, "cores": 4, "busy_cores": 0}
+    monkeypatch.setattr(thr, "_loadavg_now", lambda: (1.0, 0))  # one busy process for a while
+    assert thr.auto_threads()["threads"] == 3
+    monkeypatch.setattr(thr, "_loadavg_now", lambda: (1.0, 2))  # two more just started: the load lags
+    assert thr.auto_threads()["threads"] == 2
+    monkeypatch.setattr(thr, "_loadavg_now", lambda: (9.0, 3))  # never fewer than one thread
+    assert thr.auto_threads() == {"policy": "auto", "threads": 1, "cores": 4, "busy_cores": 9}
+    # a record chosen once (a compare's) is used as it is
+    assert thr.resolve_threads({"policy": "auto", "threads": 3}) == {"policy": "auto", "threads": 3}
+
+
+def test_run_without_threads_uses_the_automatic_count(monkeypatch):
+    monkeypatch.setattr(
+        thr, "auto_threads", lambda: {"policy": "auto", "threads": 1, "cores": 2, "busy_cores": 1}
+    )
+    run = runner.run_method("test-thread-probe", {}, hard_pair(), warmup=0, repeats=1)
+    assert run.settings["threads"]["policy"] == "auto"
+    assert all(s["torch"] == 1 and s["opencv"] == 1 for s in SEEN if s["stage"] == "extract")
+
+
+def test_warmup_decodes_once_and_trains_every_pass(monkeypatch):
+    calls = []
+    real = runner.load_traverse
+
+    def counting(trav, prep, **kw):
+        calls.append(trav.name)
+        return real(trav, prep, **kw)
+
+    monkeypatch.setattr(runner, "load_traverse", counting)
+    runner.run_method("test-thread-probe", {}, hard_pair(), warmup=2, repeats=3, use_cache=False)
+    assert len(calls) == 2  # reference and query, decoded and resized once for all five passes
+    extracts = [s for s in SEEN if s["stage"] == "extract"]
+    assert len({s["images"] for s in extracts if s["role"] == "reference"}) == 1  # the same arrays
+    assert len({s["images"] for s in extracts if s["role"] == "query"}) == 1
+    assert sum(s["stage"] == "fit" for s in SEEN) == 5  # training is timed, so every pass trains
+
+
+def test_cli_run_records_the_threads_in_config_json(tmp_path):
+    out = tmp_path / "run"
+    args = ["run", "--method", "sad", "--dataset", "synthetic", "--set", "dataset.n=30"]
+    res = CliRunner().invoke(cli, args + ["--threads", "1", "--output", str(out), "--warmup", "0"])
+    assert res.exit_code == 0, res.output
+    record = json.loads((out / "config.json").read_text())["threads"]
+    assert record["policy"] == "fixed" and record["threads"] == 1 and record["opencv"] == 1
+    bad = CliRunner().invoke(cli, args + ["--threads", "0", "--output", str(tmp_path / "bad")])
+    assert bad.exit_code != 0 and "--threads" in bad.output and not (tmp_path / "bad").exists()
