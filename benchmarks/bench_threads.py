@@ -1,0 +1,160 @@
+"""Benchmark of the thread policy: flynet+rnn on Nordland-100 beside one busy process and without.
+
+Each run is a fresh ``vprbench run --method flynet+rnn --dataset nordland-100`` process. The busy
+case starts one CPU-burning subprocess (a Python ``while True`` loop) just before the run and stops
+it after; the quiet case runs without it. Both cases run in the same benchmark, alternating round by
+round, under two policies: the default (``auto``: the cores no other process is busy on) and
+``--threads 2`` (every core, what torch and OpenCV take when nothing sizes them) as the yardstick.
+The figure is the run's own timed work (extract, training included, + match; medians over rounds)
+and the process's wall time; the load average before each run is recorded, because the machine may
+be shared with other work, which a "quiet" case then includes.
+
+    .venv/bin/python benchmarks/bench_threads.py --rounds 3
+
+Writes reports/threads_benchmark.md and reports/threads_benchmark.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+VPRBENCH = Path(sys.executable).parent / "vprbench"
+TARGET_RATIO = 2.0
+RUN = ["run", "--method", "flynet+rnn", "--dataset", "nordland-100", "--warmup", "0"]
+POLICIES = {"auto": [], "threads-2": ["--threads", "2"]}
+
+
+def one_run(busy: bool, policy: str, folder: Path, timeout: float) -> dict:
+    """One run in a fresh process, with or without a CPU burner beside it."""
+    burner = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if busy else None
+    try:
+        if burner is not None:
+            time.sleep(0.5)  # the burner is running (and runnable) when the run starts
+        load = [round(x, 2) for x in os.getloadavg()]
+        out = folder / f"run-{time.monotonic_ns()}"
+        start = time.perf_counter()
+        try:
+            proc = subprocess.run(
+                [str(VPRBENCH), *RUN, *POLICIES[policy], "--output", str(out)],
+                capture_output=True,
+                text=True,
+                timeout=timeout,
+            )
+        except subprocess.TimeoutExpired:
+            return {"busy": busy, "policy": policy, "load_before": load, "timed_out": timeout}
+        wall = time.perf_counter() - start
+    finally:
+        if burner is not None:
+            burner.kill()
+            burner.wait()
+    if proc.returncode != 0:
+        raise SystemExit(f"vprbench run failed:\n{proc.stderr[-2000:]}")
+    timing = json.loads((out / "metrics.json").read_text())["timing"]
+    threads = json.loads((out / "config.json").read_text())["threads"]
+    return {
+        "busy": busy,
+        "policy": policy,
+        "load_before": load,
+        "wall_s": round(wall, 3),
+        "work_s": round(timing["extract_s"] + timing["match_s"], 3),
+        "extract_s": round(timing["extract_s"], 3),
+        "threads": threads,
+    }
+
+
+def summary(rows: list[dict]) -> dict:
+    """Medians per (policy, case) and the busy / quiet ratio per policy."""
+    out: dict = {}
+    for policy in POLICIES:
+        cell = {}
+        for case, busy in (("quiet", False), ("busy", True)):
+            done = [r for r in rows if r["policy"] == policy and r["busy"] == busy and "work_s" in r]
+            cell[case] = {
+                "work_s": statistics.median(r["work_s"] for r in done) if done else None,
+                "wall_s": statistics.median(r["wall_s"] for r in done) if done else None,
+                "threads": sorted({r["threads"]["threads"] for r in done}),
+                "timed_out": sum(
+                    "timed_out" in r for r in rows if r["policy"] == policy and r["busy"] == busy
+                ),
+            }
+        q, b = cell["quiet"]["work_s"], cell["busy"]["work_s"]
+        cell["ratio_work"] = round(b / q, 2) if q and b else None
+        qw, bw = cell["quiet"]["wall_s"], cell["busy"]["wall_s"]
+        cell["ratio_wall"] = round(bw / qw, 2) if qw and bw else None
+        out[policy] = cell
+    return out
+
+
+def write_report(rows: list[dict], summ: dict, command: str, loads: tuple) -> None:
+    from vprbench.output import write_text_atomic
+
+    data = {"command": command, "load_start_end": loads, "summary": summ, "runs": rows}
+    reports = ROOT / "reports"
+    write_text_atomic(reports / "threads_benchmark.json", json.dumps(data, indent=2) + "\n", force=True)
+    lines = [
+        "# flynet+rnn on Nordland-100 beside one busy process / quiet",
+        "",
+        f"`{command}` (each run a fresh `vprbench {' '.join(RUN)}` process; medians over rounds).",
+        f"Load average (1, 5, 15 min) at the start and end: {loads[0]} / {loads[1]} "
+        f"on {os.cpu_count()} cores:",
+        "the machine was shared with other work, so the quiet case is not an idle machine.",
+        "",
+        "| policy | threads quiet / busy | quiet work s | busy work s | busy / quiet | quiet wall s "
+        "| busy wall s | busy / quiet (wall) | target |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for policy, cell in summ.items():
+        q, b = cell["quiet"], cell["busy"]
+        ratio = cell["ratio_work"]
+        verdict = (
+            ""
+            if ratio is None
+            else ("met" if ratio <= TARGET_RATIO else f"missed by {ratio / TARGET_RATIO:.2f}x")
+        )
+        lines.append(
+            f"| {policy} | {q['threads']} / {b['threads']} | {q['work_s']} | {b['work_s']} | {ratio} | "
+            f"{q['wall_s']} | {b['wall_s']} | {cell['ratio_wall']} | <= {TARGET_RATIO}x {verdict} |"
+        )
+    lines += ["", "Runs in order (load before each):", ""]
+    for r in rows:
+        case = "busy" if r["busy"] else "quiet"
+        got = (
+            f"work {r['work_s']} s, wall {r['wall_s']} s"
+            if "work_s" in r
+            else f"timed out at {r['timed_out']} s"
+        )
+        lines.append(f"- {r['policy']} {case}: {got}, load {r['load_before']}")
+    write_text_atomic(reports / "threads_benchmark.md", "\n".join(lines) + "\n", force=True)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--timeout", type=float, default=240.0, help="Seconds before a run is given up.")
+    args = parser.parse_args()
+    command = f"python benchmarks/bench_threads.py --rounds {args.rounds}"
+    rows = []
+    start_load = [round(x, 2) for x in os.getloadavg()]
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(args.rounds):
+            for policy in POLICIES:
+                for busy in (False, True):
+                    row = one_run(busy, policy, Path(tmp), args.timeout)
+                    print(json.dumps(row), flush=True)
+                    rows.append(row)
+    summ = summary(rows)
+    write_report(rows, summ, command, (start_load, [round(x, 2) for x in os.getloadavg()]))
+    print(json.dumps(summ, indent=2))
+
+
+if __name__ == "__main__":
+    main()
