@@ -128,3 +128,23 @@ def test_cli_run_records_the_threads_in_config_json(tmp_path):
     assert record["policy"] == "fixed" and record["threads"] == 1 and record["opencv"] == 1
     bad = CliRunner().invoke(cli, args + ["--threads", "0", "--output", str(tmp_path / "bad")])
     assert bad.exit_code != 0 and "--threads" in bad.output and not (tmp_path / "bad").exists()
+
+
+def test_compare_refuses_threads_where_the_runs_choose_their_own(tmp_path):
+    args = ["compare", "--method", "sad", "--dataset", "synthetic", "--set", "dataset.n=30", "--threads", "1"]
+    for extra in (["--robustness"], ["--workers", "2"]):
+        res = CliRunner().invoke(cli, args + extra + ["--output", str(tmp_path / "c")])
+        assert res.exit_code != 0 and "drop --threads" in res.output and "Traceback" not in res.output
+        assert not (tmp_path / "c").exists()
+
+
+def test_compare_runs_every_method_with_the_threads_chosen_once(tmp_path, monkeypatch):
+    chosen = iter([{"policy": "auto", "threads": 1, "cores": 2, "busy_cores": 1}])
+    monkeypatch.setattr(thr, "auto_threads", lambda: next(chosen))  # a second choice would raise
+    args = ["compare", "--method", "sad", "--method", "seqslam", "--dataset", "synthetic"]
+    res = CliRunner().invoke(
+        cli, args + ["--set", "dataset.n=40", "--warmup", "0", "--output", str(tmp_path / "c")]
+    )
+    assert res.exit_code == 0, res.output
+    records = [json.loads(p.read_text())["threads"] for p in sorted((tmp_path / "c").glob("*/config.json"))]
+    assert len(records) == 2 and all(r["policy"] == "auto" and r["threads"] == 1 for r in records)
