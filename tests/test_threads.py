@@ -81,16 +81,26 @@ def test_pools_are_set_inside_the_run_recorded_and_restored(threads):
 
 def test_auto_threads_leave_out_the_busy_cores(monkeypatch):
     monkeypatch.setattr(thr, "cpu_count", lambda: 4)
+    monkeypatch.setattr(thr, "_own_load", lambda: 0.0)
     monkeypatch.setattr(thr, "_loadavg_now", lambda: (0.1, 0))
     assert thr.auto_threads() == {"policy": "auto", "threads": 4, "cores": 4, "busy_cores": 0}
     monkeypatch.setattr(thr, "_loadavg_now", lambda: (1.0, 0))  # one busy process for a while
     assert thr.auto_threads()["threads"] == 3
     monkeypatch.setattr(thr, "_loadavg_now", lambda: (1.0, 2))  # two more just started: the load lags
     assert thr.auto_threads()["threads"] == 2
+    monkeypatch.setattr(thr, "_own_load", lambda: 1.0)  # the load this process's own earlier runs made
+    assert thr.auto_threads()["threads"] == 2
+    monkeypatch.setattr(thr, "_loadavg_now", lambda: (1.0, 0))
+    assert thr.auto_threads()["threads"] == 4
     monkeypatch.setattr(thr, "_loadavg_now", lambda: (9.0, 3))  # never fewer than one thread
-    assert thr.auto_threads() == {"policy": "auto", "threads": 1, "cores": 4, "busy_cores": 9}
+    assert thr.auto_threads() == {"policy": "auto", "threads": 1, "cores": 4, "busy_cores": 8}
     # a record chosen once (a compare's) is used as it is
     assert thr.resolve_threads({"policy": "auto", "threads": 3}) == {"policy": "auto", "threads": 3}
+
+
+def test_own_load_is_small_for_a_fresh_process_and_bounded():
+    own = thr._own_load()
+    assert 0.0 <= own <= thr.cpu_count() + 0.5
 
 
 def test_run_without_threads_uses_the_automatic_count(monkeypatch):

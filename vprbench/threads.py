@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import time
 from contextlib import contextmanager
 from typing import Any, Iterator
 
@@ -50,8 +51,25 @@ def _loadavg_now() -> tuple[float, int] | None:
         return None
 
 
+def _own_load() -> float:
+    """This process's estimated share of the 1-minute load: its CPU time per second of its life,
+    weighted by how much of the load's minute it has lived (a fresh process counts for little, a
+    sweep that ran cells for minutes for the threads it kept busy)."""
+    try:
+        with open("/proc/self/stat") as fh:
+            start_ticks = int(fh.read().rsplit(")", 1)[1].split()[19])
+        with open("/proc/uptime") as fh:
+            elapsed = float(fh.read().split()[0]) - start_ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return 0.0
+    if elapsed <= 0:
+        return 0.0
+    return time.process_time() / elapsed * (1.0 - math.exp(-elapsed / 60.0))
+
+
 def busy_cores() -> int:
-    """Cores other processes keep busy: runnable tasks now or the 1-minute load, whichever is more."""
+    """Cores other processes keep busy: runnable tasks now or the 1-minute load less this process's
+    own share, whichever is more."""
     now = _loadavg_now()
     if now is None:
         try:
@@ -59,7 +77,7 @@ def busy_cores() -> int:
         except (AttributeError, OSError):
             now = (0.0, 0)
     load, runnable = now
-    return max(runnable, int(math.floor(load + 0.25)))
+    return max(runnable, int(math.floor(max(0.0, load - _own_load()) + 0.25)))
 
 
 def auto_threads() -> dict[str, Any]:
