@@ -31,6 +31,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+NAME = "run_vs_script"
 VPRBENCH = Path(sys.executable).parent / "vprbench"
 TARGET_RATIO = 0.8
 
@@ -78,6 +79,11 @@ def agreement(folder: Path) -> float:
     return float((script == ours).mean())
 
 
+def ours(path: Path) -> bool:
+    """A report this benchmark wrote before (it names the benchmark's script), which it may replace."""
+    return f"benchmarks/bench_{NAME}.py" in path.read_text(errors="replace")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--n", type=int, default=1000)
@@ -109,10 +115,16 @@ def main() -> None:
         "load_1min_before_runs": loads,
         "cores": os.cpu_count(),
     }
+    print(json.dumps(data), flush=True)  # before any file, so a failed write loses nothing
     from vprbench.output import write_text_atomic
 
     reports = ROOT / "reports"
-    write_text_atomic(reports / "run_vs_script_benchmark.json", json.dumps(data, indent=2) + "\n", force=True)
+    write_text_atomic(
+        reports / "run_vs_script_benchmark.json",
+        json.dumps(data, indent=2) + "\n",
+        force=True,
+        recognise=ours,
+    )
     lines = [
         f"# `vprbench run --method seqslam` against a NumPy SeqSLAM script, N = {args.n}",
         "",
@@ -138,7 +150,9 @@ def main() -> None:
         "resizes with OpenCV's Lanczos, vprbench with MATLAB's lanczos3, OpenSeqSLAM's front end).",
         "pySeqSLAM (tmadl/pySeqSLAM) is Python 2 and is not on PyPI: no pySeqSLAM column.",
     ]
-    write_text_atomic(reports / "run_vs_script_benchmark.md", "\n".join(lines) + "\n", force=True)
+    write_text_atomic(
+        reports / "run_vs_script_benchmark.md", "\n".join(lines) + "\n", force=True, recognise=ours
+    )
     print("\n".join(lines))
 
 

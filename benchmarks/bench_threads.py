@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+NAME = "threads"
 VPRBENCH = Path(sys.executable).parent / "vprbench"
 TARGET_RATIO = 2.0
 RUN = ["run", "--method", "flynet+rnn", "--dataset", "nordland-100", "--warmup", "0"]
@@ -99,7 +100,9 @@ def write_report(rows: list[dict], summ: dict, command: str, loads: tuple) -> No
 
     data = {"command": command, "load_start_end": loads, "summary": summ, "runs": rows}
     reports = ROOT / "reports"
-    write_text_atomic(reports / "threads_benchmark.json", json.dumps(data, indent=2) + "\n", force=True)
+    write_text_atomic(
+        reports / "threads_benchmark.json", json.dumps(data, indent=2) + "\n", force=True, recognise=ours
+    )
     lines = [
         "# flynet+rnn on Nordland-100 beside one busy process / quiet",
         "",
@@ -133,7 +136,12 @@ def write_report(rows: list[dict], summ: dict, command: str, loads: tuple) -> No
             else f"timed out at {r['timed_out']} s"
         )
         lines.append(f"- {r['policy']} {case}: {got}, load {r['load_before']}")
-    write_text_atomic(reports / "threads_benchmark.md", "\n".join(lines) + "\n", force=True)
+    write_text_atomic(reports / "threads_benchmark.md", "\n".join(lines) + "\n", force=True, recognise=ours)
+
+
+def ours(path: Path) -> bool:
+    """A report this benchmark wrote before (it names the benchmark's script), which it may replace."""
+    return f"benchmarks/bench_{NAME}.py" in path.read_text(errors="replace")
 
 
 def main() -> None:
