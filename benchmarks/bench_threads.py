@@ -115,6 +115,7 @@ def write_report(rows: list[dict], summ: dict, command: str, loads: tuple) -> No
         "| busy wall s | busy / quiet (wall) | target |",
         "|---|---|---:|---:|---:|---:|---:|---:|---|",
     ]
+    timeouts = sorted({r["timed_out"] for r in rows if "timed_out" in r})
     for policy, cell in summ.items():
         q, b = cell["quiet"], cell["busy"]
         ratio = cell["ratio_work"]
@@ -123,9 +124,16 @@ def write_report(rows: list[dict], summ: dict, command: str, loads: tuple) -> No
             if ratio is None
             else ("met" if ratio <= TARGET_RATIO else f"missed by {ratio / TARGET_RATIO:.2f}x")
         )
+
+        def shown(case: dict, key: str) -> str:
+            if case[key] is None and case["timed_out"]:
+                return f"> {timeouts[0] if timeouts else '?'} ({case['timed_out']} timed out)"
+            return f"{case[key]:.2f}" if case[key] is not None else "-"
+
         lines.append(
-            f"| {policy} | {q['threads']} / {b['threads']} | {q['work_s']} | {b['work_s']} | {ratio} | "
-            f"{q['wall_s']} | {b['wall_s']} | {cell['ratio_wall']} | <= {TARGET_RATIO}x {verdict} |"
+            f"| {policy} | {q['threads']} / {b['threads']} | {shown(q, 'work_s')} | {shown(b, 'work_s')} | "
+            f"{ratio} | {shown(q, 'wall_s')} | {shown(b, 'wall_s')} | {cell['ratio_wall']} | "
+            f"<= {TARGET_RATIO}x {verdict} |"
         )
     lines += ["", "Runs in order (load before each):", ""]
     for r in rows:
@@ -148,7 +156,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--timeout", type=float, default=240.0, help="Seconds before a run is given up.")
+    parser.add_argument(
+        "--report-only", action="store_true", help="Rewrite the report from reports/threads_benchmark.json."
+    )
     args = parser.parse_args()
+    if args.report_only:
+        data = json.loads((ROOT / "reports" / "threads_benchmark.json").read_text())
+        write_report(data["runs"], summary(data["runs"]), data["command"], tuple(data["load_start_end"]))
+        return
     command = f"python benchmarks/bench_threads.py --rounds {args.rounds}"
     rows = []
     start_load = [round(x, 2) for x in os.getloadavg()]
