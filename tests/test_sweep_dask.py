@@ -100,6 +100,10 @@ def check_parallel(out: Path, expected: pd.Series, workers: int) -> None:
     assert len({c["pid"] for c in cells}) == workers  # the cells really ran in that many processes
     config = json.loads(next((out / "cells").glob("*/config.json")).read_text())
     assert config["parallel"]["workers"] == workers and config["parallel"]["threads_per_worker"] >= 1
+    # each worker's pools are its share of the cores, recorded as the run's thread policy
+    assert config["threads"]["policy"] == "fixed"
+    assert config["threads"]["threads"] == config["parallel"]["threads_per_worker"]
+    assert config["threads"].get("opencv") == config["threads"]["threads"]
     results = pd.read_parquet(out / "results.parquet")
     assert results[results.metric == "extract_s"]["timing_parallel"].all()
     assert "‡" in (out / "report.md").read_text()
