@@ -11,6 +11,29 @@ import pytest
 from test_cli import assert_user_error, run_cli
 
 
+def run_on_descriptors(capsys, folders, path: Path, out: Path, *extra: str) -> tuple[int, str, str]:
+    """``vprbench run --method external-descriptors`` with ``path`` as both descriptor files."""
+    return run_cli(
+        capsys,
+        "run",
+        "--method",
+        "external-descriptors",
+        "--reference",
+        str(folders[0]),
+        "--query",
+        str(folders[1]),
+        "--tolerance",
+        "1",
+        "--set",
+        f"ref_descriptors={path}",
+        "--set",
+        f"query_descriptors={path}",
+        "--output",
+        str(out),
+        *extra,
+    )
+
+
 @pytest.mark.parametrize(
     "values, needle",
     [
@@ -24,24 +47,7 @@ def test_bad_descriptor_files_are_refused_naming_the_file(
 ) -> None:
     path = tmp_path / "d.npy"
     np.save(path, values)
-    code, _, err = run_cli(
-        capsys,
-        "run",
-        "--method",
-        "external-descriptors",
-        "--reference",
-        str(tiny_folders[0]),
-        "--query",
-        str(tiny_folders[1]),
-        "--tolerance",
-        "1",
-        "--set",
-        f"ref_descriptors={path}",
-        "--set",
-        f"query_descriptors={path}",
-        "--output",
-        str(tmp_path / "out"),
-    )
+    code, _, err = run_on_descriptors(capsys, tiny_folders, path, tmp_path / "out")
     assert_user_error(code, err, needle, str(path))
     assert not (tmp_path / "out").exists()
 
@@ -51,27 +57,8 @@ def test_large_finite_descriptors_give_finite_scores(capsys, tiny_folders, tmp_p
     rng = np.random.default_rng(0)
     path = tmp_path / "d.npy"
     np.save(path, rng.random((12, 64)) * 1e18)  # the largest accepted magnitude
-    code, _, err = run_cli(
-        capsys,
-        "run",
-        "--method",
-        "external-descriptors",
-        "--reference",
-        str(tiny_folders[0]),
-        "--query",
-        str(tiny_folders[1]),
-        "--tolerance",
-        "1",
-        "--warmup",
-        "0",
-        "--set",
-        f"ref_descriptors={path}",
-        "--set",
-        f"query_descriptors={path}",
-        "--set",
-        f"metric={metric}",
-        "--output",
-        str(tmp_path / "out"),
+    code, _, err = run_on_descriptors(
+        capsys, tiny_folders, path, tmp_path / "out", "--warmup", "0", "--set", f"metric={metric}"
     )
     assert code == 0, err
     scores = np.load(tmp_path / "out" / "similarity.npy")
