@@ -105,18 +105,25 @@ def main() -> None:
                 samples[name].append(round(timed(cmd, env), 3))
         agree = agreement(folder)
     med = {name: statistics.median(v) for name, v in samples.items()}
+    from vprbench.output import write_text_atomic
+    from vprbench.schema import SCHEMA_VERSION
+
     data = {
+        "schema_version": SCHEMA_VERSION,
+        "report": "run_vs_script_benchmark",
         "command": command,
-        "n": args.n,
-        "medians_s": med,
-        "samples_s": samples,
-        "ratio": {name: round(med[name] / med["script"], 3) for name in cmds if name != "script"},
-        "match_agreement": agree,
-        "load_1min_before_runs": loads,
-        "cores": os.cpu_count(),
+        "machine": {"cores": os.cpu_count()},
+        "results": {
+            "n": args.n,
+            "medians_s": med,
+            "samples_s": samples,
+            "ratio": {name: round(med[name] / med["script"], 3) for name in cmds if name != "script"},
+            "match_agreement": agree,
+            "load_1min_before_runs": loads,
+        },
+        "notes": ["measured on a shared machine: wall times inflated, the ratio is the comparable figure"],
     }
     print(json.dumps(data), flush=True)  # before any file, so a failed write loses nothing
-    from vprbench.output import write_text_atomic
 
     reports = ROOT / "reports"
     write_text_atomic(

@@ -31,7 +31,7 @@ NAME = "threads"
 VPRBENCH = Path(sys.executable).parent / "vprbench"
 TARGET_RATIO = 2.0
 RUN = ["run", "--method", "flynet+rnn", "--dataset", "nordland-100", "--warmup", "0"]
-POLICIES = {"auto": [], "threads-2": ["--threads", "2"]}
+POLICIES = {"auto": ["--threads", "auto"], "threads-2": ["--threads", "2"]}
 
 
 def one_run(busy: bool, policy: str, folder: Path, timeout: float) -> dict:
@@ -97,8 +97,16 @@ def summary(rows: list[dict]) -> dict:
 
 def write_report(rows: list[dict], summ: dict, command: str, loads: tuple) -> None:
     from vprbench.output import write_text_atomic
+    from vprbench.schema import SCHEMA_VERSION
 
-    data = {"command": command, "load_start_end": loads, "summary": summ, "runs": rows}
+    data = {
+        "schema_version": SCHEMA_VERSION,
+        "report": "threads_benchmark",
+        "command": command,
+        "machine": {"cores": os.cpu_count()},
+        "results": {"load_start_end": loads, "summary": summ, "runs": rows},
+        "notes": ["the machine was shared with other work, so the quiet case is not an idle machine"],
+    }
     reports = ROOT / "reports"
     write_text_atomic(
         reports / "threads_benchmark.json", json.dumps(data, indent=2) + "\n", force=True, recognise=ours
@@ -161,8 +169,9 @@ def main() -> None:
     )
     args = parser.parse_args()
     if args.report_only:
-        data = json.loads((ROOT / "reports" / "threads_benchmark.json").read_text())
-        write_report(data["runs"], summary(data["runs"]), data["command"], tuple(data["load_start_end"]))
+        doc = json.loads((ROOT / "reports" / "threads_benchmark.json").read_text())
+        runs = doc["results"]["runs"]
+        write_report(runs, summary(runs), doc["command"], tuple(doc["results"]["load_start_end"]))
         return
     command = f"python benchmarks/bench_threads.py --rounds {args.rounds}"
     rows = []

@@ -103,11 +103,19 @@ def test_own_load_is_small_for_a_fresh_process_and_bounded():
     assert 0.0 <= own <= thr.cpu_count() + 0.5
 
 
-def test_run_without_threads_uses_the_automatic_count(monkeypatch):
+def test_run_without_threads_uses_every_core_whatever_the_load(monkeypatch):
+    monkeypatch.setattr(thr, "busy_cores", lambda: 64)  # a loaded machine changes nothing by default
+    run = runner.run_method("test-thread-probe", {}, hard_pair(), warmup=0, repeats=1)
+    record = run.settings["threads"]
+    assert record["policy"] == "cores" and record["threads"] == thr.cpu_count()
+    assert all(s["torch"] == thr.cpu_count() for s in SEEN if s["stage"] == "extract")
+
+
+def test_threads_auto_uses_the_automatic_count(monkeypatch):
     monkeypatch.setattr(
         thr, "auto_threads", lambda: {"policy": "auto", "threads": 1, "cores": 2, "busy_cores": 1}
     )
-    run = runner.run_method("test-thread-probe", {}, hard_pair(), warmup=0, repeats=1)
+    run = runner.run_method("test-thread-probe", {}, hard_pair(), warmup=0, repeats=1, threads="auto")
     assert run.settings["threads"]["policy"] == "auto"
     assert all(s["torch"] == 1 and s["opencv"] == 1 for s in SEEN if s["stage"] == "extract")
 
@@ -136,8 +144,9 @@ def test_cli_run_records_the_threads_in_config_json(tmp_path):
     assert res.exit_code == 0, res.output
     record = json.loads((out / "config.json").read_text())["threads"]
     assert record["policy"] == "fixed" and record["threads"] == 1 and record["opencv"] == 1
-    bad = CliRunner().invoke(cli, args + ["--threads", "0", "--output", str(tmp_path / "bad")])
-    assert bad.exit_code != 0 and "--threads" in bad.output and not (tmp_path / "bad").exists()
+    for value in ("0", "two"):
+        bad = CliRunner().invoke(cli, args + ["--threads", value, "--output", str(tmp_path / "bad")])
+        assert bad.exit_code != 0 and "--threads" in bad.output and not (tmp_path / "bad").exists()
 
 
 def test_compare_refuses_threads_where_the_runs_choose_their_own(tmp_path):
@@ -151,7 +160,17 @@ def test_compare_refuses_threads_where_the_runs_choose_their_own(tmp_path):
 def test_compare_runs_every_method_with_the_threads_chosen_once(tmp_path, monkeypatch):
     chosen = iter([{"policy": "auto", "threads": 1, "cores": 2, "busy_cores": 1}])
     monkeypatch.setattr(thr, "auto_threads", lambda: next(chosen))  # a second choice would raise
-    args = ["compare", "--method", "sad", "--method", "seqslam", "--dataset", "synthetic"]
+    args = [
+        "compare",
+        "--method",
+        "sad",
+        "--method",
+        "seqslam",
+        "--dataset",
+        "synthetic",
+        "--threads",
+        "auto",
+    ]
     res = CliRunner().invoke(
         cli, args + ["--set", "dataset.n=40", "--warmup", "0", "--output", str(tmp_path / "c")]
     )

@@ -101,10 +101,12 @@ def dataset_options(func: Callable) -> Callable:
         ),
         click.option(
             "--threads",
-            type=click.IntRange(min=1),
             default=None,
+            metavar="N|auto",
+            callback=lambda ctx, param, value: _threads(value),
             help="Threads for torch, BLAS, OpenCV and vprbench's own pools, set once per run "
-            "(default: the cores no other process is busy on, chosen when the command starts).",
+            "(default: every core, so results do not depend on the load; auto: the cores no other "
+            "process is busy on, chosen when the command starts).",
         ),
         click.option(
             "--recall-at",
@@ -140,6 +142,19 @@ def _recall_at(value: str) -> tuple[int, ...]:
         return parse_recall_at(value)
     except UserError as exc:
         raise click.BadParameter(str(exc).removeprefix("--recall-at ")) from None
+
+
+def _threads(value: str | None) -> int | str | None:
+    """``--threads``: a count of at least 1, or ``auto``."""
+    if value is None or value.strip().lower() == "auto":
+        return None if value is None else "auto"
+    try:
+        count = int(value)
+    except ValueError:
+        count = 0
+    if count < 1:
+        raise click.BadParameter(f"expected a whole number >= 1 or 'auto', got {value!r}")
+    return count
 
 
 def _output_path(output: str | None, stem: str) -> Path:

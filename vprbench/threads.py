@@ -1,11 +1,13 @@
 """The thread policy: how many threads torch, BLAS/OpenMP, OpenCV and vprbench's own pools use.
 
 Set once per run (:func:`thread_policy`, opened by :func:`vprbench.runner.run_method`) from the run's
-``--threads N`` or, by default, from the cores this process may use that no other process is busy on
-(``os.sched_getaffinity`` less the busy ones: the runnable tasks now and the 1-minute load average,
-whichever is more). Oversubscribing cores is what makes torch collapse beside other work: two torch
-threads on two cores, one of them busy, ran many times slower than one thread; one thread too few costs
-at most the share of that core.
+``--threads N``; by default every core this process may use (``os.sched_getaffinity``), so that a
+run's results never depend on how loaded the machine was (torch's and BLAS's sums change in their last
+bits with the thread count). ``--threads auto`` sizes the pools to the cores no other process is busy
+on (the runnable tasks now and the 1-minute load average, whichever is more): oversubscribing cores is
+what makes torch collapse beside other work (two torch threads on two cores, one of them busy, ran many
+times slower than one thread; one thread too few costs at most the share of that core), at the price of
+results that may differ in their last bits from a run with another count.
 """
 
 from __future__ import annotations
@@ -87,12 +89,15 @@ def auto_threads() -> dict[str, Any]:
     return {"policy": "auto", "threads": max(1, cores - busy), "cores": cores, "busy_cores": busy}
 
 
-def resolve_threads(threads: int | dict[str, Any] | None) -> dict[str, Any]:
-    """``threads`` as asked (``--threads N``), a record resolved before, or :func:`auto_threads`."""
+def resolve_threads(threads: int | str | dict[str, Any] | None) -> dict[str, Any]:
+    """``threads`` as asked (``--threads N``), a record resolved before, :func:`auto_threads` for
+    ``"auto"``, or every core (None: the default, the same count whatever the load)."""
     if isinstance(threads, dict):
         return dict(threads)
-    if threads is None:
+    if threads == "auto":
         return auto_threads()
+    if threads is None:
+        return {"policy": "cores", "threads": cpu_count(), "cores": cpu_count()}
     return {"policy": "fixed", "threads": int(threads), "cores": cpu_count()}
 
 
