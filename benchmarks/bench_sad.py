@@ -89,8 +89,8 @@ def notes_for(row: dict, default: str) -> list[str]:
         )
         cores = os.cpu_count() or 1
         load = max(row["load_before"][0], row["load_after"][0])
-        if got > target and load > cores:
-            cpu_s = row["median_cpu_s"][default]
+        cpu_s = row["median_cpu_s"][default]
+        if got > target and load - cpu_s / got >= 1:  # the load less this kernel's own threads
             line += (
                 f", at a load average of {load:.1f} on {cores} cores: other work held most of the CPU "
                 f"(this kernel used {cpu_s:.2f} CPU s over {got:.2f} s of wall time, i.e. "
@@ -118,6 +118,12 @@ def write_report(rows: list[dict], command: str, default: str, available: list[s
     )
     (out / "sad_benchmark.json").write_text(json.dumps(data, indent=2) + "\n")
     kernels = list(rows[0]["median_s"])
+    peak = max(max(r["load_before"][0], r["load_after"][0]) for r in rows)
+    loaded = (
+        "The machine was shared with other work while these ran"
+        if peak >= info["cores"] + 1  # the benchmark's own threads count in the load
+        else "Nothing else ran beside them (the load stayed within the benchmark's own threads)"
+    )
     lines = [
         "# Exact SAD difference matrix: compiled kernel against OpenCV",
         "",
@@ -130,9 +136,10 @@ def write_report(rows: list[dict], command: str, default: str, available: list[s
         "`sad_matrix` on N x N random uint8 frames of 2 048 bytes (64 x 32), float32 means out; "
         "each kernel chosen through `VPRBENCH_SAD_KERNEL`, kernels alternating within each round, "
         "medians over rounds (wall and process CPU seconds). `opencv` (cv2.batchDistance NORM_L1, "
-        "the path before the compiled kernel) is the yardstick, measured in the same process. The "
-        "machine was shared with other work while these ran: *load* is the 1-minute load average "
-        "before / after each N (2 cores; above 2 the wall times are inflated).",
+        "the path before the compiled kernel) is the yardstick, measured in the same process. "
+        + loaded
+        + ": *load* is the 1-minute load average before / after each N "
+        + f"({info['cores']} cores; above {info['cores']} the wall times are inflated).",
         "",
         "| N | rounds | "
         + " | ".join(f"{k} s" for k in kernels)
