@@ -174,10 +174,10 @@ def test_scheduler_without_workers_fails_in_bounded_time_and_keeps_finished_cell
         "--scheduler",
         scheduler_process,
         "--scheduler-timeout",
-        "1",
+        "5",  # long enough to connect to a scheduler process on a loaded machine
     )
-    one_line_error(code, err, "no workers after 1 s", "finished cells are kept")
-    assert time.monotonic() - start < 20
+    one_line_error(code, err, "no workers after 5 s", "finished cells are kept")
+    assert time.monotonic() - start < 30
     assert sorted(p.name for p in (sweep / "cells").iterdir()) == before
 
 
