@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from vprbench import cache
-from vprbench.cli import cli
+from vprbench.cli.main import cli
+from vprbench.data import cache
 
 
 @pytest.fixture
@@ -74,7 +74,7 @@ def test_size_cap_removes_the_least_recently_used(cache_folder, monkeypatch):
 def test_clear_removes_only_the_cache_files_and_cli(cache_folder):
     cache.write_entry(entry("f"), np.ones((2, 2, 2), np.uint8))
     (cache_folder / "notes.txt").write_text("mine")
-    from vprbench.algorithms.command import save_entry
+    from vprbench.api.command import save_entry
 
     command = cache_folder / "external-command" / entry("1")
     save_entry(command, np.zeros((3, 4), np.float32), {"seconds": 0.5})
@@ -104,7 +104,7 @@ def test_a_damaged_entry_does_not_change_a_result(cache_folder, tmp_path):
 def test_only_the_caches_own_files_are_touched_whatever_their_names(cache_folder, monkeypatch):
     """Foreign files named like entries, temporary files or command entries, links and older
     plain-.npy entries survive ``cache clear`` and the size cap, which say how many they left."""
-    from vprbench.algorithms.command import save_entry
+    from vprbench.api.command import save_entry
 
     cache.write_entry(entry("a"), np.ones((4, 8, 8), np.uint8))
     outside = cache_folder.parent / "outside.bin"

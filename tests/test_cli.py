@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vprbench import cli
-from vprbench.evaluate import auc_pr, average_precision, max_f1, pr_curve, recall_at_100_precision
+from vprbench.cli.main import main as cli
+from vprbench.results.evaluate import auc_pr, average_precision, max_f1, pr_curve, recall_at_100_precision
 
 
 def run_cli(capsys, *args: str) -> tuple[int, str, str]:

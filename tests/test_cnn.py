@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from vprbench.algorithms.backbones import backbone_size, build_backbone, save_random_weights
-from vprbench.dataset import folder_pair
-from vprbench.errors import UserError
-from vprbench.registry import get_method
-from vprbench.runner import run_method
+from vprbench.core.errors import UserError
+from vprbench.core.registry import get_method
+from vprbench.data.dataset import folder_pair
+from vprbench.run.runner import run_method
 
 
 @pytest.fixture(autouse=True)

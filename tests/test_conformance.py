@@ -1,12 +1,12 @@
 """Conformance tests generated from the registry: every method and dataset, the day it registers.
 
-The checks themselves live in :mod:`vprbench.testing`, so third-party plugins run the same ones.
+The checks themselves live in :mod:`vprbench.run.testing`, so third-party plugins run the same ones.
 """
 
 from __future__ import annotations
 
-from vprbench.registry import list_datasets, list_methods
-from vprbench.testing import conformance_test
+from vprbench.core.registry import list_datasets, list_methods
+from vprbench.run.testing import conformance_test
 
 
 def test_registry_is_populated():

@@ -11,17 +11,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vprbench.dataset import folder_pair
+from vprbench.algorithms.resize import Preprocess
+from vprbench.api.method import MatchResult
+from vprbench.core.errors import UserError
+from vprbench.core.registry import dataset_class, get_dataset
+from vprbench.data.dataset import folder_pair
+from vprbench.data.images import load_traverse
 from vprbench.datasets._common import latlon_to_utm, utm_zone, write_images
 from vprbench.datasets.oxford import PRESETS, distance_subsample
 from vprbench.datasets.vprbench_format import write_vprbench_ground_truth
-from vprbench.errors import UserError
-from vprbench.evaluate import evaluate
-from vprbench.groundtruth import GroundTruth
-from vprbench.images import Preprocess, load_traverse
-from vprbench.method import MatchResult
-from vprbench.registry import dataset_class, get_dataset
-from vprbench.runner import run_method
+from vprbench.groundtruth.groundtruth import GroundTruth
+from vprbench.results.evaluate import evaluate
+from vprbench.run.runner import run_method
 
 MINE = ("nordland", "oxford-robotcar", "vprbench-format", "vpr-tutorial-format", "utm-folders", "folders")
 
@@ -584,7 +585,7 @@ def test_strict_option_refuses_non_images(name, tmp_path):
 
 
 def test_cache_skips_decoding_and_touching_a_file_invalidates_it(tmp_path, monkeypatch):
-    import vprbench.traverse as traverse_mod
+    import vprbench.data.traverse as traverse_mod
 
     monkeypatch.setenv("VPRBENCH_CACHE", str(tmp_path / "cache"))
     ds, root = example("vprbench-format", tmp_path)
@@ -606,7 +607,7 @@ def test_cache_skips_decoding_and_touching_a_file_invalidates_it(tmp_path, monke
 
 
 def test_cache_covers_demosaiced_frames_and_mixed_sizes(tmp_path, monkeypatch):
-    import vprbench.traverse as traverse_mod
+    import vprbench.data.traverse as traverse_mod
 
     monkeypatch.setenv("VPRBENCH_CACHE", str(tmp_path / "cache"))
     _, root = example("oxford-robotcar", tmp_path)

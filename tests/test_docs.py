@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from vprbench.cli import cli
-from vprbench.registry import dataset_class, list_datasets, list_methods, method_class
+from vprbench.cli.main import cli
+from vprbench.core.registry import dataset_class, list_datasets, list_methods, method_class
 
 README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
 

@@ -3,9 +3,16 @@
 import numpy as np
 import pytest
 
-from vprbench.evaluate import auc_pr, average_precision, evaluate, max_f1, pr_curve, recall_at_100_precision
-from vprbench.groundtruth import GroundTruth
-from vprbench.method import MatchResult
+from vprbench.api.method import MatchResult
+from vprbench.groundtruth.groundtruth import GroundTruth
+from vprbench.results.evaluate import (
+    auc_pr,
+    average_precision,
+    evaluate,
+    max_f1,
+    pr_curve,
+    recall_at_100_precision,
+)
 
 
 def result(best, conf, topk=None):

@@ -13,15 +13,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vprbench.algorithms.command import group_alive
 from vprbench.algorithms.descriptors import descriptor_similarity
 from vprbench.algorithms.patchnorm import patch_normalise
-from vprbench.dataset import folder_pair
-from vprbench.errors import UserError
-from vprbench.images import Preprocess, load_traverse
+from vprbench.algorithms.resize import Preprocess
+from vprbench.api.command import group_alive
+from vprbench.core.errors import UserError
+from vprbench.core.registry import get_dataset, get_method
+from vprbench.data.dataset import folder_pair
+from vprbench.data.images import load_traverse
 from vprbench.methods.external_command import THUMBS_SCRIPT
-from vprbench.registry import get_dataset, get_method
-from vprbench.runner import run_method
+from vprbench.run.runner import run_method
 
 METRICS = (
     "auc_pr",
@@ -291,7 +292,7 @@ def test_descriptor_similarity_self_match_is_exact():
 
 def test_cli_run_with_outside_descriptors(tmp_path, capsys, monkeypatch):
     """The README's worked example: descriptors from a file give a run folder with metrics and timing."""
-    from vprbench import cli
+    from vprbench.cli.main import main as cli
 
     ref, query = front_end(get_dataset("nordland-100").pair("summer", "fall"), "area")
     out = tmp_path / "run"
@@ -336,7 +337,7 @@ EXTERNAL = ("external-descriptors", "external-similarity", "external-command")
 
 @pytest.mark.parametrize("name", EXTERNAL)
 def test_options_are_declared_with_docs_ranges_and_choices(name):
-    from vprbench.registry import method_class
+    from vprbench.core.registry import method_class
 
     options = method_class(name).describe()["options"]
     for key, spec in options.items():
@@ -432,7 +433,7 @@ def test_any_file_name_reaches_the_command(tiny_pair, tmp_path):
     """Odd names (the issue's Image1²2.jpg, spaces, quotes, newlines) give the descriptors of the images."""
     import shutil
 
-    from vprbench.traverse import Traverse
+    from vprbench.data.traverse import Traverse
 
     traverses = []
     for trav in (tiny_pair.reference, tiny_pair.query):
@@ -464,7 +465,7 @@ def test_sigterm_to_vprbench_stops_the_command(tiny_folders, tmp_path):
         [
             sys.executable,
             "-c",
-            "from vprbench.cli import main; main()",
+            "from vprbench.cli.main import main; main()",
             "run",
             "--method",
             "external-command",

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from vprbench.algorithms.fna import fna_matrix
-from vprbench.errors import UserError
-from vprbench.images import load_traverse
+from vprbench.core.errors import UserError
+from vprbench.core.registry import get_dataset, get_method, method_class
+from vprbench.data.images import load_traverse
 from vprbench.methods.flynet import FlyNet
-from vprbench.registry import get_dataset, get_method, method_class
 
 FAMILY = ("flynet", "flynet+seqslam", "flynet+rnn", "flynet+cann")
 
@@ -174,7 +174,7 @@ def test_options_are_declared_with_docs_and_ranges(name):
 
 
 def test_flynet_seqslam_runs_the_back_end_at_ds_20():
-    from vprbench.algorithms.seqsearch import SEQSLAM_DEFAULTS
+    from vprbench.api.seqsearch import SEQSLAM_DEFAULTS
 
     method = get_method("flynet+seqslam")
     assert method.config["ds"] == 20

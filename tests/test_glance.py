@@ -14,13 +14,13 @@ import pandas as pd
 import pytest
 from rich.console import Console
 
-from vprbench.evaluate import pr_curve
-from vprbench.fitted_table import abbreviate
-from vprbench.formatting import fmt_metric, fmt_spread
+from vprbench.core.fitted_table import abbreviate
+from vprbench.core.formatting import fmt_metric, fmt_spread
 from vprbench.plots import AucBar, PRLine, SizePoint
 from vprbench.plots.bars import draw_auc_bars
 from vprbench.plots.pr import draw_pr, legend_labels
 from vprbench.plots.size import draw_auc_vs_size
+from vprbench.results.evaluate import pr_curve
 
 
 def render(table, width: int = 80) -> list[str]:
@@ -107,7 +107,7 @@ def run_rows() -> list[dict]:
 
 
 def test_run_table_fits_80_columns_and_says_what_it_left_out() -> None:
-    from vprbench.terminal import metrics_table
+    from vprbench.core.terminal import metrics_table
 
     rows = run_rows()
     lines = render(metrics_table(rows, "gardens-point:day_right->night_right  (frame tolerance 2)", 80))
@@ -133,7 +133,7 @@ def test_long_labels_are_abbreviated_in_the_middle() -> None:
 
 
 def summary_frame() -> pd.DataFrame:
-    from vprbench.evaluate import METRIC_KEYS
+    from vprbench.results.evaluate import METRIC_KEYS
 
     rows = []
     for m, method in enumerate(["flynet", "flynet+cann", "sad"]):
@@ -181,7 +181,7 @@ def test_sweep_table_fits_80_columns_marks_the_best_per_pair_and_keeps_one_notat
 def compare_folder(tmp_path_factory) -> Path:
     from click.testing import CliRunner
 
-    from vprbench.cli import cli
+    from vprbench.cli.main import cli
 
     out = tmp_path_factory.mktemp("glance") / "cmp"
     args = ["compare", "--dataset", "synthetic", "--set", "n=40", "--method", "sad", "--method", "seqslam"]
@@ -195,8 +195,8 @@ def test_report_prints_a_rich_table_on_a_terminal_and_markdown_when_piped(
 ) -> None:
     from click.testing import CliRunner
 
-    from vprbench import cli_report
-    from vprbench.cli import cli
+    from vprbench.cli.main import cli
+    from vprbench.cli.main import report as cli_report
 
     monkeypatch.setenv("COLUMNS", "80")
     piped = CliRunner().invoke(cli, ["report", str(compare_folder)])
@@ -272,7 +272,7 @@ def test_a_sweeps_pr_legend_bars_and_tables_give_the_same_statistic() -> None:
 
 
 def test_robustness_colour_scale_fitted_and_stated() -> None:
-    from vprbench.robustness import heat_map
+    from vprbench.run.robustness import heat_map
 
     table = pd.DataFrame(
         [
@@ -292,7 +292,7 @@ def test_robustness_colour_scale_fitted_and_stated() -> None:
 
 
 def test_score_caption_explains_filled_edge_columns() -> None:
-    from vprbench.inspect_plots import filled_edges
+    from vprbench.reports.inspect_plots import filled_edges
 
     image = np.random.default_rng(0).uniform(-20, -10, (30, 40))
     image[:, :5] = image[:, 35:] = image.min() - 1
@@ -302,8 +302,8 @@ def test_score_caption_explains_filled_edge_columns() -> None:
 
 
 def test_unmatched_confidence_reads_as_unmatched_not_a_huge_number(compare_folder) -> None:
-    from vprbench.inspect import load_run
-    from vprbench.inspect_plots import _fmt
+    from vprbench.reports.inspect_plots import _fmt
+    from vprbench.results.inspection import load_run
 
     run = load_run(compare_folder / "seqslam")
     unmatched = run.best < 0
@@ -319,11 +319,11 @@ def test_unmatched_confidence_reads_as_unmatched_not_a_huge_number(compare_folde
 def test_importing_vprbench_the_cli_and_methods_imports_no_matplotlib() -> None:
     code = (
         "import sys\n"
-        "import vprbench, vprbench.cli, vprbench.registry as r\n"
+        "import vprbench, vprbench.cli.main, vprbench.core.registry as r\n"
         "for name in r.list_methods(): r.method_class(name)\n"
         "assert 'matplotlib' not in sys.modules, sorted(m for m in sys.modules if 'matplotlib' in m)[:5]\n"
         "from vprbench.plots.pr import draw_pr\n"
-        "from vprbench.evaluate import pr_curve\n"
+        "from vprbench.results.evaluate import pr_curve\n"
         "import numpy as np\n"
         "draw_pr({'a': pr_curve(np.ones(4, bool), np.arange(4.0), 4)})\n"
         "assert 'matplotlib' in sys.modules and 'matplotlib.pyplot' not in sys.modules\n"
@@ -342,7 +342,7 @@ def test_full_axes_reaches_the_figures_of_compare_and_sweep(compare_folder, tmp_
     from click.testing import CliRunner
     from test_sweep import write_spec
 
-    from vprbench.cli import cli
+    from vprbench.cli.main import cli
     from vprbench.plots.captions import FITTED
 
     assert FITTED.strip() in (compare_folder / "report.md").read_text()  # fitted by default
@@ -386,7 +386,7 @@ def test_sweep_report_marks_the_best_mean_per_pair_and_counts_unmatched_queries(
 def test_robustness_cells_never_show_minus_zero() -> None:
     from types import SimpleNamespace
 
-    from vprbench.robustness import cell
+    from vprbench.run.robustness import cell
 
     one = SimpleNamespace(mean=-0.0001, n=1, sd=math.nan, min=-0.0001, max=-0.0001)
     assert cell(one, signed=True) == "0.000" and cell(one) == "0.000"
@@ -395,7 +395,7 @@ def test_robustness_cells_never_show_minus_zero() -> None:
 
 
 def test_counts_read_as_floats_show_as_whole_numbers() -> None:
-    from vprbench.fitted_table import cell_text
+    from vprbench.core.fitted_table import cell_text
 
     assert cell_text({"n_unmatched": 10.0}, "n_unmatched") == "10"
     assert cell_text({"n_unmatched": float("nan")}, "n_unmatched") == "–"
@@ -403,7 +403,7 @@ def test_counts_read_as_floats_show_as_whole_numbers() -> None:
 
 
 def test_robustness_table_fits_80_columns_and_names_the_conditions_left_out() -> None:
-    from vprbench.cli_robustness import terminal_table
+    from vprbench.cli.robustness import terminal_table
 
     conditions = ["original", "speed 0.5", "speed 1.5", "speed 2", "offset 10", "pauses", "reverse"]
     grid = pd.DataFrame(

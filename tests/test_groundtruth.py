@@ -5,8 +5,8 @@ import os
 import numpy as np
 import pytest
 
-from vprbench.errors import UserError
-from vprbench.groundtruth import GroundTruth, load_ground_truth
+from vprbench.core.errors import UserError
+from vprbench.groundtruth.groundtruth import GroundTruth, load_ground_truth
 
 
 def test_frame_tolerance_sets_and_clipping_at_ends():
@@ -76,7 +76,7 @@ def test_real_vprbench_file_loads(gardens):
 
 def test_real_vprbench_file_reads_as_numpy_reads_it(gardens):
     """The safe reader gives exactly the rows of numpy's own unpickler (trusted here: a known file)."""
-    from vprbench.gtfiles import read_vprbench_rows
+    from vprbench.groundtruth.gtfiles import read_vprbench_rows
 
     path = gardens / "vprbench_format" / "ground_truth_new.npy"
     rows = read_vprbench_rows(path)

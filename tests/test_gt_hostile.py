@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vprbench.errors import UserError
-from vprbench.groundtruth import GroundTruth, load_ground_truth
-from vprbench.gtpickle import Limits, Refused, parse_object_array
+from vprbench.core.errors import UserError
+from vprbench.groundtruth.groundtruth import GroundTruth, load_ground_truth
+from vprbench.groundtruth.gtpickle import Limits, Refused, parse_object_array
 
 # ---- a tiny pickle assembler (protocol 2-4 opcodes) ----------------------------------------------
 
@@ -542,8 +542,8 @@ def test_no_true_reference_after_dropping_padding(tmp_path):
 
 
 def test_evaluate_refuses_ground_truth_without_positives():
-    from vprbench.evaluate import evaluate
-    from vprbench.method import MatchResult
+    from vprbench.api.method import MatchResult
+    from vprbench.results.evaluate import evaluate
 
     gt = GroundTruth.distance_tolerance(np.array([[0.0, 0.0]]), np.array([[100.0, 0.0]]), 10.0)
     res = MatchResult(best=np.array([0]), confidence=np.array([1.0]))

@@ -17,10 +17,10 @@ hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from vprbench.errors import UserError  # noqa: E402
-from vprbench.evaluate import evaluate  # noqa: E402
-from vprbench.groundtruth import GroundTruth, load_ground_truth  # noqa: E402
-from vprbench.method import MatchResult  # noqa: E402
+from vprbench.api.method import MatchResult  # noqa: E402
+from vprbench.core.errors import UserError  # noqa: E402
+from vprbench.groundtruth.groundtruth import GroundTruth, load_ground_truth  # noqa: E402
+from vprbench.results.evaluate import evaluate  # noqa: E402
 
 INT_DTYPES = ["<i8", ">i8", "<i4", ">i4", "<u4", "<i2", ">u2", "u1", "i1", "<u8"]
 

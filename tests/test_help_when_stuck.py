@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from test_cli import assert_user_error, run_cli
 
-from vprbench.suggest import close_names, did_you_mean
+from vprbench.core.suggest import close_names, did_you_mean
 
 
 def test_close_names_ignore_case_and_dashes_and_say_nothing_when_far() -> None:
@@ -75,9 +75,9 @@ def test_compare_refuses_a_method_given_twice(capsys, tmp_path: Path) -> None:
 def test_third_party_warnings_stay_out_unless_verbose(capsys, tmp_path: Path, monkeypatch) -> None:
     import warnings
 
-    import vprbench.runner
+    import vprbench.run.runner
 
-    original = vprbench.runner.run_method
+    original = vprbench.run.runner.run_method
 
     def chatty(*args, **kwargs):
         # as Dask's scheduler says it, from inside the library
@@ -87,7 +87,7 @@ def test_third_party_warnings_stay_out_unless_verbose(capsys, tmp_path: Path, mo
         warnings.warn("vprbench's own warning")
         return original(*args, **kwargs)
 
-    monkeypatch.setattr(vprbench.runner, "run_method", chatty)
+    monkeypatch.setattr(vprbench.run.runner, "run_method", chatty)
     monkeypatch.delenv("VPRBENCH_VERBOSE", raising=False)
     args = ("run", "--method", "sad", "--dataset", "synthetic", "--set", "n=20", "--warmup", "0")
     with warnings.catch_warnings():

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from tests.test_cli import assert_user_error, run_cli
-from vprbench.gtpickle import Refused, parse_object_array
+from vprbench.groundtruth.gtpickle import Refused, parse_object_array
 
 SYNTH = ["--dataset", "synthetic", "--set", "n=30", "--warmup", "0"]
 N = 30

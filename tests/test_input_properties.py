@@ -12,11 +12,11 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from vprbench.core.errors import UserError
+from vprbench.data.traverse import list_images, natural_key
 from vprbench.datasets._common import UTMGrid
 from vprbench.datasets.folders import read_positions
 from vprbench.datasets.utm_folders import parse_utm_name
-from vprbench.errors import UserError
-from vprbench.traverse import list_images, natural_key
 
 NAME_CHARS = st.characters(blacklist_categories=("Cs",), blacklist_characters="/\0")
 

@@ -14,9 +14,9 @@ import pytest
 from conftest import write_images
 from test_cli import assert_user_error, run_cli
 
-from vprbench.groundtruth import GroundTruth
-from vprbench.inspect import load_run, nearest_true, select
-from vprbench.truth_file import read_truth
+from vprbench.groundtruth.groundtruth import GroundTruth
+from vprbench.groundtruth.truth_file import read_truth
+from vprbench.results.inspection import load_run, nearest_true, select
 
 FILES = ("inspect_failures.png", "inspect_successes.png", "inspect_scores.png", "inspect.md")
 #: queries that show another place: (query, reference it copies)
@@ -246,7 +246,7 @@ def test_compare_report_shows_each_method(capsys, colour_pair, tmp_path):
 
 
 def test_block_max_reduces_large_matrices_and_keeps_minus_inf_apart():
-    from vprbench.inspect_plots import block_max
+    from vprbench.reports.inspect_plots import block_max
 
     rng = np.random.default_rng(0)
     S = rng.normal(size=(3001, 20)).astype(np.float32)

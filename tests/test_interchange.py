@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from tests.test_cli import run_cli
-from vprbench.method import MatchResult, ranking_width, top_k
-from vprbench.retrievals import retrievals
+from vprbench.api.method import MatchResult, ranking_width, top_k
+from vprbench.results.retrievals import retrievals
 
 SYNTH = ["--dataset", "synthetic", "--set", "n=30", "--warmup", "0"]
 
@@ -87,7 +87,7 @@ def test_top_k_without_scores_is_exact_and_carries_its_scores(seed):
 
 
 def test_seqslam_top_k_without_scores_equals_the_kept_scores():
-    from vprbench.algorithms.seqsearch import seqslam_match
+    from vprbench.api.seqsearch import seqslam_match
 
     rng = np.random.default_rng(1)
     n = 60
@@ -191,9 +191,9 @@ def test_compare_json_rows_are_the_report_rows(tmp_path, capsys):
 def test_descriptors_count_in_the_free_space_check(tmp_path, capsys, monkeypatch):
     """descriptors/ is checked against the free space once its size is known, before anything of
     the run folder is written: one line, and no folder left."""
-    import vprbench.exports
+    import vprbench.results.exports
 
-    monkeypatch.setattr(vprbench.exports, "descriptor_bytes", lambda run: 1 << 60)
+    monkeypatch.setattr(vprbench.results.exports, "descriptor_bytes", lambda run: 1 << 60)
     rng = np.random.default_rng(0)
     np.save(tmp_path / "ref.npy", rng.normal(size=(30, 4)))
     np.save(tmp_path / "query.npy", rng.normal(size=(30, 4)))
@@ -230,8 +230,8 @@ def test_descriptors_count_in_the_free_space_check(tmp_path, capsys, monkeypatch
 def test_cnn_descriptors_reproduce_its_scores(tmp_path, tiny_folders, monkeypatch):
     from vprbench.algorithms.backbones import save_random_weights
     from vprbench.algorithms.descriptors import descriptor_similarity
-    from vprbench.dataset import folder_pair
-    from vprbench.runner import run_method
+    from vprbench.data.dataset import folder_pair
+    from vprbench.run.runner import run_method
 
     monkeypatch.setenv("VPRBENCH_CACHE", str(tmp_path / "cache"))
     weights = save_random_weights("resnet18", tmp_path / "resnet18.pth")

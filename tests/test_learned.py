@@ -17,12 +17,12 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from vprbench.dataset import folder_pair  # noqa: E402
-from vprbench.errors import UserError  # noqa: E402
-from vprbench.learned_method import save_random  # noqa: E402
-from vprbench.registry import get_method  # noqa: E402
-from vprbench.runner import run_method  # noqa: E402
-from vprbench.weights import catalog  # noqa: E402
+from vprbench.api.learned_method import save_random  # noqa: E402
+from vprbench.core.errors import UserError  # noqa: E402
+from vprbench.core.registry import get_method  # noqa: E402
+from vprbench.data.dataset import folder_pair  # noqa: E402
+from vprbench.data.weights import catalog  # noqa: E402
+from vprbench.run.runner import run_method  # noqa: E402
 
 LAYOUTS = json.loads((Path(__file__).parent / "learned_layouts" / "layouts.json").read_text())
 LEARNED = ("netvlad", "cosplace", "eigenplaces", "mixvpr")
@@ -219,7 +219,7 @@ def test_without_weights_the_method_names_its_file_and_url(name):
 
 
 def test_the_weights_cache_is_used_when_no_file_is_given(tmp_path):
-    from vprbench.weights import weights_dir
+    from vprbench.data.weights import weights_dir
 
     cls, config = tiny("cosplace")
     folder = weights_dir()
@@ -234,7 +234,7 @@ def test_the_weights_cache_is_used_when_no_file_is_given(tmp_path):
 
 
 def test_config_records_the_weights_sha256_and_model_size_counts_the_network(tiny_folders, tmp_path):
-    from vprbench.output import run_config
+    from vprbench.run.writer import run_config
 
     cls, config = tiny("eigenplaces")
     path = save_random(cls(**config), tmp_path / "w.pth")

@@ -7,8 +7,8 @@ import os
 
 from click.testing import CliRunner
 
-from vprbench.cli import cli
-from vprbench.timing import loaded_note
+from vprbench.cli.main import cli
+from vprbench.core.timing import loaded_note
 
 
 def test_loaded_note_only_above_the_core_count():

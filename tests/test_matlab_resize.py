@@ -10,9 +10,15 @@ import math
 import numpy as np
 import pytest
 
-from vprbench.algorithms.resize import lanczos3, matlab_imresize, matlab_rgb2gray, resize_weights
-from vprbench.errors import UserError
-from vprbench.images import INTERPOLATIONS, Preprocess
+from vprbench.algorithms.resize import (
+    INTERPOLATIONS,
+    Preprocess,
+    lanczos3,
+    matlab_imresize,
+    matlab_rgb2gray,
+    resize_weights,
+)
+from vprbench.core.errors import UserError
 
 
 def loop_imresize_axis(x: np.ndarray, n_out: int) -> np.ndarray:

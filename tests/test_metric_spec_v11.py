@@ -12,9 +12,9 @@ import pytest
 from sklearn.metrics import precision_recall_curve, top_k_accuracy_score
 
 from tests.test_cli import run_cli
-from vprbench.evaluate import evaluate, extended_precision, parse_recall_at, pr_curve
-from vprbench.groundtruth import GroundTruth
-from vprbench.method import MatchResult, top_k
+from vprbench.api.method import MatchResult, top_k
+from vprbench.groundtruth.groundtruth import GroundTruth
+from vprbench.results.evaluate import evaluate, extended_precision, parse_recall_at, pr_curve
 
 # ---- the tie rule ---------------------------------------------------------------------------------
 
@@ -190,7 +190,7 @@ FAST = ["--set", "epochs=20", "--warmup", "0", "--recall-at", "1,5,10,20"]
 def test_unmatched_rows_are_minus_inf_and_recall_at_k_follows_from_the_files(tmp_path, capsys):
     """On Nordland-100, recall@K from similarity.npy, and from retrievals.npz alone, equal
     metrics.json for every built-in method."""
-    from vprbench.registry import list_methods, method_class
+    from vprbench.core.registry import list_methods, method_class
 
     out = tmp_path / "cmp"
     code, _, err = run_cli(

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from tests.test_cli import run_cli
-from vprbench.evaluate import SPEC_VERSION, auc_pr, evaluate, multi_match_pr
-from vprbench.groundtruth import GroundTruth
-from vprbench.method import MatchResult
+from vprbench.api.method import MatchResult
+from vprbench.groundtruth.groundtruth import GroundTruth
+from vprbench.results.evaluate import SPEC_VERSION, auc_pr, evaluate, multi_match_pr
 
 
 def _tutorial_pr(S_db_q, GThard, GTsoft, thresholds):

@@ -19,7 +19,7 @@ REPO = Path(__file__).resolve().parents[1]
 FROZEN_RUN = textwrap.dedent(
     """
     import datetime, sys
-    import vprbench.cli_options as o
+    import vprbench.cli._options as o
 
     class Frozen(datetime.datetime):
         @classmethod
@@ -27,7 +27,7 @@ FROZEN_RUN = textwrap.dedent(
             return cls(2026, 1, 2, 3, 4, 5)
 
     o._dt = type("dt", (), {"datetime": Frozen})
-    from vprbench.cli import main
+    from vprbench.cli.main import main
     sys.argv = ["vprbench", "run", "--method", "sad", "--dataset", "synthetic", "--set", "n=30",
                 "--warmup", "0"]
     main()
@@ -151,7 +151,7 @@ def test_a_default_name_taken_between_choosing_and_checking_moves_to_the_next_fr
     args = ["run", "--method", "sad", "--dataset", "synthetic", "--set", "n=20", "--warmup", "0"]
     code, _, err = run_cli(capsys, *args, "--output", "runs/20260102-030405-sad")
     assert code == 0, err
-    import vprbench.cli_options as options
+    import vprbench.cli._options as options
 
     monkeypatch.setattr(options, "_default_output", lambda stem: Path("runs/20260102-030405-sad"))
     code, out, err = run_cli(capsys, *args)

@@ -39,7 +39,7 @@ def read_png(path: Path) -> np.ndarray:
 
 def traverse(name: str):
     """The 64x32 ``inputs/<name>`` as a traverse of files, in index order."""
-    from vprbench.traverse import Traverse
+    from vprbench.data.traverse import Traverse
 
     frames = sorted((GOLDEN / "inputs" / name).glob("*.png"), key=lambda p: int(p.stem))
     assert [int(p.stem) for p in frames] == list(range(len(frames)))
@@ -49,8 +49,8 @@ def traverse(name: str):
 @lru_cache(maxsize=None)
 def features(name: str) -> np.ndarray:
     """``seqslam``'s front end (its default preprocessing and patch normalisation) on ``inputs/``."""
-    from vprbench.images import load_traverse
-    from vprbench.registry import get_method
+    from vprbench.core.registry import get_method
+    from vprbench.data.images import load_traverse
 
     method = get_method("seqslam")
     images = load_traverse(traverse(name), method.preprocess(), use_cache=False)
@@ -79,7 +79,7 @@ def check_against_openseqslam(result, pair: str, ds: int) -> None:
 @pytest.mark.parametrize("pair", sorted(PAIRS))
 def test_seqslam_matches_openseqslam(pair, ds):
     """The registered ``seqslam`` with its defaults, only ``ds`` set, as the fixtures were made."""
-    from vprbench.registry import get_method
+    from vprbench.core.registry import get_method
 
     ref_name, query_name = PAIRS[pair]
     method = get_method("seqslam", ds=ds)
@@ -89,9 +89,9 @@ def test_seqslam_matches_openseqslam(pair, ds):
 
 def test_seqslam_from_the_original_images(gardens):
     """End to end from the original JPEGs (vprbench's own resize): OpenSeqSLAM's matches again."""
-    from vprbench.images import load_traverse
-    from vprbench.registry import get_method
-    from vprbench.traverse import Traverse
+    from vprbench.core.registry import get_method
+    from vprbench.data.images import load_traverse
+    from vprbench.data.traverse import Traverse
 
     method = get_method("seqslam")
     feats = {}
@@ -107,7 +107,7 @@ def test_seqslam_from_the_original_images(gardens):
 def test_difference_and_enhanced_matrices():
     """D is float32(SAD / 200) in OpenSeqSLAM; vprbench's D is SAD / 2048 (mean per pixel)."""
     from vprbench.algorithms.sad import sad_matrix
-    from vprbench.algorithms.seqsearch import enhance
+    from vprbench.api.seqsearch import enhance
 
     ref, query = features("gp_day_right"), features("gp_night_right")
     D = sad_matrix(query, ref)  # (query, reference)
@@ -123,7 +123,7 @@ def test_difference_and_enhanced_matrices():
 
 
 def test_front_end_makes_the_expected_64x32():
-    from vprbench.registry import get_method
+    from vprbench.core.registry import get_method
 
     prep = get_method("seqslam").preprocess()
     rows = list(csv.DictReader(open(GOLDEN / "resize_expected" / "manifest.csv")))
@@ -133,7 +133,7 @@ def test_front_end_makes_the_expected_64x32():
         original = SHARED_DATA / row["original"]
         if not original.is_file():
             pytest.skip(f"original image {original} not found (../shared/data)")
-        from vprbench.traverse import read_image
+        from vprbench.data.traverse import read_image
 
         got = prep.apply(read_image(original)).astype(np.int64)
         expected = read_png(GOLDEN / "resize_expected" / row["expected"]).astype(np.int64)
@@ -146,7 +146,7 @@ def test_front_end_makes_the_expected_64x32():
 
 def test_flynet_seqslam_search_is_openseqslams_at_ds20(monkeypatch):
     """flynet+seqslam's back end, given OpenSeqSLAM's D as its difference, gives its matches."""
-    from vprbench.registry import get_method
+    from vprbench.core.registry import get_method
 
     method = get_method("flynet+seqslam")
     assert method.config["ds"] == 20

@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 from test_cli import assert_user_error, run_cli
 
-from vprbench import output, safe_io
-from vprbench.errors import UserError
-from vprbench.output import MARKER
+from vprbench.core import output, safe_io
+from vprbench.core.errors import UserError
+from vprbench.core.output_consts import MARKER
 
 VPRBENCH = Path(sys.executable).parent / "vprbench"
 SMALL = ("--dataset", "synthetic", "--set", "n=30", "--warmup", "0")
@@ -44,12 +44,12 @@ def no_hidden(folder: Path) -> list[str]:
 @pytest.fixture
 def no_compute(monkeypatch):
     """Fail the test if any method runs (checks must come before any computation)."""
-    import vprbench.runner
+    import vprbench.run.runner
 
     def boom(*args, **kwargs):
         raise AssertionError("a method ran before the output was checked")
 
-    monkeypatch.setattr(vprbench.runner, "run_method", boom)
+    monkeypatch.setattr(vprbench.run.runner, "run_method", boom)
 
 
 def dead_pid() -> int:
@@ -645,12 +645,12 @@ def test_report_on_malformed_metrics(capsys, tmp_path, content):
 
 
 def test_unexpected_errors_are_one_line(capsys, tmp_path, monkeypatch):
-    import vprbench.runner
+    import vprbench.run.runner
 
     def eof(*args, **kwargs):
         raise EOFError("Ran out of input")
 
-    monkeypatch.setattr(vprbench.runner, "run_method", eof)
+    monkeypatch.setattr(vprbench.run.runner, "run_method", eof)
     code, _, err = run_cli(capsys, "run", *SMALL, "--output", str(tmp_path / "o"))
     assert_user_error(code, err, "Ran out of input")
     assert code == 2
@@ -658,7 +658,7 @@ def test_unexpected_errors_are_one_line(capsys, tmp_path, monkeypatch):
     def bug(*args, **kwargs):
         raise RuntimeError("something\nbroke")
 
-    monkeypatch.setattr(vprbench.runner, "run_method", bug)
+    monkeypatch.setattr(vprbench.run.runner, "run_method", bug)
     code, _, err = run_cli(capsys, "run", *SMALL, "--output", str(tmp_path / "o"))
     assert_user_error(code, err, "internal error", "RuntimeError")
     assert not (tmp_path / "o").exists()

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from test_cli import run_cli
 
-from vprbench.evaluate import PRCurve, auc_pr, pr_curve
 from vprbench.plots import (
     AucBar,
     PRLine,
@@ -25,6 +24,7 @@ from vprbench.plots.pr import draw_pr, legend_labels
 from vprbench.plots.size import draw_auc_vs_size
 from vprbench.plots.style import DPI, auc_label, looks
 from vprbench.plots.sweep import file_stems, median_index
+from vprbench.results.evaluate import PRCurve, auc_pr, pr_curve
 
 
 def png_size(path: Path) -> tuple[int, int]:

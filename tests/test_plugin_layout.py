@@ -1,5 +1,5 @@
 """Discovery as a newcomer meets it: a file dropped into methods/ is found and tested; a third-party
-package runs vprbench.testing on itself; a broken built-in fails loudly."""
+package runs vprbench.run.testing on itself; a broken built-in fails loudly."""
 
 from __future__ import annotations
 
@@ -20,10 +20,10 @@ NEW_METHOD = '''
 
 import numpy as np
 
-from vprbench.images import Preprocess
-from vprbench.method import MatchResult, Method
-from vprbench.options import Option
-from vprbench.registry import register_method
+from vprbench.algorithms.resize import Preprocess
+from vprbench.api.method import MatchResult, Method
+from vprbench.core.options import Option
+from vprbench.core.registry import register_method
 
 
 @register_method
@@ -50,8 +50,8 @@ RUN_CHECKS = """
 import json, sys
 import vprbench.methods
 vprbench.methods.__path__[:] = [sys.argv[1]]
-from vprbench.registry import list_methods
-from vprbench.testing import run_checks
+from vprbench.core.registry import list_methods
+from vprbench.run.testing import run_checks
 names = list_methods()
 results = run_checks([sys.argv[2]]) if sys.argv[2] in names else []
 print(json.dumps({"names": names, "failed": [[r.check, r.error] for r in results if not r.passed],
@@ -119,8 +119,8 @@ def test_a_third_party_package_runs_the_conformance_suite_on_itself(tmp_path):
     (pkg / "toyplug" / "__init__.py").write_text(NEW_METHOD.replace("scratch-mean-grey", "toy-mean-grey"))
     (pkg / "tests" / "test_toy.py").write_text(
         textwrap.dedent("""
-        from vprbench.registry import list_methods
-        from vprbench.testing import conformance_test
+        from vprbench.core.registry import list_methods
+        from vprbench.run.testing import conformance_test
 
         def test_found_through_its_entry_point():
             assert "toy-mean-grey" in list_methods()

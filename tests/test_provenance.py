@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from vprbench import provenance
+from vprbench.results import provenance
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -62,7 +62,7 @@ def test_installed_inside_a_foreign_git_repository_reports_vprbench_not_the_host
         timeout=600,
     )
     assert install.returncode == 0, install.stderr[-2000:]
-    code = "import json, vprbench.provenance as p; print(json.dumps(p.provenance()))"
+    code = "import json, vprbench.results.provenance as p; print(json.dumps(p.provenance()))"
     out = subprocess.run(
         [sys.executable, "-c", code],
         capture_output=True,

@@ -2,9 +2,9 @@
 
 import pytest
 
-from vprbench import registry
-from vprbench.errors import UserError
-from vprbench.registry import Registry
+from vprbench.core import registry
+from vprbench.core.errors import UserError
+from vprbench.core.registry import Registry
 
 
 class FakeEntryPoint:

@@ -14,8 +14,8 @@ from click.testing import CliRunner
 from test_cli import assert_user_error, run_cli
 
 from vprbench import __version__
-from vprbench.cli import cli
-from vprbench.config import safe_name
+from vprbench.cli.main import cli
+from vprbench.core.config import safe_name
 
 SYNTHETIC = ("--dataset", "synthetic", "--warmup", "0")
 SPEC = """
@@ -77,7 +77,7 @@ def made(tmp_path_factory) -> dict[str, Path]:
 
 
 def n_runs(made: dict[str, Path], kind: str) -> int:
-    """Run folders counted from the disk, not through vprbench.report."""
+    """Run folders counted from the disk, not through vprbench.reports.report."""
     folder = made[kind]
     if kind == "run":
         return 1

@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from vprbench.errors import UserError
-from vprbench.groundtruth import GroundTruth
-from vprbench.registry import get_dataset
-from vprbench.resample import query_indices, resample_pair, select_queries
-from vprbench.runner import run_method
-from vprbench.traverse import DatasetPair, Traverse
+from vprbench.core.errors import UserError
+from vprbench.core.registry import get_dataset
+from vprbench.data.resample import query_indices, resample_pair, select_queries
+from vprbench.data.traverse import DatasetPair, Traverse
+from vprbench.groundtruth.groundtruth import GroundTruth
+from vprbench.run.runner import run_method
 
 
 def toy_pair(n=20, tolerance=1):
@@ -100,7 +100,7 @@ def test_prior_finds_an_offset_start(nordland):
 
 
 def test_robustness_report(tmp_path, nordland):
-    from vprbench.robustness import derived, markdown, method_set, plot, run_robustness
+    from vprbench.run.robustness import derived, markdown, method_set, plot, run_robustness
 
     names = method_set(["sad"])
     assert names == ["sad", "prior"]

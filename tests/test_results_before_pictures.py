@@ -9,15 +9,15 @@ import sys
 
 from click.testing import CliRunner
 
-from vprbench import output
-from vprbench.cli import cli
-from vprbench.result_marker import read_marker
+from vprbench.cli.main import cli
+from vprbench.core import output
+from vprbench.core.result_marker import read_marker
 
 
 def test_importing_vprbench_the_cli_and_a_method_imports_no_plotting():
     code = (
-        "import sys, vprbench, vprbench.cli, vprbench.runner, vprbench.output\n"
-        "from vprbench.registry import method_class\n"
+        "import sys, vprbench, vprbench.cli.main, vprbench.run.runner, vprbench.core.output\n"
+        "from vprbench.core.registry import method_class\n"
         "for name in ('sad', 'seqslam'):\n"
         "    method_class(name)()\n"
         "print([m for m in sys.modules if m.split('.')[0] == 'matplotlib' or m == 'vprbench.plots'])\n"

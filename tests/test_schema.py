@@ -9,8 +9,8 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from vprbench.cli import cli
-from vprbench.schema import SCHEMA_VERSION
+from vprbench.cli.main import cli
+from vprbench.results.schema import SCHEMA_VERSION
 
 REPORTS = Path(__file__).resolve().parents[1] / "reports"
 

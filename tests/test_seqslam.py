@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from vprbench.algorithms.sad import sad_matrix
-from vprbench.algorithms.seqsearch import (
+from vprbench.api.seqsearch import (
     SEQSLAM_DEFAULTS,
     DifferenceRows,
     seqslam_match,
@@ -22,8 +22,8 @@ from vprbench.algorithms.seqsearch import (
     trajectories,
     velocities,
 )
-from vprbench.errors import UserError
-from vprbench.registry import get_method
+from vprbench.core.errors import UserError
+from vprbench.core.registry import get_method
 
 
 def loop_seqslam(
@@ -291,8 +291,8 @@ def test_sad_kernel_is_exact(shape):
 
 
 def test_method_on_synthetic_pair_runs_and_matches_sequence():
-    from vprbench.registry import get_dataset
-    from vprbench.runner import run_method
+    from vprbench.core.registry import get_dataset
+    from vprbench.run.runner import run_method
 
     dataset = get_dataset("synthetic", n=80, change=0.3)
     pair = dataset.pair("reference", "query", 2.0)
@@ -305,7 +305,7 @@ def test_method_on_synthetic_pair_runs_and_matches_sequence():
 
 @pytest.mark.parametrize("m", [10, 11, 200, 2011])
 def test_topk_selection_is_exact(m):
-    from vprbench.algorithms.seqsearch import _smallest
+    from vprbench.api.seqsearch import _smallest
 
     rng = np.random.default_rng(m)
     for raw in (rng.random((20, m)), np.round(rng.random((20, m)) * 4)):  # distinct, then many ties

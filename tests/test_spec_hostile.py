@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from test_cli import run_cli
 from test_sweep import one_line_error, write_spec
 
-from vprbench.errors import UserError
+from vprbench.core.errors import UserError
 from vprbench.sweep.spec import load_spec, parse_spec
 
 SCALARS = st.one_of(

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 from test_cli import run_cli
 
-from vprbench.errors import UserError
+from vprbench.core.errors import UserError
 from vprbench.sweep import SweepOptions, load_spec, parse_seeds, run_sweep
 from vprbench.sweep.engine import estimate_bytes
 from vprbench.sweep.store import Store

@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-import vprbench.runner as runner
-from vprbench import threads as thr
-from vprbench.cli import cli
-from vprbench.images import Preprocess
-from vprbench.method import MatchResult, Method
-from vprbench.registry import register_method
-from vprbench.testing import hard_pair
+import vprbench.run.runner as runner
+from vprbench.algorithms.resize import Preprocess
+from vprbench.api.method import MatchResult, Method
+from vprbench.cli.main import cli
+from vprbench.core import threads as thr
+from vprbench.core.registry import register_method
+from vprbench.run.testing import hard_pair
 
 SEEN: list[dict] = []
 

@@ -4,7 +4,7 @@ import time
 
 import pytest
 
-from vprbench.timing import StageTimer, peak_rss_mb, reset_peak_rss, rss_mb, summarise
+from vprbench.core.timing import StageTimer, peak_rss_mb, reset_peak_rss, rss_mb, summarise
 
 
 def test_nested_stages_and_credit():

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from vprbench import method as method_module
-from vprbench.method import top_k
+from vprbench.api import method as method_module
+from vprbench.api.method import top_k
 
 
 @pytest.mark.parametrize("seed", range(4))

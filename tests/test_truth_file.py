@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vprbench.errors import UserError
-from vprbench.groundtruth import GroundTruth
-from vprbench.truth_file import read_truth, write_truth
+from vprbench.core.errors import UserError
+from vprbench.groundtruth.groundtruth import GroundTruth
+from vprbench.groundtruth.truth_file import read_truth, write_truth
 
 
 def test_round_trip_with_ignore_set(tmp_path):

@@ -10,10 +10,10 @@ import threading
 import pytest
 from click.testing import CliRunner
 
-from vprbench import weights
-from vprbench.cli import cli
-from vprbench.errors import UserError
-from vprbench.weights import WeightsFile, check_url, fetch
+from vprbench.cli.main import cli
+from vprbench.core.errors import UserError
+from vprbench.data import weights
+from vprbench.data.weights import WeightsFile, check_url, fetch
 
 CONTENT = bytes(range(256)) * 8  # 2048 bytes
 SHA = hashlib.sha256(CONTENT).hexdigest()

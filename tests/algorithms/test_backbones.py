@@ -21,7 +21,7 @@ from vprbench.algorithms.backbones import (
     pool,
     save_random_weights,
 )
-from vprbench.errors import UserError
+from vprbench.core.errors import UserError
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from vprbench.algorithms.cann import CANN, CANN_OPTIONS, cann_kernel, peak_ratio, shift_activity
-from vprbench.errors import UserError
+from vprbench.core.errors import UserError
 
 
 def one_hot(n_frames: int, n: int, places) -> np.ndarray:

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from vprbench.algorithms import command as cmd
-from vprbench.algorithms.command import (
+from vprbench.api import command as cmd
+from vprbench.api.command import (
     fill,
     group_alive,
     image_list,
@@ -21,7 +21,7 @@ from vprbench.algorithms.command import (
     run_command,
     write_image_list,
 )
-from vprbench.errors import UserError
+from vprbench.core.errors import UserError
 
 PY = sys.executable
 

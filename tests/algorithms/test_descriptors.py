@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vprbench.algorithms.descriptors import check_rows, descriptor_similarity, load_array, simple_descriptors
+from vprbench.algorithms.descriptors import check_rows, descriptor_similarity, load_array
 from vprbench.algorithms.sad import sad_matrix
-from vprbench.errors import UserError
-from vprbench.registry import get_dataset
+from vprbench.api.external_base import simple_descriptors
+from vprbench.core.errors import UserError
+from vprbench.core.registry import get_dataset
 
 
 def test_every_format_reads_the_same_array(tmp_path):

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vprbench.algorithms import seqsearch
-from vprbench.errors import UserError
+from vprbench.api import seqsearch
+from vprbench.core.errors import UserError
 
 KERNEL = seqsearch._enhance_kernel
 needs_kernel = pytest.mark.skipif(KERNEL is None, reason="the compiled enhancement is not built")

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from vprbench.algorithms.fna import FNA_KEYS, FNA_OPTIONS, fna_connections, fna_dense, fna_encode, fna_matrix
-from vprbench.errors import UserError
+from vprbench.core.errors import UserError
 
 
 def test_fna_matrix_is_sparse_binary_and_drawn_without_replacement():

@@ -21,7 +21,7 @@ from vprbench.algorithms.mpf_processes import (
     select_processes,
     zscore,
 )
-from vprbench.errors import UserError
+from vprbench.core.errors import UserError
 
 
 def test_minmax_patch_normalisation():

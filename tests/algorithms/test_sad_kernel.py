@@ -10,7 +10,7 @@ import pytest
 from vprbench.algorithms import sad
 from vprbench.algorithms.mpf_processes import sad_process
 from vprbench.algorithms.patchnorm import patch_normalise
-from vprbench.errors import UserError
+from vprbench.core.errors import UserError
 
 KERNELS = sad.compiled_kernels()
 needs_kernel = pytest.mark.skipif(
@@ -124,7 +124,7 @@ def test_info_and_config_name_the_kernel_and_opencv_gives_the_same_result(tmp_pa
 
     from click.testing import CliRunner
 
-    from vprbench.cli import cli
+    from vprbench.cli.main import cli
 
     runner = CliRunner()
     info = runner.invoke(cli, ["info", "sad", "--json"])
@@ -147,7 +147,7 @@ def test_info_and_config_name_the_kernel_and_opencv_gives_the_same_result(tmp_pa
 
 
 def test_provenance_records_a_bad_kernel_variable_without_failing(monkeypatch):
-    from vprbench.provenance import provenance
+    from vprbench.results.provenance import provenance
 
     monkeypatch.setenv("VPRBENCH_SAD_KERNEL", "sse9")
     assert provenance()["sad_kernel"].startswith("none (VPRBENCH_SAD_KERNEL='sse9'")

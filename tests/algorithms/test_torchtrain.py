@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from vprbench.algorithms.fna import fna_matrix
-from vprbench.algorithms.torchtrain import (
+from vprbench.api.torchtrain import (
     TRAIN_OPTIONS,
     FlyNetSoftmax,
     adam_full_batch,
@@ -17,7 +17,7 @@ from vprbench.algorithms.torchtrain import (
     rnn_classifier,
     train_fc,
 )
-from vprbench.errors import UserError
+from vprbench.core.errors import UserError
 
 
 class TinyFlyNet(FlyNetSoftmax):

@@ -15,7 +15,7 @@ from vprbench.algorithms.viterbi import (
     sequence_lengths,
     sequence_search,
 )
-from vprbench.errors import UserError
+from vprbench.core.errors import UserError
 
 
 def naive_sequence(fused, min_len, max_len, qt, rw, vmin, vmax, t_off):

@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from vprbench.method import MatchResult, Method
-from vprbench.registry import register_method
+from vprbench.api.method import MatchResult, Method
+from vprbench.core.registry import register_method
 
 
 @register_method

@@ -3,7 +3,7 @@
  *
  * enhance_f32(rows, out, a, b) writes out[q, i] = (x_i - mean) / std over the window
  * i - a .. i + b (clipped) of x = rows[q, :] - rows[q, 0], as float32. It performs the float64
- * operations of vprbench.algorithms.seqsearch.enhance's NumPy code in the same order (sequential
+ * operations of vprbench.api.seqsearch.enhance's NumPy code in the same order (sequential
  * prefix sums of x and x*x, window sums as differences of prefix sums, the same zero-spread rule),
  * so the results are bit-identical; build without FMA contraction (-ffp-contract=off) to keep it
  * so. rows and out are 2-D float32 arrays of the same shape whose rows are contiguous (any row

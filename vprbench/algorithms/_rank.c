@@ -1,5 +1,5 @@
 /* The k highest scores per row of a float32 matrix, highest first, ties to the lower index: the
- * first k columns of np.argsort(-scores, axis=1, kind="stable") (vprbench.method.top_k).
+ * first k columns of np.argsort(-scores, axis=1, kind="stable") (vprbench.api.method.top_k).
  *
  * top_k_f32(scores, out) fills out ((n_query, k) int64, contiguous) from scores ((n_query, n_ref)
  * float32, contiguous), -1 past n_ref. One pass per row keeps the k best in order; a score enters

@@ -14,8 +14,8 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from vprbench.errors import UserError
-from vprbench.options import Option
+from vprbench.core.errors import UserError
+from vprbench.core.options import Option
 
 VGG16_PLAN = (64, 64, "M", 128, 128, "M", 256, 256, 256, "M", 512, 512, 512, "M", 512, 512, 512, "M")
 #: where each feature layer ends in torchvision's ``vgg16().features`` (after its ReLU)
@@ -184,7 +184,7 @@ def load_weights(model, arch: str, path: str, option: str = "weights") -> None:
             f"{option}: weights file {path!r} does not exist; give a local torchvision "
             f"{arch} state_dict (.pth)"
         )
-    from .weights_io import mismatch, read_state
+    from vprbench.algorithms.weights_io import mismatch, read_state
 
     state = read_state(path, option)
     own = model.state_dict()

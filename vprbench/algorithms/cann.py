@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import UserError
-from ..options import Option
-from .ratio import second_outside, window
+from vprbench.algorithms.ratio import second_outside, window
+from vprbench.core.errors import UserError
+from vprbench.core.options import Option
 
 try:  # optional compiled filter (setup.py); the NumPy steps below are the reference
-    from . import _cann as _cann_kernel
+    from vprbench.algorithms import _cann as _cann_kernel
 except ImportError:  # pragma: no cover - depends on the build
     _cann_kernel = None
 

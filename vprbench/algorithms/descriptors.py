@@ -10,10 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vprbench.algorithms.patchnorm import patch_normalise
-from vprbench.errors import UserError
-from vprbench.images import Preprocess, load_traverse
-from vprbench.traverse import Traverse
+from vprbench.core.errors import UserError
 
 
 def load_array(spec: str, option: str) -> np.ndarray:
@@ -113,9 +110,3 @@ def descriptor_similarity(query: np.ndarray, reference: np.ndarray, metric: str 
         return qn @ rn.T
     sq = (q * q).sum(1)[:, None] + (r * r).sum(1)[None, :] - 2.0 * (q @ r.T)
     return -np.sqrt(np.maximum(sq, 0.0))
-
-
-def simple_descriptors(traverse: Traverse) -> np.ndarray:
-    """A stand-in outside front end: patch-normalised 32x16 thumbnails, flattened (float32)."""
-    images = load_traverse(traverse, Preprocess(width=32, height=16), use_cache=False)
-    return patch_normalise(images, 8).reshape(len(images), -1).astype(np.float32)

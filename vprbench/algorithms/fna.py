@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import UserError
-from ..images import INTERPOLATIONS
-from ..options import Option
+from vprbench.algorithms.resize import INTERPOLATIONS
+from vprbench.core.errors import UserError
+from vprbench.core.options import Option
 
 #: a fixed salt so the FNA matrix and the weight initialisation draw from different streams
 FNA_SALT = 0x464E41

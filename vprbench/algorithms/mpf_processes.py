@@ -15,8 +15,8 @@ import numpy as np
 from vprbench.algorithms.backbones import feature_maps, pool
 from vprbench.algorithms.descriptors import descriptor_similarity
 from vprbench.algorithms.sad import sad_matrix
-from vprbench.errors import UserError
-from vprbench.options import Option
+from vprbench.core.errors import UserError
+from vprbench.core.options import Option
 
 #: the authors' order, which also breaks ties when choosing the most consistent process
 PROCESS_ORDER = ("cnn", "cnnd", "hog", "sad")

@@ -6,8 +6,8 @@ from typing import Any
 
 import numpy as np
 
-from ..images import INTERPOLATIONS, MATLAB_LANCZOS3, Preprocess
-from ..options import Option
+from vprbench.algorithms.resize import INTERPOLATIONS, MATLAB_LANCZOS3, Preprocess
+from vprbench.core.options import Option
 
 #: images per chunk, so long traverses need bounded float64 temporaries
 _PATCH_BLOCK = 1024

@@ -20,9 +20,12 @@ Decoding the file takes 1.4 ms (JPEG) and 5.6 ms (PNG), the grey conversion 1.7 
 
 from __future__ import annotations
 
+from dataclasses import asdict, dataclass
 from functools import lru_cache
 
 import numpy as np
+
+from vprbench.core.errors import UserError
 
 #: MATLAB rgb2gray weights for R, G, B, as documented, and in units of 1e-4
 GREY_WEIGHTS = (0.2989, 0.5870, 0.1140)
@@ -107,3 +110,61 @@ def matlab_rgb2gray(image: np.ndarray, order: str = "BGR") -> np.ndarray:
         wr, wg, wb = GREY_WEIGHTS
         np.put(grey, ties, np.floor(wr * r + wg * g + wb * b + 0.5).astype(np.int32))
     return np.minimum(grey, 255).astype(np.uint8)
+
+
+#: MATLAB's rgb2gray + imresize(..., 'lanczos3'), OpenSeqSLAM's front end (vprbench.algorithms.resize)
+MATLAB_LANCZOS3 = "matlab-lanczos3"
+#: the resize filters: MATLAB's, then OpenCV's
+INTERPOLATIONS = (MATLAB_LANCZOS3, "area", "lanczos", "linear", "cubic", "nearest")
+
+
+@dataclass(frozen=True)
+class Preprocess:
+    """How a method wants its frames: ``width`` x ``height`` pixels, grey or BGR, resize filter.
+
+    ``interpolation="matlab-lanczos3"`` is MATLAB's front end as OpenSeqSLAM runs it: grey by
+    ``rgb2gray`` (0.2989/0.5870/0.1140, rounded) and ``imresize(..., 'lanczos3')`` (antialiased
+    when shrinking, mirrored edges). The OpenCV filters (``area``, ``lanczos`` = INTER_LANCZOS4,
+    which does not antialias, ``linear``, ``cubic``, ``nearest``) go with OpenCV's grey
+    (0.299/0.587/0.114): the grey weights follow the interpolation, so one option picks a whole
+    front end. Frames already ``width`` x ``height`` are not resized.
+    """
+
+    width: int = 64
+    height: int = 32
+    grey: bool = True
+    interpolation: str = "area"
+
+    def __post_init__(self) -> None:
+        if self.interpolation not in INTERPOLATIONS:
+            raise UserError(
+                f"interpolation must be one of {', '.join(INTERPOLATIONS)}, got {self.interpolation!r}"
+            )
+        if self.width < 1 or self.height < 1:
+            raise UserError(f"image size must be positive, got {self.width}x{self.height}")
+
+    @property
+    def key(self) -> str:
+        return "prep[" + ",".join(f"{k}={v}" for k, v in sorted(asdict(self).items())) + "]"
+
+    def apply(self, image: np.ndarray) -> np.ndarray:
+        """Grey conversion, then resize to width x height (see the class doc)."""
+        import cv2
+
+        matlab = self.interpolation == MATLAB_LANCZOS3
+        if self.grey and image.ndim == 3:
+            image = matlab_rgb2gray(image) if matlab else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        elif not self.grey and image.ndim == 2:
+            image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+        if image.shape[1] == self.width and image.shape[0] == self.height:
+            return image
+        if matlab:
+            return matlab_imresize(image, self.width, self.height)
+        flag = {
+            "area": cv2.INTER_AREA,
+            "lanczos": cv2.INTER_LANCZOS4,
+            "linear": cv2.INTER_LINEAR,
+            "cubic": cv2.INTER_CUBIC,
+            "nearest": cv2.INTER_NEAREST,
+        }[self.interpolation]
+        return cv2.resize(image, (self.width, self.height), interpolation=flag)

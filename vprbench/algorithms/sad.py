@@ -23,7 +23,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from ..errors import UserError
+from vprbench.core.errors import UserError
 
 #: largest pixel count whose uint8 SAD fits in int32
 _INT32_PIXELS = (2**31 - 1) // 255
@@ -38,7 +38,7 @@ _MIN_ROWS_PER_THREAD = 64
 def _extension():
     """The compiled module, or None when it was not built."""
     try:
-        from . import _sad_simd
+        from vprbench.algorithms import _sad_simd
     except ImportError:
         return None
     return _sad_simd

@@ -22,9 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from ..config import merge_config
-from ..errors import UserError
-from ..options import Option
+from vprbench.core.config import merge_config
+from vprbench.core.errors import UserError
+from vprbench.core.options import Option
 
 #: OpenSeqSLAM's defaults (``defaultParameters.m``) and the switches for other variants
 SEQSLAM_DEFAULTS: dict[str, Any] = {

@@ -20,8 +20,8 @@ import math
 import numpy as np
 
 from vprbench.algorithms.ratio import second_outside, window
-from vprbench.errors import UserError
-from vprbench.options import Option
+from vprbench.core.errors import UserError
+from vprbench.core.options import Option
 
 #: the search's options, with the defaults of the authors' code (MPF's ``methods/mpf.py``)
 SEQUENCE_OPTIONS: dict[str, Option] = {

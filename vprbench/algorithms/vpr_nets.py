@@ -21,9 +21,9 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from . import backbones
-from .vpr_layers import Flatten as _Flatten
-from .vpr_layers import GeM, L2Norm, MixVPRAggregator, NetVLADLayer
+from vprbench.algorithms import backbones
+from vprbench.algorithms.vpr_layers import Flatten as _Flatten
+from vprbench.algorithms.vpr_layers import GeM, L2Norm, MixVPRAggregator, NetVLADLayer
 
 IMAGENET = (backbones.MEAN, backbones.STD)
 #: channels of the last conv layer of each backbone (CosPlace's CHANNELS_NUM_IN_LAST_CONV)

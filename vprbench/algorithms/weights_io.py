@@ -11,7 +11,7 @@ import hashlib
 from pathlib import Path
 from typing import Any, Mapping
 
-from vprbench.errors import UserError
+from vprbench.core.errors import UserError
 
 #: wrappers around a state_dict in released checkpoints (Lightning's ``state_dict``, others' ``model``)
 WRAPPERS = ("state_dict", "model", "model_state_dict")

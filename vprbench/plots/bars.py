@@ -7,8 +7,8 @@ import os
 from dataclasses import dataclass, field
 from typing import Any, BinaryIO
 
-from ..formatting import fmt_spread
-from .style import caption, data_span, looks, new_figure, save, short, span_note
+from vprbench.core.formatting import fmt_spread
+from vprbench.plots.style import caption, data_span, looks, new_figure, save, short, span_note
 
 BARS_CAPTION = (
     "Bars: auc_pr per method, highest first as in the PR legend (over seeds: the mean, error bar ± 1 sd "

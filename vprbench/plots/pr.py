@@ -9,8 +9,8 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
-from ..evaluate import PRCurve, auc_pr
-from .style import auc_label, caption, data_span, looks, new_figure, save, short, span_note
+from vprbench.plots.style import auc_label, caption, data_span, looks, new_figure, save, short, span_note
+from vprbench.results.evaluate import PRCurve, auc_pr
 
 #: markers sit every MARK_STEP of the panel diagonal along a line, each method starting a bit later
 MARK_STEP = 0.14

@@ -8,7 +8,7 @@ import os
 from dataclasses import dataclass
 from typing import Any, BinaryIO
 
-from .style import caption, data_span, fmt_auc, looks, new_figure, save, short, span_note
+from vprbench.plots.style import caption, data_span, fmt_auc, looks, new_figure, save, short, span_note
 
 SIZE_CAPTION = (
     "x: learned parameters (log scale); methods with none (0 or not reported) sit in the left panel. "

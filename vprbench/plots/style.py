@@ -45,8 +45,8 @@ def looks(labels: list[str]) -> dict[str, Look]:
 
 
 def fmt_auc(value: float) -> str:
-    """An AUC as every table writes it (:func:`vprbench.formatting.fmt_metric`; ``–`` when unknown)."""
-    from ..formatting import fmt_metric
+    """An AUC as every table writes it (:func:`vprbench.core.formatting.fmt_metric`; ``–`` when unknown)."""
+    from vprbench.core.formatting import fmt_metric
 
     return "–" if value is None or not math.isfinite(float(value)) else fmt_metric(value)
 

@@ -11,12 +11,12 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..config import safe_name
-from ..evaluate import PRCurve
-from .bars import AucBar, plot_auc_bars
-from .captions import sweep_captions
-from .pr import PRLine, plot_pr_curves, read_pr_csv
-from .size import SizePoint, plot_auc_vs_size
+from vprbench.core.config import safe_name
+from vprbench.plots.bars import AucBar, plot_auc_bars
+from vprbench.plots.captions import sweep_captions
+from vprbench.plots.pr import PRLine, plot_pr_curves, read_pr_csv
+from vprbench.plots.size import SizePoint, plot_auc_vs_size
+from vprbench.results.evaluate import PRCurve
 
 FIGURES = "figures"
 SEEDS_NOTE = (

@@ -8,8 +8,8 @@
 - :mod:`.tables`, :mod:`.report`: tidy results, spread over seeds, bootstrap, reports.
 """
 
-from .engine import SweepOptions, SweepOutcome, run_sweep
-from .spec import Cell, Spec, load_spec, parse_seeds, parse_spec
+from vprbench.sweep.engine import SweepOptions, SweepOutcome, run_sweep
+from vprbench.sweep.spec import Cell, Spec, load_spec, parse_seeds, parse_spec
 
 __all__ = [
     "Cell",

@@ -21,8 +21,8 @@ from contextlib import contextmanager
 from typing import Any, Callable, Iterator
 from urllib.parse import urlparse
 
-from ..errors import UserError
-from .worker import cpu_count, run_cell, thread_env
+from vprbench.core.errors import UserError
+from vprbench.sweep.worker import cpu_count, run_cell, thread_env
 
 #: seconds to wait for a scheduler to answer, and for it to have a worker (``--scheduler-timeout``)
 DEFAULT_TIMEOUT = 10.0

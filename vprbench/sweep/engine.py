@@ -15,10 +15,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from ..errors import UserError
-from .limits import check_bootstrap
-from .spec import Cell, Spec
-from .store import Store
+from vprbench.core.errors import UserError
+from vprbench.sweep.limits import check_bootstrap
+from vprbench.sweep.spec import Cell, Spec
+from vprbench.sweep.store import Store
 
 #: a Python process with numpy, torch and OpenCV loaded, before any data
 BASE_BYTES = 400 * 2**20
@@ -74,7 +74,7 @@ def mem_available() -> int | None:
 def estimate_bytes(n_ref: int, n_query: int, frame_bytes: int) -> int:
     """A cell's memory: S (float32 + a float64 working copy, only up to the size methods keep; above
     it they work block-wise and keep the top matches), the decoded frames and their float copies."""
-    from .. import method
+    from vprbench.api import method
 
     keep_limit = getattr(method, "KEEP_SCORES_LIMIT", 25_000_000)
     entries = min(n_ref * n_query, keep_limit)
@@ -83,7 +83,7 @@ def estimate_bytes(n_ref: int, n_query: int, frame_bytes: int) -> int:
 
 def frame_bytes(method_name: str, config: dict) -> int:
     """Bytes of one decoded frame as the method preprocesses it (0 for methods that read no images)."""
-    from ..registry import method_class
+    from vprbench.core.registry import method_class
 
     prep = method_class(method_name)(seed=0, **config).preprocess()
     return 0 if prep is None else prep.width * prep.height * (1 if prep.grey else 3)
@@ -140,8 +140,8 @@ def sweep_inputs(spec: Spec, resolved: bool = False) -> list[tuple[str, str]]:
     """Every input of the sweep a folder must keep away from: the spec file, each pair's paths as
     the spec gives them and (``resolved``: the pairs are built) their image folders, ground-truth
     files and method options that name files."""
-    from ..cli_prepare import _arg_inputs, _pair_inputs
-    from .worker import resolved_pair
+    from vprbench.data.pairing import _arg_inputs, _pair_inputs
+    from vprbench.sweep.worker import resolved_pair
 
     out = [("spec file", spec.source)] if spec.source else []
     for pair in spec.pairs:
@@ -154,7 +154,7 @@ def sweep_inputs(spec: Spec, resolved: bool = False) -> list[tuple[str, str]]:
 
 def resolve_sizes(spec: Spec) -> dict[str, tuple[int, int]]:
     """(n_ref, n_query) of every pair, resolving it here (also checks the pairs up front)."""
-    from .worker import resolved_pair
+    from vprbench.sweep.worker import resolved_pair
 
     return {
         pair.name: (len(p.reference), len(p.query))
@@ -183,7 +183,7 @@ class Progress:
             )
             from rich.progress import Progress as Bar
 
-            from ..terminal import make_console
+            from vprbench.core.terminal import make_console
 
             self.bar = Bar(
                 TextColumn("sweep"),
@@ -253,13 +253,13 @@ def run_sweep(
     before_run: Callable[[SweepOutcome, int], None] | None = None,
 ) -> SweepOutcome:
     """Run the cells of ``spec`` that are not complete in ``out``; write the tables and reports."""
-    from .report import write_reports
-    from .worker import run_cell
+    from vprbench.sweep.report import write_reports
+    from vprbench.sweep.worker import run_cell
 
     if opts.workers is not None and opts.scheduler:
         raise UserError("give --workers N or --scheduler ADDRESS, not both")
     check_parallel(opts)
-    from ..output_checks import check_sweep_output
+    from vprbench.core.output_checks import check_sweep_output
 
     start = time.perf_counter()
     check_sweep_output(out, sweep_inputs(spec))  # before any pair is built
@@ -302,7 +302,7 @@ def run_sweep(
 
         try:
             if todo and (opts.workers is not None or opts.scheduler):
-                from .dask_exec import dask_client, run_on_dask, worker_layout
+                from vprbench.sweep.dask_exec import dask_client, run_on_dask, worker_layout
 
                 with dask_client(opts.workers, opts.scheduler, opts.scheduler_timeout) as client:
                     wait = opts.scheduler_timeout if opts.scheduler else 60.0
@@ -339,12 +339,12 @@ def run_sweep(
 def check_parallel(opts: SweepOptions) -> None:
     """``--workers`` and ``--scheduler`` before any work: one of them, a usable address, and no more
     local workers than cores unless ``oversubscribe`` says so knowingly."""
-    from .worker import cpu_count
+    from vprbench.sweep.worker import cpu_count
 
     if opts.workers is not None and opts.workers < 1:
         raise UserError(f"--workers must be at least 1, got {opts.workers}")
     if opts.scheduler:
-        from .dask_exec import check_address
+        from vprbench.sweep.dask_exec import check_address
 
         check_address(opts.scheduler)
     cores = cpu_count()
@@ -358,8 +358,8 @@ def check_parallel(opts: SweepOptions) -> None:
 
 def write_plan(store: Store, spec: Spec, cells: list[Cell], opts: SweepOptions) -> None:
     """sweep.json: the spec as given and every planned cell."""
-    from .. import __version__
-    from ..schema import SCHEMA_VERSION
+    from vprbench import __version__
+    from vprbench.results.schema import SCHEMA_VERSION
 
     plan = {
         "schema_version": SCHEMA_VERSION,

@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from ..errors import UserError
+from vprbench.core.errors import UserError
 
 #: the most seeds, method variants of one entry and cells a sweep may plan
 MAX_SEEDS = 10_000

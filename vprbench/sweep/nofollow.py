@@ -13,7 +13,7 @@ import secrets
 import stat
 from pathlib import Path
 
-from ..errors import UserError
+from vprbench.core.errors import UserError
 
 _DIR = os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
 

@@ -14,9 +14,9 @@ from typing import Any
 
 import pandas as pd
 
-from ..errors import UserError
-from .spec import Cell
-from .store import Store, iter_planned
+from vprbench.core.errors import UserError
+from vprbench.sweep.spec import Cell
+from vprbench.sweep.store import Store, iter_planned
 
 #: (metric, heading) of the report's pivot tables
 SECTIONS = (
@@ -34,8 +34,8 @@ PARALLEL_MARK = "‡"
 
 def spread(row: Any, ci: bool = True, brief: bool = False) -> str:
     """``mean ± sd [min, max]`` of a summary row (its value alone for one cell; ``brief``: without
-    ``[min, max]``), + bootstrap; all in the mean's notation (:mod:`vprbench.formatting`)."""
-    from ..formatting import fmt_like, fmt_spread
+    ``[min, max]``), + bootstrap; all in the mean's notation (:mod:`vprbench.core.formatting`)."""
+    from vprbench.core.formatting import fmt_like, fmt_spread
 
     mean, sd = row["mean"], row.get("sd")
     if row.get("metric") == "n_unmatched" and float(mean).is_integer() and not (row["n"] > 1 and sd > 0):
@@ -60,7 +60,7 @@ def pivot_markdown(summary: pd.DataFrame, metric: str, methods: list[str], pairs
     lines = ["| method | " + " | ".join(pairs) + " |", "|---" * (len(pairs) + 1) + "|"]
     best = set()
     if metric in LOWER_IS_BETTER or metric in ("auc_pr", "recall_at_1", "recall_at_100_precision"):
-        from ..fitted_table import Column, best_cells
+        from vprbench.core.fitted_table import Column, best_cells
 
         rows = [{"pair": p, metric: r["mean"]} for (_, p), r in cells.items()]
         col = Column(metric, metric, 0, "low" if metric in LOWER_IS_BETTER else "high")
@@ -106,8 +106,8 @@ def _seed(seed: Any) -> str:
 
 def write_reports(store: Store, spec: Any, cells: list[Cell], opts: Any) -> tuple[pd.DataFrame, pd.DataFrame]:
     """results.parquet/.csv, failed.csv, summary.csv, report.md and report.json of the planned cells."""
-    from ..schema import report_document
-    from .tables import bootstrap_rows, cell_rows, results_table, summary_table, write_results
+    from vprbench.results.schema import report_document
+    from vprbench.sweep.tables import bootstrap_rows, cell_rows, results_table, summary_table, write_results
 
     rows, failed, done = [], [], []
     for cell, folder, marker in iter_planned(cells, store.markers()):
@@ -180,7 +180,7 @@ def write_reports(store: Store, spec: Any, cells: list[Cell], opts: Any) -> tupl
 
 def _write_figures(store: Store, done: list[tuple[Cell, Path, dict]], full_axes: bool = False) -> list[str]:
     """figures/pr_, auc_ and size_<pair>.png from the complete cells; the report.md section showing them."""
-    from ..plots.sweep import FIGURES, sweep_figures
+    from vprbench.plots.sweep import FIGURES, sweep_figures
 
     folder = store.root / FIGURES
     folder.mkdir(exist_ok=True)
@@ -190,7 +190,7 @@ def _write_figures(store: Store, done: list[tuple[Cell, Path, dict]], full_axes:
 
 
 def _machine(workers: list[int]) -> dict:
-    from ..provenance import provenance
+    from vprbench.results.provenance import provenance
 
     p = provenance()
     return {
@@ -204,8 +204,8 @@ def terminal_table(summary: pd.DataFrame, title: str, width: int | None = None):
     terminal's): every metric that fits in a fixed order, the best mean per pair marked."""
     from dataclasses import replace
 
-    from ..fitted_table import Column, fitted_table, run_columns
-    from ..terminal import table_width
+    from vprbench.core.fitted_table import Column, fitted_table, run_columns
+    from vprbench.core.terminal import table_width
 
     parallel = bool(summary[summary["metric"] == "per_query_s"]["timing_parallel"].any())
     names = (
@@ -263,7 +263,7 @@ def read_summary(folder: Path) -> pd.DataFrame:
     path = folder / "summary.csv"
     if not path.is_file():
         raise UserError(f"{str(folder)!r} has no summary.csv yet; rerun the sweep to finish it")
-    from ..result_schema import check_summary
+    from vprbench.results.result_schema import check_summary
 
     try:
         return check_summary(pd.read_csv(path), path)
@@ -289,7 +289,7 @@ def render_sweep(folder: str | Path, fmt: str) -> str:
             raise UserError(
                 f"cannot read {str(failed_csv)!r} ({why}); rerun the sweep to rebuild it"
             ) from None
-        from ..report import read_json_object
+        from vprbench.results.result_schema import read_json_object
 
         plan = read_json_object(folder / "sweep.json")
         return markdown_report(

@@ -45,9 +45,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..errors import UserError
-from ..evaluate import DEFAULT_RECALL_AT, parse_recall_at
-from .limits import check_cell_count, check_seed_count, check_variant_count
+from vprbench.core.errors import UserError
+from vprbench.results.evaluate import DEFAULT_RECALL_AT, parse_recall_at
+from vprbench.sweep.limits import check_cell_count, check_seed_count, check_variant_count
 
 #: part of every cell key: bump when the meaning of a key's fields changes
 KEY_VERSION = 1
@@ -94,7 +94,7 @@ class PairSpec:
     resolved: dict[str, Any]
 
     def resolve_args(self) -> dict[str, Any]:
-        """Keyword arguments of :func:`vprbench.pairing.resolve_pair`."""
+        """Keyword arguments of :func:`vprbench.data.pairing.resolve_pair`."""
         return {
             "dataset_name": self.dataset,
             "root": self.root,
@@ -269,15 +269,15 @@ def _expand(where: str, base: Any, grid: Any, variants: Any) -> list[dict]:
 
 def method_variants(entry: dict, index: int, device: str | None) -> list[MethodVariant]:
     """The variants of one ``[[method]]`` entry, each checked against the method's options."""
-    from ..config import config_name
-    from ..options import parse_options
-    from ..registry import list_methods, method_class
+    from vprbench.core.config import config_name
+    from vprbench.core.options import parse_options
+    from vprbench.core.registry import list_methods, method_class
 
     where = f"method #{index + 1}"
     _check_keys(where, entry, METHOD_KEYS)
     name = entry.get("name")
     if not isinstance(name, str) or name not in list_methods():
-        from ..suggest import did_you_mean
+        from vprbench.core.suggest import did_you_mean
 
         raise UserError(
             f"{where}: name must be a registered method, got {name!r}{did_you_mean(name, list_methods())}; "
@@ -314,11 +314,11 @@ def _path(value: Any, where: str, base: Path) -> str | None:
 
 def pair_specs(entry: dict, index: int, base: Path) -> list[PairSpec]:
     """The pairs of one ``[[pair]]`` entry (one per combination of its ``grid``)."""
-    from ..config import config_name, merge_config
-    from ..options import parse_options
-    from ..pairing import DEFAULT_DATASET
-    from ..registry import dataset_class, list_datasets
-    from ..resample import RESAMPLE_DEFAULTS
+    from vprbench.core.config import config_name, merge_config
+    from vprbench.core.options import parse_options
+    from vprbench.core.registry import dataset_class, list_datasets
+    from vprbench.data.pairing import DEFAULT_DATASET
+    from vprbench.data.resample import RESAMPLE_DEFAULTS
 
     where = f"pair #{index + 1}"
     _check_keys(where, entry, PAIR_KEYS)
@@ -327,7 +327,7 @@ def pair_specs(entry: dict, index: int, base: Path) -> list[PairSpec]:
     if dataset is None and not folders:
         dataset = DEFAULT_DATASET
     if dataset is not None and dataset not in list_datasets():
-        from ..suggest import did_you_mean
+        from vprbench.core.suggest import did_you_mean
 
         raise UserError(
             f"{where}: dataset must be a registered dataset, got {dataset!r}"
@@ -359,7 +359,7 @@ def pair_specs(entry: dict, index: int, base: Path) -> list[PairSpec]:
             cls = dataset_class(dataset)
             unknown = sorted(set(own) - set(cls.options))
             if unknown:
-                from ..suggest import did_you_mean
+                from vprbench.core.suggest import did_you_mean
 
                 hint = did_you_mean(unknown[0], [*cls.options, *RESAMPLE_DEFAULTS])
                 raise UserError(

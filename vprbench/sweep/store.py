@@ -30,10 +30,10 @@ import shutil
 from pathlib import Path
 from typing import Any, Iterable, Iterator
 
-from ..errors import UserError
-from ..safe_io import make_temp_file, make_temp_folder
-from .nofollow import open_dir, open_lock, read_at, refuse_links, write_at
-from .spec import Cell
+from vprbench.core.errors import UserError
+from vprbench.core.safe_io import make_temp_file, make_temp_folder
+from vprbench.sweep.nofollow import open_dir, open_lock, read_at, refuse_links, write_at
+from vprbench.sweep.spec import Cell
 
 MARKER = "cell.json"
 CELLS = "cells"
@@ -79,7 +79,7 @@ class Store:
         """Check the folder by the output rules of every command (new, empty or a sweep folder
         vprbench wrote; away from ``inputs``; no symbolic link in it), create it, take the lock and
         remove stale temporary folders (returned)."""
-        from ..output_checks import check_sweep_output
+        from vprbench.core.output_checks import check_sweep_output
 
         check_sweep_output(self.root, inputs)
         refuse_links(self.root)
@@ -233,7 +233,7 @@ class Store:
 def _parse_marker(data: bytes | None, path: Path) -> dict | None:
     """A cell's marker, schema-checked (a damaged one is one line naming the file and field); None
     when the folder has none."""
-    from ..result_schema import check_cell_marker, damaged
+    from vprbench.results.result_schema import check_cell_marker, damaged
 
     if data is None:
         return None
@@ -246,8 +246,8 @@ def _parse_marker(data: bytes | None, path: Path) -> dict | None:
 
 def marker_for(cell: Cell, outcome: dict) -> dict:
     """The ``cell.json`` of a cell: what it is, where it ran, and how it ended."""
-    from .. import __version__
-    from ..schema import SCHEMA_VERSION
+    from vprbench import __version__
+    from vprbench.results.schema import SCHEMA_VERSION
 
     marker = {
         "schema_version": SCHEMA_VERSION,

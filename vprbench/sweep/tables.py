@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..errors import UserError
-from ..evaluate import METRIC_KEYS
-from .spec import Cell
+from vprbench.core.errors import UserError
+from vprbench.results.evaluate import METRIC_KEYS
+from vprbench.sweep.spec import Cell
 
 METRICS = (*METRIC_KEYS, "n_unmatched")  # the metrics of metrics.json, one row each
 TIMING = ("extract_s", "match_s", "per_query_s", "decode_s", "peak_rss_mb")
@@ -48,8 +48,7 @@ RESULT_COLUMNS = (
 
 def cell_rows(cell: Cell, folder: Path, marker: dict) -> list[dict[str, Any]]:
     """The tidy rows of one complete cell, from its metrics.json."""
-    from ..report import read_json_object
-    from ..result_schema import check_metrics
+    from vprbench.results.result_schema import check_metrics, read_json_object
 
     metrics = check_metrics(read_json_object(folder / "metrics.json"), folder / "metrics.json")
     timing, model = metrics.get("timing", {}), metrics.get("model", {})
@@ -133,7 +132,7 @@ def summary_table(results: pd.DataFrame, boot: dict | None = None) -> pd.DataFra
         sel = (out["method_label"] == label) & (out["pair"] == pair) & (out["metric"] == metric)
         out.loc[sel, ["boot_low", "boot_high"]] = [lo, hi]
     out = out[cols]
-    from ..schema import SCHEMA_VERSION
+    from vprbench.results.schema import SCHEMA_VERSION
 
     out.insert(len(cols), "schema_version", SCHEMA_VERSION)
     return out
@@ -144,7 +143,7 @@ def summary_table(results: pd.DataFrame, boot: dict | None = None) -> pd.DataFra
 
 def read_queries(folder: Path, marker: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Per query from matches.csv and the marker: correct, confidence, counted, in the PR curve."""
-    from ..result_schema import check_matches
+    from vprbench.results.result_schema import check_matches
 
     path = folder / "matches.csv"
     try:
@@ -162,7 +161,7 @@ def read_queries(folder: Path, marker: dict) -> tuple[np.ndarray, np.ndarray, np
 
 
 def _metrics_of(correct, conf, in_curve, draw) -> tuple[float, float]:
-    from ..evaluate import auc_pr, pr_curve
+    from vprbench.results.evaluate import auc_pr, pr_curve
 
     c, s, k = correct[draw], conf[draw], in_curve[draw]
     return auc_pr(pr_curve(c[k], s[k], draw.size)), float(c.mean()) if draw.size else 0.0
@@ -199,7 +198,7 @@ def bootstrap_group(cells: list[tuple], n_boot: int, seed: int) -> dict[str, dic
 
 def bootstrap_rows(done: list[tuple[Cell, Path, dict]], n_boot: int) -> tuple[list[dict], dict]:
     """Per-cell interval rows for the results table, and the group intervals for the summary."""
-    from .spec import cell_key
+    from vprbench.sweep.spec import cell_key
 
     groups: dict[tuple[str, str], list[tuple[Cell, Path, dict]]] = {}
     for item in done:

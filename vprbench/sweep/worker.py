@@ -20,7 +20,11 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-from ..threads import cpu_count, set_pools, thread_env  # noqa: F401 (cpu_count, thread_env: the sweep's)
+from vprbench.core.threads import (  # noqa: F401 (cpu_count, thread_env: the sweep's)
+    cpu_count,
+    set_pools,
+    thread_env,
+)
 
 
 def limit_threads(threads: int) -> None:
@@ -80,7 +84,7 @@ def share_of_cores(workers_by_host: dict[str, int], default_workers: int) -> int
 
 @functools.lru_cache(maxsize=8)
 def _pair(args_json: str):
-    from ..pairing import resolve_pair
+    from vprbench.data.pairing import resolve_pair
 
     return resolve_pair(**json.loads(args_json))
 
@@ -104,9 +108,9 @@ def run_cell(task: dict[str, Any], folder: str | None = None) -> dict[str, Any]:
         out["parallel"] = parallel
         import numpy as np
 
-        from ..evaluate import DEFAULT_RECALL_AT
-        from ..output import write_run_files
-        from ..runner import run_method
+        from vprbench.results.evaluate import DEFAULT_RECALL_AT
+        from vprbench.run.runner import run_method
+        from vprbench.run.writer import write_run_files
 
         pair = resolved_pair(task["pair"])
         run = run_method(
@@ -150,7 +154,7 @@ def run_cell(task: dict[str, Any], folder: str | None = None) -> dict[str, Any]:
                 write_run_files(run, Path(tmp))
                 out["files"] = {p.name: p.read_bytes() for p in sorted(Path(tmp).iterdir()) if p.is_file()}
     except Exception as exc:  # a failing method is a result of the sweep, not its end
-        from ..errors import UserError
+        from vprbench.core.errors import UserError
 
         out.update(
             status="failed",

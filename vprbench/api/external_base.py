@@ -1,0 +1,117 @@
+"""The options and matching shared by the methods that take their front end from outside vprbench.
+
+:class:`ExternalMethod` is not a method itself: ``external-descriptors``, ``external-similarity``
+and ``external-command`` build on it. It brings a similarity ``metric`` (where the method compares
+descriptors), an optional SeqSLAM ``backend`` with the back end's own options, and the model-size
+options that only fill the report columns.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from vprbench.algorithms.descriptors import descriptor_similarity
+from vprbench.algorithms.patchnorm import patch_normalise
+from vprbench.algorithms.resize import Preprocess
+from vprbench.api.method import MatchResult, Method
+from vprbench.api.seqsearch import (
+    SEQSLAM_DEFAULTS,
+    seqslam_match,
+    seqslam_min_length,
+    seqslam_option_specs,
+    seqslam_options,
+    seqslam_unmatched,
+)
+from vprbench.core.errors import UserError
+from vprbench.core.options import Option
+from vprbench.data.images import load_traverse
+from vprbench.data.traverse import Traverse
+
+METRICS = ("cosine", "l2", "l1")
+BACKENDS = ("none", "seqslam")
+
+
+def seqslam_backend_options() -> dict[str, Option]:
+    """Declared options of the SeqSLAM back end (``backend=seqslam``)."""
+    return seqslam_option_specs(prefix="backend=seqslam: ")
+
+
+SIZE_OPTIONS = {
+    "params": Option(0, "trainable parameters of the outside model (report column only)", low=0, high=10**13),
+    "layers": Option(0, "layers of the outside model (report column only)", low=0, high=10**6),
+    "neurons": Option(0, "neurons of the outside model (report column only)", low=0, high=10**13),
+}
+
+
+def metric_option() -> dict[str, Option]:
+    doc = "similarity: cosine, -Euclidean (l2) or -mean absolute difference per dimension (l1)"
+    return {"metric": Option("cosine", doc, choices=METRICS)}
+
+
+def shared_options() -> dict[str, Option]:
+    """The back end, its options and the model size: the tail of every external method's options."""
+    return {
+        "backend": Option(
+            "none", "none (nearest neighbour on S) or seqslam (sequence search on -S)", choices=BACKENDS
+        ),
+        **seqslam_backend_options(),
+        **SIZE_OPTIONS,
+    }
+
+
+class ExternalMethod(Method):
+    """Shared behaviour: no images read here, nearest neighbour or SeqSLAM on S, the declared size."""
+
+    in_default_compare = False
+    seeded = False
+
+    def check_config(self) -> None:
+        seqslam_options(**self.seq_options())  # cross-option checks (vmin <= vmax, R != 1)
+
+    def setup(self) -> None:
+        self.sequential = self.opts.backend == "seqslam"  # per instance: the back end filters over queries
+
+    def preprocess(self) -> Preprocess | None:
+        return None
+
+    def seq_options(self) -> dict[str, Any]:
+        return {k: self.config[k] for k in SEQSLAM_DEFAULTS}
+
+    def min_length(self) -> int:
+        if self.opts.backend == "seqslam":
+            return int(seqslam_min_length(**self.seq_options()))
+        return 1
+
+    def max_unmatched(self, n_query: int) -> int:
+        if self.opts.backend == "seqslam":
+            return int(seqslam_unmatched(n_query, **self.seq_options()))
+        return 0
+
+    def model_size(self, n_ref: int) -> dict[str, int]:
+        return {k: int(self.config[k]) for k in SIZE_OPTIONS}
+
+    def finish(self, scores: np.ndarray) -> MatchResult:
+        """Nearest neighbour on S, or SeqSLAM on the difference -S (lower = more similar)."""
+        if self.opts.backend == "seqslam":
+            difference = np.asarray(-scores, dtype=np.float32)
+            return seqslam_match(difference, timer=self.timer, **self.seq_options())
+        return MatchResult.from_scores(scores)  # best and confidence from the float64 scores
+
+    def match_descriptors(self, reference_features: np.ndarray, query_features: np.ndarray) -> MatchResult:
+        """S from two descriptor sets with ``metric`` (timed as ``difference``), then :meth:`finish`."""
+        if reference_features.shape[1] != query_features.shape[1]:
+            raise UserError(
+                f"descriptor dimensions differ: reference {reference_features.shape[1]}, query "
+                f"{query_features.shape[1]}; write both traverses with the same network and settings"
+            )
+        with self.timer("difference"):
+            scores = descriptor_similarity(query_features, reference_features, self.config["metric"])
+        return self.finish(scores)
+
+
+def simple_descriptors(traverse: Traverse) -> np.ndarray:
+    """A stand-in outside front end: patch-normalised 32x16 thumbnails, flattened (float32)."""
+    images = load_traverse(traverse, Preprocess(width=32, height=16), use_cache=False)
+    return patch_normalise(images, 8).reshape(len(images), -1).astype(np.float32)

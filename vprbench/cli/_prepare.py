@@ -1,0 +1,161 @@
+"""What ``run`` and ``compare`` settle before any image is decoded: the settings, the options of
+every method and the dataset, the pair, and every output location against every input."""
+
+from __future__ import annotations
+
+import functools
+import os
+from pathlib import Path
+from typing import Any, Callable
+
+import click
+
+from vprbench.cli._options import PairChoice
+from vprbench.core.errors import UserError
+from vprbench.data.pairing import (
+    _arg_inputs,
+    _pair_inputs,
+    dataset_option_defaults,
+    method_config,
+    resolve_pair,
+)
+
+
+def handle_errors(func: Callable) -> Callable:
+    """A command wrapper that shows a :class:`UserError` as click's one-line error (exit 2)."""
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        try:
+            return func(*args, **kwargs)
+        except UserError as exc:
+            raise click.ClickException(str(exc)) from None
+
+    return wrapper
+
+
+def _configs_and_pair(names, choice: PairChoice):
+    """Route ``--set`` options to the methods (each gets the keys it has) and the dataset, then
+    resolve the pair: shared by ``run`` and ``compare``. ``--seed`` also seeds the dataset
+    (its ``seed`` option, e.g. synthetic's world) and the query resampling (``resample_seed``)
+    unless those are set with ``--set``."""
+    from vprbench.core.config import parse_set_options, split_set_options
+    from vprbench.core.registry import method_class
+
+    union: dict[str, Any] = {}
+    for name in names:
+        union.update(method_class(name).default_config)
+    which = f"method {names[0]!r}" if len(names) == 1 else f"any of the compared methods ({', '.join(names)})"
+    c = choice
+    dataset_keys = dataset_option_defaults(c.dataset_name, c.reference, c.query)
+    method_over, dataset_over = split_set_options(
+        parse_set_options(c.set_options), union, dataset_keys, methods=which
+    )
+    for key in ("seed", "resample_seed"):
+        if key in dataset_keys:
+            dataset_over.setdefault(key, c.seed)
+    configs = {name: method_config(name, method_over, c.device) for name in names}
+    pair = resolve_pair(
+        c.dataset_name,
+        c.root,
+        c.reference,
+        c.query,
+        c.tolerance,
+        c.ground_truth,
+        c.clip_ground_truth,
+        dataset_over,
+    )
+    return configs, pair
+
+
+def _check_run_settings(seed: int, tolerance: float | None) -> None:
+    """Seed and tolerance, before anything is read (the tolerance's unit is checked with the pair)."""
+    from vprbench.api.method import check_seed
+    from vprbench.data.dataset import check_tolerance
+
+    try:
+        check_seed(seed)
+    except UserError:
+        raise UserError(
+            f"--seed must be a whole number from 0 to {2**32 - 1} (2**32 - 1), got {seed}; give e.g. --seed 0"
+        ) from None
+    if tolerance is not None:
+        check_tolerance(tolerance, "frames or metres")
+
+
+def _check_model_files(configs: dict[str, dict], force: bool, inputs: list, out: Path) -> None:
+    """``save_model`` paths follow the output rules: new, or (--force) a model file vprbench wrote."""
+    from vprbench.core.output import check_new_file
+    from vprbench.core.result_marker import is_vprbench_npz
+
+    seen: dict[str, str] = {}
+    for name, config in configs.items():
+        path = config.get("save_model")
+        if not path or not isinstance(path, str):
+            continue
+        key = os.path.realpath(path)
+        if key in seen:
+            raise UserError(
+                f"--set save_model={path}: both {seen[key]!r} and {name!r} would write it; "
+                "run them one at a time with a path each"
+            )
+        seen[key] = name
+        check_new_file(path, force, inputs, recognise=is_vprbench_npz, what="save_model", outputs=[out])
+
+
+def _prepare(
+    out: Path,
+    force: bool,
+    names,
+    choice: PairChoice,
+    runs: int = 1,
+    query_factor: int = 1,
+    k: int = 10,
+    chosen: bool = False,
+):
+    """Check the settings and the output, resolve configurations and pair, check the output again
+    against every input and the free space for ``runs`` run folders (queries up to
+    ``query_factor`` times longer, ``k`` retrievals each): all before any image is decoded. A name
+    vprbench ``chosen`` (no --output) that another run took meanwhile is no error: the checks look at
+    the next free name beside it, where the result will go (:class:`vprbench.core.output.FreeName`).
+    Returns (configs, pair, inputs, the id of the result --force may replace)."""
+    from vprbench.core.output import first_free
+    from vprbench.core.output_checks import check_free_space, check_output, result_id
+    from vprbench.results.exports import run_size_estimate
+
+    def where() -> Path:
+        return first_free(out) if chosen else out
+
+    early = _arg_inputs(choice.root, choice.reference, choice.query, choice.ground_truth)
+    check_output(where(), force, early)
+    configs, pair = _configs_and_pair(names, choice)
+    inputs = early + _pair_inputs(pair, configs)
+    check_output(where(), force, inputs)
+    _check_model_files(configs, force, inputs, out)
+    size = run_size_estimate(len(pair.query) * query_factor, len(pair.reference), k)
+    check_free_space(out, runs * size)
+    check_memory(configs, len(pair.query) * query_factor, len(pair.reference))
+    return configs, pair, inputs, result_id(out)
+
+
+def check_memory(configs: dict[str, dict], n_query: int, n_ref: int) -> None:
+    """Refuse, before any allocation, a method whose score matrix and frames cannot fit in the memory
+    this machine has available (``MemAvailable``); one line that says how much it needs."""
+    from vprbench.api.method import KEEP_SCORES_LIMIT
+    from vprbench.core.registry import method_class
+    from vprbench.sweep.engine import estimate_bytes, frame_bytes, mem_available
+
+    available = mem_available()
+    if available is None:
+        return
+    for name, config in configs.items():
+        cls = method_class(name)
+        need = estimate_bytes(n_ref, n_query, frame_bytes(name, config))
+        if not cls.streams_scores and n_query * n_ref > KEEP_SCORES_LIMIT:
+            need += (n_query * n_ref - KEEP_SCORES_LIMIT) * 12  # the full S and its working copy
+        if need > available:
+            raise UserError(
+                f"method {name} needs about {need / 2**30:.1f} GiB of memory for {n_query} queries x "
+                f"{n_ref} references, but {available / 2**30:.1f} GiB are available; use a shorter pair "
+                "(e.g. --set dataset.length=...) or a method that streams its scores (seqslam)"
+            )

@@ -1,0 +1,416 @@
+"""The command line: ``vprbench list | info | check | run | compare | report``."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import warnings
+from contextlib import nullcontext
+
+import click
+
+from vprbench.cli._options import PairChoice, _output_path, dataset_options, export_options, full_axes_option
+from vprbench.cli._prepare import _check_run_settings, _prepare, handle_errors
+from vprbench.cli.sweep import sweep_options
+from vprbench.core.config import safe_name as _safe
+from vprbench.core.errors import UserError
+from vprbench.core.terminal import make_console, metrics_row, metrics_table, progress_factory
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="vprbench")
+@click.option(
+    "--verbose",
+    is_flag=True,
+    help="Also show the warnings of the libraries vprbench uses (Dask, torch, OpenCV).",
+)
+def cli(verbose: bool) -> None:
+    """Benchmark visual place recognition methods on reference-query traverse pairs."""
+    from vprbench.core.environment import check_environment, flag
+
+    if verbose:
+        os.environ[VERBOSE_ENV] = "1"  # also for Dask workers started later
+    try:
+        check_environment()  # every VPRBENCH_* setting, like an option, before any command starts
+        if not flag(VERBOSE_ENV):
+            quiet_libraries()
+    except UserError as exc:
+        raise click.ClickException(str(exc)) from None
+
+
+#: set (by --verbose) to show third-party libraries' warnings
+VERBOSE_ENV = "VPRBENCH_VERBOSE"
+#: the libraries whose own warnings stay out of the output unless --verbose ("Port 8787 is already
+#: in use", torch's deprecation notes)
+THIRD_PARTY = r"(distributed|dask|tornado|torch|torchvision|cv2|PIL|numba)(\.|$)"
+
+
+def quiet_libraries() -> None:
+    """Ignore the warnings raised inside third-party libraries (not vprbench's own)."""
+    warnings.filterwarnings("ignore", module=THIRD_PARTY)
+
+
+@cli.command("run")
+@click.option("--method", "method_name", default="sad", show_default=True, help="Method name.")
+@dataset_options
+@export_options
+@handle_errors
+def run_cmd(
+    method_name,
+    repeats,
+    warmup,
+    threads,
+    recall_at,
+    no_cache,
+    output,
+    force,
+    top_k,
+    no_descriptors,
+    as_json,
+    **pair_options,
+):
+    """Run one method on one pair and write its run folder."""
+    from vprbench.core.output import FreeName, write_policy
+    from vprbench.core.timing import loaded_note
+    from vprbench.results.exports import exporting
+    from vprbench.run.runner import run_method
+    from vprbench.run.writer import add_run_figure, write_run
+
+    choice = PairChoice(**pair_options)
+    seed = choice.seed
+    _check_run_settings(seed, choice.tolerance)
+    out = _output_path(output, method_name)
+    configs, pair, inputs, seen = _prepare(
+        out, force, [method_name], choice, k=top_k or max(recall_at), chosen=output is None
+    )
+    progress, factory = progress_factory()
+    from vprbench.cli._json_out import emit, human_to_stderr, result_document
+
+    with write_policy(force, inputs, [out]), exporting(top_k, not no_descriptors), human_to_stderr(as_json):
+        with progress or nullcontext():
+            run = run_method(
+                method_name,
+                configs[method_name],
+                pair,
+                seed=seed,
+                repeats=repeats,
+                warmup=warmup,
+                use_cache=not no_cache,
+                progress=factory,
+                recall_at=recall_at,
+                threads=threads,
+            )
+        out = write_run(
+            run,
+            out,
+            force=force,
+            inputs=inputs,
+            seen=seen,
+            free=FreeName(out) if output is None else None,
+            figure=False,
+        )
+    from rich.markup import escape
+
+    with human_to_stderr(as_json):
+        console = make_console()
+        console.print(
+            metrics_table(
+                [metrics_row(run)],
+                f"{pair.label}  ({run.metrics['n_queries']} queries, {pair.ground_truth.description})",
+            )
+        )
+        loaded = loaded_note(run.load.get("start"))
+        if loaded:
+            console.print(escape(loaded))
+        console.print(escape(f"wrote {out}/"))
+    add_run_figure(run, out)  # results before pictures: the figure is drawn once they are safe
+    if as_json:
+        emit(result_document("run", out))
+
+
+@cli.command("compare")
+@click.option(
+    "--method",
+    "method_names",
+    multiple=True,
+    help="Method to compare (repeatable; default: every built-in method).",
+)
+@click.option(
+    "--robustness",
+    is_flag=True,
+    help="Also run every method under the standard query resamplings (speeds, offset, "
+    "pauses, reverse), with front ends and the prior control added; with --seeds, seeded "
+    "methods once per seed (in this process).",
+)
+@dataset_options
+@export_options
+@sweep_options  # --seeds, --workers, --scheduler, --bootstrap: through the sweep engine (sweep_cli)
+@full_axes_option
+@handle_errors
+def compare_cmd(
+    method_names,
+    robustness,
+    repeats,
+    warmup,
+    recall_at,
+    no_cache,
+    output,
+    force,
+    top_k,
+    no_descriptors,
+    as_json,
+    full_axes,
+    **options,
+):
+    """Run several methods on one pair: a run folder each, summary.csv and report.md."""
+    from vprbench.cli._json_out import emit, human_to_stderr, result_document
+    from vprbench.results.exports import exporting
+
+    with exporting(top_k, not no_descriptors), human_to_stderr(as_json):
+        out = _compare(
+            method_names,
+            robustness,
+            repeats,
+            warmup,
+            recall_at,
+            no_cache,
+            output,
+            force,
+            full_axes,
+            **options,
+        )
+    if as_json:
+        emit(result_document("compare", out))
+
+
+def _compare(
+    method_names, robustness, repeats, warmup, recall_at, no_cache, output, force, full_axes, **options
+):
+    """``compare`` itself; returns the folder it wrote."""
+    from vprbench.core.output import FreeName, atomic_folder, write_policy
+    from vprbench.core.registry import list_methods, method_class
+    from vprbench.core.threads import resolve_threads
+    from vprbench.reports.compare_report import write_compare_files
+    from vprbench.results.exports import export_k
+    from vprbench.run.runner import run_method
+    from vprbench.run.writer import write_run_files
+
+    threads = options.pop("threads", None)
+    choice = PairChoice.pop_from(options)
+    sweep = options  # --seeds, --workers, --scheduler, --bootstrap
+    seed = choice.seed
+    _check_run_settings(seed, choice.tolerance)
+    twice = sorted({n for n in method_names if method_names.count(n) > 1})
+    if twice:
+        raise UserError(
+            f"--method {twice[0]} is given more than once; a compare runs each method once, under one "
+            "label: give each method once (to compare settings of one method, use vprbench sweep with "
+            "variants)"
+        )
+    names = list(dict.fromkeys(method_names)) or [
+        n for n in list_methods() if method_class(n).in_default_compare
+    ]
+    seeds = None
+    parallel = any(v is not None for k, v in sweep.items() if k not in ("scheduler_timeout", "oversubscribe"))
+    if threads is not None and (robustness or parallel):
+        raise UserError(
+            f"--threads {threads} applies to a plain compare's runs; with --robustness or --seeds, "
+            "--workers, --scheduler the runs choose their own (each worker its share of the cores): "
+            "drop --threads"
+        )
+    if robustness:
+        from vprbench.cli.robustness import robustness_seeds
+        from vprbench.run.robustness import method_set, n_runs
+
+        names = method_set(names)
+        seeds = robustness_seeds(**sweep)  # --seeds runs here, one after the other
+    elif parallel:
+        from vprbench.cli.sweep import compare_sweep
+
+        sweep_out = _output_path(output, "compare")
+        compare_sweep(
+            names,
+            choice,
+            repeats=repeats,
+            warmup=warmup,
+            no_cache=no_cache,
+            output=sweep_out,
+            force=force,
+            recall_at=recall_at,
+            full_axes=full_axes,
+            **sweep,
+        )
+        return sweep_out
+    out = _output_path(output, "compare")
+    free = FreeName(out) if output is None else None
+    configs, pair, inputs, seen = _prepare(
+        out,
+        force,
+        names,
+        choice,
+        runs=(n_runs(names, seeds) if robustness else len(names)) + 1,
+        query_factor=2 if robustness else 1,
+        k=export_k(recall_at),
+        chosen=output is None,
+    )
+    if robustness:
+        with write_policy(force, inputs, [out]):
+            from vprbench.cli.robustness import robustness_compare
+
+            robustness_compare(
+                names,
+                configs,
+                pair,
+                seed,
+                repeats,
+                warmup,
+                no_cache,
+                out,
+                force,
+                inputs,
+                seen,
+                seeds,
+                recall_at,
+                full_axes,
+                free,
+            )
+            return free.path if free is not None else out
+    progress, factory = progress_factory()
+    runs = []
+    policy = resolve_threads(threads)  # chosen once, before this compare's own runs load the machine
+    with (
+        write_policy(force, inputs, [out]),
+        atomic_folder(out, force, "compare", inputs, seen, free=free) as tmp,
+    ):
+        with progress or nullcontext():
+            for name in names:
+                run = run_method(
+                    name,
+                    configs[name],
+                    pair,
+                    seed=seed,
+                    repeats=repeats,
+                    warmup=warmup,
+                    use_cache=not no_cache,
+                    progress=factory,
+                    recall_at=recall_at,
+                    threads=policy,
+                )
+                folder = tmp / _safe(run.method.label)
+                folder.mkdir()
+                write_run_files(run, folder)
+                runs.append((run, folder))
+        write_compare_files(tmp, runs, pair, seed, repeats, warmup, full_axes)
+    out = free.path if free is not None else out
+    from rich.markup import escape
+
+    make_console().print(
+        metrics_table([metrics_row(r) for r, _ in runs], f"{pair.label}  ({pair.ground_truth.description})")
+    )
+    make_console().print(escape(f"wrote {out}/ (report.md, summary.csv, one folder per method)"))
+    return out
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    click.echo(f"warning: {message}", err=True)
+
+
+class Stopped(BaseException):
+    """SIGTERM or SIGHUP arrived: raised like KeyboardInterrupt so that every temporary file and
+    folder is removed on the way out (not an Exception, so nothing swallows it)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _stop_signals() -> dict:
+    """Make SIGTERM and SIGHUP raise :class:`Stopped` once (later ones are ignored while the first
+    unwinds); returns the handlers to put back."""
+    if sys.platform == "win32":
+        return {}
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    seen: list[int] = []
+
+    def handler(signum, frame) -> None:
+        if not seen:
+            seen.append(signum)
+            raise Stopped(signum)
+
+    previous = {}
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        if signal.getsignal(sig) in (signal.SIG_DFL, None):
+            previous[sig] = signal.signal(sig, handler)
+    return previous
+
+
+def main() -> None:
+    """Console entry point: user errors are one line and exit code 2; interrupts (SIGINT, SIGTERM,
+    SIGHUP) remove what the run had started to write and exit 130, 143 or 129."""
+    warnings.showwarning = _show_warning
+    previous = _stop_signals()
+    try:
+        code = cli.main(standalone_mode=False)
+    except click.ClickException as exc:
+        click.echo(f"error: {exc.format_message()}", err=True)
+        sys.exit(2)
+    except (click.exceptions.Abort, KeyboardInterrupt) as exc:
+        if isinstance(exc.__context__, EOFError):  # click turns EOFError into Abort
+            text = " ".join(str(exc.__context__).split())[:300] or "unexpected end of a file"
+            click.echo(
+                f"error: {text}; a file is truncated or empty: check the inputs and the cache "
+                "(vprbench --no-cache)",
+                err=True,
+            )
+            sys.exit(2)
+        click.echo("interrupted; no unfinished result was left behind", err=True)
+        sys.exit(130)
+    except Stopped as exc:
+        click.echo(
+            f"stopped by {signal.Signals(exc.signum).name}; no unfinished result was left behind", err=True
+        )
+        sys.exit(128 + exc.signum)
+    except UserError as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(2)
+    except OSError as exc:
+        where = f" ({exc.filename})" if exc.filename else ""
+        click.echo(f"error: {exc.strerror or exc}{where}; check the path and its permissions", err=True)
+        sys.exit(2)
+    except MemoryError:
+        click.echo("error: out of memory; use a smaller pair or smaller options", err=True)
+        sys.exit(2)
+    except Exception as exc:  # noqa: BLE001 (never a traceback; VPRBENCH_DEBUG=1 shows it)
+        if os.environ.get("VPRBENCH_DEBUG", "0").strip().lower() not in ("", "0", "false", "no", "off"):
+            raise
+        text = " ".join(str(exc).split())[:300]
+        click.echo(
+            f"error: internal error ({type(exc).__name__}: {text}); please report it "
+            "(VPRBENCH_DEBUG=1 shows the traceback)",
+            err=True,
+        )
+        sys.exit(1)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    sys.exit(code if isinstance(code, int) else 0)
+
+
+from vprbench.cli.cache import cache_cmd  # noqa: E402  (the cache commands live in their own module)
+from vprbench.cli.info import check_cmd, info_cmd, list_cmd  # noqa: E402
+from vprbench.cli.inspect_results import inspect_cmd  # noqa: E402
+from vprbench.cli.report import report_cmd  # noqa: E402
+from vprbench.cli.sweep import sweep_cmd  # noqa: E402  (sweeps live in their own module)
+from vprbench.cli.weights import weights_cmd  # noqa: E402  (released weights of the learned baselines)
+
+cli.add_command(sweep_cmd)
+cli.add_command(cache_cmd)
+cli.add_command(report_cmd)
+cli.add_command(inspect_cmd)
+cli.add_command(weights_cmd)
+for _command in (list_cmd, info_cmd, check_cmd):
+    cli.add_command(_command)

@@ -1,0 +1,219 @@
+"""``vprbench report``: tabulate run, compare, robustness and sweep folders.
+
+Each input is recognised by its ``.vprbench-result`` marker (``run``, ``compare``, ``robustness``)
+or, for a sweep, by its sweep.json beside cells/; a folder with a metrics.json and no marker is
+read as a run (one written by hand or by an older vprbench).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import click
+
+from vprbench.cli._prepare import handle_errors
+from vprbench.core.errors import UserError
+
+if TYPE_CHECKING:
+    from vprbench.reports.report import Found
+
+EXPECTED = "a run, compare, robustness or sweep folder that vprbench wrote"
+#: a robustness.csv larger than this is not one vprbench wrote
+MAX_TABLE_BYTES = 16 << 20
+
+
+@click.command("report")
+@click.argument("run_dirs", nargs=-1, required=True, type=click.Path(), metavar="FOLDER...")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["markdown", "csv", "json"]),
+    default=None,
+    help="Output format [default: a table on a terminal, markdown when piped or with --output].",
+)
+@click.option("--output", type=click.Path(dir_okay=False), help="Write to this file instead of stdout.")
+@click.option("--force", is_flag=True, help="Replace an existing --output file (one vprbench wrote).")
+@handle_errors
+def report_cmd(run_dirs, fmt, output, force) -> None:
+    """Tabulate result folders: run, compare, robustness and sweep folders, in any mix.
+
+    Every run found is one row (kind, pair, condition, seed, tolerance, every metric). With a
+    sweep among several folders, the markdown shows mean ± sd over the runs of each method, pair,
+    condition and tolerance; a single sweep folder shows its own report.
+    """
+    from vprbench.core.output import check_new_file, write_text_atomic
+    from vprbench.reports.report import render_found
+
+    found = [collect(d) for d in run_dirs]
+    if fmt is None and not output and stdout_is_terminal():
+        from vprbench.core.terminal import make_console
+        from vprbench.reports.report import terminal_report
+
+        make_console().print(terminal_report(found))
+        return
+    fmt = fmt or "markdown"
+    if output:
+        inputs = [("result folder", d) for d in run_dirs]
+        check_new_file(output, force, inputs, recognise=_is_report_file, what="--output")
+    text = render_found(found, fmt)
+    if output:
+        write_text_atomic(
+            output, text, force=force, inputs=inputs, recognise=_is_report_file, what="--output"
+        )
+        click.echo(f"wrote {output}")
+    else:
+        click.echo(text, nl=False)
+
+
+def stdout_is_terminal() -> bool:
+    """Whether the report goes to a terminal (a rich table) rather than a pipe or file (markdown)."""
+    import sys
+
+    return sys.stdout.isatty()
+
+
+#: how each report vprbench writes begins: per-run markdown, a grouped or sweep report, tidy CSV
+#: (a run table or a sweep's summary.csv)
+REPORT_HEADS = (b"| dataset | method |", b"# vprbench report", b"# vprbench sweep: ")
+CSV_HEADS = ((b"dataset", b"method", b"run"), (b"method_label", b"pair", b"metric", b"n", b"mean"))
+
+
+def _is_report_file(path: Path) -> bool:
+    """Whether ``path`` looks like a report vprbench wrote (markdown, CSV or JSON), so that
+    --force may replace it."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(1 << 16)
+        if head.startswith(REPORT_HEADS):
+            return True
+        columns = tuple(head.split(b"\n", 1)[0].strip().split(b","))
+        if b"metric" in columns and any(columns[: len(h)] == h for h in CSV_HEADS):
+            return True
+        if not head.lstrip().startswith(b"[") or os.path.getsize(path) > 64 << 20:
+            return False
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return False
+    return isinstance(data, list) and all(
+        isinstance(r, dict)
+        and ({"dataset", "method", "run"} <= set(r) or {"method_label", "pair", "metric"} <= set(r))
+        for r in data
+    )
+
+
+# ---- what each input holds ----------------------------------------------------------------------
+
+
+def collect(path: str | Path) -> Found:
+    """What one report input is (by its marker, or sweep.json) and the runs it holds."""
+    from vprbench.core.result_marker import read_marker
+    from vprbench.reports.report import Found
+    from vprbench.sweep.report import is_sweep_folder
+
+    path = Path(path)
+    if not path.is_dir():
+        what = "a file" if path.exists() else "missing"
+        raise UserError(f"{str(path)!r} is {what}: expected {EXPECTED}")
+    try:
+        if is_sweep_folder(path):
+            return _sweep_runs(path)
+        kind = (read_marker(path) or {}).get("kind")
+        if kind == "run" or (kind is None and (path / "metrics.json").is_file()):
+            return Found(path, "run", [(path, _origin("run"))])
+        if kind == "compare":
+            runs = [(p, _origin("compare")) for p in _subfolders(path) if _is_run(p)]
+        elif kind == "robustness":
+            runs = _robustness_runs(path)
+        else:
+            raise UserError(
+                f"{str(path)!r} is not a vprbench result (no .vprbench-result marker, no sweep.json): "
+                f"expected {EXPECTED}"
+            )
+    except OSError as exc:
+        raise UserError(f"cannot read {str(path)!r} ({exc.strerror or exc}); check its permissions") from None
+    if not runs:
+        raise UserError(f"{kind} folder {str(path)!r} holds no finished run; re-run vprbench {kind}")
+    return Found(path, kind, runs)
+
+
+def _origin(kind: str, condition: str = "", **more: Any) -> dict:
+    return {"kind": kind, "pair": None, "condition": condition, **more}
+
+
+def _is_run(folder: Path) -> bool:
+    from vprbench.core.result_marker import read_marker
+
+    return folder.is_dir() and (read_marker(folder) or {}).get("kind") == "run"
+
+
+def _subfolders(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.iterdir() if not p.name.startswith(".") and p.is_dir())
+
+
+def _condition_names(folder: Path) -> dict[str, str]:
+    """Folder name -> condition name, from robustness.csv (the folders are safe names of them)."""
+    from vprbench.core.config import safe_name
+
+    path = folder / "robustness.csv"
+    try:
+        if path.stat().st_size > MAX_TABLE_BYTES:
+            return {}
+        with open(path, newline="", encoding="utf-8") as fh:
+            names = [row.get("condition") for row in csv.DictReader(fh)]
+    except (OSError, ValueError, csv.Error):
+        return {}
+    return {safe_name(n): n for n in dict.fromkeys(names) if isinstance(n, str) and n}
+
+
+def _robustness_runs(folder: Path) -> list[tuple[Path, dict]]:
+    """``runs/CONDITION/METHOD/`` (or ``.../METHOD/seed-S/``), conditions in run order; their pair
+    is the one every condition resamples (the original condition's dataset label)."""
+    from vprbench.reports.report import dig
+    from vprbench.results.result_schema import read_json_object
+
+    names = _condition_names(folder)
+    order = list(names)
+    conditions = _subfolders(folder / "runs") if (folder / "runs").is_dir() else []
+    conditions.sort(key=lambda p: (order.index(p.name) if p.name in order else len(order), p.name))
+    runs = []
+    for cond in conditions:
+        for method in _subfolders(cond):
+            inner = [method] if _is_run(method) else [s for s in _subfolders(method) if _is_run(s)]
+            runs += [(run, _origin("robustness", names.get(cond.name, cond.name))) for run in inner]
+    original = [run for run, origin in runs if origin["condition"] == "original"]
+    pair = dig(read_json_object(original[0] / "metrics.json"), "dataset") if original else None
+    for _, origin in runs:
+        origin["pair"] = pair if isinstance(pair, str) else None
+    return runs
+
+
+def _sweep_runs(folder: Path) -> Found:
+    """A sweep's planned cells: the complete ones as runs (an unseeded method's without a seed),
+    the failed ones apart."""
+    from vprbench.reports.report import Found, dig
+    from vprbench.results.result_schema import read_json_object
+    from vprbench.sweep.store import Store
+
+    found = Found(folder, "sweep")
+    cells = read_json_object(folder / "sweep.json").get("cells")
+    if not isinstance(cells, list) or not all(isinstance(c, dict) for c in cells):
+        raise UserError(f"{str(folder / 'sweep.json')!r} has no list of cells; rerun the sweep to rebuild it")
+    markers = Store(folder).markers()
+    for cell in cells:
+        if not isinstance(cell.get("key"), str) or cell["key"] not in markers:
+            continue
+        run, marker = markers[cell["key"]]
+        seed = marker.get("seed") if type(marker.get("seed")) is int else None
+        if marker.get("status") == "ok" and (run / "metrics.json").is_file():
+            workers = dig(marker, "parallel", "workers")
+            found.runs.append((run, _origin("sweep", seed=seed, parallel_workers=workers)))
+        else:
+            label, pair = dig(marker, "method", "label"), dig(marker, "pair", "name")
+            found.failed.append(
+                {"method_label": label, "pair": pair, "seed": seed, "error": marker.get("error")}
+            )
+    return found

@@ -1,0 +1,119 @@
+"""``vprbench compare --robustness``: every method under the standard query resamplings, one
+folder with robustness.md, robustness.csv, robustness.png and every run's folder under runs/
+(``runs/CONDITION/METHOD/``; with ``--seeds`` a seeded method's runs in ``runs/CONDITION/METHOD/seed-S/``)."""
+
+from __future__ import annotations
+
+from contextlib import nullcontext
+
+from vprbench.core.config import safe_name as _safe
+from vprbench.core.errors import UserError
+from vprbench.core.terminal import make_console, progress_factory
+
+
+def robustness_seeds(seeds=None, workers=None, scheduler=None, bootstrap=None, **_) -> list[int] | None:
+    """The seeds of ``compare --robustness --seeds`` (None without it); refuses what it cannot do."""
+    from vprbench.sweep.spec import parse_seeds
+
+    if workers is not None or scheduler is not None:
+        raise UserError(
+            "--robustness does not combine with --workers/--scheduler (it runs in this process, "
+            "one seed after the other); drop them and keep --seeds"
+        )
+    if bootstrap is not None:
+        raise UserError(
+            "--robustness does not combine with --bootstrap; drop it (with --seeds the report "
+            "shows mean ± sd [min, max] over the seeds)"
+        )
+    return None if seeds is None else parse_seeds(seeds)
+
+
+def robustness_compare(
+    names,
+    configs,
+    pair,
+    seed,
+    repeats,
+    warmup,
+    no_cache,
+    out,
+    force,
+    inputs,
+    seen,
+    seeds=None,
+    recall_at=(1, 5, 10),
+    full_axes=False,
+    free=None,
+) -> None:
+    from rich.markup import escape
+
+    from vprbench.core.output import atomic_folder
+    from vprbench.run.robustness import cells, derived, markdown, plot, run_robustness, seeds_text, summarise
+    from vprbench.run.writer import write_run_files
+
+    progress, factory = progress_factory()
+    with atomic_folder(out, force, "robustness", inputs, seen, free=free) as tmp:
+
+        def keep(condition: str, run, run_seed: int | None) -> None:
+            folder = tmp / "runs" / _safe(condition) / _safe(run.method.label)
+            if run_seed is not None:
+                folder = folder / f"seed-{run_seed}"
+            folder.mkdir(parents=True)
+            write_run_files(run, folder)
+
+        with progress or nullcontext():
+            result = run_robustness(
+                names,
+                configs,
+                pair,
+                seed,
+                repeats,
+                warmup,
+                not no_cache,
+                progress=factory,
+                on_run=keep,
+                seeds=seeds,
+                recall_at=recall_at,
+            )
+        full = result.table
+        import pandas as pd
+
+        tidy = pd.concat([full, derived(full)], ignore_index=True)
+        tidy.to_csv(tmp / "robustness.csv", index=False)
+        written = "robustness.md, robustness.csv, robustness.png, runs/"
+        if seeds is not None:
+            summarise(tidy).to_csv(tmp / "robustness_summary.csv", index=False)
+            written = "robustness.md, robustness.csv, robustness_summary.csv, robustness.png, runs/"
+        (tmp / "robustness.md").write_text(
+            markdown(full, pair.label, seeds) + "\n![auc_pr](robustness.png)\n"
+        )
+        plot(full, tmp / "robustness.png", pair.label, seeds, full_axes)
+    out = free.path if free is not None else out
+    title = f"auc_pr under query resampling: {pair.label}" + (f", seeds {seeds_text(seeds)}" if seeds else "")
+    make_console().print(terminal_table(cells(full, "auc_pr", brief=True), title))
+    make_console().print(escape(f"wrote {out}/ ({written})"))
+
+
+def terminal_table(grid, title: str, width: int | None = None):
+    """Methods x conditions of formatted auc_pr cells as a table fitted to the terminal: the
+    conditions furthest right are left out first (the caption names them), the best per column
+    marked."""
+    from vprbench.core.fitted_table import Column, fitted_table
+    from vprbench.core.terminal import table_width
+
+    conditions = [str(c) for c in grid.columns]
+    columns = [Column("method", "method", 100, label=True)] + [
+        Column(c, c, 90 - i, "high") for i, c in enumerate(conditions)
+    ]
+    rows = [{"method": str(m), **dict(zip(conditions, map(str, r)))} for m, r in grid.iterrows()]
+
+    def value(row: dict, key: str):
+        head = row.get(key, "").split(" ")[0]
+        try:
+            return None if key == "method" else float(head)
+        except ValueError:
+            return None
+
+    return fitted_table(
+        title, columns, rows, width or table_width(), text=lambda row, key: row.get(key, "–"), value=value
+    )

@@ -1,0 +1,328 @@
+"""``vprbench sweep SPEC.toml``: the command line of sweeps (registered on the main group by cli.py)."""
+
+from __future__ import annotations
+
+import re
+import shlex
+import sys
+from pathlib import Path
+from typing import Callable
+
+import click
+
+from vprbench.cli._options import PairChoice, full_axes_option, json_option
+from vprbench.cli._prepare import handle_errors
+from vprbench.core.errors import UserError
+
+
+def parallel_options(func: Callable) -> Callable:
+    """``--workers``, ``--scheduler`` and their limits, shared by ``sweep`` and ``compare``."""
+    func = click.option(
+        "--oversubscribe",
+        is_flag=True,
+        default=None,
+        help="Allow --workers above this machine's cores (each worker then shares a core).",
+    )(func)
+    func = click.option(
+        "--scheduler-timeout",
+        type=click.FloatRange(min=0.1, max=3600),
+        metavar="SECONDS",
+        help="How long to wait for the --scheduler to answer and to have a worker, and for a "
+        "worker to come back when none is left (default 10).",
+    )(func)
+    func = click.option(
+        "--scheduler",
+        metavar="tcp://HOST:PORT",
+        help="Run the cells on an existing Dask cluster (started with `dask scheduler` and `dask worker`).",
+    )(func)
+    return click.option(
+        "--workers",
+        type=click.IntRange(min=1),
+        help="Run the cells on a local Dask cluster of N worker processes, one thread each.",
+    )(func)
+
+
+def sweep_options(func: Callable) -> Callable:
+    """``compare``'s options that run it through the sweep engine: ``--seeds``, ``--workers``,
+    ``--scheduler`` and ``--bootstrap`` (they reach the command as keyword arguments)."""
+    func = click.option(
+        "--bootstrap",
+        type=click.IntRange(min=1),
+        metavar="B",
+        help="With --seeds: 95% intervals of auc_pr and recall@1 from B resamples of the queries.",
+    )(func)
+    func = parallel_options(func)
+    return click.option(
+        "--seeds",
+        metavar="SEEDS",
+        help="Run every method with each seed (0-4, 0,1,2): a resumable sweep folder with "
+        "mean ± sd over seeds (also implied by --workers/--scheduler).",
+    )(func)
+
+
+def execute(
+    spec,
+    out: Path,
+    workers,
+    scheduler,
+    retry_failed: bool,
+    bootstrap: int,
+    command: str,
+    title: str,
+    redo: bool = False,
+    full_axes: bool = False,
+    scheduler_timeout: float | None = None,
+    oversubscribe: bool | None = None,
+) -> None:
+    """Run ``spec`` into ``out`` and print the table; shared by ``sweep`` and ``compare --seeds``."""
+    from rich.markup import escape
+
+    from vprbench.core.terminal import make_console
+    from vprbench.sweep import SweepOptions, run_sweep
+    from vprbench.sweep.report import terminal_table
+
+    console = make_console()
+    err = make_console(stderr=True)
+
+    def before(outcome, n_todo: int) -> None:
+        where = (
+            "sequentially"
+            if not (workers or scheduler)
+            else f"on a local Dask cluster of {workers} worker(s)"
+            if workers
+            else f"on the Dask cluster at {scheduler}"
+        )
+        n_stale, n_kept = len(outcome.stale_removed), outcome.failed_kept
+        stale = f"; removed {n_stale} stale temporary folder(s)" if n_stale else ""
+        kept = f" ({n_kept} failed, kept: --retry-failed reruns them)" if n_kept else ""
+        err.print(
+            escape(
+                f"{len(outcome.cells)} cells: {outcome.skipped} complete{kept}, {n_todo} to run "
+                f"{where}{stale}"
+            )
+        )
+
+    try:
+        opts = SweepOptions(
+            workers=workers,
+            scheduler=scheduler,
+            retry_failed=retry_failed,
+            bootstrap=bootstrap,
+            command=command,
+            redo=redo,
+            full_axes=full_axes,
+            oversubscribe=bool(oversubscribe),
+        )
+        if scheduler_timeout is not None:
+            opts.scheduler_timeout = scheduler_timeout
+        outcome = run_sweep(spec, out, opts, before_run=before)
+    except BaseException as exc:  # Ctrl-C, SIGTERM (the CLI raises them): say how to resume
+        if not isinstance(exc, (Exception, SystemExit)):
+            err.print(escape(f"finished cells are kept in {out}/; run the same command again to resume"))
+        raise
+    if outcome.summary is not None and not outcome.summary.empty:
+        console.print(terminal_table(outcome.summary, title))
+    n_failed = outcome.failed + outcome.failed_kept
+    console.print(
+        escape(
+            f"{outcome.done} run, {outcome.skipped} skipped, {n_failed} failed in "
+            f"{outcome.wall_s:.1f} s; wrote {out}/ (report.md, summary.csv, results.parquet, "
+            "results.csv, cells/)"
+        )
+    )
+    if n_failed:
+        raise click.ClickException(
+            f"{n_failed} cell(s) failed (see {out}/failed.csv); fix the cause and rerun with --retry-failed"
+        )
+
+
+@click.command("sweep")
+@click.argument("spec_file", type=click.Path(dir_okay=False))
+@click.option(
+    "--output",
+    type=click.Path(file_okay=False),
+    help="Sweep folder (default: runs/sweep-<spec name>); rerunning into it resumes.",
+)
+@parallel_options
+@click.option("--retry-failed", is_flag=True, help="Rerun cells whose method raised before.")
+@click.option(
+    "--bootstrap",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    metavar="B",
+    help="Add 95% intervals of auc_pr and recall@1 from B resamples of the queries.",
+)
+@click.option(
+    "--dry-run", is_flag=True, help="Print the planned cells and what is already done; run nothing."
+)
+@json_option
+@full_axes_option
+@handle_errors
+def sweep_cmd(
+    spec_file,
+    output,
+    workers,
+    scheduler,
+    scheduler_timeout,
+    oversubscribe,
+    retry_failed,
+    bootstrap,
+    dry_run,
+    as_json,
+    full_axes,
+) -> None:
+    """Run a grid of methods x pairs x seeds from a TOML spec (every key: the README's Sweeps section;
+    a checkout holds a commented example in benchmarks/sweep_example.toml).
+
+    Each cell (method options, pair, seed) gets an ordinary run folder under OUTPUT/cells/, named
+    by a hash of its configuration; results.parquet/.csv, summary.csv (mean, sd, min, max over
+    seeds) and report.md sum them up. Rerunning skips complete cells.
+    """
+    from vprbench.sweep import load_spec
+
+    spec = load_spec(spec_file)
+    out = Path(output) if output else Path("runs") / f"sweep-{Path(spec_file).stem}"
+    if workers and scheduler:
+        raise UserError("give --workers N or --scheduler ADDRESS, not both")
+    check_pairs(spec)  # the same checks in --dry-run as in the run, in the spec's words
+    if dry_run:
+        return _dry_run(spec, out)
+    command = (
+        "vprbench sweep " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+        if len(sys.argv) > 2
+        else f"vprbench sweep {spec_file}"
+    )
+    from vprbench.cli._json_out import emit, human_to_stderr, result_document
+
+    with human_to_stderr(as_json):
+        execute(
+            spec,
+            out,
+            workers,
+            scheduler,
+            retry_failed,
+            bootstrap,
+            command,
+            f"sweep {spec.name}",
+            full_axes=full_axes,
+            scheduler_timeout=scheduler_timeout,
+            oversubscribe=oversubscribe,
+        )
+    if as_json:
+        emit(result_document("sweep", out))
+
+
+_FLAGS = re.compile(r"--(clip-ground-truth|ground-truth|tolerance|reference|query|root)\b( [0-9][^\s;,)]*)?")
+
+
+def check_pairs(spec) -> None:
+    """Resolve every pair of a spec as its cells will (unknown traverses, tolerances, ground-truth
+    files), so that ``--dry-run`` refuses what the run would; an error names the pair and the spec's
+    keys (``tolerance``, ``ground_truth``), not the command-line flags."""
+    from vprbench.sweep.worker import resolved_pair
+
+    for pair in spec.pairs:
+        try:
+            resolved_pair(pair.resolve_args())
+        except UserError as exc:
+            text = _FLAGS.sub(lambda m: m[1].replace("-", "_") + (f" ={m[2]}" if m[2] else ""), str(exc))
+            raise UserError(f"[[pair]] {pair.name!r}: {text}") from None
+
+
+def _dry_run(spec, out: Path) -> None:
+    from vprbench.sweep.store import Store
+
+    cells = spec.cells()
+    markers = Store(out).markers()
+    done = sum(markers.get(c.key, (None, {}))[1].get("status") == "ok" for c in cells)
+    seeded = sum(m.seeded for m in spec.methods)
+    click.echo(
+        f"{len(cells)} cells: {len(spec.methods)} method variant(s) ({seeded} seeded) x "
+        f"{len(spec.pairs)} pair(s) x {len(spec.seeds)} seed(s); {done} already complete in {out}/"
+    )
+    for cell in cells:
+        status = markers.get(cell.key, (None, {}))[1].get("status", "todo")
+        click.echo(f"  {status:6} {cell.key}  {cell.describe()}")
+
+
+def compare_sweep(
+    names: list[str],
+    choice: PairChoice,
+    *,
+    seeds: str | None,
+    repeats: int,
+    warmup: int,
+    no_cache: bool,
+    output: Path,
+    force: bool,
+    workers: int | None,
+    scheduler: str | None,
+    bootstrap: int = 0,
+    retry_failed: bool = False,
+    recall_at: tuple[int, ...] = (1, 5, 10),
+    full_axes: bool = False,
+    scheduler_timeout: float | None = None,
+    oversubscribe: bool | None = None,
+) -> None:
+    """``vprbench compare --seeds/--workers/--scheduler``: the compare as a one-pair sweep.
+
+    The output folder is a sweep folder (cells/, results.parquet, summary.csv, report.md), so the
+    same command with the same ``--output`` resumes; ``--force`` recomputes every cell (each new
+    folder replaces its old one only once it is complete). ``--set``
+    options route as for ``compare``: each method gets the keys it has, the dataset the rest.
+    """
+    from vprbench.core.config import parse_set_options, split_set_options
+    from vprbench.core.registry import method_class
+    from vprbench.data.pairing import dataset_option_defaults
+    from vprbench.sweep import parse_seeds
+    from vprbench.sweep.spec import Spec, method_variants, pair_specs
+
+    union: dict = {}
+    for name in names:
+        union.update(method_class(name).default_config)
+    method_over, dataset_over = split_set_options(
+        parse_set_options(choice.set_options),
+        union,
+        dataset_option_defaults(choice.dataset_name, choice.reference, choice.query),
+    )
+    methods = []
+    for i, name in enumerate(names):
+        options = {k: v for k, v in method_over.items() if k in method_class(name).default_config}
+        methods.extend(method_variants({"name": name, "options": options}, i, choice.device))
+    entry = {
+        "dataset": choice.dataset_name,
+        "root": choice.root,
+        "reference": choice.reference,
+        "query": choice.query,
+        "tolerance": choice.tolerance,
+        "ground_truth": choice.ground_truth,
+        "clip_ground_truth": bool(choice.clip_ground_truth),
+        "options": dataset_over,
+    }
+    pairs = pair_specs({k: v for k, v in entry.items() if v is not None}, 0, Path.cwd())
+    seed_list = parse_seeds(seeds) if seeds is not None else [choice.seed]
+    raw = {
+        "sweep": {"seeds": seed_list, "repeats": repeats, "warmup": warmup, "cache": not no_cache},
+        "method": [{"name": m.name, "options": m.options} for m in methods],
+        "pair": [entry],
+    }
+    raw["sweep"]["recall_at"] = list(recall_at)
+    spec = Spec(
+        methods, pairs, seed_list, repeats, warmup, not no_cache, "compare", "", raw, tuple(recall_at)
+    )
+    command = "vprbench " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    execute(
+        spec,
+        output,
+        workers,
+        scheduler,
+        retry_failed,
+        bootstrap,
+        command,
+        f"compare {pairs[0].name}",
+        redo=force,
+        full_axes=full_axes,
+        scheduler_timeout=scheduler_timeout,
+        oversubscribe=oversubscribe,
+    )

@@ -1,0 +1,57 @@
+"""Decoding and preprocessing frames.
+
+A traverse is loaded once per preprocessing configuration (size, grey, interpolation) into one
+uint8 array, kept in the on-disk cache of :mod:`vprbench.data.cache` so a second run skips decoding.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from typing import Callable
+
+import numpy as np
+
+from vprbench.algorithms.resize import Preprocess
+from vprbench.data.cache import read_entry, traverse_cache_key, write_entry
+from vprbench.data.traverse import Traverse
+
+
+def load_traverse(
+    traverse: Traverse,
+    prep: Preprocess,
+    use_cache: bool = True,
+    progress: Callable[[int], None] | None = None,
+    workers: int | None = None,
+) -> np.ndarray:
+    """All frames of ``traverse`` preprocessed: uint8 (N, H, W) grey or (N, H, W, 3) BGR."""
+    if traverse.decode_parent is not None:
+        parent, index = traverse.decode_parent
+        return load_traverse(parent, prep, use_cache, progress, workers)[index]
+    key = traverse_cache_key(traverse, prep) if use_cache else None
+    cached = read_entry(key, len(traverse)) if key else None
+    if cached is not None:
+        if progress:
+            progress(len(traverse))
+        return cached
+    shape = (prep.height, prep.width) if prep.grey else (prep.height, prep.width, 3)
+    out = np.empty((len(traverse),) + shape, dtype=np.uint8)
+
+    def work(i: int) -> None:
+        out[i] = prep.apply(traverse.load(i))
+        if progress:
+            progress(1)
+
+    workers = workers or min(4, os.cpu_count() or 1)
+    if workers > 1 and len(traverse) > 16:
+        with ThreadPoolExecutor(workers) as pool:
+            list(pool.map(work, range(len(traverse))))
+    else:
+        for i in range(len(traverse)):
+            work(i)
+    if key:
+        from vprbench.data.damaged import damaged_among
+
+        if not damaged_among([str(f) for f in traverse.frames]):  # a damaged frame is never cached
+            write_entry(key, out)
+    return out

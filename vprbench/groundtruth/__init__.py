@@ -1,0 +1,1 @@
+"""Ground truth: the matrix of true matches, its file formats and the copy each result keeps."""

@@ -1,0 +1,79 @@
+"""external-descriptors: descriptors another tool wrote (NetVLAD, CosPlace, LoST-X, your own network).
+
+Descriptor files hold one row per image in traverse order (``.npy``, ``.npz`` with one array or
+``FILE.npz:KEY``, or ``.csv``/``.txt``), or are hloc's ``global-feats-*.h5`` matched to the frames by
+name (:mod:`vprbench.data.hloc_features`); they are loaded without pickle, so a file can never run code.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vprbench.algorithms.descriptors import check_rows, load_array
+from vprbench.api.external_base import ExternalMethod, metric_option, shared_options, simple_descriptors
+from vprbench.api.method import MatchResult
+from vprbench.core.options import Option
+from vprbench.core.registry import register_method
+from vprbench.data.hloc_features import is_hloc_spec, load_hloc_descriptors
+from vprbench.data.traverse import Traverse
+
+
+@register_method
+class ExternalDescriptors(ExternalMethod):
+    """Descriptors another tool wrote: one row per image, in traverse order, for both traverses.
+
+    ``ref_descriptors`` / ``query_descriptors`` name the files. S is the cosine similarity
+    (``metric=cosine``, default), minus the Euclidean distance (``metric=l2``) or minus the mean
+    absolute difference per dimension (``metric=l1``, the kernel of ``sad``); the best match
+    is the row maximum and its confidence the score. With ``backend=seqslam`` the difference
+    matrix (-S: 1 - cosine up to a constant, or the distance) goes through OpenSeqSLAM's contrast
+    enhancement and sequence search instead (``vprbench.api.seqsearch``; options ``ds``, ``vmin``,
+    ``vmax``, ``vstep``, ``R``, ``Rwindow``, ... with its defaults), leaving the first and last
+    ds/2 queries unmatched. ``params``, ``layers``
+    and ``neurons`` only fill the model-size columns of reports. The extract stage times reading
+    the files; to time your network too, use ``external-command``.
+    """
+
+    name = "external-descriptors"
+    summary = "descriptors from .npy/.npz files another tool wrote; cosine or L2, optional SeqSLAM"
+    options = {
+        "ref_descriptors": Option(
+            "", "file of the reference descriptors (.npy, .npz[:KEY], .csv, .txt, hloc's .h5[:FOLDER])"
+        ),
+        "query_descriptors": Option("", "file of the query descriptors, same format and width"),
+        **metric_option(),
+        **shared_options(),
+    }
+
+    def extract(self, images, traverse: Traverse, role: str) -> np.ndarray:
+        key = "ref_descriptors" if role == "reference" else "query_descriptors"
+        if is_hloc_spec(self.config[key]):  # hloc's global-feats-*.h5, matched to the frames by name
+            from vprbench.results.exports import frame_names
+            from vprbench.results.run_record import traverse_one
+
+            folder = traverse_one(traverse)["folder"]
+            array = load_hloc_descriptors(
+                self.config[key], frame_names(traverse), key, Path(folder).name if folder else None
+            )
+        else:
+            array = load_array(self.config[key], key)
+        return check_rows(
+            array, len(traverse), f"{role} traverse {traverse.name!r}", f"{key} {self.config[key]!r}"
+        )
+
+    def descriptors(self, reference_features, query_features):
+        """The descriptors as read, one row per frame (written to descriptors/)."""
+        return reference_features, query_features
+
+    def match(self, reference_features, query_features) -> MatchResult:
+        return self.match_descriptors(reference_features, query_features)
+
+    @classmethod
+    def conformance_config(cls, workdir: Path, pair: Any) -> dict[str, Any]:
+        ref, query = simple_descriptors(pair.reference), simple_descriptors(pair.query)
+        np.save(workdir / "ref.npy", ref)
+        np.save(workdir / "query.npy", query)
+        return {"ref_descriptors": str(workdir / "ref.npy"), "query_descriptors": str(workdir / "query.npy")}

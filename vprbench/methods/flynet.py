@@ -1,0 +1,108 @@
+"""FlyNet (Chancán et al., RA-L 2020) and FlyNet+SeqSLAM: FlyNet's softmax, alone or through SeqSLAM.
+
+The FNA is :mod:`vprbench.algorithms.fna`, the classifier and model files
+:mod:`vprbench.api.torchtrain`, the sequence search :mod:`vprbench.api.seqsearch`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from vprbench.algorithms.fna import FNA_OPTIONS
+from vprbench.api.method import MatchResult
+from vprbench.api.seqsearch import (
+    SEQSLAM_DEFAULTS,
+    seqslam_match,
+    seqslam_min_length,
+    seqslam_option_specs,
+    seqslam_options,
+    seqslam_unmatched,
+)
+from vprbench.api.torchtrain import TRAIN_OPTIONS, FlyNetSoftmax
+from vprbench.core.options import Option
+from vprbench.core.registry import register_method
+
+DIFFERENCES = ("neglog", "one_minus")
+
+
+@register_method
+class FlyNet(FlyNetSoftmax):
+    """FlyNet: FNA (2048 -> 64, binary, top-50% WTA) and an FC softmax layer, one unit per place.
+
+    Frames: grey, 64 x 32 (w x h), INTER_AREA, pixels in [0, 1]. FNA: each of ``fna_units`` (64)
+    outputs sums exactly ``int(fna_fraction * 2048)`` = 204 inputs drawn without replacement
+    (seeded from the method seed; the matrix is saved with the model); WTA keeps exactly the top
+    ``wta`` = 50% as a binary code (ties to the lower unit). FC: ``Linear(64, N)`` without bias
+    (64k parameters for N = 1 000, as Table I), initialised uniform(+-1/8) from a torch Generator
+    seeded by the method seed; trained with Adam (``lr`` 0.001) and cross-entropy, one class per
+    reference frame, full batch, ``epochs`` (200) steps. S = the query's softmax over places; the
+    confidence is its largest probability. ``save_model=PATH`` writes the model after training;
+    ``load_model=PATH`` reads one instead of training (same reference length).
+    """
+
+    name = "flynet"
+    summary = "FNA (2048->64 sparse binary, WTA 50%) + trained FC softmax, single frame"
+    options = {**FNA_OPTIONS, **TRAIN_OPTIONS}
+
+    @classmethod
+    def conformance_config(cls, workdir, pair) -> dict[str, Any]:
+        """128 FNA units: with the paper's 64, seed 0 maps a few near-duplicate Nordland summer
+        frames (32-37, 47-48; 6-8 grey levels apart) to the same binary code, which no classifier
+        can then tell apart, so query = reference cannot be exact for them."""
+        return {"fna_units": 128}
+
+
+@register_method
+class FlyNetSeqSLAM(FlyNet):
+    """FlyNet's scores through the SeqSLAM back end (``vprbench.api.seqsearch``), ds = 20 as the paper.
+
+    The difference matrix SeqSLAM needs (lower = more similar) is ``-log p`` of FlyNet's softmax
+    (``difference=neglog``, the default: sums along a trajectory are then sums of log-likelihoods)
+    or ``1 - p`` (``difference=one_minus``). The SeqSLAM options (``ds``, ``vmin``, ``vmax``,
+    ``vstep``, ``R``, ``Rwindow``) are the back end's, with ds = 20; match and confidence are the
+    back end's (queries within ds/2 of either end are left unmatched).
+
+    Velocities searched: SeqSLAM's, forward only, ``vmin``..``vmax`` (0.8 to 1.2 places per query, on
+    the back end's default grid: OpenSeqSLAM's whole moves over ds, steps of 0.05 at ds = 20);
+    pauses, other speeds and a reversed query fall outside them and score low.
+    """
+
+    name = "flynet+seqslam"
+    summary = "FlyNet softmax scores through SeqSLAM sequence search (ds=20)"
+    sequential = True
+    front_end = "flynet"
+    options = {
+        **FNA_OPTIONS,
+        **TRAIN_OPTIONS,
+        "difference": Option(
+            "neglog", "SeqSLAM's difference from the softmax p: -log p or 1 - p", choices=DIFFERENCES
+        ),
+        **seqslam_option_specs(ds=20),
+    }
+
+    def check_config(self) -> None:
+        super().check_config()
+        seqslam_options(**self._seq_options())
+
+    def _seq_options(self) -> dict[str, Any]:
+        return {k: self.config[k] for k in SEQSLAM_DEFAULTS}
+
+    def _shape_options(self) -> dict[str, Any]:
+        return {k: v for k, v in self._seq_options().items() if k not in ("ds", "block")}
+
+    def min_length(self) -> int:
+        return seqslam_min_length(self.opts.ds, **self._shape_options())
+
+    def max_unmatched(self, n_query: int) -> int:
+        return seqslam_unmatched(n_query, self.opts.ds, **self._shape_options())
+
+    def match(self, reference_features, query_features) -> MatchResult:
+        p = self.probabilities(query_features).astype(np.float64)
+        if self.opts.difference == "neglog":
+            difference = -np.log(np.maximum(p, np.finfo(np.float64).tiny))
+        else:
+            difference = 1.0 - p
+        with self.timer("seqslam"):
+            return seqslam_match(difference, timer=self.timer, **self._seq_options())

@@ -1,0 +1,1 @@
+"""Reports over finished results: report, compare, inspect (figures and files)."""

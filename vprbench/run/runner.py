@@ -1,0 +1,195 @@
+"""Running one method on one pair: decode, warm up, time the repeats, evaluate."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from vprbench.api.method import MatchResult, Method, ranking_width
+from vprbench.core.registry import method_class
+from vprbench.core.threads import applied_counts, set_torch_threads, thread_policy
+from vprbench.core.timing import StageTimer, load_average, peak_rss_mb, reset_peak_rss, rss_mb, summarise
+from vprbench.data.images import load_traverse
+from vprbench.data.traverse import DatasetPair
+from vprbench.results.evaluate import DEFAULT_RECALL_AT, SPEC_VERSION, PRCurve, evaluate
+from vprbench.results.exports import descriptor_pair, export_k, export_settings
+
+ProgressFactory = Callable[[str, int], Callable[[int], None]]
+
+
+@dataclass
+class RunResult:
+    """Everything a run folder is written from."""
+
+    method: Method
+    pair: DatasetPair
+    result: MatchResult
+    metrics: dict[str, Any]
+    curve: PRCurve
+    correct: np.ndarray
+    timing: dict[str, Any]
+    model: dict[str, int]
+    settings: dict[str, Any] = field(default_factory=dict)
+    #: load averages (1, 5, 15 min) when the run started and ended: config.json's provenance
+    load: dict[str, Any] = field(default_factory=dict)
+    #: (reference, query) float32 descriptors for descriptors/, when the method has them
+    descriptors: tuple[np.ndarray, np.ndarray] | None = None
+    #: the multi-match PR curve (None when the method does not keep S)
+    multi_curve: PRCurve | None = None
+
+
+def _load_images(
+    method: Method, pair: DatasetPair, use_cache: bool, progress: ProgressFactory | None
+) -> tuple[Any, Any, float]:
+    prep = method.preprocess()
+    if prep is None:
+        return None, None, 0.0
+    start = time.perf_counter()
+    images = []
+    for role, trav in (("reference", pair.reference), ("query", pair.query)):
+        tick = progress(f"decoding {role} ({trav.name})", len(trav)) if progress else None
+        images.append(load_traverse(trav, prep, use_cache=use_cache, progress=tick))
+    return images[0], images[1], time.perf_counter() - start
+
+
+def run_method(
+    method_name: str,
+    config: dict[str, Any],
+    pair: DatasetPair,
+    seed: int = 0,
+    repeats: int = 1,
+    warmup: int = 1,
+    use_cache: bool = True,
+    progress: ProgressFactory | None = None,
+    recall_at: tuple[int, ...] = DEFAULT_RECALL_AT,
+    threads: int | dict[str, Any] | None = None,
+) -> RunResult:
+    """Run ``method_name`` with ``config`` on ``pair``: ``warmup`` untimed and ``repeats`` timed runs.
+
+    Each repeat builds a fresh method instance from the same seed, so training is timed every time
+    and the results are identical; the metrics come from the last repeat. Methods rank the top K of
+    the exports (:func:`vprbench.results.exports.export_k`, ``--top-k``) or the largest recall@K, whichever
+    is larger, so both are exact without S. Torch, BLAS, OpenCV and vprbench's own pools use
+    ``threads`` threads (a count, a record of :func:`vprbench.core.threads.resolve_threads` chosen once for
+    several runs, or None: chosen now), recorded in ``settings["threads"]``.
+
+    Images are decoded (and resized) once, before the passes, and every pass reuses them; each pass
+    (warm-up or timed) builds, trains and matches anew, because training is part of the timed
+    ``extract`` stage.
+    """
+    exports = export_settings()
+    k = export_k(recall_at, exports)
+    with ranking_width(max(k, *recall_at)), thread_policy(threads) as policy:
+        run = _run(
+            method_name,
+            config,
+            pair,
+            seed,
+            repeats,
+            warmup,
+            use_cache,
+            progress,
+            recall_at,
+            k,
+            exports,
+            policy["threads"],
+        )
+        run.settings["threads"] = policy | applied_counts()
+        return run
+
+
+def _run(
+    method_name, config, pair, seed, repeats, warmup, use_cache, progress, recall_at, k, exports, threads
+):
+    cls = method_class(method_name)
+    load_start = load_average()
+    per_run_peak = reset_peak_rss()
+    rss_start = rss_mb()
+    sync = _sync_for(config.get("device", cls.default_config.get("device", "cpu")))
+    probe = cls(seed=seed, timer=StageTimer(sync=sync), **config)
+    probe.setup()
+    probe.check_pair_lengths(len(pair.reference), len(pair.query))
+    ref_images, query_images, decode_s = _load_images(probe, pair, use_cache, progress)
+    samples: dict[str, list[float]] = {}
+    result = None
+    method = probe
+    total = warmup + repeats
+    tick = progress(f"running {probe.label}", total) if progress else None
+    for i in range(total):
+        if i == 0:
+            method = probe
+        else:
+            method = cls(seed=seed, timer=StageTimer(sync=sync), **config)
+            method.setup()
+        set_torch_threads(threads)  # where the method imported torch since the pools were set
+        timer = method.timer
+        with timer("extract"):
+            ref_feats = method.extract(ref_images, pair.reference, "reference")
+            method.fit(ref_feats)
+            query_feats = method.extract(query_images, pair.query, "query")
+        with timer("match"):
+            result = method.match(ref_feats, query_feats)
+        if i >= warmup:
+            for stage, seconds in timer.times.items():
+                samples.setdefault(stage, []).append(seconds)
+        if tick:
+            tick(1)
+    assert result is not None
+    result.validate(len(pair.query), len(pair.reference), method.label)
+    result.mark_unmatched()
+    descriptors = None
+    if exports.descriptors:
+        descriptors = descriptor_pair(method, ref_feats, query_feats, len(pair.reference), len(pair.query))
+    curves: dict[str, PRCurve] = {}
+    metrics, curve, correct = evaluate(result, pair.ground_truth, recall_at, curves)
+    stages = {stage: summarise(values) for stage, values in samples.items()}
+    extract_s, match_s = stages["extract"]["median"], stages["match"]["median"]
+    timing = {
+        "extract_s": extract_s,
+        "match_s": match_s,
+        "per_query_s": (extract_s + match_s) / max(len(pair.query), 1),
+        "extract_per_frame_s": extract_s / max(len(pair.reference) + len(pair.query), 1),
+        "decode_s": decode_s,
+        "peak_rss_mb": peak_rss_mb(),
+        "peak_rss_scope": "this run" if per_run_peak else "process",
+        "rss_start_mb": rss_start,
+        "repeats": repeats,
+        "warmup": warmup,
+        "spread": {k: {s: v for s, v in stages[k].items() if s != "median"} for k in ("extract", "match")},
+        "stages": stages,
+    }
+    return RunResult(
+        method=method,
+        pair=pair,
+        result=result,
+        metrics=metrics,
+        curve=curve,
+        correct=correct,
+        timing=timing,
+        model=method.model_size(len(pair.reference)),
+        settings={
+            "seed": seed,
+            "repeats": repeats,
+            "warmup": warmup,
+            "cache": use_cache,
+            "recall_at": list(recall_at),
+            "metric_spec": SPEC_VERSION,
+            "top_k": k,
+            "descriptors": descriptors is not None,
+        },
+        load={"start": load_start, "end": load_average()},
+        descriptors=descriptors,
+        multi_curve=curves.get("multi"),
+    )
+
+
+def _sync_for(device: Any) -> Callable[[], None] | None:
+    """``torch.cuda.synchronize`` for methods running on a GPU, so the clock sees finished work."""
+    if str(device).startswith("cuda"):
+        import torch
+
+        return torch.cuda.synchronize
+    return None
