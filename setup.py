@@ -1,7 +1,7 @@
 """Build hook: stamp the commit of the source checkout into the built package.
 
 An installed vprbench (``pip install .``) then records in every result the commit it was built
-from (``vprbench/_build_commit.txt``, read by ``vprbench.provenance``). Editable installs run from
+from (``vprbench/_build_commit.txt``, read by ``vprbench.results.provenance``). Editable installs run from
 the checkout and read its commit directly, so they get no stamp.
 
 It also builds the exact uint8 SAD kernel (``vprbench.algorithms._sad_simd``, AVX2 / AVX-512BW
@@ -68,7 +68,7 @@ CANN_KERNEL = Extension(
     extra_compile_args=["-O3", "-ffp-contract=off"],
     optional=True,
 )
-#: the exact top-k per row of a float32 S in one pass (vprbench.method.top_k)
+#: the exact top-k per row of a float32 S in one pass (vprbench.api.method.top_k)
 RANK_KERNEL = Extension(
     "vprbench.algorithms._rank",
     sources=["vprbench/algorithms/_rank.c"],

@@ -3,7 +3,7 @@
 Table I: layers, parameters and neurons of each FlyNet method for N = 1 000 places, from the
 methods' ``model_size``, next to the paper's. Table III: every FlyNet method next to ``seqslam``
 and ``sad`` on the synthetic route with N = 1 000 places (``get_dataset("synthetic", n=1000)``),
-timed by the harness (``vprbench.runner.run_method``): extract (reference + training + query),
+timed by the harness (``vprbench.run.runner.run_method``): extract (reference + training + query),
 match, and per query = (extract + match) / 1 000 as in the paper, medians over repeats after a
 warm-up (flynet+rnn, whose training takes minutes on 2 cores, runs ``--rnn-repeats`` times with
 no warm-up). Decoding is reported apart. Then FlyNet+CANN's throughput after training: with the
@@ -29,8 +29,8 @@ import sys
 import time
 from pathlib import Path
 
-from vprbench.output import write_text_atomic
-from vprbench.schema import report_document
+from vprbench.core.output import write_text_atomic
+from vprbench.results.schema import report_document
 
 ROOT = Path(__file__).resolve().parent.parent
 FAMILY = ("flynet", "flynet+seqslam", "flynet+rnn", "flynet+cann")
@@ -47,7 +47,7 @@ TARGET_QPS = 30_000.0
 def machine(device: str) -> dict:
     import torch
 
-    from vprbench.provenance import provenance
+    from vprbench.results.provenance import provenance
 
     info = provenance()
     info.update(
@@ -62,7 +62,7 @@ def machine(device: str) -> dict:
 
 
 def table1() -> list[dict]:
-    from vprbench.registry import get_method
+    from vprbench.core.registry import get_method
 
     rows = []
     for name in FAMILY:
@@ -81,8 +81,8 @@ def table1() -> list[dict]:
 
 
 def table3(repeats: int, rnn_repeats: int, device: str) -> list[dict]:
-    from vprbench.registry import get_dataset, method_class
-    from vprbench.runner import run_method
+    from vprbench.core.registry import get_dataset, method_class
+    from vprbench.run.runner import run_method
 
     pair = get_dataset("synthetic", n=N).pair()
     rows = []
@@ -123,10 +123,10 @@ def cann_throughput(repeats: int, device: str) -> dict:
     for bit."""
     import numpy as np
 
-    from vprbench import method as method_module
     from vprbench.algorithms import cann as cann_module
-    from vprbench.images import load_traverse
-    from vprbench.registry import get_dataset, get_method
+    from vprbench.api import method as method_module
+    from vprbench.core.registry import get_dataset, get_method
+    from vprbench.data.images import load_traverse
 
     pair = get_dataset("synthetic", n=N).pair()
     method = get_method("flynet+cann", seed=0, device=device)

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vprbench.schema import report_document
+from vprbench.results.schema import report_document
 
 ROOT = Path(__file__).resolve().parent.parent
 N = 1000
@@ -51,7 +51,7 @@ def train_first_path(method, codes: np.ndarray) -> dict[str, np.ndarray]:
     """Train flynet+rnn's network as first written (sliced steps, per-tensor Adam); its weights."""
     import torch
 
-    from vprbench.algorithms.torchtrain import rnn_classifier
+    from vprbench.api.torchtrain import rnn_classifier
 
     o = method.opts
     net = rnn_classifier(o.fna_units, N, o.rnn_units, N, method.seed, "cpu")
@@ -75,9 +75,9 @@ def timed(fn) -> tuple[float, list[float], list[float], object]:
 def main() -> None:
     import torch
 
-    from vprbench.images import load_traverse
-    from vprbench.provenance import provenance
-    from vprbench.registry import get_dataset, get_method
+    from vprbench.core.registry import get_dataset, get_method
+    from vprbench.data.images import load_traverse
+    from vprbench.results.provenance import provenance
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=3)

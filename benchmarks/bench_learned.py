@@ -61,8 +61,8 @@ def bench_row(
     import numpy as np
     import torch
 
-    from vprbench.learned_method import save_random
-    from vprbench.registry import method_class
+    from vprbench.api.learned_method import save_random
+    from vprbench.core.registry import method_class
 
     name = label.split("-")[0]
     cls = method_class(name)
@@ -117,8 +117,8 @@ def main() -> None:
     args = parser.parse_args()
     import torch
 
-    from vprbench.output import write_text_atomic
-    from vprbench.schema import SCHEMA_VERSION
+    from vprbench.core.output import write_text_atomic
+    from vprbench.results.schema import SCHEMA_VERSION
 
     devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
     rows = []

@@ -40,7 +40,7 @@ def write_frames(n: int, folder: Path) -> None:
     """The synthetic pair's frames as PNG files, reference/ and query/."""
     import cv2
 
-    from vprbench.registry import get_dataset
+    from vprbench.core.registry import get_dataset
 
     pair = get_dataset("synthetic", n=n).pair()
     for role, trav in (("reference", pair.reference), ("query", pair.query)):
@@ -105,8 +105,8 @@ def main() -> None:
                 samples[name].append(round(timed(cmd, env), 3))
         agree = agreement(folder)
     med = {name: statistics.median(v) for name, v in samples.items()}
-    from vprbench.output import write_text_atomic
-    from vprbench.schema import SCHEMA_VERSION
+    from vprbench.core.output import write_text_atomic
+    from vprbench.results.schema import SCHEMA_VERSION
 
     data = {
         "schema_version": SCHEMA_VERSION,

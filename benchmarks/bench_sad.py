@@ -103,7 +103,7 @@ def notes_for(row: dict, default: str) -> list[str]:
 def write_report(rows: list[dict], command: str, default: str, available: list[str]) -> None:
     from bench_seqslam import machine
 
-    from vprbench.schema import report_document
+    from vprbench.results.schema import report_document
 
     info = machine()
     notes = [line for row in rows for line in notes_for(row, default)]

@@ -42,10 +42,10 @@ def worker(n: int, repeats: int) -> dict:
     import numpy as np
 
     from vprbench.algorithms.sad import sad_kernel
-    from vprbench.evaluate import evaluate
-    from vprbench.images import load_traverse
-    from vprbench.registry import get_dataset, method_class
-    from vprbench.timing import StageTimer, peak_rss_mb
+    from vprbench.core.registry import get_dataset, method_class
+    from vprbench.core.timing import StageTimer, peak_rss_mb
+    from vprbench.data.images import load_traverse
+    from vprbench.results.evaluate import evaluate
 
     load_before = list(os.getloadavg())
     pair = get_dataset("synthetic", n=n).pair()
@@ -99,8 +99,8 @@ def kernels(n: int = 1000, repeats: int = 5) -> dict:
     import torch
 
     from vprbench.algorithms.sad import _REF_BLOCK, sad_kernel, sad_matrix
-    from vprbench.images import load_traverse
-    from vprbench.registry import get_dataset, method_class
+    from vprbench.core.registry import get_dataset, method_class
+    from vprbench.data.images import load_traverse
 
     pair = get_dataset("synthetic", n=n).pair()
     method = method_class("seqslam")()
@@ -273,7 +273,7 @@ def write_report(
     out = ROOT / "reports"
     out.mkdir(exist_ok=True)
     notes = target_notes(rows)
-    from vprbench.schema import report_document
+    from vprbench.results.schema import report_document
 
     results = {
         "rows": rows,

@@ -125,9 +125,9 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3, help="repetitions of the three runs (medians)")
     args = parser.parse_args()
     exe = str(Path(sys.executable).with_name("vprbench"))
-    from vprbench.evaluate import METRIC_KEYS
-    from vprbench.provenance import provenance
-    from vprbench.schema import report_document
+    from vprbench.results.evaluate import METRIC_KEYS
+    from vprbench.results.provenance import provenance
+    from vprbench.results.schema import report_document
 
     with tempfile.TemporaryDirectory(prefix="vprbench-bench-sweep-") as tmp:
         tmp = Path(tmp)

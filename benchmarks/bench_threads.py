@@ -96,8 +96,8 @@ def summary(rows: list[dict]) -> dict:
 
 
 def write_report(rows: list[dict], summ: dict, command: str, loads: tuple) -> None:
-    from vprbench.output import write_text_atomic
-    from vprbench.schema import SCHEMA_VERSION
+    from vprbench.core.output import write_text_atomic
+    from vprbench.results.schema import SCHEMA_VERSION
 
     data = {
         "schema_version": SCHEMA_VERSION,

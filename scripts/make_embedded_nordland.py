@@ -16,7 +16,7 @@ QUALITY = 90
 
 
 def main(source: str) -> None:
-    out_root = Path(__file__).resolve().parents[1] / "datasets" / "data" / "nordland100"
+    out_root = Path(__file__).resolve().parents[1] / "vprbench" / "datasets" / "data" / "nordland100"
     total = 0
     for season in ("summer", "fall", "winter"):
         out = out_root / season

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vprbench.cli.main import main as cli
+from vprbench.cli import main as cli
 from vprbench.results.evaluate import auc_pr, average_precision, max_f1, pr_curve, recall_at_100_precision
 
 

@@ -292,7 +292,7 @@ def test_descriptor_similarity_self_match_is_exact():
 
 def test_cli_run_with_outside_descriptors(tmp_path, capsys, monkeypatch):
     """The README's worked example: descriptors from a file give a run folder with metrics and timing."""
-    from vprbench.cli.main import main as cli
+    from vprbench.cli import main as cli
 
     ref, query = front_end(get_dataset("nordland-100").pair("summer", "fall"), "area")
     out = tmp_path / "run"

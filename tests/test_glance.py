@@ -195,8 +195,8 @@ def test_report_prints_a_rich_table_on_a_terminal_and_markdown_when_piped(
 ) -> None:
     from click.testing import CliRunner
 
+    from vprbench.cli import report as cli_report
     from vprbench.cli.main import cli
-    from vprbench.cli.main import report as cli_report
 
     monkeypatch.setenv("COLUMNS", "80")
     piped = CliRunner().invoke(cli, ["report", str(compare_folder)])

@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 from test_cli import assert_user_error, run_cli
 
-from vprbench.cli.main import main as cli
+from vprbench.cli import main as cli
 
 CONDITIONS = ["original", "speed 0.5", "speed 1.5", "speed 2", "offset 5", "pauses", "reverse"]
 FOLDERS = ["original", "speed_0.5", "speed_1.5", "speed_2", "offset_5", "pauses", "reverse"]

@@ -47,7 +47,7 @@ def _is_vprbench_checkout(top: Path, package: Path) -> bool:
 
 def git_commit() -> str | None:
     """The commit of the vprbench checkout this code runs from (``-dirty`` if changed), if it is one."""
-    package = Path(__file__).resolve().parent
+    package = Path(__file__).resolve().parents[1]  # vprbench/
     top = _git(package, "rev-parse", "--show-toplevel")
     if top is None or not _is_vprbench_checkout(Path(top).resolve(), package):
         return None
@@ -60,7 +60,7 @@ def git_commit() -> str | None:
 
 def installed_commit() -> str | None:
     """The commit an installed vprbench was built from: the build stamp, else pip's VCS record."""
-    stamp = Path(__file__).resolve().parent / "_build_commit.txt"
+    stamp = Path(__file__).resolve().parents[1] / "_build_commit.txt"
     try:
         text = stamp.read_text().strip()
         if text:
