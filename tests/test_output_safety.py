@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from test_cli import assert_user_error, run_cli
 
-from vprbench.core import output, safe_io
+from vprbench.core import output, output_consts, result_marker, safe_io
 from vprbench.core.errors import UserError
 from vprbench.core.output_consts import MARKER
 
@@ -89,11 +89,11 @@ def test_force_never_replaces_a_folder_vprbench_did_not_write(capsys, tmp_path, 
     # a folder that looks like a result but lacks the marker is not ours either
     fake = tmp_path / "fake"
     fake.mkdir()
-    for name in output.RUN_FILES:
+    for name in output_consts.RUN_FILES:
         (fake / name).write_text("x")
     code, _, err = run_cli(capsys, "run", *folder_args(tiny_folders), "--output", str(fake), "--force")
     assert_user_error(code, err, MARKER)
-    assert sorted(p.name for p in fake.iterdir()) == sorted(output.RUN_FILES)
+    assert sorted(p.name for p in fake.iterdir()) == sorted(output_consts.RUN_FILES)
 
 
 def test_an_empty_existing_folder_may_take_the_result(capsys, tmp_path, tiny_folders):
@@ -101,7 +101,7 @@ def test_an_empty_existing_folder_may_take_the_result(capsys, tmp_path, tiny_fol
     empty.mkdir()
     code, _, err = run_cli(capsys, "run", *folder_args(tiny_folders), "--output", str(empty))
     assert code == 0, err
-    assert (empty / "metrics.json").is_file() and output.is_result(empty)
+    assert (empty / "metrics.json").is_file() and result_marker.is_result(empty)
 
 
 @pytest.mark.parametrize(
@@ -124,7 +124,7 @@ def test_force_never_touches_an_input(capsys, tmp_path, tiny_folders, where, no_
     else:  # a marked result folder that holds the ground-truth file given
         out = tmp_path / "old-result"
         out.mkdir()
-        output.write_marker(out, "run")
+        result_marker.write_marker(out, "run")
         (out / "gt.csv").write_text("".join(f"{i},{i}\n" for i in range(12)))
         args = ["--reference", str(ref), "--query", str(qry), "--ground-truth", str(out / "gt.csv")]
     before = sorted(str(p) for p in tmp_path.rglob("*"))
@@ -137,7 +137,7 @@ def test_force_never_touches_an_input(capsys, tmp_path, tiny_folders, where, no_
 def test_results_are_not_nested_in_results(capsys, tmp_path, tiny_folders, no_compute):
     outer = tmp_path / "outer"
     outer.mkdir()
-    output.write_marker(outer, "compare")
+    result_marker.write_marker(outer, "compare")
     code, _, err = run_cli(capsys, "run", *folder_args(tiny_folders), "--output", str(outer / "inner"))
     assert_user_error(code, err, "inside the vprbench result folder")
 
@@ -304,7 +304,7 @@ def test_the_run_that_finishes_second_loses_and_says_so(tmp_path):
             (mine / "metrics.json").write_text("mine")
             with output.atomic_folder(target) as theirs:
                 (theirs / "metrics.json").write_text("theirs")
-    assert (target / "metrics.json").read_text() == "theirs" and output.is_result(target)
+    assert (target / "metrics.json").read_text() == "theirs" and result_marker.is_result(target)
     assert no_hidden(tmp_path) == []
     # with --force both may replace the old result; still exactly one ends up there, whole
     with pytest.raises(UserError, match="written by another run"):
@@ -343,8 +343,8 @@ def test_two_real_runs_into_one_output(tmp_path):
     lines = [line for line in loser.strip().splitlines() if not line.startswith("warning:")]
     assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in loser
     assert "another run" in lines[0] or "already holds results" in lines[0]
-    assert output.is_result(out)
-    assert {p.name for p in out.iterdir()} == {*output.RUN_FILES, MARKER}
+    assert result_marker.is_result(out)
+    assert {p.name for p in out.iterdir()} == {*output_consts.RUN_FILES, MARKER}
     json.loads((out / "metrics.json").read_text())
     assert no_hidden(tmp_path) == []
 
@@ -403,7 +403,7 @@ def test_the_next_run_removes_what_a_killed_run_left(capsys, tmp_path, tiny_fold
     code, _, err = run_cli(capsys, "run", *folder_args(tiny_folders), "--output", str(out))
     assert code == 0, err
     assert "removed 1 leftover" in err
-    assert no_hidden(tmp_path) == [] and output.is_result(out)
+    assert no_hidden(tmp_path) == [] and result_marker.is_result(out)
 
 
 def test_leftovers_of_live_runs_and_of_other_names_are_kept(tmp_path):
@@ -430,16 +430,16 @@ def test_a_result_moved_aside_by_a_killed_force_run_comes_back(tmp_path):
     aside = tmp_path / f".run.old-{safe_io._host_tag()}-{dead_pid()}-0123abcd"
     aside.mkdir()
     (aside / "metrics.json").write_text("{}")
-    output.write_marker(aside, "run")
+    result_marker.write_marker(aside, "run")
     with pytest.warns(UserWarning, match="put back"):
         output.remove_stale(target)
-    assert output.is_result(target) and not aside.exists()
+    assert result_marker.is_result(target) and not aside.exists()
     # when a new result took its place, the old one is dropped
     aside.mkdir()
-    output.write_marker(aside, "run")
+    result_marker.write_marker(aside, "run")
     with pytest.warns(UserWarning, match="removed 1"):
         output.remove_stale(target)
-    assert not aside.exists() and output.is_result(target)
+    assert not aside.exists() and result_marker.is_result(target)
 
 
 def test_an_interrupt_inside_the_block_removes_the_temporary_folder(tmp_path):
@@ -460,15 +460,15 @@ def _npz_writer(fh):
 
 def test_write_file_atomic_rules(tmp_path):
     path = tmp_path / "models" / "m.npz"
-    output.write_file_atomic(path, _npz_writer, recognise=output.is_vprbench_npz, what="save_model")
-    assert output.is_vprbench_npz(path)
+    output.write_file_atomic(path, _npz_writer, recognise=result_marker.is_vprbench_npz, what="save_model")
+    assert result_marker.is_vprbench_npz(path)
     with output.write_policy(), pytest.raises(UserError, match="exists; choose another path or pass --force"):
-        output.write_file_atomic(path, _npz_writer, recognise=output.is_vprbench_npz)
-    output.write_file_atomic(path, _npz_writer, force=True, recognise=output.is_vprbench_npz)
+        output.write_file_atomic(path, _npz_writer, recognise=result_marker.is_vprbench_npz)
+    output.write_file_atomic(path, _npz_writer, force=True, recognise=result_marker.is_vprbench_npz)
     other = tmp_path / "notes.npz"
     other.write_bytes(b"not a model")
     with pytest.raises(UserError, match="not written by vprbench"):
-        output.write_file_atomic(other, _npz_writer, force=True, recognise=output.is_vprbench_npz)
+        output.write_file_atomic(other, _npz_writer, force=True, recognise=result_marker.is_vprbench_npz)
     assert other.read_bytes() == b"not a model"
     # within one run (a write policy) a file the run wrote may be written again, e.g. per repeat
     again = tmp_path / "again.npz"
@@ -507,7 +507,7 @@ def test_save_model_follows_the_output_rules(capsys, tmp_path, tiny_folders, no_
     run = tmp_path / "done"
     run.mkdir()
     (run / "config.json").write_text("{}")
-    output.write_marker(run, "run")
+    result_marker.write_marker(run, "run")
     mine = tmp_path / "mine.npz"
     mine.write_bytes(b"a user's file")
     base = ["run", "--method", "flynet", *folder_args(tiny_folders), "--output", str(tmp_path / "new")]

@@ -10,13 +10,15 @@ import sys
 from click.testing import CliRunner
 
 from vprbench.cli.main import cli
-from vprbench.core import output
+from vprbench.core import output_checks
 from vprbench.core.result_marker import read_marker
+from vprbench.run import writer
 
 
 def test_importing_vprbench_the_cli_and_a_method_imports_no_plotting():
     code = (
-        "import sys, vprbench, vprbench.cli.main, vprbench.run.runner, vprbench.core.output\n"
+        "import sys, vprbench, vprbench.cli.main, vprbench.run.runner\n"
+        "import vprbench.core.output, vprbench.run.writer\n"
         "from vprbench.core.registry import method_class\n"
         "for name in ('sad', 'seqslam'):\n"
         "    method_class(name)()\n"
@@ -37,7 +39,7 @@ def test_a_run_is_finished_and_reported_before_its_figure(tmp_path, monkeypatch)
         seen["metrics"] = json.loads((folder / "metrics.json").read_text())
         raise RuntimeError("the figure failed")
 
-    monkeypatch.setattr(output, "draw_run_figure", failing_figure)
+    monkeypatch.setattr(writer, "draw_run_figure", failing_figure)
     result = CliRunner().invoke(
         cli, ["run", "--method", "sad", "--warmup", "0", "--output", str(tmp_path / "r")]
     )
@@ -67,13 +69,13 @@ def test_the_figure_is_drawn_into_the_finished_folder(tmp_path):
 
 def test_the_marker_keeps_its_id_when_the_figure_is_done(tmp_path, monkeypatch):
     seen = {}
-    draw = output.draw_run_figure
+    draw = writer.draw_run_figure
 
     def recording(run, target):
         seen["marker"] = read_marker(tmp_path / "r")
         draw(run, target)
 
-    monkeypatch.setattr(output, "draw_run_figure", recording)
+    monkeypatch.setattr(writer, "draw_run_figure", recording)
     result = CliRunner().invoke(
         cli, ["run", "--method", "sad", "--warmup", "0", "--output", str(tmp_path / "r")]
     )
@@ -81,4 +83,4 @@ def test_the_marker_keeps_its_id_when_the_figure_is_done(tmp_path, monkeypatch):
     after = read_marker(tmp_path / "r")
     assert seen["marker"]["pending"] == ["pr_curve.png"] and "pending" not in after
     assert after == {k: v for k, v in seen["marker"].items() if k != "pending"}
-    assert output.result_id(tmp_path / "r") == seen["marker"]["id"]
+    assert output_checks.result_id(tmp_path / "r") == seen["marker"]["id"]
