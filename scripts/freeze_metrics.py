@@ -2,13 +2,15 @@
 
 Usage: VPRBENCH_SHARED_DATA=/path/to/shared/data python scripts/freeze_metrics.py [--out PATH]
 
-Each method runs through the public command line (``vprbench run``, one process per run) with its
-defaults and seed 0 on FlyNet's Nordland-Subset-100 (summer -> winter, the ``nordland`` dataset over
-the shared copy) and on Gardens Point Walking (day_left -> night_right), each at its dataset's default
-tolerance. A method that cannot run without user files (weights, descriptors, a command) gets the
-files its conformance test uses (``Method.conformance_config``: seeded random weights, stand-in
-descriptors), and the fixture records those options. Every key of the run's ``metrics.json`` is kept
-at full precision; ``tests/test_builtin_metrics.py`` runs the same and compares with ``==``.
+Each method runs through the public command line (``vprbench run``, the console script's entry point
+called in this process, one thread, no warm-up) with its defaults and seed 0 on the embedded
+Nordland-100 (FlyNet's Nordland-Subset-100, summer -> winter) and on the shared Gardens Point Walking
+(day_left -> night_right), each at its dataset's default tolerance. A method that cannot run without
+user files (weights, descriptors, a command) gets the files its conformance test uses
+(``Method.conformance_config``: seeded random weights at a small input size, stand-in descriptors), and
+the fixture records those options. Every key of the run's ``metrics.json`` but ``timing`` is kept at
+full precision (this machine's paths as ``$WORKDIR``/``$PYTHON``); ``tests/test_builtin_metrics.py``
+runs the same and compares with ``==``.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import contextlib
 import io
 import json
 import os
+import platform
 import shlex
 import shutil
 import subprocess
@@ -171,6 +174,22 @@ def git_commit() -> str:
     return done.stdout.strip() or "unknown"
 
 
+def machine() -> str:
+    """The CPU and the numeric libraries: float sums may differ in the last bit on another CPU or BLAS."""
+    import numpy
+    import torch
+
+    cpu = platform.processor() or platform.machine()
+    info = Path("/proc/cpuinfo")
+    if info.is_file():
+        names = [
+            line.split(":", 1)[1].strip() for line in info.read_text().splitlines() if "model name" in line
+        ]
+        cpu = names[0] if names else cpu
+    versions = f"Python {platform.python_version()}, numpy {numpy.__version__}, torch {torch.__version__}"
+    return f"{cpu}, {platform.machine()}, {versions}"
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, default=FIXTURE, help="fixture to write")
@@ -183,6 +202,7 @@ def main(argv: list[str] | None = None) -> None:
     document = {
         "command": "VPRBENCH_SHARED_DATA=/work/shared/data python scripts/freeze_metrics.py",
         "vprbench_commit": git_commit(),
+        "machine": machine(),
         "pairs": {
             name: {k: spec[k] for k in ("dataset", "reference", "query")}
             | {

@@ -63,4 +63,5 @@ def test_metrics_identical_to_the_committed_numbers(pair):
     expected = FIXTURE["runs"][pair]
     actual = freeze.collect(pair, sorted(expected))
     differences = _differences(expected, actual)
-    assert not differences, "\n".join(differences)
+    where = f"frozen on {FIXTURE.get('machine', 'an unrecorded machine')} at {FIXTURE['vprbench_commit']}"
+    assert not differences, f"{pair}, {where}:\n" + "\n".join(differences)
