@@ -96,7 +96,7 @@ def data_missing(pair_name: str) -> str | None:
 
 def file_options(method: str, pair_name: str, workdir: Path) -> dict[str, Any]:
     """The conformance test's options (and files, written under ``workdir``) for ``method``."""
-    from vprbench.registry import get_dataset, method_class  # the registry, by name
+    from vprbench.core.registry import get_dataset, method_class  # the registry, by name
 
     spec = PAIRS[pair_name]
     dataset = get_dataset(spec["dataset"], root=root(pair_name))
