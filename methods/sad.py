@@ -10,6 +10,7 @@ from vprbench.algorithms.sad import sad_matrix
 from vprbench.method import MatchResult, Method
 from vprbench.options import Option
 from vprbench.registry import register_method
+from vprbench.streaming import best_outside
 
 
 @register_method
@@ -41,6 +42,23 @@ class SAD(PatchNormalised, Method):
         ),
     }
 
+    streams = True
+
+    def score_block(self, reference_features, query_features, rows: slice, cols: slice) -> np.ndarray:
+        """S[rows, cols] = -SAD of those queries and references (the same exact integer sums and
+        float32 division as the whole matrix)."""
+        return -sad_matrix(query_features[rows], reference_features[cols])
+
+    def finish_streamed(self, reference_features, query_features, indices, scores) -> MatchResult:
+        """Distance confidence: the top-1 score. Ratio: the second best outside the window comes
+        from the top-K where one lies outside it, else from a second pass over those queries."""
+        result = super().finish_streamed(reference_features, query_features, indices, scores)
+        if self.opts.confidence == "ratio":
+            before, after = window(self.opts.rwindow, "inclusive")
+            second = -best_outside(self, reference_features, query_features, indices, scores, before, after)
+            result.confidence = ratio_from(-scores[:, 0].astype(np.float64), second)
+        return result
+
     def match(self, reference_features, query_features) -> MatchResult:
         with self.timer("difference"):
             distance = sad_matrix(query_features, reference_features)
@@ -57,7 +75,11 @@ def ratio_confidence(distance: np.ndarray, rwindow: int) -> np.ndarray:
     n_query = len(distance)
     best = distance.argmin(axis=1)
     second = second_outside(distance, best, *window(rwindow, "inclusive"), largest=False)
-    best_d = distance[np.arange(n_query), best].astype(np.float64)
+    return ratio_from(distance[np.arange(n_query), best].astype(np.float64), second)
+
+
+def ratio_from(best_d: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """The ratio confidence from the best and second distances (see :func:`ratio_confidence`)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(best_d > 0, second / best_d - 1.0, np.where(second > 0, 1e9, 0.0))
     return np.where(np.isfinite(ratio), ratio, 1e9)

@@ -234,6 +234,9 @@ class Method:
     in_default_compare: ClassVar[bool] = True
     #: True for methods that compute S in blocks and keep it only up to KEEP_SCORES_LIMIT entries
     streams_scores: ClassVar[bool] = False
+    #: True for methods that implement :meth:`score_block` (any block of S alone, bit-identical to
+    #: the dense S): the harness then streams S in blocks and keeps each query's top-K only
+    streams: ClassVar[bool] = False
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -272,6 +275,28 @@ class Method:
     def match(self, reference_features: Any, query_features: Any) -> MatchResult:
         """Match every query against the reference."""
         raise NotImplementedError
+
+    def score_block(
+        self, reference_features: Any, query_features: Any, rows: slice, cols: slice
+    ) -> np.ndarray:
+        """S[rows, cols] (queries ``rows`` x references ``cols``) computed alone, float32 and
+        bit-identical to the same entries of the dense S of :meth:`match` (methods with
+        ``streams = True``). Called after :meth:`fit`, possibly for blocks in any order."""
+        raise NotImplementedError(f"method {self.name!r} does not compute S in blocks")
+
+    def finish_streamed(
+        self, reference_features: Any, query_features: Any, indices: np.ndarray, scores: np.ndarray
+    ) -> MatchResult:
+        """The result from the exact top-K of S (``indices``/``scores``, (n_query, K), best first,
+        -1/-inf padded): best = the top-1, confidence = its score. A method whose confidence is not
+        the top-1 score overrides this."""
+        best = indices[:, 0].astype(np.int64) if indices.shape[1] else np.full(len(indices), -1, np.int64)
+        confidence = scores[:, 0].astype(np.float64) if scores.shape[1] else np.full(len(indices), -np.inf)
+        return MatchResult(best, confidence, topk=indices, topk_scores=scores, scores=None)
+
+    def feature_count(self, features: Any) -> int:
+        """How many frames ``features`` (of :meth:`extract`) describe: ``len`` by default."""
+        return len(features)
 
     def descriptors(
         self, reference_features: Any, query_features: Any
@@ -320,6 +345,15 @@ class Method:
                 )
 
     @classmethod
+    def stream_mode(cls) -> str:
+        """``vprbench info``'s "streams": how the method's S is held past KEEP_SCORES_LIMIT."""
+        if cls.streams:
+            return "yes (S in blocks, each query's top-K kept)"
+        if cls.streams_scores:
+            return "yes (its own match works in query blocks)"
+        return "no (S is held whole)"
+
+    @classmethod
     def describe(cls) -> dict[str, Any]:
         """What ``vprbench info`` shows."""
         doc = (cls.__doc__ or "").strip()
@@ -332,6 +366,7 @@ class Method:
             "seeded": cls.seeded,
             "sequential": cls.sequential,
             "front_end": cls.front_end,
+            "streams": cls.stream_mode(),
             "doc": doc,
         }
 

@@ -11,8 +11,9 @@ import numpy as np
 from .evaluate import DEFAULT_RECALL_AT, SPEC_VERSION, PRCurve, evaluate
 from .exports import descriptor_pair, export_k, export_settings
 from .images import load_traverse
-from .method import MatchResult, Method, ranking_width
+from .method import MatchResult, Method, rank_width, ranking_width
 from .registry import method_class
+from .streaming import match_streamed, use_streaming
 from .threads import applied_counts, set_torch_threads, thread_policy
 from .timing import StageTimer, load_average, peak_rss_mb, reset_peak_rss, rss_mb, summarise
 from .traverse import DatasetPair
@@ -66,6 +67,7 @@ def run_method(
     progress: ProgressFactory | None = None,
     recall_at: tuple[int, ...] = DEFAULT_RECALL_AT,
     threads: int | dict[str, Any] | None = None,
+    stream: bool | None = None,
 ) -> RunResult:
     """Run ``method_name`` with ``config`` on ``pair``: ``warmup`` untimed and ``repeats`` timed runs.
 
@@ -79,6 +81,11 @@ def run_method(
     Images are decoded (and resized) once, before the passes, and every pass reuses them; each pass
     (warm-up or timed) builds, trains and matches anew, because training is part of the timed
     ``extract`` stage.
+
+    ``stream``: True scores S in blocks and keeps each query's top-K only
+    (:func:`vprbench.streaming.match_streamed`; a method that cannot is a UserError), False keeps
+    the method's own ``match``, None (default) streams where the method can and S would exceed
+    ``KEEP_SCORES_LIMIT`` entries. ``settings["scores"]`` records which.
     """
     exports = export_settings()
     k = export_k(recall_at, exports)
@@ -96,15 +103,29 @@ def run_method(
             k,
             exports,
             policy["threads"],
+            stream,
         )
         run.settings["threads"] = policy | applied_counts()
         return run
 
 
 def _run(
-    method_name, config, pair, seed, repeats, warmup, use_cache, progress, recall_at, k, exports, threads
+    method_name,
+    config,
+    pair,
+    seed,
+    repeats,
+    warmup,
+    use_cache,
+    progress,
+    recall_at,
+    k,
+    exports,
+    threads,
+    stream,
 ):
     cls = method_class(method_name)
+    streamed = use_streaming(cls, len(pair.query), len(pair.reference), stream)
     load_start = load_average()
     per_run_peak = reset_peak_rss()
     rss_start = rss_mb()
@@ -131,7 +152,10 @@ def _run(
             method.fit(ref_feats)
             query_feats = method.extract(query_images, pair.query, "query")
         with timer("match"):
-            result = method.match(ref_feats, query_feats)
+            if streamed:
+                result = match_streamed(method, ref_feats, query_feats, k=rank_width())
+            else:
+                result = method.match(ref_feats, query_feats)
         if i >= warmup:
             for stage, seconds in timer.times.items():
                 samples.setdefault(stage, []).append(seconds)
@@ -179,6 +203,7 @@ def _run(
             "metric_spec": SPEC_VERSION,
             "top_k": k,
             "descriptors": descriptors is not None,
+            "scores": "streamed" if streamed else "dense",
         },
         load={"start": load_start, "end": load_average()},
         descriptors=descriptors,

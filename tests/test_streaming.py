@@ -1,0 +1,147 @@
+"""Streaming evaluation: S in blocks, each query's top-K kept, metrics identical to the dense run."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vprbench import streaming
+from vprbench.errors import UserError
+from vprbench.method import top_k
+from vprbench.registry import method_class
+from vprbench.retrievals import retrievals
+from vprbench.runner import run_method
+from vprbench.streaming import estimate_memory, match_streamed, use_streaming
+
+#: metrics the streamed run cannot have (they need every score of S)
+NEEDS_S = ("auc_pr_multi",)
+
+
+def _sad_features(n_ref: int, n_query: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Patch-normalised-like uint8 rows with near-duplicates, so ties and close scores occur."""
+    rng = np.random.default_rng(seed)
+    ref = rng.integers(120, 135, (n_ref, 64), dtype=np.uint8)
+    ref[5] = ref[3]  # a tie between two references for every query
+    query = ref[rng.integers(0, n_ref, n_query)].copy()
+    query[::2] += rng.integers(0, 3, query[::2].shape, dtype=np.uint8)
+    return ref, query
+
+
+def _method(name: str, **config):
+    method = method_class(name)(seed=0, **config)
+    method.setup()
+    return method
+
+
+@pytest.mark.parametrize("confidence", ["distance", "ratio"])
+@pytest.mark.parametrize("blocks", [(7, 13), (1, 1), (50, 500)])
+def test_sad_streamed_equals_dense(confidence, blocks):
+    ref, query = _sad_features(61, 37)
+    method = _method("sad", confidence=confidence, rwindow=4)
+    dense = method.match(ref, query)
+    streamed = match_streamed(method, ref, query, k=10, block_query=blocks[0], block_ref=blocks[1])
+    assert streamed.scores is None
+    np.testing.assert_array_equal(streamed.best, dense.best)
+    np.testing.assert_array_equal(streamed.confidence, dense.confidence)
+    np.testing.assert_array_equal(streamed.topk, top_k(dense.scores, 10))
+    rows = np.arange(len(query))[:, None]
+    np.testing.assert_array_equal(streamed.topk_scores, dense.scores[rows, streamed.topk])
+
+
+def test_sad_ratio_second_pass_when_the_window_holds_the_whole_top_k():
+    """With K = 2 and a wide window the second best outside it is never in the top-K."""
+    ref, query = _sad_features(40, 20, seed=3)
+    method = _method("sad", confidence="ratio", rwindow=12)
+    dense = method.match(ref, query)
+    streamed = match_streamed(method, ref, query, k=2, block_query=6, block_ref=9)
+    np.testing.assert_array_equal(streamed.confidence, dense.confidence)
+
+
+def test_score_block_is_the_dense_block():
+    ref, query = _sad_features(30, 20)
+    method = _method("sad")
+    dense = method.match(ref, query).scores
+    np.testing.assert_array_equal(
+        method.score_block(ref, query, slice(3, 11), slice(17, 30)), dense[3:11, 17:30]
+    )
+
+
+def test_executor_may_return_blocks_in_any_order():
+    ref, query = _sad_features(45, 33)
+    method = _method("sad")
+
+    def backwards(fn, slices):
+        return [fn(qs) for qs in reversed(slices)]
+
+    one = match_streamed(method, ref, query, k=5, block_query=4, block_ref=6)
+    other = match_streamed(method, ref, query, k=5, block_query=4, block_ref=6, map_blocks=backwards)
+    np.testing.assert_array_equal(one.topk, other.topk)
+
+
+def test_a_lost_block_is_an_error():
+    ref, query = _sad_features(20, 20)
+    with pytest.raises(RuntimeError, match="came back from no block"):
+        match_streamed(_method("sad"), ref, query, block_query=5, map_blocks=lambda fn, s: [fn(s[0])])
+
+
+def _assert_same_run(dense, streamed, k: int) -> None:
+    assert dense.settings["scores"] == "dense" and streamed.settings["scores"] == "streamed"
+    for key, value in dense.metrics.items():
+        if key in NEEDS_S:
+            assert streamed.metrics[key] is None
+        else:
+            assert streamed.metrics[key] == value, key
+    np.testing.assert_array_equal(streamed.result.best, dense.result.best)
+    np.testing.assert_array_equal(streamed.result.confidence, dense.result.confidence)
+    np.testing.assert_array_equal(streamed.correct, dense.correct)
+    a, b = retrievals(dense.result, k), retrievals(streamed.result, k)
+    np.testing.assert_array_equal(a.indices, b.indices)
+    np.testing.assert_array_equal(a.scores, b.scores)
+
+
+@pytest.fixture
+def small_blocks(monkeypatch):
+    """Blocks of a few queries x 16 references, so every run below is many blocks."""
+    monkeypatch.setattr(streaming, "MAX_BLOCK_REF", 16)
+    monkeypatch.setattr(streaming, "STREAM_BLOCK_BYTES", 16 * 5 * streaming.BLOCK_ENTRY_BYTES)
+
+
+def test_runner_streams_sad_with_the_dense_metrics(small_blocks):
+    from vprbench.testing import hard_pair
+
+    pair = hard_pair()
+    dense = run_method("sad", {}, pair, warmup=0, stream=False, recall_at=(1, 5, 10, 20))
+    streamed = run_method("sad", {}, pair, warmup=0, stream=True, recall_at=(1, 5, 10, 20))
+    _assert_same_run(dense, streamed, 20)
+
+
+def test_runner_streams_on_a_gardens_point_slice(small_blocks, gardens):
+    from vprbench.pairing import resolve_pair
+
+    pair = resolve_pair("gardens-point", str(gardens), "day_right", "night_right", None, None, False, {})
+    dense = run_method("sad", {}, pair, warmup=0, stream=False)
+    streamed = run_method("sad", {}, pair, warmup=0, stream=True)
+    _assert_same_run(dense, streamed, 10)
+
+
+def test_streaming_is_chosen_past_the_limit_only():
+    sad = method_class("sad")
+    assert not use_streaming(sad, 5000, 5000)
+    assert use_streaming(sad, 5001, 5000)
+    assert not use_streaming(sad, 10**5, 10**5, asked=False)
+    assert use_streaming(sad, 10, 10, asked=True)
+
+
+def test_stream_asked_of_a_method_that_cannot_is_one_line():
+    with pytest.raises(UserError, match="does not stream") as info:
+        use_streaming(method_class("flynet+cann"), 10, 10, asked=True)
+    assert "\n" not in str(info.value)
+
+
+def test_memory_estimate_says_streaming():
+    sad = method_class("sad")
+    big = estimate_memory(sad, 10**5, 10**5, 2048)
+    assert big.scores == "streamed" and big.bytes < 4 * 2**30
+    assert "streamed" in big.describe()
+    dense = estimate_memory(sad, 10**5, 10**5, 2048, stream=False)
+    assert dense.scores == "dense" and dense.bytes > 10**10 * 12
