@@ -364,7 +364,7 @@ def test_seed_reaches_the_dataset_and_the_resampling_unless_set_apart(capsys, tm
 def test_a_run_that_cannot_fit_in_memory_is_refused_before_any_work(capsys, tmp_path):
     out = tmp_path / "huge"
     code, _, err = run_cli(
-        capsys, "run", "--dataset", "synthetic", "--set", "n=1000000", "--output", str(out)
+        capsys, "run", "--dataset", "synthetic", "--set", "n=1000000", "--no-stream", "--output", str(out)
     )
-    assert_user_error(code, err, "GiB of memory", "1000000 queries")
+    assert_user_error(code, err, "GiB of memory", "1000000 queries", "S held whole")
     assert code == 2 and not out.exists()

@@ -145,3 +145,83 @@ def test_memory_estimate_says_streaming():
     assert "streamed" in big.describe()
     dense = estimate_memory(sad, 10**5, 10**5, 2048, stream=False)
     assert dense.scores == "dense" and dense.bytes > 10**10 * 12
+
+
+# ---- the command line -----------------------------------------------------------------------------
+
+
+def _cli(capsys, *args: str) -> tuple[int, str, str]:
+    from test_cli import run_cli
+
+    return run_cli(capsys, *args)
+
+
+def _one_line(code: int, err: str, *needles: str) -> None:
+    from test_cli import assert_user_error
+
+    assert_user_error(code, err, *needles)
+
+
+def test_stream_flag_of_a_method_that_cannot_is_refused_in_one_line(capsys, tmp_path):
+    out = tmp_path / "r"
+    code, _, err = _cli(
+        capsys, "run", "--method", "flynet+cann", "--dataset", "synthetic", "--set", "n=30", "--stream",
+        "--output", str(out),
+    )  # fmt: skip
+    _one_line(code, err, "does not stream", "streams: no")
+    assert not out.exists()
+
+
+def test_a_non_streaming_method_past_memory_is_refused_saying_so(capsys, tmp_path, monkeypatch):
+    from vprbench.sweep import engine
+
+    monkeypatch.setattr(engine, "mem_available", lambda: 2 * 2**30)
+    out = tmp_path / "r"
+    code, _, err = _cli(
+        capsys, "run", "--method", "flynet+cann", "--dataset", "synthetic", "--set", "n=20000",
+        "--output", str(out),
+    )  # fmt: skip
+    _one_line(code, err, "GiB of memory", "streams: no", "S held whole")
+    assert not out.exists()
+
+
+def test_a_streaming_method_states_its_streamed_estimate(capsys, tmp_path, monkeypatch):
+    from vprbench.sweep import engine
+
+    monkeypatch.setattr(engine, "mem_available", lambda: 2**29)  # less than the bare process
+    out = tmp_path / "r"
+    code, _, err = _cli(
+        capsys, "run", "--method", "sad", "--dataset", "synthetic", "--set", "n=20000", "--output", str(out)
+    )
+    _one_line(code, err, "GiB of memory", "S streamed in blocks, top-K kept")
+    assert not out.exists()
+
+
+def test_run_stream_writes_no_similarity_and_the_dense_metrics(capsys, tmp_path):
+    args = ["run", "--method", "sad", "--dataset", "synthetic", "--set", "n=40", "--warmup", "0"]
+    code, _, err = _cli(capsys, *args, "--output", str(tmp_path / "dense"))
+    assert code == 0, err
+    code, _, err = _cli(capsys, *args, "--stream", "--output", str(tmp_path / "streamed"))
+    assert code == 0, err
+    import json
+
+    dense = json.loads((tmp_path / "dense" / "metrics.json").read_text())
+    streamed = json.loads((tmp_path / "streamed" / "metrics.json").read_text())
+    assert (tmp_path / "dense" / "similarity.npy").exists()
+    assert not (tmp_path / "streamed" / "similarity.npy").exists()
+    for key in ("auc_pr", "recall_at_1", "recall_at_5", "recall_at_10", "extended_precision", "max_f1"):
+        assert streamed[key] == dense[key], key
+    assert streamed["auc_pr_multi"] is None
+    with (
+        np.load(tmp_path / "dense" / "retrievals.npz") as a,
+        np.load(tmp_path / "streamed" / "retrievals.npz") as b,
+    ):
+        np.testing.assert_array_equal(a["indices"], b["indices"])
+        np.testing.assert_array_equal(a["scores"], b["scores"])
+
+
+def test_info_says_whether_a_method_streams(capsys):
+    code, out, _ = _cli(capsys, "info", "sad")
+    assert code == 0 and "streams: yes" in out
+    code, out, _ = _cli(capsys, "info", "flynet+cann")
+    assert code == 0 and "streams: no" in out

@@ -10,7 +10,14 @@ from contextlib import nullcontext
 
 import click
 
-from .cli_options import PairChoice, _output_path, dataset_options, export_options, full_axes_option
+from .cli_options import (
+    PairChoice,
+    _output_path,
+    dataset_options,
+    export_options,
+    full_axes_option,
+    stream_option,
+)
 from .cli_prepare import _check_run_settings, _prepare, handle_errors
 from .config import safe_name as _safe
 from .errors import UserError
@@ -55,6 +62,7 @@ def quiet_libraries() -> None:
 @click.option("--method", "method_name", default="sad", show_default=True, help="Method name.")
 @dataset_options
 @export_options
+@stream_option
 @handle_errors
 def run_cmd(
     method_name,
@@ -68,6 +76,7 @@ def run_cmd(
     top_k,
     no_descriptors,
     as_json,
+    stream=None,
     **pair_options,
 ):
     """Run one method on one pair and write its run folder."""
@@ -81,7 +90,7 @@ def run_cmd(
     _check_run_settings(seed, choice.tolerance)
     out = _output_path(output, method_name)
     configs, pair, inputs, seen = _prepare(
-        out, force, [method_name], choice, k=top_k or max(recall_at), chosen=output is None
+        out, force, [method_name], choice, k=top_k or max(recall_at), chosen=output is None, stream=stream
     )
     progress, factory = progress_factory()
     from .json_out import emit, human_to_stderr, result_document
@@ -99,6 +108,7 @@ def run_cmd(
                 progress=factory,
                 recall_at=recall_at,
                 threads=threads,
+                stream=stream,
             )
         out = write_run(
             run,
@@ -146,6 +156,7 @@ def run_cmd(
 @export_options
 @sweep_options  # --seeds, --workers, --scheduler, --bootstrap: through the sweep engine (sweep_cli)
 @full_axes_option
+@stream_option
 @handle_errors
 def compare_cmd(
     method_names,
@@ -195,6 +206,7 @@ def _compare(
     from .threads import resolve_threads
 
     threads = options.pop("threads", None)
+    stream = options.pop("stream", None)
     choice = PairChoice.pop_from(options)
     sweep = options  # --seeds, --workers, --scheduler, --bootstrap
     seed = choice.seed
@@ -216,6 +228,12 @@ def _compare(
             f"--threads {threads} applies to a plain compare's runs; with --robustness or --seeds, "
             "--workers, --scheduler the runs choose their own (each worker its share of the cores): "
             "drop --threads"
+        )
+    if stream is not None and (robustness or parallel):
+        flag = "--stream" if stream else "--no-stream"
+        raise UserError(
+            f"{flag} applies to a plain compare's runs; with --robustness or --seeds, --workers, "
+            "--scheduler each run streams where its method can and S is large: drop " + flag
         )
     if robustness:
         from .cli_robustness import robustness_seeds
@@ -251,6 +269,7 @@ def _compare(
         query_factor=2 if robustness else 1,
         k=export_k(recall_at),
         chosen=output is None,
+        stream=stream,
     )
     if robustness:
         with write_policy(force, inputs, [out]):
@@ -294,6 +313,7 @@ def _compare(
                     progress=factory,
                     recall_at=recall_at,
                     threads=policy,
+                    stream=stream,
                 )
                 folder = tmp / _safe(run.method.label)
                 folder.mkdir()

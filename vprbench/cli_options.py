@@ -46,6 +46,18 @@ def full_axes_option(func: Callable) -> Callable:
     )(func)
 
 
+def stream_option(func: Callable) -> Callable:
+    """``--stream/--no-stream``: score S in blocks keeping each query's top-K, or hold it whole."""
+    return click.option(
+        "--stream/--no-stream",
+        "stream",
+        default=None,
+        help="Score S in blocks and keep each query's top-K only (memory O(queries x K + one block); "
+        "no similarity.npy, no auc_pr_multi), or hold S whole. Default: stream where the method can "
+        "(`vprbench info METHOD`: streams) and S would exceed 25 000 000 entries.",
+    )(func)
+
+
 def dataset_options(func: Callable) -> Callable:
     """Options shared by ``run`` and ``compare`` that choose the pair and the run settings."""
     options = [

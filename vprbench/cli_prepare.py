@@ -134,6 +134,7 @@ def _prepare(
     query_factor: int = 1,
     k: int = 10,
     chosen: bool = False,
+    stream: bool | None = None,
 ):
     """Check the settings and the output, resolve configurations and pair, check the output again
     against every input and the free space for ``runs`` run folders (queries up to
@@ -154,28 +155,34 @@ def _prepare(
     _check_model_files(configs, force, inputs, out)
     size = run_size_estimate(len(pair.query) * query_factor, len(pair.reference), k)
     check_free_space(out, runs * size)
-    check_memory(configs, len(pair.query) * query_factor, len(pair.reference))
+    check_memory(configs, len(pair.query) * query_factor, len(pair.reference), stream)
     return configs, pair, inputs, result_id(out)
 
 
-def check_memory(configs: dict[str, dict], n_query: int, n_ref: int) -> None:
-    """Refuse, before any allocation, a method whose score matrix and frames cannot fit in the memory
-    this machine has available (``MemAvailable``); one line that says how much it needs."""
-    from .method import KEEP_SCORES_LIMIT
+def check_memory(configs: dict[str, dict], n_query: int, n_ref: int, stream: bool | None = None) -> None:
+    """Refuse, before any allocation, a method whose run cannot fit in the memory this machine has
+    available (``MemAvailable``), by the one estimate of :func:`vprbench.streaming.estimate_memory`
+    (S whole, or streamed: ``stream`` as ``--stream``); one line that says how much and why."""
     from .registry import method_class
-    from .sweep.engine import estimate_bytes, frame_bytes, mem_available
+    from .streaming import estimate_memory
+    from .sweep.engine import frame_bytes, mem_available
 
-    available = mem_available()
-    if available is None:
-        return
     for name, config in configs.items():
         cls = method_class(name)
-        need = estimate_bytes(n_ref, n_query, frame_bytes(name, config))
-        if not cls.streams_scores and n_query * n_ref > KEEP_SCORES_LIMIT:
-            need += (n_query * n_ref - KEEP_SCORES_LIMIT) * 12  # the full S and its working copy
-        if need > available:
-            raise UserError(
-                f"method {name} needs about {need / 2**30:.1f} GiB of memory for {n_query} queries x "
-                f"{n_ref} references, but {available / 2**30:.1f} GiB are available; use a shorter pair "
-                "(e.g. --set dataset.length=...) or a method that streams its scores (seqslam)"
+        estimate = estimate_memory(cls, n_query, n_ref, frame_bytes(name, config), stream)
+        available = mem_available()
+        if available is None or estimate.bytes <= available:
+            continue
+        if estimate.scores == "dense" and cls.streams:
+            fix = "drop --no-stream (streamed, the scores take one block)"
+        elif estimate.scores == "dense":
+            fix = (
+                f"use a shorter pair (e.g. --set dataset.length=...): {name} does not stream its scores "
+                f"(vprbench info {name}: streams: no), so S is held whole"
             )
+        else:
+            fix = "use a shorter pair (e.g. --set dataset.length=...) or a machine with more memory"
+        raise UserError(
+            f"method {name} needs about {estimate.describe()} for {n_query} queries x "
+            f"{n_ref} references, but {available / 2**30:.1f} GiB are available; {fix}"
+        )

@@ -187,7 +187,7 @@ class MemoryEstimate:
             "streamed": "S streamed in blocks, top-K kept",
             "own blocks": "S in the method's own query blocks",
         }[self.scores]
-        return f"{self.bytes / 2**30:.1f} GiB ({held})"
+        return f"{self.bytes / 2**30:.1f} GiB of memory ({held})"
 
 
 def estimate_memory(

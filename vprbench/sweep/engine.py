@@ -20,9 +20,6 @@ from .limits import check_bootstrap
 from .spec import Cell, Spec
 from .store import Store
 
-#: a Python process with numpy, torch and OpenCV loaded, before any data
-BASE_BYTES = 400 * 2**20
-
 
 @dataclass
 class SweepOptions:
@@ -71,14 +68,16 @@ def mem_available() -> int | None:
     return None
 
 
-def estimate_bytes(n_ref: int, n_query: int, frame_bytes: int) -> int:
-    """A cell's memory: S (float32 + a float64 working copy, only up to the size methods keep; above
-    it they work block-wise and keep the top matches), the decoded frames and their float copies."""
-    from .. import method
+def estimate_bytes(n_ref: int, n_query: int, frame_bytes: int, method: str | None = None) -> int:
+    """A cell's memory by :func:`vprbench.streaming.estimate_memory`, the one estimate of run,
+    compare and sweep: S whole for methods that hold it, one block for those that stream it past
+    KEEP_SCORES_LIMIT entries. ``method`` None: a method that holds S whole."""
+    from ..method import Method
+    from ..registry import method_class
+    from ..streaming import estimate_memory
 
-    keep_limit = getattr(method, "KEEP_SCORES_LIMIT", 25_000_000)
-    entries = min(n_ref * n_query, keep_limit)
-    return BASE_BYTES + entries * 12 + n_query * method.TOP_K * 24 + (n_ref + n_query) * frame_bytes * 5
+    cls = Method if method is None else method_class(method)
+    return estimate_memory(cls, n_query, n_ref, frame_bytes).bytes
 
 
 def frame_bytes(method_name: str, config: dict) -> int:
@@ -106,7 +105,7 @@ def check_memory(
         if fkey not in frames:
             frames[fkey] = frame_bytes(cell.method.name, cell.method.config)
         n_ref, n_query = sizes[cell.pair.name]
-        need.append((estimate_bytes(n_ref, n_query, frames[fkey]), cell))
+        need.append((estimate_bytes(n_ref, n_query, frames[fkey], cell.method.name), cell))
     need.sort(key=lambda t: -t[0])
     if need and need[0][0] > limit:
         size, cell = need[0]
