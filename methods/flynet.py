@@ -45,6 +45,10 @@ class FlyNet(FlyNetSoftmax):
     name = "flynet"
     summary = "FNA (2048->64 sparse binary, WTA 50%) + trained FC softmax, single frame"
     options = {**FNA_OPTIONS, **TRAIN_OPTIONS}
+    #: S is a softmax over every place, not a per-pair score, and torch's product of a block of
+    #: queries does not round like the whole product's: a streamed S would not equal the dense one
+    #: bit for bit (training holds an n_ref x n_ref logit matrix anyway)
+    streams = False
 
     @classmethod
     def conformance_config(cls, workdir, pair) -> dict[str, Any]:

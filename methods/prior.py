@@ -43,7 +43,16 @@ class Prior(PatchNormalised, Method):
         **PATCH_NORMALISED_OPTIONS,
     }
 
-    def match(self, reference_features, query_features) -> MatchResult:
+    #: S = -|r - match(q)| is a plain per-pair score: any block of it alone (:meth:`score_block`)
+    streams = True
+    #: its own match ranks each query's nearest references without S past KEEP_SCORES_LIMIT
+    streams_scores = True
+
+    def dead_reckoned(self, reference_features, query_features) -> np.ndarray:
+        """match(q) of every query (computed once per pair of features)."""
+        key = (id(reference_features), id(query_features))
+        if getattr(self, "_best_key", None) == key:
+            return self._best
         n_ref, n_query = len(reference_features), len(query_features)
         k, velocity = min(self.opts.k, n_query), self.opts.velocity
         with self.timer("difference"):
@@ -54,7 +63,23 @@ class Prior(PatchNormalised, Method):
             rows = np.minimum(np.arange(n_starts)[:, None] + steps[None, :], n_ref - 1)
             cost = distance[np.arange(k)[None, :], rows].sum(axis=1)
             start = int(cost.argmin())
-        best = np.minimum(start + np.rint(np.arange(n_query) * velocity).astype(np.int64), n_ref - 1)
+        self._best = np.minimum(start + np.rint(np.arange(n_query) * velocity).astype(np.int64), n_ref - 1)
+        self._best_key = key
+        return self._best
+
+    def score_block(self, reference_features, query_features, rows: slice, cols: slice) -> np.ndarray:
+        best = self.dead_reckoned(reference_features, query_features)[rows]
+        return -np.abs(np.arange(cols.start, cols.stop)[None, :] - best[:, None]).astype(np.float32)
+
+    def finish_streamed(self, reference_features, query_features, indices, scores) -> MatchResult:
+        """Confidence ``-q`` (not the top-1 score, which is 0 for every query)."""
+        result = super().finish_streamed(reference_features, query_features, indices, scores)
+        result.confidence = -np.arange(len(indices), dtype=np.float64)
+        return result
+
+    def match(self, reference_features, query_features) -> MatchResult:
+        n_ref, n_query = len(reference_features), len(query_features)
+        best = self.dead_reckoned(reference_features, query_features)
         confidence = -np.arange(n_query, dtype=np.float64)
         topk = _nearest_refs(best, n_ref, rank_width())
         topk_scores = np.where(topk >= 0, -np.abs(topk - best[:, None]), -np.inf).astype(np.float32)

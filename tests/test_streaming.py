@@ -8,7 +8,7 @@ import pytest
 from vprbench import streaming
 from vprbench.errors import UserError
 from vprbench.method import top_k
-from vprbench.registry import method_class
+from vprbench.registry import list_methods, method_class
 from vprbench.retrievals import retrievals
 from vprbench.runner import run_method
 from vprbench.streaming import estimate_memory, match_streamed, use_streaming
@@ -106,22 +106,57 @@ def small_blocks(monkeypatch):
     monkeypatch.setattr(streaming, "STREAM_BLOCK_BYTES", 16 * 5 * streaming.BLOCK_ENTRY_BYTES)
 
 
-def test_runner_streams_sad_with_the_dense_metrics(small_blocks):
+STREAMING = [n for n in list_methods() if method_class(n).streams]
+#: options that change how a streaming method finishes (confidence from more than the top-1)
+VARIANTS = {"sad": [{}, {"confidence": "ratio"}]}
+
+
+def test_the_built_in_streaming_methods():
+    assert {"sad", "prior"} <= set(STREAMING)
+    assert not {"seqslam", "mpf", "flynet", "flynet+cann", "flynet+rnn", "flynet+seqslam"} & set(STREAMING)
+
+
+def _dense_and_streamed(name: str, options: dict, pair, tmp_path, recall_at=(1, 5, 10)):
+    config = {**method_class(name).conformance_config(tmp_path, pair), **options}
+    dense = run_method(name, config, pair, warmup=0, stream=False, recall_at=recall_at)
+    streamed = run_method(name, config, pair, warmup=0, stream=True, recall_at=recall_at)
+    return dense, streamed
+
+
+@pytest.mark.parametrize(
+    "name,options", [(n, o) for n in STREAMING for o in VARIANTS.get(n, [{}])], ids=lambda v: str(v)
+)
+def test_every_streaming_method_streams_the_dense_metrics(name, options, small_blocks, tmp_path):
+    """A small real pair (100 Nordland summer references, 60 winter queries), many blocks."""
     from vprbench.testing import hard_pair
 
-    pair = hard_pair()
-    dense = run_method("sad", {}, pair, warmup=0, stream=False, recall_at=(1, 5, 10, 20))
-    streamed = run_method("sad", {}, pair, warmup=0, stream=True, recall_at=(1, 5, 10, 20))
+    dense, streamed = _dense_and_streamed(name, options, hard_pair(), tmp_path, (1, 5, 10, 20))
     _assert_same_run(dense, streamed, 20)
 
 
-def test_runner_streams_on_a_gardens_point_slice(small_blocks, gardens):
+@pytest.mark.parametrize("name", STREAMING)
+def test_every_streaming_method_on_a_gardens_point_slice(name, small_blocks, gardens, tmp_path):
     from vprbench.pairing import resolve_pair
 
     pair = resolve_pair("gardens-point", str(gardens), "day_right", "night_right", None, None, False, {})
-    dense = run_method("sad", {}, pair, warmup=0, stream=False)
-    streamed = run_method("sad", {}, pair, warmup=0, stream=True)
+    dense, streamed = _dense_and_streamed(name, {}, pair, tmp_path)
     _assert_same_run(dense, streamed, 10)
+
+
+def test_seqslam_past_the_limit_keeps_its_own_blocks_and_the_metrics(monkeypatch):
+    import sys
+
+    from vprbench.testing import hard_pair
+
+    seqslam_module = sys.modules[method_class("seqslam").__module__]
+    pair = hard_pair()
+    dense = run_method("seqslam", {"ds": 6}, pair, warmup=0)
+    monkeypatch.setattr(seqslam_module, "KEEP_SCORES_LIMIT", 100)
+    lean = run_method("seqslam", {"ds": 6}, pair, warmup=0)
+    assert dense.settings["scores"] == "dense" and lean.settings["scores"] == "own blocks"
+    assert lean.result.scores is None
+    for key, value in dense.metrics.items():
+        assert lean.metrics[key] == (None if key in NEEDS_S else value), key
 
 
 def test_streaming_is_chosen_past_the_limit_only():

@@ -203,7 +203,7 @@ def _run(
             "metric_spec": SPEC_VERSION,
             "top_k": k,
             "descriptors": descriptors is not None,
-            "scores": "streamed" if streamed else "dense",
+            "scores": "streamed" if streamed else ("dense" if result.scores is not None else "own blocks"),
         },
         load={"start": load_start, "end": load_average()},
         descriptors=descriptors,

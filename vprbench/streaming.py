@@ -160,8 +160,9 @@ def can_stream(cls: type[Method]) -> bool:
 def use_streaming(cls: type[Method], n_query: int, n_ref: int, asked: bool | None = None) -> bool:
     """Whether a run scores S in blocks (:func:`match_streamed`): when ``asked`` (``--stream``), or
     by default when S would exceed KEEP_SCORES_LIMIT entries (it is then not kept anyway).
-    ``--stream`` with a method that cannot is a :class:`UserError`. Methods that block their own
-    match (``streams_scores``) are never routed here: they bound their memory themselves."""
+    ``--stream`` with a method that cannot is a :class:`UserError`. By default a method that
+    bounds its own match's memory (``streams_scores``: seqslam, prior) keeps its own match; only
+    ``--stream`` routes one that also has :meth:`Method.score_block` (prior) through the blocks."""
     if asked and not can_stream(cls):
         raise UserError(
             f"--stream: method {cls.name} does not stream its scores (vprbench info {cls.name}: "
@@ -171,7 +172,7 @@ def use_streaming(cls: type[Method], n_query: int, n_ref: int, asked: bool | Non
         return False
     if asked is not None:
         return bool(asked)
-    return n_query * n_ref > KEEP_SCORES_LIMIT
+    return not cls.streams_scores and n_query * n_ref > KEEP_SCORES_LIMIT
 
 
 @dataclass(frozen=True)
