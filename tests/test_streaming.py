@@ -246,7 +246,9 @@ def test_run_stream_writes_no_similarity_and_the_dense_metrics(capsys, tmp_path)
     assert not (tmp_path / "streamed" / "similarity.npy").exists()
     for key in ("auc_pr", "recall_at_1", "recall_at_5", "recall_at_10", "extended_precision", "max_f1"):
         assert streamed[key] == dense[key], key
-    assert streamed["auc_pr_multi"] is None
+    assert streamed["auc_pr_multi"] is None and "auc_pr_multi absent" in streamed["similarity_note"]
+    config = json.loads((tmp_path / "streamed" / "config.json").read_text())
+    assert config["scores"] == "streamed"
     with (
         np.load(tmp_path / "dense" / "retrievals.npz") as a,
         np.load(tmp_path / "streamed" / "retrievals.npz") as b,

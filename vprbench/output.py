@@ -450,7 +450,12 @@ def write_run_files(run: RunResult, folder: Path, figure: bool = True) -> None:
     if run.descriptors is not None:  # known only now: checked before anything is written
         check_free_space(folder / "descriptors", descriptor_bytes(run) + (1 << 20), "the run folder")
     note = None
-    if res.scores is None:
+    if res.scores is None and run.settings.get("scores") == "streamed":
+        note = (
+            "similarity.npy not written and auc_pr_multi absent (it needs every score): S was streamed "
+            "in blocks and only each query's top-K kept"
+        )
+    elif res.scores is None:
         note = "similarity.npy not written: the method does not keep its full score matrix"
     elif n_entries > SIMILARITY_LIMIT:
         note = f"similarity.npy not written: {n_entries} entries exceed the limit of {SIMILARITY_LIMIT}"
