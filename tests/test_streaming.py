@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -238,8 +240,6 @@ def test_run_stream_writes_no_similarity_and_the_dense_metrics(capsys, tmp_path)
     assert code == 0, err
     code, _, err = _cli(capsys, *args, "--stream", "--output", str(tmp_path / "streamed"))
     assert code == 0, err
-    import json
-
     dense = json.loads((tmp_path / "dense" / "metrics.json").read_text())
     streamed = json.loads((tmp_path / "streamed" / "metrics.json").read_text())
     assert (tmp_path / "dense" / "similarity.npy").exists()
@@ -262,3 +262,26 @@ def test_info_says_whether_a_method_streams(capsys):
     assert code == 0 and "streams: yes" in out
     code, out, _ = _cli(capsys, "info", "flynet+cann")
     assert code == 0 and "streams: no" in out
+
+
+def test_compare_stream_with_robustness_is_refused_in_one_line(capsys, tmp_path):
+    out = tmp_path / "c"
+    code, _, err = _cli(
+        capsys, "compare", "--method", "sad", "--dataset", "synthetic", "--set", "n=30", "--robustness",
+        "--stream", "--output", str(out),
+    )  # fmt: skip
+    _one_line(code, err, "--stream applies to a plain compare")
+    assert not out.exists()
+
+
+def test_compare_streams_when_asked(capsys, tmp_path):
+    out = tmp_path / "c"
+    code, _, err = _cli(
+        capsys, "compare", "--method", "sad", "--method", "prior", "--dataset", "synthetic", "--set", "n=30",
+        "--warmup", "0", "--stream", "--output", str(out),
+    )  # fmt: skip
+    assert code == 0, err
+    for name in ("sad", "prior"):
+        config = json.loads((out / name / "config.json").read_text())
+        assert config["scores"] == "streamed"
+        assert not (out / name / "similarity.npy").exists()
