@@ -146,7 +146,7 @@ def test_memory_refusal_before_anything_is_built(tmp_path: Path, capsys, monkeyp
     )
     monkeypatch.setattr(engine, "resolve_sizes", lambda spec: pytest.fail("resolved a pair too big to fit"))
     code, _, err = run_cli(capsys, "sweep", str(spec), "--output", str(tmp_path / "o"))
-    one_line_error(code, err, "needs about", "GiB of memory", "2.0 GiB")
+    one_line_error(code, err, "needs about", "GiB of memory", "2.0 GiB", "S streamed")
     assert not (tmp_path / "o").exists()
     assert estimate_bytes(100, 100, 2048) < 2**30
     # cells that fit one at a time but not two at once (--workers 2)

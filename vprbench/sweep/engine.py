@@ -108,11 +108,15 @@ def check_memory(
         need.append((estimate_bytes(n_ref, n_query, frames[fkey], cell.method.name), cell))
     need.sort(key=lambda t: -t[0])
     if need and need[0][0] > limit:
+        from ..registry import method_class
+        from ..streaming import estimate_memory
+
         size, cell = need[0]
         n_ref, n_query = sizes[cell.pair.name]
+        held = estimate_memory(method_class(cell.method.name), n_query, n_ref, 0).scores
         raise UserError(
             f"cell {cell.describe()} needs about {_gb(size)} of memory ({n_query} queries x "
-            f"{n_ref} references), but {what} has {_gb(limit)}; use a smaller pair"
+            f"{n_ref} references, S {held}), but {what} has {_gb(limit)}; use a smaller pair"
         )
     together = sum(size for size, _ in need[: max(1, concurrent)])
     if concurrent > 1 and together > limit:
