@@ -115,6 +115,15 @@ def measure(mode: str, n: int, seed: int, workdir: Path, check: int) -> tuple[di
     return figures, topk
 
 
+def _ours(path: Path) -> bool:
+    """A report this benchmark wrote (the only files it replaces)."""
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError):
+        return False
+    return text.startswith(f"# Streamed SAD: exact top-{K}") or '"report": "stream_sad_benchmark"' in text
+
+
 def write_report(rows: list[dict], command: str) -> None:
     from bench_seqslam import machine
 
@@ -150,7 +159,9 @@ def write_report(rows: list[dict], command: str) -> None:
     out = ROOT / "reports"
     out.mkdir(exist_ok=True)
     data = report_document("stream_sad_benchmark", command, {"rows": rows, "k": K}, machine=info, notes=notes)
-    write_text_atomic(out / "stream_sad_benchmark.json", json.dumps(data, indent=2) + "\n")
+    write_text_atomic(
+        out / "stream_sad_benchmark.json", json.dumps(data, indent=2) + "\n", force=True, recognise=_ours
+    )
     lines = [
         f"# Streamed SAD: exact top-{K} of N x N frames of 2 048 bytes",
         "",
@@ -190,7 +201,7 @@ def write_report(rows: list[dict], command: str) -> None:
                 f"{f['load_before'][0]:.1f} / {f['load_after'][0]:.1f} |"
             )
     lines += ["", "Results: " + "; ".join(notes) + ".", ""]
-    write_text_atomic(out / "stream_sad_benchmark.md", "\n".join(lines))
+    write_text_atomic(out / "stream_sad_benchmark.md", "\n".join(lines), force=True, recognise=_ours)
 
 
 def main() -> None:
@@ -228,6 +239,9 @@ def main() -> None:
                     and np.array_equal(tops["dense"]["scores"], tops["streamed"]["scores"])
                 )
             rows.append(row)
+            saved = Path(tempfile.gettempdir()) / "bench_stream_sad_rows.json"
+            saved.write_text(json.dumps(rows))  # the figures so far, should the report fail
+            print(f"rows so far in {saved}", flush=True)
     command = ("python benchmarks/bench_stream_sad.py " + " ".join(sys.argv[1:])).strip()
     write_report(rows, command)
 
