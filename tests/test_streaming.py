@@ -285,3 +285,21 @@ def test_compare_streams_when_asked(capsys, tmp_path):
         config = json.loads((out / name / "config.json").read_text())
         assert config["scores"] == "streamed"
         assert not (out / name / "similarity.npy").exists()
+
+
+def test_a_streamed_run_shows_its_blocks_in_the_progress(small_blocks):
+    from vprbench.testing import hard_pair
+
+    bars: dict[str, list[int]] = {}
+
+    def factory(description: str, total: int):
+        bars[description] = [total, 0]
+
+        def tick(n: int = 1) -> None:
+            bars[description][1] += n
+
+        return tick
+
+    run_method("sad", {}, hard_pair(), warmup=0, stream=True, progress=factory)
+    blocks = [v for k, v in bars.items() if k.startswith("scoring sad in blocks")]
+    assert blocks and blocks[0][0] == 12 and blocks[0][1] == 12  # 60 queries in blocks of 5

@@ -13,7 +13,7 @@ from .exports import descriptor_pair, export_k, export_settings
 from .images import load_traverse
 from .method import MatchResult, Method, rank_width, ranking_width
 from .registry import method_class
-from .streaming import match_streamed, use_streaming
+from .streaming import match_streamed, query_block_count, ticking_map, use_streaming
 from .threads import applied_counts, set_torch_threads, thread_policy
 from .timing import StageTimer, load_average, peak_rss_mb, reset_peak_rss, rss_mb, summarise
 from .traverse import DatasetPair
@@ -153,7 +153,11 @@ def _run(
             query_feats = method.extract(query_images, pair.query, "query")
         with timer("match"):
             if streamed:
-                result = match_streamed(method, ref_feats, query_feats, k=rank_width())
+                blocks = None
+                if progress:  # a bar of query blocks per pass (a large pair takes minutes)
+                    n_blocks = query_block_count(method, ref_feats, query_feats)
+                    blocks = ticking_map(progress(f"scoring {method.label} in blocks", n_blocks))
+                result = match_streamed(method, ref_feats, query_feats, k=rank_width(), map_blocks=blocks)
             else:
                 result = method.match(ref_feats, query_feats)
         if i >= warmup:

@@ -51,6 +51,25 @@ def serial_map(fn: Callable[[slice], BlockResult], slices: Sequence[slice]) -> I
     return (fn(qs) for qs in slices)
 
 
+def ticking_map(tick: Callable[[int], None]) -> MapBlocks:
+    """:func:`serial_map` that calls ``tick(1)`` after every query block (a progress bar)."""
+
+    def run(fn: Callable[[slice], BlockResult], slices: Sequence[slice]) -> Iterable[BlockResult]:
+        for qs in slices:
+            out = fn(qs)
+            tick(1)
+            yield out
+
+    return run
+
+
+def query_block_count(method: Method, reference_features: Any, query_features: Any) -> int:
+    """How many query blocks :func:`match_streamed` makes with its default block sizes."""
+    n_query = method.feature_count(query_features)
+    block_query, _ = block_shape(n_query, method.feature_count(reference_features))
+    return -(-n_query // block_query)
+
+
 def query_block_topk(
     method: Method,
     reference_features: Any,
