@@ -182,6 +182,22 @@ def test_memory_estimate_says_streaming():
     assert "streamed" in big.describe()
     dense = estimate_memory(sad, 10**5, 10**5, 2048, stream=False)
     assert dense.scores == "dense" and dense.bytes > 10**10 * 12
+    small = estimate_memory(sad, 100, 100, 2048)
+    assert small.scores == "dense"  # below the limit S is held whole, as before
+    assert estimate_memory(method_class("seqslam"), 10**5, 10**5, 2048).scores == "own blocks"
+    assert estimate_memory(method_class("prior"), 10**5, 10**5, 2048).scores == "own blocks"
+    assert estimate_memory(method_class("prior"), 10**5, 10**5, 2048, stream=True).scores == "streamed"
+    assert estimate_memory(method_class("flynet+cann"), 10**5, 10**5, 2048).scores == "dense"
+
+
+def test_the_sweep_uses_the_same_estimate():
+    from vprbench.sweep.engine import estimate_bytes
+
+    assert (
+        estimate_bytes(10**5, 10**5, 2048, "sad")
+        == estimate_memory(method_class("sad"), 10**5, 10**5, 2048).bytes
+    )
+    assert estimate_bytes(10**5, 10**5, 2048, "sad") < estimate_bytes(10**5, 10**5, 2048, "flynet+cann") / 10
 
 
 # ---- the command line -----------------------------------------------------------------------------
