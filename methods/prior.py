@@ -50,8 +50,8 @@ class Prior(PatchNormalised, Method):
 
     def dead_reckoned(self, reference_features, query_features) -> np.ndarray:
         """match(q) of every query (computed once per pair of features)."""
-        key = (id(reference_features), id(query_features))
-        if getattr(self, "_best_key", None) == key:
+        seen = getattr(self, "_best_for", None)
+        if seen is not None and seen[0] is reference_features and seen[1] is query_features:
             return self._best
         n_ref, n_query = len(reference_features), len(query_features)
         k, velocity = min(self.opts.k, n_query), self.opts.velocity
@@ -64,7 +64,7 @@ class Prior(PatchNormalised, Method):
             cost = distance[np.arange(k)[None, :], rows].sum(axis=1)
             start = int(cost.argmin())
         self._best = np.minimum(start + np.rint(np.arange(n_query) * velocity).astype(np.int64), n_ref - 1)
-        self._best_key = key
+        self._best_for = (reference_features, query_features)
         return self._best
 
     def score_block(self, reference_features, query_features, rows: slice, cols: slice) -> np.ndarray:
