@@ -8,7 +8,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from vprbench.api.method import MatchResult, Method, ranking_width
+from vprbench.api.method import MatchResult, Method, rank_width, ranking_width
+from vprbench.api.streaming import match_streamed, query_block_count, ticking_map, use_streaming
 from vprbench.core.registry import method_class
 from vprbench.core.threads import applied_counts, set_torch_threads, thread_policy
 from vprbench.core.timing import StageTimer, load_average, peak_rss_mb, reset_peak_rss, rss_mb, summarise
@@ -66,6 +67,7 @@ def run_method(
     progress: ProgressFactory | None = None,
     recall_at: tuple[int, ...] = DEFAULT_RECALL_AT,
     threads: int | dict[str, Any] | None = None,
+    stream: bool | None = None,
 ) -> RunResult:
     """Run ``method_name`` with ``config`` on ``pair``: ``warmup`` untimed and ``repeats`` timed runs.
 
@@ -79,6 +81,11 @@ def run_method(
     Images are decoded (and resized) once, before the passes, and every pass reuses them; each pass
     (warm-up or timed) builds, trains and matches anew, because training is part of the timed
     ``extract`` stage.
+
+    ``stream``: True scores S in blocks and keeps each query's top-K only
+    (:func:`vprbench.api.streaming.match_streamed`; a method that cannot is a UserError), False keeps
+    the method's own ``match``, None (default) streams where the method can and S would exceed
+    ``KEEP_SCORES_LIMIT`` entries. ``settings["scores"]`` records which.
     """
     exports = export_settings()
     k = export_k(recall_at, exports)
@@ -96,15 +103,29 @@ def run_method(
             k,
             exports,
             policy["threads"],
+            stream,
         )
         run.settings["threads"] = policy | applied_counts()
         return run
 
 
 def _run(
-    method_name, config, pair, seed, repeats, warmup, use_cache, progress, recall_at, k, exports, threads
+    method_name,
+    config,
+    pair,
+    seed,
+    repeats,
+    warmup,
+    use_cache,
+    progress,
+    recall_at,
+    k,
+    exports,
+    threads,
+    stream,
 ):
     cls = method_class(method_name)
+    streamed = use_streaming(cls, len(pair.query), len(pair.reference), stream)
     load_start = load_average()
     per_run_peak = reset_peak_rss()
     rss_start = rss_mb()
@@ -131,7 +152,14 @@ def _run(
             method.fit(ref_feats)
             query_feats = method.extract(query_images, pair.query, "query")
         with timer("match"):
-            result = method.match(ref_feats, query_feats)
+            if streamed:
+                blocks = None
+                if progress:  # a bar of query blocks per pass (a large pair takes minutes)
+                    n_blocks = query_block_count(method, ref_feats, query_feats)
+                    blocks = ticking_map(progress(f"scoring {method.label} in blocks", n_blocks))
+                result = match_streamed(method, ref_feats, query_feats, k=rank_width(), map_blocks=blocks)
+            else:
+                result = method.match(ref_feats, query_feats)
         if i >= warmup:
             for stage, seconds in timer.times.items():
                 samples.setdefault(stage, []).append(seconds)
@@ -179,6 +207,7 @@ def _run(
             "metric_spec": SPEC_VERSION,
             "top_k": k,
             "descriptors": descriptors is not None,
+            "scores": "streamed" if streamed else ("dense" if result.scores is not None else "own blocks"),
         },
         load={"start": load_start, "end": load_average()},
         descriptors=descriptors,
