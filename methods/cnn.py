@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from vprbench.algorithms import backbones
-from vprbench.algorithms.descriptors import descriptor_similarity
+from vprbench.descriptor_match import match_descriptor_sets
 from vprbench.errors import UserError
 from vprbench.images import Preprocess
 from vprbench.method import MatchResult, Method
@@ -41,6 +41,7 @@ class CNN(Method):
     summary = "VGG-16/ResNet pooled features from a local torchvision state_dict (cosine NN)"
     seeded = False
     in_default_compare = False
+    streams_scores = True
     options = {
         **backbones.BACKBONE_OPTIONS,
         "pool": Option("gem", "pooling over the feature map", choices=backbones.POOLS),
@@ -86,9 +87,8 @@ class CNN(Method):
         return reference_features, query_features
 
     def match(self, reference_features, query_features) -> MatchResult:
-        with self.timer("difference"):
-            scores = descriptor_similarity(query_features, reference_features, self.opts.metric)
-        return MatchResult.from_scores(scores)
+        with self.timer("difference"):  # S streamed past KEEP_SCORES_LIMIT
+            return match_descriptor_sets(query_features, reference_features, self.opts.metric)
 
     def model_size(self, n_ref: int) -> dict[str, int]:
         return backbones.backbone_size(backbones.build_backbone(self.opts.arch, self.opts.layer))

@@ -35,6 +35,7 @@ class ExternalSimilarity(ExternalMethod):
 
     name = "external-similarity"
     summary = "a precomputed n_query x n_ref score matrix from a file"
+    streams_scores = False  # S is read whole from its file
     options = {
         "similarity": Option("", "file of the n_query x n_ref scores (.npy, .npz[:KEY], .csv, .txt)"),
         "higher_is_better": Option(True, "true for similarities; false for distances (negated)"),

@@ -16,7 +16,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .algorithms.descriptors import descriptor_similarity
 from .errors import UserError
 from .images import Preprocess
 from .method import MatchResult, Method
@@ -48,6 +47,7 @@ class LearnedMethod(Method):
 
     seeded = False
     in_default_compare = False
+    streams_scores = True
     #: the paper, for ``vprbench info`` and the README
     paper: ClassVar[str] = ""
 
@@ -158,9 +158,10 @@ class LearnedMethod(Method):
         return torch.cat(out).numpy().astype(np.float32)
 
     def match(self, reference_features, query_features) -> MatchResult:
-        with self.timer("difference"):
-            scores = descriptor_similarity(query_features, reference_features, "cosine")
-        return MatchResult.from_scores(scores)
+        from .descriptor_match import match_descriptor_sets
+
+        with self.timer("difference"):  # S streamed past KEEP_SCORES_LIMIT
+            return match_descriptor_sets(query_features, reference_features, "cosine")
 
     def model_size(self, n_ref: int) -> dict[str, int]:
         import torch

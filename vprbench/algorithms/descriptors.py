@@ -75,7 +75,7 @@ def check_rows(
             f"{where} has {array.shape[0]} rows but the {what} has {n} images; "
             "write one row per image, in traverse order"
         )
-    bad = np.flatnonzero(~np.isfinite(array).all(axis=1))
+    bad, peak = _row_checks(array, limit)
     if bad.size:
         rows = ", ".join(map(str, bad[:5])) + (", ..." if bad.size > 5 else "")
         raise UserError(
@@ -83,15 +83,30 @@ def check_rows(
         )
     if array.shape[1] == 0:
         raise UserError(f"{where} has shape {array.shape}: rows of width 0; expected ({n}, D) with D >= 1")
-    big = np.flatnonzero((np.abs(array) > limit).any(axis=1)) if array.size else np.zeros(0, int)
+    big = peak[1]
     if big.size:
         rows = ", ".join(map(str, big[:5])) + (", ..." if big.size > 5 else "")
         raise UserError(
             f"{where}: {big.size} row(s) hold values beyond +-{limit:.3g} (rows {rows}, largest "
-            f"{float(np.abs(array).max()):.3g}); scores would overflow: rescale the values (e.g. divide "
+            f"{peak[0]:.3g}); scores would overflow: rescale the values (e.g. divide "
             "them all by the largest)"
         )
     return np.ascontiguousarray(array, dtype=np.float32)
+
+
+def _row_checks(array: np.ndarray, limit: float, rows: int = 65536) -> tuple[np.ndarray, tuple]:
+    """(rows holding NaN/inf, (largest magnitude, rows beyond ``limit``)), read ``rows`` rows at a
+    time so that a memory-mapped file of 10^6 descriptors is never copied whole."""
+    bad, big, largest = [np.zeros(0, np.int64)], [np.zeros(0, np.int64)], 0.0
+    for lo in range(0, len(array), rows):
+        part = np.asarray(array[lo : lo + rows])
+        if not part.size:
+            continue
+        mag = np.abs(part)
+        bad.append(np.flatnonzero(~np.isfinite(mag).all(axis=1)) + lo)
+        big.append(np.flatnonzero((mag > limit).any(axis=1)) + lo)
+        largest = max(largest, float(mag.max()))
+    return np.concatenate(bad), (largest, np.concatenate(big))
 
 
 def descriptor_similarity(query: np.ndarray, reference: np.ndarray, metric: str = "cosine") -> np.ndarray:

@@ -63,6 +63,9 @@ class ExternalMethod(Method):
 
     in_default_compare = False
     seeded = False
+    #: with backend=none, matching descriptors streams S past KEEP_SCORES_LIMIT (external-similarity
+    #: reads S whole and sets this back)
+    streams_scores = True
 
     def check_config(self) -> None:
         seqslam_options(**self.seq_options())  # cross-option checks (vmin <= vmax, R != 1)
@@ -103,6 +106,11 @@ class ExternalMethod(Method):
                 f"descriptor dimensions differ: reference {reference_features.shape[1]}, query "
                 f"{query_features.shape[1]}; write both traverses with the same network and settings"
             )
+        if self.opts.backend == "none":  # nearest neighbour: S streamed past KEEP_SCORES_LIMIT
+            from vprbench.descriptor_match import match_descriptor_sets
+
+            with self.timer("difference"):
+                return match_descriptor_sets(query_features, reference_features, self.config["metric"])
         with self.timer("difference"):
             scores = descriptor_similarity(query_features, reference_features, self.config["metric"])
         return self.finish(scores)
