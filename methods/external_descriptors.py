@@ -14,6 +14,7 @@ import numpy as np
 
 from vprbench.algorithms.descriptors import check_rows, load_array, simple_descriptors
 from vprbench.algorithms.external_base import ExternalMethod, metric_option, shared_options
+from vprbench.errors import UserError
 from vprbench.hloc_features import is_hloc_spec, load_hloc_descriptors
 from vprbench.method import MatchResult
 from vprbench.options import Option
@@ -25,7 +26,10 @@ from vprbench.traverse import Traverse
 class ExternalDescriptors(ExternalMethod):
     """Descriptors another tool wrote: one row per image, in traverse order, for both traverses.
 
-    ``ref_descriptors`` / ``query_descriptors`` name the files. S is the cosine similarity
+    ``ref_descriptors`` / ``query_descriptors`` name the files; left empty on a dataset that gives
+    descriptors instead of images (``--dataset descriptors``), its memory-mapped ``.npy`` files are
+    read. Past 25 M query x reference entries S is not kept: each query's top-K comes from blocked
+    float32 products (:mod:`vprbench.algorithms.knn`). S is the cosine similarity
     (``metric=cosine``, default), minus the Euclidean distance (``metric=l2``) or minus the mean
     absolute difference per dimension (``metric=l1``, the kernel of ``sad``); the best match
     is the row maximum and its confidence the score. With ``backend=seqslam`` the difference
@@ -50,6 +54,8 @@ class ExternalDescriptors(ExternalMethod):
 
     def extract(self, images, traverse: Traverse, role: str) -> np.ndarray:
         key = "ref_descriptors" if role == "reference" else "query_descriptors"
+        if not self.config[key] and traverse.descriptor_file:  # the dataset gives the descriptors
+            return traverse_descriptors(traverse, role)
         if is_hloc_spec(self.config[key]):  # hloc's global-feats-*.h5, matched to the frames by name
             from vprbench.exports import frame_names
             from vprbench.run_record import traverse_one
@@ -77,3 +83,18 @@ class ExternalDescriptors(ExternalMethod):
         np.save(workdir / "ref.npy", ref)
         np.save(workdir / "query.npy", query)
         return {"ref_descriptors": str(workdir / "ref.npy"), "query_descriptors": str(workdir / "query.npy")}
+
+
+def traverse_descriptors(traverse: Traverse, role: str) -> np.ndarray:
+    """The rows of the traverse's ``descriptor_file`` (memory-mapped; a subset's rows copied), checked."""
+    path = traverse.descriptor_file
+    try:
+        array = np.load(path, mmap_mode="r", allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{role} descriptors {path!r} could not be read as a .npy array ({exc})") from None
+    rows = np.asarray(traverse.original_index)
+    if len(array) and not (rows.size == len(array) and (rows == np.arange(rows.size)).all()):
+        array = array[rows] if rows.size and rows.max() < len(array) else array
+    return check_rows(
+        array, len(traverse), f"{role} traverse {traverse.name!r}", f"{role} descriptors {path!r}"
+    )

@@ -38,6 +38,8 @@ class Dataset:
     default_config: ClassVar[dict[str, Any]] = {}
     needs: ClassVar[str] = "nothing (built in)"
     root_folder: ClassVar[str | None] = None
+    #: False for datasets that give descriptor files instead of images (``Traverse.descriptor_file``)
+    has_images: ClassVar[bool] = True
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
