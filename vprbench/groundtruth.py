@@ -163,9 +163,19 @@ class GroundTruth:
                 raise UserError(f"{name} positions must be N x 2 metres, got shape {arr.shape}")
             if not np.isfinite(arr).all():
                 raise UserError(f"{name} positions contain NaN or infinite values; fix the positions file")
-        hits = cKDTree(r).query_ball_point(q, r=metres) if len(r) else [[] for _ in range(len(q))]
-        gt = cls.from_sets(hits, len(r), f"distance tolerance {metres:g} m")
-        return gt
+        description = f"distance tolerance {metres:g} m"
+        if not len(r) or not len(q):
+            return cls(np.zeros(len(q) + 1, np.int64), np.zeros(0, np.int64), len(r), description)
+        # every (query, reference) pair within the radius from two trees at once (no n x n matrix,
+        # no Python list per query): 10^6 x 10^6 positions in seconds
+        pairs = cKDTree(q).sparse_distance_matrix(cKDTree(r), metres, output_type="ndarray")
+        key = pairs["i"].astype(np.int64) * len(r)
+        key += pairs["j"]
+        del pairs
+        key.sort()  # by query, then reference
+        indptr = np.searchsorted(key, np.arange(len(q) + 1, dtype=np.int64) * len(r))
+        key -= np.repeat(np.arange(len(q), dtype=np.int64) * len(r), np.diff(indptr))
+        return cls(indptr, key, len(r), description)
 
     @classmethod
     def from_matrix(
