@@ -78,7 +78,7 @@ class Descriptors(Dataset):
             loader=_no_images,
             positions=positions,
             source_key=f"descriptors:{path.resolve()}",
-            descriptor_file=str(path),
+            descriptors=str(path),
         )
 
     def ground_truth(self, reference: Traverse, query: Traverse, tolerance: float) -> GroundTruth:

@@ -54,7 +54,7 @@ class ExternalDescriptors(ExternalMethod):
 
     def extract(self, images, traverse: Traverse, role: str) -> np.ndarray:
         key = "ref_descriptors" if role == "reference" else "query_descriptors"
-        if not self.config[key] and traverse.descriptor_file:  # the dataset gives the descriptors
+        if not self.config[key] and traverse.descriptors is not None:  # the dataset gives them
             return traverse_descriptors(traverse, role)
         if is_hloc_spec(self.config[key]):  # hloc's global-feats-*.h5, matched to the frames by name
             from vprbench.exports import frame_names
@@ -86,15 +86,18 @@ class ExternalDescriptors(ExternalMethod):
 
 
 def traverse_descriptors(traverse: Traverse, role: str) -> np.ndarray:
-    """The rows of the traverse's ``descriptor_file`` (memory-mapped; a subset's rows copied), checked."""
-    path = traverse.descriptor_file
-    try:
-        array = np.load(path, mmap_mode="r", allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        raise UserError(f"{role} descriptors {path!r} could not be read as a .npy array ({exc})") from None
+    """The traverse's own descriptors (a ``.npy`` memory-mapped, or the array its function makes;
+    a subset's rows copied), checked."""
+    source = traverse.descriptors
+    where = f"{role} descriptors {source!r}" if isinstance(source, str) else f"{role} descriptors"
+    if isinstance(source, str):
+        try:
+            array = np.load(source, mmap_mode="r", allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise UserError(f"{where} could not be read as a .npy array ({exc})") from None
+    else:
+        array = source()
     rows = np.asarray(traverse.original_index)
     if len(array) and not (rows.size == len(array) and (rows == np.arange(rows.size)).all()):
         array = array[rows] if rows.size and rows.max() < len(array) else array
-    return check_rows(
-        array, len(traverse), f"{role} traverse {traverse.name!r}", f"{role} descriptors {path!r}"
-    )
+    return check_rows(array, len(traverse), f"{role} traverse {traverse.name!r}", where)

@@ -38,7 +38,7 @@ class Dataset:
     default_config: ClassVar[dict[str, Any]] = {}
     needs: ClassVar[str] = "nothing (built in)"
     root_folder: ClassVar[str | None] = None
-    #: False for datasets that give descriptor files instead of images (``Traverse.descriptor_file``)
+    #: False for datasets that give descriptor files instead of images (``Traverse.descriptors``)
     has_images: ClassVar[bool] = True
 
     def __init_subclass__(cls, **kwargs: Any) -> None:

@@ -194,7 +194,7 @@ def dataset_default_pair_loads(name: str, workdir: Path) -> None:
     assert gt.n_query == len(pair.query) and gt.n_ref == len(pair.reference), "ground truth fits the pair"
     assert gt.has_positive.any(), "some query has a true reference"
     if not dataset_class(name).has_images:
-        assert pair.query.descriptor_file and pair.reference.descriptor_file, "descriptor files are given"
+        assert pair.query.descriptors and pair.reference.descriptors, "descriptors are given"
         json.dumps(pair.config, default=str)
         return
     images = load_traverse(pair.query, Preprocess(width=16, height=8, interpolation="area"))

@@ -110,10 +110,10 @@ class Traverse:
 
     ``frames`` are identifiers (file paths for image folders). ``loader`` overrides how frame i is
     produced (e.g. rendered in memory); ``source_key`` then names the content for caches.
-    ``positions`` are metres (N x 2), ``timestamps`` seconds (N). ``descriptor_file`` names a
-    ``.npy`` of one descriptor row per frame of the original traverse (row ``original_index[i]``
-    for frame i) where a dataset gives descriptors instead of images (``external-descriptors``
-    reads it).
+    ``positions`` are metres (N x 2), ``timestamps`` seconds (N). ``descriptors``, where a dataset
+    gives descriptors instead of images, is a ``.npy`` path (memory-mapped) or a function returning
+    the array: one row per frame of the original traverse (row ``original_index[i]`` for frame i;
+    ``external-descriptors`` reads it).
     """
 
     name: str
@@ -125,7 +125,7 @@ class Traverse:
     original_index: np.ndarray | None = field(default=None, repr=False)
     #: (parent traverse, indices) when frames are best decoded as the parent's, then picked
     decode_parent: tuple["Traverse", np.ndarray] | None = field(default=None, repr=False)
-    descriptor_file: str | None = None
+    descriptors: str | Callable[[], np.ndarray] | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if self.positions is not None:
