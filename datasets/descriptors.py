@@ -75,7 +75,7 @@ class Descriptors(Dataset):
         return Traverse(
             name=name,
             frames=[f"{name}/{i}" for i in range(n)],
-            loader=_no_images,
+            loader=no_images,
             positions=positions,
             source_key=f"descriptors:{path.resolve()}",
             descriptors=str(path),
@@ -113,10 +113,11 @@ class Descriptors(Dataset):
         return {"root": root}
 
 
-def _no_images(index: int) -> np.ndarray:
+def no_images(index: int) -> np.ndarray:
+    """The loader of a traverse without images: refuses any method that decodes frames."""
     raise UserError(
-        "dataset 'descriptors' has descriptors, not images: use --method external-descriptors "
-        "(it reads the dataset's .npy files)"
+        "this pair has descriptors, not images: use --method external-descriptors "
+        "(it reads the dataset's descriptors)"
     )
 
 

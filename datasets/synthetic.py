@@ -15,6 +15,7 @@ from vprbench.traverse import Traverse
 COLS_PER_M = 4
 VIEW = 40
 WORLD_ROWS = 20
+KINDS = ("frames", "descriptors")
 #: part of the cache key: bump when rendering changes, so cached frames of older renders are not reused
 RENDER_VERSION = 2
 
@@ -34,6 +35,12 @@ class Synthetic(Dataset):
 
     Positions are metres along the route, so the ground truth is a distance tolerance (default
     2 m). Frames are rendered on demand: ``--set n=20000`` costs no memory until a method decodes.
+
+    ``kind=descriptors`` renders nothing: ``dim``-wide descriptors are made directly for ``n``
+    references (1 m apart, up to 10^8) and ``queries`` queries (0 = n) spread evenly over the route,
+    the queries seen through ``descriptor_noise`` (default 3: recall@1 about 0.73 on 20 000 x 2 000);
+    see :mod:`vprbench.datasets.synthetic_descriptors`. Match them with ``--method
+    external-descriptors``.
     """
 
     name = "synthetic"
@@ -44,7 +51,7 @@ class Synthetic(Dataset):
     default_tolerance = 2.0
     tolerance_unit = "metres"
     options = {
-        "n": Option(200, "places on the route (1 m apart)", low=2, high=1_000_000),
+        "n": Option(200, "places on the route (1 m apart; up to 10^6 with kind=frames)", low=2, high=10**8),
         "seed": Option(
             0, "seed of the world, the query's speed and its changes (--seed sets it)", low=0, high=2**32 - 1
         ),
@@ -54,7 +61,23 @@ class Synthetic(Dataset):
         "shift": Option(2.0, "largest lateral shift of the query camera (world columns)", low=0, high=64),
         "change": Option(1.6, "strength of the query world's changes (0 = none)", low=0, high=100),
         "noise": Option(10.0, "grey-level noise of the query camera (std)", low=0, high=255),
+        "kind": Option("frames", "frames (rendered) or descriptors (made directly)", choices=KINDS),
+        "dim": Option(256, "kind=descriptors: descriptor width", low=1, high=65536),
+        "descriptor_noise": Option(3.0, "kind=descriptors: query noise (std per dimension)", low=0, high=1e3),
+        "queries": Option(0, "kind=descriptors: number of queries (0 = n)", low=0, high=10**8),
     }
+
+    def check_config(self) -> None:
+        from vprbench.errors import UserError
+
+        c = self.config
+        if c["kind"] == "frames" and c["n"] > 1_000_000:
+            raise UserError(
+                f"dataset 'synthetic': n={c['n']} frames is more than the 1 000 000 it renders; "
+                "use --set kind=descriptors for larger pairs"
+            )
+        if c["kind"] == "frames" and c["queries"]:
+            raise UserError("dataset 'synthetic': option 'queries' needs --set kind=descriptors")
 
     @classmethod
     def example(cls, workdir) -> dict:
@@ -82,6 +105,8 @@ class Synthetic(Dataset):
 
     def traverse(self, name: str) -> Traverse:
         self.check_traverse_name(name)
+        if self.config["kind"] == "descriptors":
+            return self.descriptor_traverse(name)
         pos = self.positions(name)
         c = self.config
         key = f"{self.label}/render-v{RENDER_VERSION}/{name}"
@@ -102,6 +127,33 @@ class Synthetic(Dataset):
             loader=loader,
             positions=np.stack([pos[:, 0], np.zeros(len(pos))], axis=1),
             source_key=key,
+        )
+
+    def descriptor_traverse(self, name: str) -> Traverse:
+        """Descriptors made directly (:mod:`datasets.synthetic_descriptors`), no frames."""
+        from vprbench.datasets.descriptors import no_images
+        from vprbench.datasets.synthetic_descriptors import make_descriptors, query_positions
+
+        c = self.config
+        n = c["n"] if name == "reference" else (c["queries"] or c["n"])
+        along = (
+            np.arange(n, dtype=np.float64) if name == "reference" else query_positions(c["n"], n, c["seed"])
+        )
+        noise = c["descriptor_noise"] * (0.1 if name == "reference" else 1.0)
+        made: list[np.ndarray] = []
+
+        def descriptors() -> np.ndarray:  # made on first use, once per traverse
+            if not made:
+                made.append(make_descriptors(along, c["dim"], noise, c["seed"], int(name == "query")))
+            return made[0]
+
+        return Traverse(
+            name=name,
+            frames=[f"{name}/{i}" for i in range(n)],
+            loader=no_images,
+            positions=np.stack([along, np.zeros(n)], axis=1),
+            source_key=f"{self.label}/descriptors/{name}",
+            descriptors=descriptors,
         )
 
 

@@ -11,7 +11,7 @@ import pytest
 from test_cli import assert_user_error, run_cli
 
 import vprbench.method as method_module
-from datasets.descriptors import Descriptors
+from vprbench.datasets.descriptors import Descriptors
 from vprbench.descriptor_match import match_descriptor_sets
 from vprbench.evaluate import evaluate
 from vprbench.groundtruth import GroundTruth
