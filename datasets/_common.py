@@ -6,6 +6,7 @@ Not a dataset family (it registers nothing and has no entry point).
 from __future__ import annotations
 
 import math
+import os
 import warnings
 from pathlib import Path
 from typing import Sequence
@@ -92,20 +93,32 @@ def list_image_tree(
     """Images under ``folder`` (in subfolders too when ``recursive``), natural order of relative paths.
 
     Non-image files are skipped with one warning, or refused with ``strict``; files named in
-    ``allowed`` (e.g. a positions CSV beside the images) are skipped silently.
+    ``allowed`` (e.g. a positions CSV beside the images) are skipped silently. One ``os.scandir``
+    pass per folder, file types from the directory entries (no stat per file): 10^6 images list in
+    seconds.
     """
     if not folder.exists():
         raise UserError(f"{role} folder {str(folder)!r} does not exist; give a folder of images")
     if not folder.is_dir():
         raise UserError(f"{role} {str(folder)!r} is a file; expected a folder of images")
-    files = [
-        p
-        for p in (folder.rglob("*") if recursive else folder.iterdir())
-        if p.is_file() and not p.name.startswith(".") and p.name not in allowed
-    ]
-    images = [p for p in files if p.suffix.lower() in IMAGE_SUFFIXES]
-    others = sorted(str(p.relative_to(folder)) for p in files if p.suffix.lower() not in IMAGE_SUFFIXES)
+    images: list[str] = []
+    others: list[str] = []
+    suffixes = tuple(IMAGE_SUFFIXES)
+    pending = [(str(folder), "")]
+    while pending:
+        path, prefix = pending.pop()
+        with os.scandir(path) as entries:
+            for entry in entries:
+                if entry.is_dir(follow_symlinks=False):
+                    if recursive:
+                        pending.append((entry.path, f"{prefix}{entry.name}/"))
+                    continue
+                name = entry.name
+                if name.startswith(".") or name in allowed or not entry.is_file():
+                    continue
+                (images if name.lower().endswith(suffixes) else others).append(prefix + name)
     if others:
+        others.sort()
         listed = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
         if strict:
             raise UserError(
@@ -118,7 +131,8 @@ def list_image_tree(
             f"{role} folder {str(folder)!r} holds no images ({', '.join(IMAGE_SUFFIXES)}); "
             "point it at the folder that contains the frames"
         )
-    return sorted(images, key=lambda p: natural_key(str(p.relative_to(folder))))
+    images.sort(key=lambda rel: (natural_key(rel), rel))  # the name breaks "a01"/"a1" ties
+    return [folder / rel for rel in images]
 
 
 # ---- example fixtures -----------------------------------------------------------------------------
