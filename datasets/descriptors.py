@@ -81,6 +81,18 @@ class Descriptors(Dataset):
             descriptors=str(path),
         )
 
+    def pair(self, reference=None, query=None, tolerance=None):
+        """The pair; where a ground-truth file gives the ground truth, no tolerance is recorded."""
+        self._gt_file: Path | None = None
+        pair = super().pair(reference, query, tolerance)
+        if self._gt_file is not None:
+            pair.config = pair.config | {
+                "tolerance": None,
+                "tolerance_unit": "file",
+                "ground_truth_file": str(self._gt_file),
+            }
+        return pair
+
     def ground_truth(self, reference: Traverse, query: Traverse, tolerance: float) -> GroundTruth:
         from vprbench.groundtruth import load_ground_truth
 
@@ -90,6 +102,7 @@ class Descriptors(Dataset):
         if gt_file is not None:
             if not gt_file.is_file():
                 raise UserError(f"descriptors: ground-truth file {str(gt_file)!r} does not exist")
+            self._gt_file = gt_file
             return load_ground_truth(gt_file, len(query), len(reference))
         if reference.positions is None or query.positions is None:
             missing = self.path("reference_positions" if reference.positions is None else "query_positions")

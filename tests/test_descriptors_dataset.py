@@ -88,6 +88,7 @@ def test_ground_truth_file_instead_of_positions(capsys, root, tmp_path):
     ds = Descriptors(root=root)
     pair = ds.pair()
     assert pair.ground_truth.refs(7).tolist() == [14] and metrics["n_queries"] == 30
+    assert pair.config["tolerance_unit"] == "file" and pair.config["ground_truth_file"].endswith(".csv")
 
 
 def test_positions_as_csv_with_header(root):
