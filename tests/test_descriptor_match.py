@@ -87,3 +87,14 @@ def test_seqslam_backend_and_precomputed_s_do_not_claim_to_stream():
     rng = np.random.default_rng(3)
     result = method.match(exact_rows(rng, 30), exact_rows(rng, 30))
     assert result.scores is not None  # the sequence search works on the whole -S
+
+
+def test_seqslam_backend_past_memory_is_one_line(monkeypatch):
+    import vprbench.sweep.engine as engine
+    from vprbench.errors import UserError
+
+    monkeypatch.setattr(engine, "mem_available", lambda: 1000)
+    method = method_class("external-descriptors")(backend="seqslam", ds=4)
+    rng = np.random.default_rng(3)
+    with pytest.raises(UserError, match="backend=seqslam needs the whole 30 x 30 score matrix"):
+        method.match(exact_rows(rng, 30), exact_rows(rng, 30))

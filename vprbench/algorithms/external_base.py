@@ -111,6 +111,21 @@ class ExternalMethod(Method):
 
             with self.timer("difference"):
                 return match_descriptor_sets(query_features, reference_features, self.config["metric"])
+        check_whole_s(len(query_features), len(reference_features), self.label)
         with self.timer("difference"):
             scores = descriptor_similarity(query_features, reference_features, self.config["metric"])
         return self.finish(scores)
+
+
+def check_whole_s(n_query: int, n_ref: int, who: str) -> None:
+    """Refuse, in one line, a sequence search whose whole S (float64, its float32 difference and a
+    float32 copy) does not fit the memory available (the class streams only with backend=none)."""
+    from vprbench.sweep.engine import mem_available
+
+    need, available = n_query * n_ref * 16, mem_available()
+    if available is not None and need > available:
+        raise UserError(
+            f"method {who} with backend=seqslam needs the whole {n_query} x {n_ref} score matrix, about "
+            f"{need / 2**30:.1f} GiB, but {available / 2**30:.1f} GiB are available; use backend=none "
+            "(the top-K without S) or a shorter pair"
+        )
