@@ -124,7 +124,7 @@ def cann_throughput(repeats: int, device: str) -> dict:
     import numpy as np
 
     from vprbench.algorithms import cann as cann_module
-    from vprbench.api import method as method_module
+    from vprbench.algorithms import ranking as method_module
     from vprbench.core.registry import get_dataset, get_method
     from vprbench.data.images import load_traverse
 

@@ -60,7 +60,7 @@ def frames(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def child(mode: str, n: int, seed: int, out: Path, check: int) -> None:
     """One measurement in this process; writes its top-10 and figures to ``out`` (npz + json)."""
-    from vprbench.api.method import top_k
+    from vprbench.algorithms.ranking import top_k
     from vprbench.api.streaming import block_shape, match_streamed
     from vprbench.core.registry import method_class
 

@@ -66,7 +66,9 @@ def vprbench_command() -> list[str]:
     """The ``vprbench`` command of this Python's environment."""
     script = Path(sys.executable).with_name("vprbench")
     return (
-        [str(script)] if script.is_file() else [sys.executable, "-c", "from vprbench.cli import main; main()"]
+        [str(script)]
+        if script.is_file()
+        else [sys.executable, "-c", "from vprbench.cli.main import main; main()"]
     )
 
 

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
+from vprbench.algorithms.ranking import top_k
 from vprbench.api import streaming
-from vprbench.api.method import top_k
 from vprbench.api.streaming import estimate_memory, match_streamed, use_streaming
 from vprbench.core.errors import UserError
 from vprbench.core.registry import list_methods, method_class

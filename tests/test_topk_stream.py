@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from vprbench.algorithms.ranking import top_k
 from vprbench.algorithms.topk_stream import TopKAccumulator, block_slices, merge_topk, stream_topk
-from vprbench.api.method import top_k
 
 
 @pytest.mark.parametrize("seed", range(6))

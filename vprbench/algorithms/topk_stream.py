@@ -6,7 +6,7 @@ the top-K of the dense S under the tie rule of metric spec v1.1: highest score f
 lower reference index, at every rank and at the K-th place. Memory is O(n_query x K + one block).
 
 Padding: where a query has fewer than K references, indices are -1 and scores -inf (as
-:func:`vprbench.api.method.top_k` pads).
+:func:`vprbench.algorithms.ranking.top_k` pads).
 """
 
 from __future__ import annotations

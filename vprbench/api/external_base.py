@@ -66,6 +66,9 @@ class ExternalMethod(Method):
 
     in_default_compare = False
     seeded = False
+    #: with backend=none, matching descriptors streams S past KEEP_SCORES_LIMIT (external-similarity
+    #: reads S whole and sets this back)
+    streams_scores = True
 
     def check_config(self) -> None:
         seqslam_options(**self.seq_options())  # cross-option checks (vmin <= vmax, R != 1)
@@ -106,6 +109,12 @@ class ExternalMethod(Method):
                 f"descriptor dimensions differ: reference {reference_features.shape[1]}, query "
                 f"{query_features.shape[1]}; write both traverses with the same network and settings"
             )
+        if self.opts.backend == "none":  # nearest neighbour: S streamed past KEEP_SCORES_LIMIT
+            from vprbench.api.descriptor_match import match_descriptor_sets
+
+            with self.timer("difference"):
+                return match_descriptor_sets(query_features, reference_features, self.config["metric"])
+        check_whole_s(len(query_features), len(reference_features), self.label)
         with self.timer("difference"):
             scores = descriptor_similarity(query_features, reference_features, self.config["metric"])
         return self.finish(scores)
@@ -115,3 +124,17 @@ def simple_descriptors(traverse: Traverse) -> np.ndarray:
     """A stand-in outside front end: patch-normalised 32x16 thumbnails, flattened (float32)."""
     images = load_traverse(traverse, Preprocess(width=32, height=16), use_cache=False)
     return patch_normalise(images, 8).reshape(len(images), -1).astype(np.float32)
+
+
+def check_whole_s(n_query: int, n_ref: int, who: str) -> None:
+    """Refuse, in one line, a sequence search whose whole S (float64, its float32 difference and a
+    float32 copy) does not fit the memory available (the class streams only with backend=none)."""
+    from vprbench.core.memory import mem_available
+
+    need, available = n_query * n_ref * 16, mem_available()
+    if available is not None and need > available:
+        raise UserError(
+            f"method {who} with backend=seqslam needs the whole {n_query} x {n_ref} score matrix, about "
+            f"{need / 2**30:.1f} GiB, but {available / 2**30:.1f} GiB are available; use backend=none "
+            "(the top-K without S) or a shorter pair"
+        )

@@ -16,8 +16,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from vprbench.algorithms.descriptors import descriptor_similarity
 from vprbench.algorithms.resize import Preprocess
+from vprbench.api.descriptor_match import match_descriptor_sets
 from vprbench.api.method import MatchResult, Method
 from vprbench.core.errors import UserError
 from vprbench.core.options import Option
@@ -48,6 +48,7 @@ class LearnedMethod(Method):
 
     seeded = False
     in_default_compare = False
+    streams_scores = True
     #: the paper, for ``vprbench info`` and the README
     paper: ClassVar[str] = ""
 
@@ -158,9 +159,8 @@ class LearnedMethod(Method):
         return torch.cat(out).numpy().astype(np.float32)
 
     def match(self, reference_features, query_features) -> MatchResult:
-        with self.timer("difference"):
-            scores = descriptor_similarity(query_features, reference_features, "cosine")
-        return MatchResult.from_scores(scores)
+        with self.timer("difference"):  # S streamed past KEEP_SCORES_LIMIT
+            return match_descriptor_sets(query_features, reference_features, "cosine")
 
     def model_size(self, n_ref: int) -> dict[str, int]:
         import torch

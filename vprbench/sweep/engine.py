@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from vprbench.core.errors import UserError
+from vprbench.core.memory import mem_available
 from vprbench.sweep.limits import check_bootstrap
 from vprbench.sweep.spec import Cell, Spec
 from vprbench.sweep.store import Store
@@ -54,18 +55,6 @@ class SweepOutcome:
 
 
 # ---- memory -------------------------------------------------------------------------------------
-
-
-def mem_available() -> int | None:
-    """MemAvailable from /proc/meminfo in bytes (None where unknown)."""
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return None
 
 
 def estimate_bytes(n_ref: int, n_query: int, frame_bytes: int, method: str | None = None) -> int:
