@@ -1,50 +1,12 @@
-"""OpenSeqSLAM's patch normalisation, and the front end of the methods built on it."""
+"""OpenSeqSLAM's patch normalisation (the front end of the methods built on it is
+:class:`vprbench.api.patchnorm.PatchNormalised`)."""
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
-
-from vprbench.algorithms.resize import INTERPOLATIONS, MATLAB_LANCZOS3, Preprocess
-from vprbench.core.options import Option
 
 #: images per chunk, so long traverses need bounded float64 temporaries
 _PATCH_BLOCK = 1024
-
-#: the options of :class:`PatchNormalised`, with OpenSeqSLAM's values: 64x32, MATLAB's rgb2gray and
-#: imresize lanczos3 (the golden tests check these against OpenSeqSLAM's output), 8x8 patches
-PATCH_NORMALISED_OPTIONS: dict[str, Option] = {
-    "width": Option(64, "thumbnail width, pixels", low=1, high=4096),
-    "height": Option(32, "thumbnail height, pixels", low=1, high=4096),
-    "patch": Option(8, "patch normalisation block, pixels", low=2, high=4096),
-    "interpolation": Option(
-        MATLAB_LANCZOS3,
-        "grey conversion and resize filter (matlab-lanczos3 = "
-        "OpenSeqSLAM's rgb2gray + imresize; the others are OpenCV's)",
-        choices=INTERPOLATIONS,
-    ),
-}
-PATCH_NORMALISED_DEFAULTS: dict[str, Any] = {k: spec.default for k, spec in PATCH_NORMALISED_OPTIONS.items()}
-
-
-class PatchNormalised:
-    """Mixin for methods on patch-normalised grey thumbnails (SAD, SeqSLAM, the prior control).
-
-    Reads ``width``, ``height``, ``interpolation`` and ``patch`` from ``self.config``: frames are
-    grey, resized, then patch-normalised as OpenSeqSLAM does (see :func:`patch_normalise`). The
-    default ``interpolation=matlab-lanczos3`` is OpenSeqSLAM's front end (MATLAB rgb2gray and
-    antialiased imresize); OpenCV's filters stay available (``--set interpolation=area``, ...).
-    """
-
-    config: dict[str, Any]
-
-    def preprocess(self) -> Preprocess:
-        c = self.config
-        return Preprocess(width=c["width"], height=c["height"], grey=True, interpolation=c["interpolation"])
-
-    def extract(self, images: np.ndarray, traverse: Any, role: str) -> np.ndarray:
-        return patch_normalise(images, self.config["patch"])
 
 
 def patch_normalise(images: np.ndarray, patch: int = 8, round_to_uint8: bool = True) -> np.ndarray:

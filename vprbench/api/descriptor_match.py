@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+import vprbench.api.method as method_module
 from vprbench.algorithms.descriptors import descriptor_similarity
-from vprbench.api import method as method_module
 from vprbench.api.method import MatchResult, rank_width
 
 

@@ -8,22 +8,13 @@ options that only fill the report columns.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from vprbench.algorithms.descriptors import descriptor_similarity
 from vprbench.algorithms.patchnorm import patch_normalise
 from vprbench.algorithms.resize import Preprocess
 from vprbench.api.method import MatchResult, Method
-from vprbench.api.seqsearch import (
-    SEQSLAM_DEFAULTS,
-    seqslam_match,
-    seqslam_min_length,
-    seqslam_option_specs,
-    seqslam_options,
-    seqslam_unmatched,
-)
+from vprbench.api.sequence import SequenceBackEnd, sequence_options
 from vprbench.core.errors import UserError
 from vprbench.core.options import Option
 from vprbench.data.images import load_traverse
@@ -31,12 +22,6 @@ from vprbench.data.traverse import Traverse
 
 METRICS = ("cosine", "l2", "l1")
 BACKENDS = ("none", "seqslam")
-
-
-def seqslam_backend_options() -> dict[str, Option]:
-    """Declared options of the SeqSLAM back end (``backend=seqslam``)."""
-    return seqslam_option_specs(prefix="backend=seqslam: ")
-
 
 SIZE_OPTIONS = {
     "params": Option(0, "trainable parameters of the outside model (report column only)", low=0, high=10**13),
@@ -56,12 +41,12 @@ def shared_options() -> dict[str, Option]:
         "backend": Option(
             "none", "none (nearest neighbour on S) or seqslam (sequence search on -S)", choices=BACKENDS
         ),
-        **seqslam_backend_options(),
+        **sequence_options(prefix="backend=seqslam: "),
         **SIZE_OPTIONS,
     }
 
 
-class ExternalMethod(Method):
+class ExternalMethod(SequenceBackEnd, Method):
     """Shared behaviour: no images read here, nearest neighbour or SeqSLAM on S, the declared size."""
 
     in_default_compare = False
@@ -70,36 +55,23 @@ class ExternalMethod(Method):
     #: reads S whole and sets this back)
     streams_scores = True
 
-    def check_config(self) -> None:
-        seqslam_options(**self.seq_options())  # cross-option checks (vmin <= vmax, R != 1)
-
     def setup(self) -> None:
-        self.sequential = self.opts.backend == "seqslam"  # per instance: the back end filters over queries
+        self.sequential = self.uses_sequence()  # per instance: the back end filters over queries
 
     def preprocess(self) -> Preprocess | None:
         return None
 
-    def seq_options(self) -> dict[str, Any]:
-        return {k: self.config[k] for k in SEQSLAM_DEFAULTS}
-
-    def min_length(self) -> int:
-        if self.opts.backend == "seqslam":
-            return int(seqslam_min_length(**self.seq_options()))
-        return 1
-
-    def max_unmatched(self, n_query: int) -> int:
-        if self.opts.backend == "seqslam":
-            return int(seqslam_unmatched(n_query, **self.seq_options()))
-        return 0
+    def uses_sequence(self) -> bool:
+        return self.opts.backend == "seqslam"
 
     def model_size(self, n_ref: int) -> dict[str, int]:
         return {k: int(self.config[k]) for k in SIZE_OPTIONS}
 
     def finish(self, scores: np.ndarray) -> MatchResult:
         """Nearest neighbour on S, or SeqSLAM on the difference -S (lower = more similar)."""
-        if self.opts.backend == "seqslam":
+        if self.uses_sequence():
             difference = np.asarray(-scores, dtype=np.float32)
-            return seqslam_match(difference, timer=self.timer, **self.seq_options())
+            return self.sequence_match(difference)
         return MatchResult.from_scores(scores)  # best and confidence from the float64 scores
 
     def match_descriptors(self, reference_features: np.ndarray, query_features: np.ndarray) -> MatchResult:

@@ -13,8 +13,7 @@ from typing import Sequence
 
 import numpy as np
 
-from vprbench.core.errors import UserError
-from vprbench.data.traverse import IMAGE_SUFFIXES, natural_key
+from vprbench.api import IMAGE_SUFFIXES, UserError, natural_key
 
 # ---- geodesy: WGS84 -> UTM with the Krueger series (sub-millimetre inside a zone) -------------------
 

@@ -8,12 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from vprbench.core.errors import UserError
-from vprbench.core.options import Option
-from vprbench.core.registry import register_dataset
-from vprbench.data.dataset import Dataset
-from vprbench.data.traverse import Traverse
-from vprbench.groundtruth.groundtruth import GroundTruth
+from vprbench.api import Dataset, GroundTruth, Option, Traverse, UserError, register_dataset
 
 GT_NAMES = ("ground_truth.npz", "ground_truth.npy", "ground_truth.csv")
 
@@ -94,7 +89,7 @@ class Descriptors(Dataset):
         return pair
 
     def ground_truth(self, reference: Traverse, query: Traverse, tolerance: float) -> GroundTruth:
-        from vprbench.groundtruth.groundtruth import load_ground_truth
+        from vprbench.api import load_ground_truth
 
         gt_file = self.path("ground_truth") if self.config["ground_truth"] else None
         if gt_file is None and (reference.positions is None or query.positions is None):

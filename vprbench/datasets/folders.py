@@ -9,11 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from vprbench.core.errors import UserError
-from vprbench.core.options import Option
-from vprbench.core.registry import register_dataset
-from vprbench.data.dataset import Dataset
-from vprbench.data.traverse import Traverse
+from vprbench.api import Dataset, Option, Traverse, UserError, register_dataset
 
 X_NAMES = ("x", "easting", "east", "utm_east", "utm_easting")
 Y_NAMES = ("y", "northing", "north", "utm_north", "utm_northing")

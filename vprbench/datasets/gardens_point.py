@@ -6,9 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vprbench.core.registry import register_dataset
-from vprbench.data.dataset import Dataset
-from vprbench.data.traverse import Traverse
+from vprbench.api import Dataset, Traverse, register_dataset
 
 
 @register_dataset

@@ -7,12 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from vprbench.core.errors import UserError
-from vprbench.core.options import Option
-from vprbench.core.registry import register_dataset
-from vprbench.data.dataset import Dataset
-from vprbench.data.traverse import Traverse
-from vprbench.groundtruth.groundtruth import GroundTruth
+from vprbench.api import Dataset, GroundTruth, Option, Traverse, UserError, register_dataset
 
 EMBEDDED = Path(__file__).resolve().parent / "data" / "nordland100"
 SEASONS = ("spring", "summer", "fall", "winter")

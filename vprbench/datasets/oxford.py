@@ -10,11 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from vprbench.core.errors import UserError
-from vprbench.core.options import Option
-from vprbench.core.registry import register_dataset
-from vprbench.data.dataset import Dataset
-from vprbench.data.traverse import Traverse, read_image
+from vprbench.api import Dataset, Option, Traverse, UserError, read_image, register_dataset
 
 #: The FlyNet paper's traverses (it names conditions, not runs; see the class docstring).
 PRESETS = {
@@ -106,7 +102,7 @@ class OxfordRobotCar(Dataset):
             return
         if name and "/" not in name and name not in (".", "..") and (self.root / name).is_dir():
             return
-        from vprbench.core.suggest import did_you_mean
+        from vprbench.api import did_you_mean
 
         runs = sorted(p.name for p in self.root.iterdir() if p.is_dir())
         raise UserError(

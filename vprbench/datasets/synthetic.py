@@ -6,10 +6,7 @@ import functools
 
 import numpy as np
 
-from vprbench.core.options import Option
-from vprbench.core.registry import register_dataset
-from vprbench.data.dataset import Dataset
-from vprbench.data.traverse import Traverse
+from vprbench.api import Dataset, Option, Traverse, register_dataset
 
 #: low-resolution world columns per metre of route; a frame sees ``VIEW`` columns
 COLS_PER_M = 4
@@ -68,7 +65,7 @@ class Synthetic(Dataset):
     }
 
     def check_config(self) -> None:
-        from vprbench.core.errors import UserError
+        from vprbench.api import UserError
 
         c = self.config
         if c["kind"] == "frames" and c["n"] > 1_000_000:

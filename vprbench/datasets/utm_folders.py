@@ -8,11 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from vprbench.core.errors import UserError
-from vprbench.core.options import Option
-from vprbench.core.registry import register_dataset
-from vprbench.data.dataset import Dataset
-from vprbench.data.traverse import Traverse
+from vprbench.api import Dataset, Option, Traverse, UserError, register_dataset
 
 #: a plain ASCII decimal number (no "1_0", "inf", "nan", spaces or Unicode digits)
 _NUMBER = re.compile(r"[+-]?[0-9]+(\.[0-9]*)?([eE][+-]?[0-9]{1,3})?")

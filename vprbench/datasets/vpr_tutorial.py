@@ -8,12 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from vprbench.core.errors import UserError
-from vprbench.core.options import Option
-from vprbench.core.registry import register_dataset
-from vprbench.data.dataset import Dataset
-from vprbench.data.traverse import Traverse
-from vprbench.groundtruth.groundtruth import GroundTruth
+from vprbench.api import Dataset, GroundTruth, Option, Traverse, UserError, register_dataset
 
 SOFT_MODES = ("off", "ignore", "correct")
 
@@ -71,7 +66,7 @@ class VPRTutorialFormat(Dataset):
 
     def matrices(self, n_query: int, n_ref: int) -> tuple[np.ndarray, np.ndarray | None, str]:
         """(GThard, GTsoft or None, where from), read by the strict readers of groundtruth.gtfiles."""
-        from vprbench.groundtruth.gtfiles import read_npz_matrix, read_plain_npy
+        from vprbench.api import read_npz_matrix, read_plain_npy
 
         need_soft = self.config["soft"] != "off"
         npz = self.root / self.config["gt_file"]

@@ -8,12 +8,16 @@ from typing import Any
 
 import numpy as np
 
-from vprbench.core.errors import UserError
-from vprbench.core.options import Option
-from vprbench.core.registry import register_dataset
-from vprbench.data.dataset import Dataset
-from vprbench.data.traverse import Traverse
-from vprbench.groundtruth.groundtruth import GroundTruth, load_ground_truth
+from vprbench.api import (
+    Dataset,
+    GroundTruth,
+    Option,
+    Traverse,
+    UserError,
+    load_ground_truth,
+    register_dataset,
+    vprbench_reference_sets,
+)
 
 GT_FILE = "ground_truth_new.npy"
 
@@ -82,12 +86,10 @@ class VPRBenchFormat(Dataset):
 
 def load_vprbench_ground_truth(path: Path, n_query: int, n_ref: int) -> GroundTruth:
     """VPR-Bench rows, indices past the ends dropped with a warning; a query left with none refused."""
-    from vprbench.groundtruth.groundtruth import _load_object_npy, _npy_dtype, _sets_from_rows
-
     gt = load_ground_truth(path, n_query, n_ref, out_of_range="drop")  # refuses code, bad rows
-    if path.suffix.lower() != ".npy" or not _npy_dtype(path).hasobject:
+    raw = vprbench_reference_sets(path, n_query)
+    if raw is None:
         return gt  # a boolean matrix or CSV: its shape was checked, nothing can be out of range
-    raw = [set(refs) for refs in _sets_from_rows(_load_object_npy(path), n_query, path)]
     kept = np.diff(gt.indptr)
     emptied = [q for q, refs in enumerate(raw) if refs and kept[q] == 0]
     if emptied:

@@ -258,6 +258,15 @@ def _sets_from_rows(rows: Sequence[tuple[int, np.ndarray]], n_query: int, path: 
     return sets
 
 
+def vprbench_reference_sets(path: str | Path, n_query: int) -> list[set[int]] | None:
+    """Each query's reference indices as a VPR-Bench object ``.npy`` names them, before any range
+    check; None for any other file (a boolean matrix or a CSV)."""
+    path = Path(path)
+    if path.suffix.lower() != ".npy" or not _npy_dtype(path).hasobject:
+        return None
+    return [set(refs) for refs in _sets_from_rows(_load_object_npy(path), n_query, path)]
+
+
 def load_ground_truth(
     path: str | Path, n_query: int, n_ref: int, out_of_range: str = "error", soft: bool = False
 ) -> GroundTruth:

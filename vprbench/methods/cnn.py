@@ -13,12 +13,15 @@ from typing import Any
 import numpy as np
 
 from vprbench.algorithms import backbones
-from vprbench.algorithms.resize import Preprocess
-from vprbench.api.descriptor_match import match_descriptor_sets
-from vprbench.api.method import MatchResult, Method
-from vprbench.core.errors import UserError
-from vprbench.core.options import Option
-from vprbench.core.registry import register_method
+from vprbench.api import (
+    MatchResult,
+    Method,
+    Option,
+    Preprocess,
+    UserError,
+    match_descriptor_sets,
+    register_method,
+)
 
 
 @register_method

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from vprbench.api.learned_method import LEARNED_OPTIONS, GeMFCMethod, gem_fc_options, input_size
-from vprbench.core.registry import register_method
+from vprbench.api import LEARNED_OPTIONS, GeMFCMethod, gem_fc_options, input_size, register_method
 
 
 @register_method

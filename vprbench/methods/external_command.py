@@ -12,7 +12,18 @@ from typing import Any
 import numpy as np
 
 from vprbench.algorithms.descriptors import check_rows, load_array
-from vprbench.algorithms.resize import Preprocess
+from vprbench.api import (
+    ExternalMethod,
+    MatchResult,
+    Option,
+    Preprocess,
+    Traverse,
+    UserError,
+    metric_option,
+    register_method,
+    shared_options,
+    traverse_cache_key,
+)
 from vprbench.api.command import (
     entry_folder,
     fill,
@@ -24,13 +35,6 @@ from vprbench.api.command import (
     save_entry,
     write_image_list,
 )
-from vprbench.api.external_base import ExternalMethod, metric_option, shared_options
-from vprbench.api.method import MatchResult
-from vprbench.core.errors import UserError
-from vprbench.core.options import Option
-from vprbench.core.registry import register_method
-from vprbench.data.cache import traverse_cache_key
-from vprbench.data.traverse import Traverse
 
 
 @register_method

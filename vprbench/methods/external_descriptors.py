@@ -13,13 +13,19 @@ from typing import Any
 import numpy as np
 
 from vprbench.algorithms.descriptors import check_rows, load_array
-from vprbench.api.external_base import ExternalMethod, metric_option, shared_options, simple_descriptors
-from vprbench.api.method import MatchResult
-from vprbench.core.errors import UserError
-from vprbench.core.options import Option
-from vprbench.core.registry import register_method
-from vprbench.data.hloc_features import is_hloc_spec, load_hloc_descriptors
-from vprbench.data.traverse import Traverse
+from vprbench.api import (
+    ExternalMethod,
+    MatchResult,
+    Option,
+    Traverse,
+    UserError,
+    is_hloc_spec,
+    load_hloc_descriptors,
+    metric_option,
+    register_method,
+    shared_options,
+    simple_descriptors,
+)
 
 
 @register_method

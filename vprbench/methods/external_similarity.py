@@ -8,13 +8,18 @@ from typing import Any
 import numpy as np
 
 from vprbench.algorithms.descriptors import SIMILARITY_LIMIT, check_rows, descriptor_similarity, load_array
-from vprbench.api.external_base import ExternalMethod, shared_options, simple_descriptors
-from vprbench.api.method import MatchResult
-from vprbench.core.errors import UserError
-from vprbench.core.options import Option
-from vprbench.core.registry import register_method
-from vprbench.data.precomputed import is_object_npy, read_precomputed
-from vprbench.data.traverse import Traverse
+from vprbench.api import (
+    ExternalMethod,
+    MatchResult,
+    Option,
+    Traverse,
+    UserError,
+    is_object_npy,
+    read_precomputed,
+    register_method,
+    shared_options,
+    simple_descriptors,
+)
 
 
 @register_method

@@ -11,18 +11,15 @@ from typing import Any
 import numpy as np
 
 from vprbench.algorithms.fna import FNA_OPTIONS
-from vprbench.api.method import MatchResult
-from vprbench.api.seqsearch import (
-    SEQSLAM_DEFAULTS,
-    seqslam_match,
-    seqslam_min_length,
-    seqslam_option_specs,
-    seqslam_options,
-    seqslam_unmatched,
+from vprbench.api import (
+    TRAIN_OPTIONS,
+    FlyNetSoftmax,
+    MatchResult,
+    Option,
+    SequenceBackEnd,
+    register_method,
+    sequence_options,
 )
-from vprbench.api.torchtrain import TRAIN_OPTIONS, FlyNetSoftmax
-from vprbench.core.options import Option
-from vprbench.core.registry import register_method
 
 DIFFERENCES = ("neglog", "one_minus")
 
@@ -59,7 +56,7 @@ class FlyNet(FlyNetSoftmax):
 
 
 @register_method
-class FlyNetSeqSLAM(FlyNet):
+class FlyNetSeqSLAM(SequenceBackEnd, FlyNet):
     """FlyNet's scores through the SeqSLAM back end (``vprbench.api.seqsearch``), ds = 20 as the paper.
 
     The difference matrix SeqSLAM needs (lower = more similar) is ``-log p`` of FlyNet's softmax
@@ -83,24 +80,8 @@ class FlyNetSeqSLAM(FlyNet):
         "difference": Option(
             "neglog", "SeqSLAM's difference from the softmax p: -log p or 1 - p", choices=DIFFERENCES
         ),
-        **seqslam_option_specs(ds=20),
+        **sequence_options(ds=20),
     }
-
-    def check_config(self) -> None:
-        super().check_config()
-        seqslam_options(**self._seq_options())
-
-    def _seq_options(self) -> dict[str, Any]:
-        return {k: self.config[k] for k in SEQSLAM_DEFAULTS}
-
-    def _shape_options(self) -> dict[str, Any]:
-        return {k: v for k, v in self._seq_options().items() if k not in ("ds", "block")}
-
-    def min_length(self) -> int:
-        return seqslam_min_length(self.opts.ds, **self._shape_options())
-
-    def max_unmatched(self, n_query: int) -> int:
-        return seqslam_unmatched(n_query, self.opts.ds, **self._shape_options())
 
     def match(self, reference_features, query_features) -> MatchResult:
         p = self.probabilities(query_features).astype(np.float64)
@@ -109,4 +90,4 @@ class FlyNetSeqSLAM(FlyNet):
         else:
             difference = 1.0 - p
         with self.timer("seqslam"):
-            return seqslam_match(difference, timer=self.timer, **self._seq_options())
+            return self.sequence_match(difference)

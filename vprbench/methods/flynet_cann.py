@@ -11,11 +11,7 @@ from typing import Any
 
 from vprbench.algorithms.cann import CANN, CANN_OPTIONS, peak_ratio
 from vprbench.algorithms.fna import FNA_OPTIONS
-from vprbench.api.method import MatchResult
-from vprbench.api.torchtrain import TRAIN_OPTIONS, FlyNetSoftmax
-from vprbench.core.errors import UserError
-from vprbench.core.options import Option
-from vprbench.core.registry import register_method
+from vprbench.api import TRAIN_OPTIONS, FlyNetSoftmax, MatchResult, Option, UserError, register_method
 
 CONFIDENCES = ("height", "ratio")
 

@@ -9,16 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 from vprbench.algorithms.fna import FNA_OPTIONS
-from vprbench.api.method import MatchResult
-from vprbench.api.torchtrain import (
-    TRAIN_OPTIONS,
-    TorchMethod,
-    adam_full_batch,
-    causal_windows,
-    rnn_classifier,
-)
-from vprbench.core.options import Option
-from vprbench.core.registry import register_method
+from vprbench.api import TRAIN_OPTIONS, MatchResult, Option, TorchMethod, register_method
+from vprbench.api.torchtrain import adam_full_batch, causal_windows, rnn_classifier
 
 
 @register_method

@@ -4,10 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from vprbench.api.learned_method import LEARNED_OPTIONS, LearnedMethod, input_size
-from vprbench.core.errors import UserError
-from vprbench.core.options import Option
-from vprbench.core.registry import register_method
+from vprbench.api import LEARNED_OPTIONS, LearnedMethod, Option, UserError, input_size, register_method
 
 
 @register_method
@@ -51,7 +48,7 @@ class MixVPR(LearnedMethod):
         return MixVPRNet(o.width, o.height, o.out_channels, o.rows, o.depth, o.mlp_ratio)
 
     def release_file(self) -> str:
-        from vprbench.data.weights import MIXVPR_FILE
+        from vprbench.api import MIXVPR_FILE
 
         return MIXVPR_FILE
 

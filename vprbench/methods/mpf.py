@@ -8,10 +8,7 @@ from typing import Any
 import numpy as np
 
 from vprbench.algorithms import backbones, mpf_processes, viterbi
-from vprbench.algorithms.resize import Preprocess
-from vprbench.api.method import MatchResult, Method
-from vprbench.core.options import Option
-from vprbench.core.registry import register_method
+from vprbench.api import MatchResult, Method, Option, Preprocess, register_method
 
 
 @register_method

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from vprbench.api.learned_method import LEARNED_OPTIONS, LearnedMethod, input_size
-from vprbench.core.options import Option
-from vprbench.core.registry import register_method
+from vprbench.api import LEARNED_OPTIONS, LearnedMethod, Option, input_size, register_method
 
 
 @register_method
@@ -57,7 +55,7 @@ class NetVLAD(LearnedMethod):
             try:
                 state, mean = netvlad_state_from_mat(read_mat(path))
             except (KeyError, AttributeError, IndexError, TypeError, ValueError) as exc:
-                from vprbench.core.errors import UserError
+                from vprbench.api import UserError
 
                 raise UserError(
                     f"weights: {path!r} is not a MatConvNet NetVLAD struct as hloc reads it "

@@ -4,11 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from vprbench.algorithms.patchnorm import PATCH_NORMALISED_OPTIONS, PatchNormalised
 from vprbench.algorithms.sad import sad_matrix
-from vprbench.api.method import KEEP_SCORES_LIMIT, MatchResult, Method, rank_width
-from vprbench.core.options import Option
-from vprbench.core.registry import register_method
+from vprbench.api import (
+    KEEP_SCORES_LIMIT,
+    PATCH_NORMALISED_OPTIONS,
+    MatchResult,
+    Method,
+    Option,
+    PatchNormalised,
+    rank_width,
+    register_method,
+)
 
 
 @register_method

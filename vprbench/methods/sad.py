@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from vprbench.algorithms.patchnorm import PATCH_NORMALISED_OPTIONS, PatchNormalised
 from vprbench.algorithms.ratio import second_outside, window
 from vprbench.algorithms.sad import sad_matrix
-from vprbench.api.method import MatchResult, Method
-from vprbench.api.streaming import best_outside
-from vprbench.core.options import Option
-from vprbench.core.registry import register_method
+from vprbench.api import (
+    PATCH_NORMALISED_OPTIONS,
+    MatchResult,
+    Method,
+    Option,
+    PatchNormalised,
+    best_outside,
+    register_method,
+)
 
 
 @register_method

@@ -2,27 +2,23 @@
 
 from __future__ import annotations
 
-from typing import Any
-
-from vprbench.algorithms.patchnorm import PATCH_NORMALISED_OPTIONS, patch_normalise
-from vprbench.algorithms.resize import Preprocess
 from vprbench.algorithms.sad import sad_matrix
-from vprbench.api.method import KEEP_SCORES_LIMIT, MatchResult, Method
-from vprbench.api.seqsearch import (
-    SEQSLAM_DEFAULTS,
+from vprbench.api import (
+    KEEP_SCORES_LIMIT,
+    PATCH_NORMALISED_OPTIONS,
     DifferenceRows,
-    seqslam_match,
-    seqslam_min_length,
-    seqslam_option_specs,
-    seqslam_options,
-    seqslam_unmatched,
+    MatchResult,
+    Method,
+    Option,
+    PatchNormalised,
+    SequenceBackEnd,
+    register_method,
+    sequence_options,
 )
-from vprbench.core.options import Option
-from vprbench.core.registry import register_method
 
 
 @register_method
-class SeqSLAM(Method):
+class SeqSLAM(SequenceBackEnd, PatchNormalised, Method):
     """SeqSLAM: patch-normalised 64x32 SAD, local contrast enhancement, sequence search.
 
     Every default is OpenSeqSLAM's (2013 MATLAB code, ``defaultParameters.m``), checked against its
@@ -62,24 +58,11 @@ class SeqSLAM(Method):
     streams_scores = True
     options = {
         **PATCH_NORMALISED_OPTIONS,
-        **seqslam_option_specs(),
+        **sequence_options(),
         "keep_scores": Option(
             "auto", "keep the full score matrix (auto: up to 25 M entries)", choices=("auto", "true", "false")
         ),
     }
-
-    def check_config(self) -> None:
-        seqslam_options(**self.backend_options())  # the checks across options (vmin <= vmax, ...)
-
-    def backend_options(self) -> dict[str, Any]:
-        return {k: self.config[k] for k in SEQSLAM_DEFAULTS}
-
-    def preprocess(self) -> Preprocess:
-        c = self.config
-        return Preprocess(width=c["width"], height=c["height"], grey=True, interpolation=c["interpolation"])
-
-    def extract(self, images, traverse, role):
-        return patch_normalise(images, self.config["patch"])
 
     def match(self, reference_features, query_features) -> MatchResult:
         n_query, n_ref = len(query_features), len(reference_features)
@@ -88,11 +71,4 @@ class SeqSLAM(Method):
         )
         keep = self.config["keep_scores"]
         keep_scores = keep == "true" or (keep == "auto" and n_query * n_ref <= KEEP_SCORES_LIMIT)
-        return seqslam_match(difference, timer=self.timer, keep_scores=keep_scores, **self.backend_options())
-
-    def min_length(self) -> int:
-        opts = self.backend_options()
-        return seqslam_min_length(**opts)
-
-    def max_unmatched(self, n_query: int) -> int:
-        return seqslam_unmatched(n_query, **self.backend_options())
+        return self.sequence_match(difference, keep_scores=keep_scores)
