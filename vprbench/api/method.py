@@ -185,6 +185,13 @@ class Method:
     #: True for methods that implement :meth:`score_block` (any block of S alone, bit-identical to
     #: the dense S): the harness then streams S in blocks and keeps each query's top-K only
     streams: ClassVar[bool] = False
+    #: the row of the README's method table (``vprbench list --markdown``): what the method is
+    #: (default: ``summary``), how it is temporal (default: yes or no from ``sequential``), its size
+    #: as the paper's Table I counts it, and where the row stands (then by name)
+    about: ClassVar[str] = ""
+    temporal: ClassVar[str] = ""
+    size_note: ClassVar[str] = "–"
+    list_order: ClassVar[int] = 1000
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)

@@ -16,11 +16,19 @@ from vprbench.core.terminal import make_console
 @click.command("list")
 @click.argument("kind", type=click.Choice(["methods", "datasets", "all"]), default="all")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+@click.option("--markdown", is_flag=True, help="The README's tables (Markdown), written from the registry.")
 @handle_errors
-def list_cmd(kind: str, as_json: bool) -> None:
+def list_cmd(kind: str, as_json: bool, markdown: bool) -> None:
     """List registered methods and/or datasets."""
     from vprbench.core.registry import dataset_class, list_datasets, list_methods, method_class
 
+    if markdown:
+        if as_json:
+            raise UserError("vprbench list: --json and --markdown are two outputs; give one of them")
+        from vprbench.cli._plugin_tables import KINDS, markdown_table
+
+        click.echo("\n\n".join(markdown_table(k) for k in KINDS if kind in (k, "all")))
+        return
     data: dict[str, list] = {}
     if kind in ("methods", "all"):
         data["methods"] = [method_class(n).describe() for n in list_methods()]

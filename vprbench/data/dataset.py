@@ -69,6 +69,11 @@ class Dataset:
     root_folder: ClassVar[str | None] = None
     #: False for datasets that give descriptor files instead of images (``Traverse.descriptors``)
     has_images: ClassVar[bool] = True
+    #: the row of the README's dataset table (``vprbench list --markdown``): the files it reads
+    #: (default: ``needs``), its ground truth (default: the tolerance), where the row stands
+    layout: ClassVar[str] = ""
+    truth_note: ClassVar[str] = ""
+    list_order: ClassVar[int] = 1000
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)

@@ -31,6 +31,14 @@ class Descriptors(Dataset):
     """
 
     name = "descriptors"
+    layout = (
+        "no images: `ROOT/reference.npy`, `ROOT/query.npy` (one descriptor row per image, memory-mapped) "
+        "+ `ROOT/{reference,query}_positions.npy` (N × 2 metres, or `.csv`) or "
+        "`ROOT/ground_truth.{npz,npy,csv}`; run with `--method external-descriptors` (see [Descriptor "
+        "pairs at scale](#descriptor-pairs-at-scale))"
+    )
+    truth_note = "25 m (KD-tree), or the file"
+    list_order = 100
     summary = "reference/query descriptor .npy files + positions or a ground-truth file; no images"
     traverses = ("reference", "query")
     default_reference = "reference"

@@ -36,6 +36,11 @@ class Folders(Dataset):
     """
 
     name = "folders"
+    layout = (
+        "`ROOT/reference/`, `ROOT/query/` + `positions.csv` (`name,x,y` metres or `name,lat,lon`) in "
+        "each, or one `ROOT/positions.csv` naming `folder/file`"
+    )
+    list_order = 90
     summary = "your own reference/query folders with a positions CSV (name,x,y or name,lat,lon)"
     traverses = ("reference", "query")
     any_subfolder = True

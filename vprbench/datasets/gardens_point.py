@@ -20,6 +20,8 @@ class GardensPoint(Dataset):
     """
 
     name = "gardens-point"
+    layout = "`ROOT/{day_left,day_right,night_right}/ImageNNN.jpg`"
+    list_order = 30
     summary = "Gardens Point Walking (local copy): day_left, day_right, night_right"
     traverses = ("day_left", "day_right", "night_right")
     default_reference = "day_right"

@@ -25,6 +25,11 @@ class Nordland100(Dataset):
     """
 
     name = "nordland-100"
+    layout = (
+        "embedded: FlyNet's 100-frame subset, summer, fall, winter (NRK, CC BY 3.0; "
+        "`vprbench/datasets/data/nordland100/ATTRIBUTION.md`)"
+    )
+    list_order = 10
     summary = "embedded: FlyNet's 100-frame Nordland subset (summer, fall, winter)"
     traverses = ("summer", "fall", "winter")
     default_reference = "summer"
@@ -58,6 +63,12 @@ class Nordland(Dataset):
     """
 
     name = "nordland"
+    layout = (
+        "`ROOT/{spring,summer,fall,winter}/`, index-aligned, natural sort; `--set start=S --set length=N "
+        "--set step=k` (`length=0` = all; default the first 1 000 places, the paper's size)"
+    )
+    truth_note = "±20 frames of the full traverse (the paper's)"
+    list_order = 40
     summary = "full Nordland: spring/summer/fall/winter, index-aligned, paper protocol by default"
     traverses = SEASONS
     default_reference = "summer"

@@ -59,6 +59,13 @@ class OxfordRobotCar(Dataset):
     """
 
     name = "oxford-robotcar"
+    layout = (
+        "`ROOT/<run>/stereo/centre/<µs>.png` + `ROOT/<run>/gps/ins.csv` (else `gps.csv`, `rtk.csv`); "
+        "presets `overcast` = 2014-12-09-13-21-02, `day` = 2015-05-19-14-06-38, `night` = "
+        "2014-12-10-18-10-50, or any run folder name; `--set spacing=5` subsamples by distance travelled"
+    )
+    truth_note = "50 m (the paper's)"
+    list_order = 50
     summary = "Oxford RobotCar runs (images + gps/ins.csv); presets overcast, day, night"
     traverses = tuple(PRESETS)
     default_reference = "overcast"

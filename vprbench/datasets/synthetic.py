@@ -41,6 +41,12 @@ class Synthetic(Dataset):
     """
 
     name = "synthetic"
+    layout = (
+        "procedural and seeded, any length (`--set n=20000`; `seed`, `change`, `speed_jitter`, `shift`, "
+        "`noise`)"
+    )
+    truth_note = "2 m along the route"
+    list_order = 20
     summary = "procedural seeded route of any length with an appearance-changed query"
     traverses = ("reference", "query")
     default_reference = "reference"

@@ -48,6 +48,11 @@ class UTMFolders(Dataset):
     """
 
     name = "utm-folders"
+    layout = (
+        "`ROOT/database/`, `ROOT/queries/` (or `ROOT/images/test/...`) of `@east@north@...@.jpg` (VG "
+        "benchmark, VPR-methods-evaluation)"
+    )
+    list_order = 80
     summary = "@UTM_east@UTM_north@...@.jpg images in database/ and queries/ (VG benchmark)"
     traverses = ("database", "queries")
     default_reference = "database"

@@ -38,6 +38,14 @@ class VPRTutorialFormat(Dataset):
     """
 
     name = "vpr-tutorial-format"
+    layout = (
+        "`ROOT/<ref>/`, `ROOT/<query>/`, `GT.npz` (GThard, GTsoft, [db × q]) or `GThard.npy`/`GTsoft.npy`"
+    )
+    truth_note = (
+        "GThard; `--set soft=ignore` leaves soft-only matches out of precision (VPR_Tutorial's way), "
+        "`soft=correct` counts them correct"
+    )
+    list_order = 70
     summary = "VPR_Tutorial layout: two image folders + GThard/GTsoft matrices"
     traverses = ("reference", "query")
     any_subfolder = True

@@ -39,6 +39,9 @@ class VPRBenchFormat(Dataset):
     """
 
     name = "vprbench-format"
+    layout = "VPR-Bench: `ROOT/ref/`, `ROOT/query/`, `ROOT/ground_truth_new.npy`"
+    truth_note = "the file (restricted unpickler; indices past the ends dropped with a warning)"
+    list_order = 60
     summary = "VPR-Bench layout: ref/, query/, ground_truth_new.npy"
     traverses = ("ref", "query")
     default_reference = "ref"

@@ -41,6 +41,12 @@ class CNN(Method):
     """
 
     name = "cnn"
+    about = (
+        "VGG-16 (conv5) or ResNet-18/50 features, pooled, cosine similarity, from a local "
+        "torchvision-format state_dict (`--set weights=FILE`; nothing is downloaded)"
+    )
+    size_note = "the backbone's"
+    list_order = 90
     summary = "VGG-16/ResNet pooled features from a local torchvision state_dict (cosine NN)"
     seeded = False
     in_default_compare = False

@@ -17,6 +17,12 @@ class CosPlace(GeMFCMethod):
     """
 
     name = "cosplace"
+    about = (
+        "CosPlace (CVPR 2022): ResNet-18/50/101/152 or VGG-16 + GeM + FC + L2 from a released "
+        "`<Backbone>_<dim>_cosplace.pth` (default ResNet-50, 2 048); cosine"
+    )
+    size_note = "54 / 27 704 385 / 28 608"
+    list_order = 110
     summary = "CosPlace (CVPR 2022): ResNet/VGG-16 + GeM + FC from its released .pth (cosine NN)"
     paper = (
         "Berton, Masone, Caputo: Rethinking Visual Geo-localization for Large-Scale Applications, CVPR 2022"

@@ -17,6 +17,12 @@ class EigenPlaces(GeMFCMethod):
     """
 
     name = "eigenplaces"
+    about = (
+        "EigenPlaces (ICCV 2023): the same network from a released `<Backbone>_<dim>_eigenplaces.pth` "
+        "(default ResNet-50, 2 048); cosine"
+    )
+    size_note = "54 / 27 704 385 / 28 608"
+    list_order = 120
     summary = "EigenPlaces (ICCV 2023): ResNet/VGG-16 + GeM + FC from its released .pth (cosine NN)"
     paper = (
         "Berton, Trivigno, Caputo, Masone: EigenPlaces: Training Viewpoint Robust Models for Visual "

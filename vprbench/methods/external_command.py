@@ -63,6 +63,14 @@ class ExternalCommand(ExternalMethod):
     """
 
     name = "external-command"
+    about = (
+        'a command run once per traverse that writes descriptors (`--set command="python net.py {images} '
+        '{out}"`; only `{images}` and `{out}`, bare), stopped with its whole process group after '
+        "`timeout` seconds (default 3600), timed as extraction and cached"
+    )
+    temporal = "optional"
+    size_note = "`--set params=N`"
+    list_order = 160
     summary = "a user command writes descriptors per traverse (cached, timed as extraction)"
     options = {
         "command": Option("", "program and arguments; placeholders {images} (list file) and {out} (.npy)"),

@@ -33,6 +33,13 @@ class ExternalSimilarity(ExternalMethod):
     """
 
     name = "external-similarity"
+    about = (
+        "a score matrix another tool wrote (`--set similarity=FILE`, n_query x n_ref; "
+        "`higher_is_better=false` for distances, `transpose=true` for ref x query)"
+    )
+    temporal = "–"
+    size_note = "`--set params=N`"
+    list_order = 150
     summary = "a precomputed n_query x n_ref score matrix from a file"
     streams_scores = False  # S is read whole from its file
     options = {

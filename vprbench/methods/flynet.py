@@ -40,6 +40,13 @@ class FlyNet(FlyNetSoftmax):
     """
 
     name = "flynet"
+    about = (
+        "FlyNet algorithm (FNA: 64 units each summing 204 of 2 048 pixels, top-50% winner-take-all, "
+        "binary) + one softmax unit per place, trained with Adam (lr 0.001, full batch, 200 epochs) on "
+        "the reference"
+    )
+    size_note = "2 / 64 000 / 1 064"
+    list_order = 30
     summary = "FNA (2048->64 sparse binary, WTA 50%) + trained FC softmax, single frame"
     options = {**FNA_OPTIONS, **TRAIN_OPTIONS}
     #: S is a softmax over every place, not a per-pair score, and torch's product of a block of
@@ -71,6 +78,13 @@ class FlyNetSeqSLAM(SequenceBackEnd, FlyNet):
     """
 
     name = "flynet+seqslam"
+    about = (
+        "FlyNet's softmax as SeqSLAM's difference (−log p) with ds = 20, as the paper, through "
+        "OpenSeqSLAM's search (velocities 0.8–1.2 on its grid: steps of 1/ds)"
+    )
+    temporal = "yes (0.8–1.2)"
+    size_note = "2 / 64 000 / 1 064"
+    list_order = 40
     summary = "FlyNet softmax scores through SeqSLAM sequence search (ds=20)"
     sequential = True
     front_end = "flynet"

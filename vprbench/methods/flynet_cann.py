@@ -41,6 +41,14 @@ class FlyNetCANN(FlyNetSoftmax):
     """
 
     name = "flynet+cann"
+    about = (
+        "FlyNet's softmax injected into a 1-D continuous attractor network (N place units + velocity + "
+        "global inhibition; banded local excitation/inhibition; shift-and-copy by `velocity` places per "
+        "frame); match = activity peak, confidence = its height"
+    )
+    temporal = "yes (one fixed velocity)"
+    size_note = "3 / 71 994 / 2 066"
+    list_order = 60
     summary = "FlyNet softmax scores filtered by a 1-D CANN (shift-and-copy movement)"
     sequential = True
     front_end = "flynet"

@@ -32,6 +32,13 @@ class FlyNetRNN(TorchMethod):
     """
 
     name = "flynet+rnn"
+    about = (
+        "FNA → FC(N) → vanilla RNN(512, tanh) over the 10 frames ending at the query → FC(N) softmax, "
+        "trained end to end on reference windows"
+    )
+    temporal = "yes (none searched)"
+    size_note = "4 / 1 352 168 / 2 576"
+    list_order = 50
     summary = "FNA + FC + vanilla RNN(512) over a window of frames + FC softmax"
     sequential = True
     front_end = "flynet"

@@ -22,6 +22,12 @@ class MixVPR(LearnedMethod):
     """
 
     name = "mixvpr"
+    about = (
+        "MixVPR (WACV 2023): ResNet-50 to layer3 + 4 feature mixers + channel/row projections (4 096-d) "
+        "from its released Lightning checkpoint, at 320x320; cosine"
+    )
+    size_note = "53 / 10 880 896 / 19 524"
+    list_order = 130
     summary = "MixVPR (WACV 2023): ResNet-50 layer3 + feature mixer from its released .ckpt (cosine NN)"
     paper = "Ali-bey, Chaib-draa, Giguere: MixVPR: Feature Mixing for Visual Place Recognition, WACV 2023"
     options = {

@@ -61,6 +61,13 @@ class MPF(Method):
     """
 
     name = "mpf"
+    about = (
+        "Multi-Process Fusion: SAD and HOG (and CNN conv5 features with `--set weights=FILE`) fused per "
+        "frame, the most disagreeing process dropped, log-domain Viterbi over the last 20 queries (moves "
+        "0–5 places)"
+    )
+    temporal = "yes (0–5 places per query)"
+    list_order = 70
     summary = "Multi-Process Fusion: SAD + HOG (+ CNN with local weights), worst dropped, HMM search"
     #: its sad process is an exact uint8 SAD (`vprbench info` names the kernel)
     exact_sad = True

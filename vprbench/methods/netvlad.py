@@ -23,6 +23,13 @@ class NetVLAD(LearnedMethod):
     """
 
     name = "netvlad"
+    about = (
+        "NetVLAD (CVPR 2016): VGG-16 conv5_3 + NetVLAD (64 clusters) + PCA-whitening to 4 096, from "
+        'hloc\'s `Pitts30K_struct.mat` or a torch state_dict with hloc\'s names; cosine (see "Learned '
+        'baselines")'
+    )
+    size_note = "15 / 149 002 048 / 8 384"
+    list_order = 100
     summary = "NetVLAD (CVPR 2016): VGG-16 + NetVLAD + whitening from hloc's Pitts30K_struct.mat (cosine NN)"
     paper = (
         "Arandjelovic, Gronat, Torii, Pajdla, Sivic: NetVLAD: CNN architecture for weakly supervised "

@@ -38,6 +38,12 @@ class Prior(PatchNormalised, Method):
     """
 
     name = "prior"
+    about = (
+        "control: `sad` for the first 10 queries to pick a start, then one place per query, appearance "
+        "ignored; confidence decays with every frame since the start"
+    )
+    temporal = "yes (exactly 1)"
+    list_order = 80
     summary = "control: sad for the first k queries, then a fixed speed, appearance ignored"
     #: computes an exact uint8 SAD (`vprbench info` names the kernel)
     exact_sad = True

@@ -32,6 +32,13 @@ class SAD(PatchNormalised, Method):
     """
 
     name = "sad"
+    about = (
+        "grey 64x32 by MATLAB's rgb2gray + imresize lanczos3 (OpenSeqSLAM's front end; `--set "
+        "interpolation=area` etc. for OpenCV's), 8x8 patch normalisation (OpenSeqSLAM), exact sum of "
+        "absolute differences on bytes, nearest neighbour; confidence −distance or a ratio test (`--set "
+        "confidence=ratio`)"
+    )
+    list_order = 10
     summary = "patch-normalised 64x32 SAD, nearest neighbour (single frame)"
     #: computes an exact uint8 SAD (`vprbench info` names the kernel)
     exact_sad = True

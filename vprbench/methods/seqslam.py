@@ -49,6 +49,14 @@ class SeqSLAM(SequenceBackEnd, PatchNormalised, Method):
     """
 
     name = "seqslam"
+    about = (
+        "SeqSLAM with OpenSeqSLAM's defaults at every ds, checked against OpenSeqSLAM's own output: 64x32"
+        " MATLAB lanczos3, patch-normalised SAD, contrast enhancement (R = 10), centred sequence search "
+        "ds = 10 (odd ds rounded up to even), OpenSeqSLAM's velocity grid (0.8–1.2), ratio test outside "
+        "Rwindow = 10 (inclusive); confidence 1 − best/second"
+    )
+    temporal = "yes (0.8–1.2 places per frame)"
+    list_order = 20
     summary = "SeqSLAM (OpenSeqSLAM defaults): patch-normalised SAD + sequence search"
     #: computes an exact uint8 SAD (`vprbench info` names the kernel)
     exact_sad = True
