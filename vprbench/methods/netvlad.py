@@ -25,7 +25,7 @@ class NetVLAD(LearnedMethod):
     name = "netvlad"
     about = (
         "NetVLAD (CVPR 2016): VGG-16 conv5_3 + NetVLAD (64 clusters) + PCA-whitening to 4 096, from "
-        'hloc\'s `Pitts30K_struct.mat` or a torch state_dict with hloc\'s names; cosine (see "Learned '
+        "hloc's `Pitts30K_struct.mat` or a torch state_dict with hloc's names; cosine (see \"Learned "
         'baselines")'
     )
     size_note = "15 / 149 002 048 / 8 384"
