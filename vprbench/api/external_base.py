@@ -51,6 +51,9 @@ class ExternalMethod(SequenceBackEnd, Method):
 
     in_default_compare = False
     seeded = False
+    #: the README's method table: the back end is an option, the size is the user's
+    temporal = "optional"
+    size_note = "`--set params=N`"
     #: with backend=none, matching descriptors streams S past KEEP_SCORES_LIMIT (external-similarity
     #: reads S whole and sets this back)
     streams_scores = True

@@ -68,8 +68,6 @@ class ExternalCommand(ExternalMethod):
         '{out}"`; only `{images}` and `{out}`, bare), stopped with its whole process group after '
         "`timeout` seconds (default 3600), timed as extraction and cached"
     )
-    temporal = "optional"
-    size_note = "`--set params=N`"
     list_order = 160
     summary = "a user command writes descriptors per traverse (cached, timed as extraction)"
     options = {

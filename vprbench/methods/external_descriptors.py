@@ -52,8 +52,6 @@ class ExternalDescriptors(ExternalMethod):
         "descriptors another tool wrote (`--set ref_descriptors=FILE --set query_descriptors=FILE`, "
         "`.npy`/`.npz`/`.csv`), cosine, L2 or L1, optional `--set backend=seqslam`"
     )
-    temporal = "optional"
-    size_note = "`--set params=N`"
     list_order = 140
     summary = "descriptors from .npy/.npz files another tool wrote; cosine or L2, optional SeqSLAM"
     options = {

@@ -38,7 +38,6 @@ class ExternalSimilarity(ExternalMethod):
         "`higher_is_better=false` for distances, `transpose=true` for ref x query)"
     )
     temporal = "–"
-    size_note = "`--set params=N`"
     list_order = 150
     summary = "a precomputed n_query x n_ref score matrix from a file"
     streams_scores = False  # S is read whole from its file
