@@ -116,3 +116,11 @@ def test_the_example_loads_as_a_third_party_plugin_and_passes_conformance(tmp_pa
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     assert out["names"] == ["example-cosine", "example-cosine+seqslam"] and out["module"] == "kit_plugin"
     assert out["n"] >= 10 and out["failed"] == [], out["failed"]
+
+
+def test_the_kit_imports_no_heavy_library():
+    """A plugin's one import stays light: torch, OpenCV and matplotlib load only where used."""
+    heavy = "('torch', 'cv2', 'matplotlib')"
+    code = f"import sys, vprbench.api; print(sorted(m for m in {heavy} if m in sys.modules))"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout.strip() == "[]", proc.stdout + proc.stderr
