@@ -114,42 +114,51 @@ def _prepare(
     chosen: bool = False,
     stream: bool | None = None,
 ):
-    """Check the settings and the output, resolve configurations and pair, check the output again
-    against every input and the free space for ``runs`` run folders (queries up to
-    ``query_factor`` times longer, ``k`` retrievals each): all before any image is decoded. A name
-    vprbench ``chosen`` (no --output) that another run took meanwhile is no error: the checks look at
-    the next free name beside it, where the result will go (:class:`vprbench.core.output.FreeName`).
-    Returns (configs, pair, inputs, the id of the result --force may replace)."""
+    """Resolve configurations and pair, then check the output once against every input (the one
+    :func:`~vprbench.core.output_checks.check_output` of the command: the writer is told it was
+    done), the ``save_model`` paths, the free space for ``runs`` run folders (queries up to
+    ``query_factor`` times longer, ``k`` retrievals each) and the memory: all before any image is
+    decoded. A name vprbench ``chosen`` (no --output) that another run took meanwhile is no error:
+    the check looks at the next free name beside it, where the result will go
+    (:class:`vprbench.core.output.FreeName`). Each method is instantiated here once (its options and
+    seed checked), and that instance is the first pass of its run (``run_method(first=...)``).
+    Returns (configs, pair, inputs, the id of the result --force may replace, the instances)."""
     from vprbench.core.output import first_free
     from vprbench.core.output_checks import check_free_space, check_output, result_id
+    from vprbench.core.registry import method_class
     from vprbench.results.exports import run_size_estimate
 
-    def where() -> Path:
-        return first_free(out) if chosen else out
-
-    early = _arg_inputs(choice.root, choice.reference, choice.query, choice.ground_truth)
-    check_output(where(), force, early)
     configs, pair = _configs_and_pair(names, choice)
-    inputs = early + _pair_inputs(pair, configs)
-    check_output(where(), force, inputs)
+    inputs = _arg_inputs(choice.root, choice.reference, choice.query, choice.ground_truth)
+    inputs += _pair_inputs(pair, configs)
+    check_output(first_free(out) if chosen else out, force, inputs)
     _check_model_files(configs, force, inputs, out)
     size = run_size_estimate(len(pair.query) * query_factor, len(pair.reference), k)
     check_free_space(out, runs * size)
-    check_memory(configs, len(pair.query) * query_factor, len(pair.reference), stream)
-    return configs, pair, inputs, result_id(out)
+    methods = {name: method_class(name)(seed=choice.seed, **configs[name]) for name in names}
+    check_memory(configs, len(pair.query) * query_factor, len(pair.reference), stream, methods)
+    return configs, pair, inputs, result_id(out), methods
 
 
-def check_memory(configs: dict[str, dict], n_query: int, n_ref: int, stream: bool | None = None) -> None:
+def check_memory(
+    configs: dict[str, dict],
+    n_query: int,
+    n_ref: int,
+    stream: bool | None = None,
+    methods: dict[str, Any] | None = None,
+) -> None:
     """Refuse, before any allocation, a method whose run cannot fit in the memory this machine has
     available (``MemAvailable``), by the one estimate of :func:`vprbench.api.streaming.estimate_memory`
-    (S whole, or streamed: ``stream`` as ``--stream``); one line that says how much and why."""
+    (S whole, or streamed: ``stream`` as ``--stream``); one line that says how much and why.
+    ``methods``: instances already made (their frame size is read from them, none is made here)."""
     from vprbench.api.streaming import estimate_memory
     from vprbench.core.registry import method_class
     from vprbench.sweep.engine import frame_bytes, mem_available
 
     for name, config in configs.items():
-        cls = method_class(name)
-        estimate = estimate_memory(cls, n_query, n_ref, frame_bytes(name, config), stream)
+        made = (methods or {}).get(name)
+        cls = method_class(name) if made is None else type(made)
+        estimate = estimate_memory(cls, n_query, n_ref, frame_bytes(name, config, made), stream)
         available = mem_available()
         if available is None or estimate.bytes <= available:
             continue

@@ -90,7 +90,7 @@ def run_cmd(
     seed = choice.seed
     _check_run_settings(seed, choice.tolerance)
     out = _output_path(output, method_name)
-    configs, pair, inputs, seen = _prepare(
+    configs, pair, inputs, seen, methods = _prepare(
         out, force, [method_name], choice, k=top_k or max(recall_at), chosen=output is None, stream=stream
     )
     progress, factory = progress_factory()
@@ -110,6 +110,7 @@ def run_cmd(
                 recall_at=recall_at,
                 threads=threads,
                 stream=stream,
+                first=methods[method_name],
             )
         out = write_run(
             run,
@@ -119,6 +120,7 @@ def run_cmd(
             seen=seen,
             free=FreeName(out) if output is None else None,
             figure=False,
+            checked=True,
         )
     from rich.markup import escape
 
@@ -262,7 +264,7 @@ def _compare(
         return sweep_out
     out = _output_path(output, "compare")
     free = FreeName(out) if output is None else None
-    configs, pair, inputs, seen = _prepare(
+    configs, pair, inputs, seen, methods = _prepare(
         out,
         force,
         names,
@@ -300,7 +302,7 @@ def _compare(
     policy = resolve_threads(threads)  # chosen once, before this compare's own runs load the machine
     with (
         write_policy(force, inputs, [out]),
-        atomic_folder(out, force, "compare", inputs, seen, free=free) as tmp,
+        atomic_folder(out, force, "compare", inputs, seen, free=free, checked=True) as tmp,
     ):
         with progress or nullcontext():
             for name in names:
@@ -316,6 +318,7 @@ def _compare(
                     recall_at=recall_at,
                     threads=policy,
                     stream=stream,
+                    first=methods.pop(name),  # this instance is the first pass; none is kept after
                 )
                 folder = tmp / _safe(run.method.label)
                 folder.mkdir()

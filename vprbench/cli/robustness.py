@@ -45,6 +45,8 @@ def robustness_compare(
     full_axes=False,
     free=None,
 ) -> None:
+    """Run and write ``compare --robustness`` into ``out``, which the caller checked
+    (``_prepare``: the one output check of the command)."""
     from rich.markup import escape
 
     from vprbench.core.output import atomic_folder
@@ -52,7 +54,7 @@ def robustness_compare(
     from vprbench.run.writer import write_run_files
 
     progress, factory = progress_factory()
-    with atomic_folder(out, force, "robustness", inputs, seen, free=free) as tmp:
+    with atomic_folder(out, force, "robustness", inputs, seen, free=free, checked=True) as tmp:
 
         def keep(condition: str, run, run_seed: int | None) -> None:
             folder = tmp / "runs" / _safe(condition) / _safe(run.method.label)

@@ -143,6 +143,7 @@ def atomic_folder(
     seen: str | None = _UNSET,
     pending: tuple[str, ...] = (),
     free: FreeName | None = None,
+    checked: bool = False,
 ) -> Iterator[Path]:
     """Yield a temporary folder that becomes ``path`` only if the block finishes.
 
@@ -154,6 +155,9 @@ def atomic_folder(
     a different result there now was written by another run meanwhile. ``pending`` goes into the
     marker: files (figures) drawn into the finished folder afterwards. With ``free`` (a name
     vprbench chose) a name taken meanwhile moves the result to the next free one instead.
+    ``checked``: the caller ran :func:`check_output` on ``path`` with these ``inputs`` before its work
+    (a command checks each output once); otherwise it runs here. Either way a result written there
+    meanwhile (``seen``) or a name taken before the rename is refused.
     """
     inputs = list(inputs)
     if free is not None and not force:
@@ -167,7 +171,8 @@ def atomic_folder(
         and result_id(path) != seen
     ):
         raise _taken(shown)
-    check_output(path, force, inputs)
+    if not checked:
+        check_output(path, force, inputs)
     path = Path(os.path.abspath(path))
     expected = result_id(path)  # the result --force may replace: this one, no other
     created: list[Path] = []

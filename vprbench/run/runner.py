@@ -68,6 +68,7 @@ def run_method(
     recall_at: tuple[int, ...] = DEFAULT_RECALL_AT,
     threads: int | dict[str, Any] | None = None,
     stream: bool | None = None,
+    first: Method | None = None,
 ) -> RunResult:
     """Run ``method_name`` with ``config`` on ``pair``: ``warmup`` untimed and ``repeats`` timed runs.
 
@@ -86,6 +87,10 @@ def run_method(
     (:func:`vprbench.api.streaming.match_streamed`; a method that cannot is a UserError), False keeps
     the method's own ``match``, None (default) streams where the method can and S would exceed
     ``KEEP_SCORES_LIMIT`` entries. ``settings["scores"]`` records which.
+
+    ``first``: the instance of the first pass, made by the caller from the same ``config`` and
+    ``seed`` (the command line makes it while it checks the options and the memory), so that a
+    method is instantiated once per pass and never once more for its checks.
     """
     exports = export_settings()
     k = export_k(recall_at, exports)
@@ -104,6 +109,7 @@ def run_method(
             exports,
             policy["threads"],
             stream,
+            first,
         )
         run.settings["threads"] = policy | applied_counts()
         return run
@@ -123,14 +129,21 @@ def _run(
     exports,
     threads,
     stream,
+    first,
 ):
     cls = method_class(method_name)
+    if first is not None and (type(first) is not cls or first.seed != seed):
+        raise ValueError(f"first pass instance {first!r} is not method {method_name!r} with seed {seed}")
     streamed = use_streaming(cls, len(pair.query), len(pair.reference), stream)
     load_start = load_average()
     per_run_peak = reset_peak_rss()
     rss_start = rss_mb()
     sync = _sync_for(config.get("device", cls.default_config.get("device", "cpu")))
-    probe = cls(seed=seed, timer=StageTimer(sync=sync), **config)
+    if first is None:
+        probe = cls(seed=seed, timer=StageTimer(sync=sync), **config)
+    else:
+        probe = first
+        probe.timer = StageTimer(sync=sync)
     probe.setup()
     probe.check_pair_lengths(len(pair.reference), len(pair.query))
     ref_images, query_images, decode_s = _load_images(probe, pair, use_cache, progress)

@@ -62,9 +62,10 @@ def run_metrics(run: RunResult, similarity_note: str | None, export_notes: Itera
 RUN_FIGURES = ("pr_curve.png",)
 
 
-def write_run_files(run: RunResult, folder: Path, figure: bool = True) -> None:
+def write_run_files(run: RunResult, folder: Path, figure: bool = True, marker: bool = True) -> None:
     """Write every file of the run contract into ``folder`` (which must exist), the marker last;
-    without ``figure``, all but ``pr_curve.png`` (:func:`add_run_figure` draws it later)."""
+    without ``figure``, all but ``pr_curve.png`` (:func:`add_run_figure` draws it later); without
+    ``marker``, all but the marker (:func:`atomic_folder` writes it when ``folder`` is its own)."""
     from vprbench.groundtruth.truth_file import NAME as TRUTH_NAME
     from vprbench.groundtruth.truth_file import write_truth
     from vprbench.results.exports import descriptor_bytes, write_exports
@@ -104,7 +105,8 @@ def write_run_files(run: RunResult, folder: Path, figure: bool = True) -> None:
                 fh.write(f"{_num(t)},{_num(p)},{_num(r)}\n")
     if figure:
         draw_run_figure(run, folder / "pr_curve.png")
-    write_marker(folder, "run", () if figure else RUN_FIGURES)
+    if marker:
+        write_marker(folder, "run", () if figure else RUN_FIGURES)
 
 
 def draw_run_figure(run: RunResult, target: str | os.PathLike | BinaryIO) -> None:
@@ -149,9 +151,12 @@ def write_run(
     seen: str | None = _UNSET,
     free: FreeName | None = None,
     figure: bool = True,
+    checked: bool = False,
 ) -> Path:
-    """Write a run folder atomically (see :func:`atomic_folder`) and return where it went; without
-    ``figure``, all but the PR figure, which :func:`add_run_figure` draws once the result is safe."""
-    with atomic_folder(path, force, "run", inputs, seen, () if figure else RUN_FIGURES, free=free) as tmp:
-        write_run_files(run, tmp, figure)
+    """Write a run folder atomically (see :func:`atomic_folder`, which writes its one marker) and
+    return where it went; without ``figure``, all but the PR figure, which :func:`add_run_figure`
+    draws once the result is safe. ``checked``: the caller checked ``path`` (``check_output``)."""
+    pending = () if figure else RUN_FIGURES
+    with atomic_folder(path, force, "run", inputs, seen, pending, free=free, checked=checked) as tmp:
+        write_run_files(run, tmp, figure, marker=False)
     return free.path if free is not None else Path(path)

@@ -69,11 +69,14 @@ def estimate_bytes(n_ref: int, n_query: int, frame_bytes: int, method: str | Non
     return estimate_memory(cls, n_query, n_ref, frame_bytes).bytes
 
 
-def frame_bytes(method_name: str, config: dict) -> int:
-    """Bytes of one decoded frame as the method preprocesses it (0 for methods that read no images)."""
+def frame_bytes(method_name: str, config: dict, method: Any = None) -> int:
+    """Bytes of one decoded frame as the method preprocesses it (0 for methods that read no images);
+    ``method``: an instance of it with ``config`` already made (else one is made here)."""
     from vprbench.core.registry import method_class
 
-    prep = method_class(method_name)(seed=0, **config).preprocess()
+    if method is None:
+        method = method_class(method_name)(seed=0, **config)
+    prep = method.preprocess()
     return 0 if prep is None else prep.width * prep.height * (1 if prep.grey else 3)
 
 

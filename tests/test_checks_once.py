@@ -1,0 +1,84 @@
+"""One command checks each output once and writes each marker once: the calls into the real
+functions are counted (by their code objects, so every alias an import made is counted too)."""
+
+from __future__ import annotations
+
+import collections
+import sys
+from pathlib import Path
+from typing import Iterator
+
+import pytest
+
+from vprbench.api.method import Method, check_seed
+from vprbench.cli.main import cli
+from vprbench.core import output, output_checks, result_marker
+
+COUNTED = {
+    output_checks.check_output: "check_output",
+    output_checks.check_location: "check_location",
+    result_marker.write_marker: "write_marker",
+    output.clear_pending: "clear_pending",
+    Method.__init__: "instance",
+    check_seed: "check_seed",
+}
+
+
+def count_calls(args: list[str]) -> collections.Counter:
+    """Run ``vprbench ARGS`` in this process and count the calls of every function of COUNTED."""
+    codes = {func.__code__: name for func, name in COUNTED.items()}
+    counts: collections.Counter = collections.Counter()
+
+    def profile(frame, event, arg) -> None:
+        if event == "call" and frame.f_code in codes:
+            counts[codes[frame.f_code]] += 1
+
+    previous = sys.getprofile()
+    sys.setprofile(profile)
+    try:
+        cli.main(args, standalone_mode=False)
+    finally:
+        sys.setprofile(previous)
+    return counts
+
+
+SMALL = ["--dataset", "synthetic", "--set", "n=40", "--repeats", "1"]
+
+
+@pytest.fixture
+def here(tmp_path: Path, monkeypatch) -> Iterator[Path]:
+    monkeypatch.chdir(tmp_path)
+    yield tmp_path
+
+
+def test_run_checks_its_output_once_and_writes_one_marker(here: Path) -> None:
+    counts = count_calls(["run", *SMALL, "--warmup", "0", "--output", "out"])
+    assert (here / "out" / ".vprbench-result").is_file()
+    assert counts["check_output"] == 1 and counts["check_location"] == 1
+    assert counts["write_marker"] == 1
+    assert counts["clear_pending"] == 1  # the marker rewritten once the figure is drawn
+    assert counts["instance"] == 1  # the instance made for the checks runs the only pass
+    assert counts["check_seed"] == 2  # --seed, then the one instance's own seed
+
+
+def test_run_makes_one_instance_per_pass(here: Path) -> None:
+    counts = count_calls(["run", *SMALL, "--warmup", "1", "--repeats", "2", "--output", "out"])
+    assert counts["instance"] == 3  # warm-up + 2 timed passes, each a fresh instance; none for checks
+    assert counts["check_output"] == 1 and counts["write_marker"] == 1
+
+
+def test_compare_checks_once_and_writes_a_marker_per_folder(here: Path) -> None:
+    args = ["compare", "--method", "sad", "--method", "prior", *SMALL, "--warmup", "0", "--output", "cmp"]
+    counts = count_calls(args)
+    assert sorted(p.name for p in (here / "cmp").iterdir() if p.is_dir()) == ["prior", "sad"]
+    assert counts["check_output"] == 1 and counts["check_location"] == 1
+    assert counts["write_marker"] == 3  # one per run folder and one for the compare folder
+    assert counts["instance"] == 2
+
+
+def test_robustness_checks_its_output_once(here: Path) -> None:
+    args = ["compare", "--robustness", "--method", "prior", *SMALL, "--warmup", "0", "--output", "rob"]
+    counts = count_calls(args)
+    runs = [p for p in (here / "rob" / "runs").rglob(".vprbench-result")]
+    assert counts["check_output"] == 1 and counts["check_location"] == 1
+    assert counts["write_marker"] == len(runs) + 1  # each run folder and the robustness folder
