@@ -31,36 +31,12 @@ from pathlib import Path
 from typing import Any, Iterable, Iterator
 
 from vprbench.core.errors import UserError
-from vprbench.core.safe_io import make_temp_file, make_temp_folder
+from vprbench.core.safe_io import _fsync_dir, _fsync_tree, _place_folder, make_temp_folder, signals_deferred
 from vprbench.sweep.nofollow import open_dir, open_lock, read_at, refuse_links, write_at
 from vprbench.sweep.spec import Cell
 
 MARKER = "cell.json"
 CELLS = "cells"
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    fd, tmp = make_temp_file(path.parent, f".{path.name}.")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    fd, tmp = make_temp_file(path.parent, f".{path.name}.")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 class Store:
@@ -83,6 +59,7 @@ class Store:
 
         check_sweep_output(self.root, inputs)
         refuse_links(self.root)
+        _check_plan_version(self.root / "sweep.json")
         try:
             self.root.mkdir(parents=True, exist_ok=True)
             self._fd = open_dir(self.root)
@@ -174,34 +151,39 @@ class Store:
         return make_temp_folder(self.cells_dir, f".{cell.key}.tmp-")
 
     def commit(self, cell: Cell, tmp: Path, marker: dict) -> Path:
-        """Write the marker last into ``tmp`` and rename it to the cell's folder (replacing a failed
-        or unmarked one with the same key)."""
-        _atomic_write_text(tmp / MARKER, json.dumps(marker, indent=2, default=str) + "\n")
+        """Write the marker last into ``tmp``, sync every file of it, and rename it to the cell's
+        folder with the project's no-replace rename (:mod:`vprbench.core.safe_io`), after moving a
+        failed or unmarked folder with the same key aside; another folder there is never replaced."""
+        (tmp / MARKER).write_text(json.dumps(marker, indent=2, default=str) + "\n")
+        _fsync_tree(tmp)
         final = self.cells_dir / cell.folder_name
-        old = [
-            p
-            for p in self.cells_dir.iterdir()
-            if not p.name.startswith(".") and p.name.rsplit("-", 1)[-1] == cell.key
-        ]
-        trash = None
-        if old:
-            trash = make_temp_folder(self.cells_dir, f".{cell.key}.old-")
-            for i, path in enumerate(old):
-                os.replace(path, trash / str(i))
-        os.replace(tmp, final)
+        with signals_deferred():
+            old = [
+                p
+                for p in self.cells_dir.iterdir()
+                if not p.name.startswith(".") and p.name.rsplit("-", 1)[-1] == cell.key
+            ]
+            trash = None
+            if old:
+                trash = make_temp_folder(self.cells_dir, f".{cell.key}.old-")
+                for i, path in enumerate(old):
+                    os.rename(path, trash / str(i))
+            _place_folder(tmp, final)
+            _fsync_dir(self.cells_dir)
         if trash is not None:
             shutil.rmtree(trash, ignore_errors=True)
         return final
 
     def write_outcome(self, cell: Cell, outcome: dict, tmp: Path | None = None) -> Path:
-        """A cell folder from a worker's outcome (files as bytes, or already in ``tmp``)."""
+        """A cell folder from a worker's outcome (files as bytes, or already in ``tmp``): the files
+        go into the hidden temporary folder, which :meth:`commit` syncs and renames as a whole."""
         tmp = tmp if tmp is not None else self.new_temp(cell)
         try:
             if outcome.get("status") == "ok":
                 for name, data in (outcome.get("files") or {}).items():
                     if "/" in name or "\\" in name or name in ("", ".", "..", MARKER):
                         raise RuntimeError(f"worker returned an unexpected file name {name!r}")
-                    _atomic_write_bytes(tmp / name, data)
+                    (tmp / name).write_bytes(data)
             else:  # a failed cell keeps only its marker
                 for path in tmp.iterdir():
                     shutil.rmtree(path) if path.is_dir() else path.unlink()
@@ -228,6 +210,19 @@ class Store:
             write_at(fd, base, data)
         finally:
             os.close(fd)
+
+
+def _check_plan_version(path: Path) -> None:
+    """A sweep folder being resumed holds the plan of a vprbench that this one reads (sweep.json's
+    ``schema_version``; a newer one is one line saying to upgrade)."""
+    from vprbench.results.result_schema import check_schema_version
+
+    try:
+        data = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else None
+    except (OSError, ValueError, RecursionError):
+        return  # check_sweep_output refused a plan it could not read
+    if isinstance(data, dict):
+        check_schema_version(data, path)
 
 
 def _parse_marker(data: bytes | None, path: Path) -> dict | None:
