@@ -110,7 +110,7 @@ def _is_report_file(path: Path) -> bool:
 
 def collect(path: str | Path) -> Found:
     """What one report input is (by its marker, or sweep.json) and the runs it holds."""
-    from vprbench.core.result_marker import read_marker
+    from vprbench.core.result_marker import check_marker_version, read_marker
     from vprbench.reports.report import Found
     from vprbench.sweep.report import is_sweep_folder
 
@@ -121,6 +121,7 @@ def collect(path: str | Path) -> Found:
     try:
         if is_sweep_folder(path):
             return _sweep_runs(path)
+        check_marker_version(path)
         kind = (read_marker(path) or {}).get("kind")
         if kind == "run" or (kind is None and (path / "metrics.json").is_file()):
             return Found(path, "run", [(path, _origin("run"))])

@@ -11,7 +11,13 @@ from typing import Iterable
 
 from vprbench.core.errors import UserError
 from vprbench.core.output_consts import MARKER, MAX_NAME_BYTES, InputPath
-from vprbench.core.result_marker import SWEEP_NAMES, is_result, is_sweep_folder, read_marker
+from vprbench.core.result_marker import (
+    SWEEP_NAMES,
+    check_marker_version,
+    is_result,
+    is_sweep_folder,
+    read_marker,
+)
 from vprbench.core.safe_io import _real, _why, remove_stale
 
 # ---- paths and inputs ------------------------------------------------------------------------------
@@ -138,6 +144,7 @@ def check_output(
     path = Path(raw)
     check_location(path, inputs, what)
     if not _is_empty(path, raw, what):
+        check_marker_version(path)  # a newer vprbench's result is named as such, not as foreign
         if not is_result(path):
             what_it_is = "a sweep folder" if is_sweep_folder(path) else f"no {MARKER} marker"
             raise UserError(

@@ -10,16 +10,18 @@ import secrets
 import stat
 import zipfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from vprbench.core.errors import UserError
 from vprbench.core.output_consts import MARKER, MARKER_SCHEMA, RESULT_KINDS
 
 # ---- the marker ------------------------------------------------------------------------------------
 
 
-def read_marker(folder: str | os.PathLike) -> dict | None:
-    """The marker of a vprbench result folder, or None when ``folder`` has no valid one."""
+def _marker_data(folder: str | os.PathLike) -> dict | None:
+    """The marker file of ``folder`` as a JSON object of vprbench's, any schema (None: none)."""
     path = Path(folder) / MARKER
     try:
         st = os.lstat(path)
@@ -28,14 +30,35 @@ def read_marker(folder: str | os.PathLike) -> dict | None:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError, RecursionError):
         return None
-    if (
-        isinstance(data, dict)
-        and data.get("written_by") == "vprbench"
-        and data.get("schema") == MARKER_SCHEMA
-        and data.get("kind") in RESULT_KINDS
-    ):
+    return data if isinstance(data, dict) and data.get("written_by") == "vprbench" else None
+
+
+def read_marker(folder: str | os.PathLike) -> dict | None:
+    """The marker of a vprbench result folder, or None when ``folder`` has no valid one."""
+    data = _marker_data(folder)
+    if data is not None and data.get("schema") == MARKER_SCHEMA and data.get("kind") in RESULT_KINDS:
         return data
     return None
+
+
+def check_marker_version(folder: str | os.PathLike) -> None:
+    """Refuse (one line) a result whose marker a newer vprbench wrote (a ``schema`` above
+    ``MARKER_SCHEMA``), which :func:`read_marker` would not know; every older marker reads."""
+    data = _marker_data(folder)
+    schema = None if data is None else data.get("schema")
+    if isinstance(schema, int) and not isinstance(schema, bool) and schema > MARKER_SCHEMA:
+        raise newer_vprbench(Path(folder) / MARKER, "schema", schema, MARKER_SCHEMA, data.get("version"))
+
+
+def newer_vprbench(path: str | os.PathLike, field: str, value: int, known: int, by: Any = None) -> UserError:
+    """The one line for a file of a newer vprbench: which file, which version, what to do."""
+    from vprbench import __version__
+
+    who = f"vprbench {by}" if isinstance(by, str) and by else "a newer vprbench"
+    return UserError(
+        f"{os.fspath(path)!r} was written by {who} ({field} {value}; this vprbench {__version__} reads "
+        f"up to {known}): upgrade vprbench (pip install -U vprbench) to read it"
+    )
 
 
 #: every name a sweep folder holds (hidden temporary names aside); see vprbench.sweep.store

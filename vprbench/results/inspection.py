@@ -120,12 +120,13 @@ def _load_npy(path: Path, shape: tuple[int, ...], what: str) -> np.ndarray | Non
 
 def load_run(folder: str | os.PathLike) -> RunData:
     """Read the files of one run folder (a :class:`UserError` when it is not one)."""
-    from vprbench.core.result_marker import read_marker
+    from vprbench.core.result_marker import check_marker_version, read_marker
     from vprbench.groundtruth.truth_file import NAME, read_truth
 
     folder = Path(folder)
     if not folder.is_dir():
         raise _not_a_run(folder, "it is a file" if folder.exists() else "no such folder")
+    check_marker_version(folder)
     marker = read_marker(folder)
     if marker is None:
         raise _not_a_run(folder, "no .vprbench-result marker")

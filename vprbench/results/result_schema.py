@@ -92,10 +92,28 @@ def check_metrics(data: dict, path: str | os.PathLike) -> dict:
     return data
 
 
+def check_schema_version(data: dict, path: str | os.PathLike) -> dict:
+    """``data`` (a JSON object vprbench wrote) unless a newer vprbench wrote it: its
+    ``schema_version`` above :data:`~vprbench.results.schema.SCHEMA_VERSION` is one line saying to
+    upgrade. Every older version reads: files written before the field existed have none."""
+    from vprbench.core.result_marker import newer_vprbench
+    from vprbench.results.schema import SCHEMA_VERSION
+
+    version = data.get("schema_version")
+    if version is None:
+        return data
+    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+        raise damaged(path, "schema_version", version, "a whole number >= 1")
+    if version > SCHEMA_VERSION:
+        raise newer_vprbench(path, "schema_version", version, SCHEMA_VERSION, data.get("vprbench"))
+    return data
+
+
 def check_cell_marker(data: Any, path: str | os.PathLike) -> dict:
     """``data`` (a sweep cell's cell.json) when its fields are of the kinds vprbench writes."""
     if not isinstance(data, dict):
         raise damaged(path, "(the whole file)", type(data).__name__, "a JSON object")
+    check_schema_version(data, path)
     if not isinstance(data.get("key"), str):
         raise damaged(path, "key", data.get("key"), "the cell's key (text)")
     if data.get("status") not in ("ok", "failed"):
@@ -184,7 +202,8 @@ MAX_METRICS_BYTES = 16 << 20
 
 
 def read_json_object(path: Path) -> dict:
-    """A JSON object from a file vprbench wrote; anything else is a one-line :class:`UserError`."""
+    """A JSON object from a file vprbench wrote (config.json, metrics.json, sweep.json), of a
+    ``schema_version`` this vprbench reads; anything else is a one-line :class:`UserError`."""
     own_file(path)
     try:
         if path.stat().st_size > MAX_METRICS_BYTES:
@@ -203,4 +222,4 @@ def read_json_object(path: Path) -> dict:
             f"{str(path)!r} holds a JSON {type(data).__name__}, not the object "
             "vprbench writes; re-run to rebuild it"
         )
-    return data
+    return check_schema_version(data, path)
