@@ -83,7 +83,7 @@ def run_cmd(
     from vprbench.core.output import FreeName, write_policy
     from vprbench.core.timing import loaded_note
     from vprbench.results.exports import exporting
-    from vprbench.run.runner import run_method
+    from vprbench.run.runner import RunSettings, run_method
     from vprbench.run.writer import add_run_figure, write_run
 
     choice = PairChoice(**pair_options)
@@ -98,20 +98,8 @@ def run_cmd(
 
     with write_policy(force, inputs, [out]), exporting(top_k, not no_descriptors), human_to_stderr(as_json):
         with progress or nullcontext():
-            run = run_method(
-                method_name,
-                configs[method_name],
-                pair,
-                seed=seed,
-                repeats=repeats,
-                warmup=warmup,
-                use_cache=not no_cache,
-                progress=factory,
-                recall_at=recall_at,
-                threads=threads,
-                stream=stream,
-                first=methods[method_name],
-            )
+            settings = RunSettings(seed, repeats, warmup, not no_cache, recall_at, threads, stream)
+            run = run_method(method_name, configs[method_name], pair, settings, factory, methods[method_name])
         out = write_run(
             run,
             out,
@@ -206,7 +194,7 @@ def _compare(
     from vprbench.core.threads import resolve_threads
     from vprbench.reports.compare_report import write_compare_files
     from vprbench.results.exports import export_k
-    from vprbench.run.runner import run_method
+    from vprbench.run.runner import RunSettings, run_method
     from vprbench.run.writer import write_run_files
 
     threads = options.pop("threads", None)
@@ -279,47 +267,23 @@ def _compare(
         with write_policy(force, inputs, [out]):
             from vprbench.cli.robustness import robustness_compare
 
+            settings = RunSettings(seed, repeats, warmup, not no_cache, recall_at)
             robustness_compare(
-                names,
-                configs,
-                pair,
-                seed,
-                repeats,
-                warmup,
-                no_cache,
-                out,
-                force,
-                inputs,
-                seen,
-                seeds,
-                recall_at,
-                full_axes,
-                free,
+                names, configs, pair, settings, out, force, inputs, seen, seeds, full_axes, free
             )
             return free.path if free is not None else out
     progress, factory = progress_factory()
     runs = []
     policy = resolve_threads(threads)  # chosen once, before this compare's own runs load the machine
+    settings = RunSettings(seed, repeats, warmup, not no_cache, recall_at, policy, stream)
     with (
         write_policy(force, inputs, [out]),
         atomic_folder(out, force, "compare", inputs, seen, free=free, checked=True) as tmp,
     ):
         with progress or nullcontext():
             for name in names:
-                run = run_method(
-                    name,
-                    configs[name],
-                    pair,
-                    seed=seed,
-                    repeats=repeats,
-                    warmup=warmup,
-                    use_cache=not no_cache,
-                    progress=factory,
-                    recall_at=recall_at,
-                    threads=policy,
-                    stream=stream,
-                    first=methods.pop(name),  # this instance is the first pass; none is kept after
-                )
+                first = methods.pop(name)  # this instance is the first pass; none is kept after
+                run = run_method(name, configs[name], pair, settings, factory, first)
                 folder = tmp / _safe(run.method.label)
                 folder.mkdir()
                 write_run_files(run, folder)

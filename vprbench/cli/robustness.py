@@ -29,24 +29,11 @@ def robustness_seeds(seeds=None, workers=None, scheduler=None, bootstrap=None, *
 
 
 def robustness_compare(
-    names,
-    configs,
-    pair,
-    seed,
-    repeats,
-    warmup,
-    no_cache,
-    out,
-    force,
-    inputs,
-    seen,
-    seeds=None,
-    recall_at=(1, 5, 10),
-    full_axes=False,
-    free=None,
+    names, configs, pair, settings, out, force, inputs, seen, seeds=None, full_axes=False, free=None
 ) -> None:
     """Run and write ``compare --robustness`` into ``out``, which the caller checked
-    (``_prepare``: the one output check of the command)."""
+    (``_prepare``: the one output check of the command); ``settings``: a
+    :class:`~vprbench.run.runner.RunSettings` of every run (its seed for unseeded methods)."""
     from rich.markup import escape
 
     from vprbench.core.output import atomic_folder
@@ -64,19 +51,7 @@ def robustness_compare(
             write_run_files(run, folder)
 
         with progress or nullcontext():
-            result = run_robustness(
-                names,
-                configs,
-                pair,
-                seed,
-                repeats,
-                warmup,
-                not no_cache,
-                progress=factory,
-                on_run=keep,
-                seeds=seeds,
-                recall_at=recall_at,
-            )
+            result = run_robustness(names, configs, pair, settings, factory, on_run=keep, seeds=seeds)
         full = result.table
         import pandas as pd
 

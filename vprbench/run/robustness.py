@@ -12,7 +12,7 @@ seed, against an unseeded method's one run) and then summarised as ``mean ± sd 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -21,8 +21,7 @@ import pandas as pd
 from vprbench.core.registry import list_methods, method_class
 from vprbench.data.resample import resample_pair
 from vprbench.data.traverse import DatasetPair
-from vprbench.results.evaluate import DEFAULT_RECALL_AT
-from vprbench.run.runner import RunResult, run_method
+from vprbench.run.runner import RunResult, RunSettings, run_method
 
 CONTROL = "prior"
 METRICS = ("auc_pr", "recall_at_1", "recall_at_100_precision")
@@ -84,34 +83,23 @@ def run_robustness(
     names: list[str],
     configs: dict[str, dict],
     pair: DatasetPair,
-    seed: int,
-    repeats: int,
-    warmup: int,
-    use_cache: bool,
+    settings: RunSettings | None = None,
     progress=None,
     on_run: Callable[[str, RunResult, int | None], None] | None = None,
     seeds: list[int] | None = None,
-    recall_at: tuple[int, ...] = DEFAULT_RECALL_AT,
+    **fields: Any,
 ) -> RobustnessResult:
-    """Run every method in every condition, seeded ones once per seed of ``seeds`` (None: every
-    method once, with ``seed``, and no ``seed`` column); ``on_run(condition, run, seed)`` sees each
+    """Run every method in every condition by ``settings`` (:class:`RunSettings`, any of whose
+    fields ``fields`` replaces), seeded ones once per seed of ``seeds`` (None: every method once,
+    with the settings' seed, and no ``seed`` column); ``on_run(condition, run, seed)`` sees each
     finished run (seed None: the method's only run)."""
+    settings = replace(settings or RunSettings(), **fields)
     rows, runs = [], {}
     for cond, options in conditions(len(pair.query)):
         cond_pair = resample_pair(pair, options)
         for name in names:
-            for run_seed, tag in seed_plan(name, seed, seeds):
-                run = run_method(
-                    name,
-                    configs.get(name, {}),
-                    cond_pair,
-                    seed=run_seed,
-                    repeats=repeats,
-                    warmup=warmup,
-                    use_cache=use_cache,
-                    progress=progress,
-                    recall_at=recall_at,
-                )
+            for run_seed, tag in seed_plan(name, settings.seed, seeds):
+                run = run_method(name, configs.get(name, {}), cond_pair, settings, progress, seed=run_seed)
                 runs[(cond, name, tag)] = run
                 for metric in METRICS:
                     row: dict[str, Any] = {"condition": cond, "method": run.method.label, "name": name}

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 import numpy as np
@@ -19,6 +19,22 @@ from vprbench.results.evaluate import DEFAULT_RECALL_AT, SPEC_VERSION, PRCurve, 
 from vprbench.results.exports import descriptor_pair, export_k, export_settings
 
 ProgressFactory = Callable[[str, int], Callable[[int], None]]
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """How every run of a command is made (``--seed``, ``--repeats``, ``--warmup``, ``--no-cache``,
+    ``--recall-at``, ``--threads``, ``--stream``): settled once by the command line, handed to each
+    run; the method options and ``--device`` are each method's config, ``--top-k`` the exports'."""
+
+    seed: int = 0
+    repeats: int = 1
+    warmup: int = 1
+    use_cache: bool = True
+    recall_at: tuple[int, ...] = DEFAULT_RECALL_AT
+    #: a count, a record of :func:`vprbench.core.threads.resolve_threads`, or None (chosen per run)
+    threads: int | dict[str, Any] | None = None
+    stream: bool | None = None
 
 
 @dataclass
@@ -60,17 +76,13 @@ def run_method(
     method_name: str,
     config: dict[str, Any],
     pair: DatasetPair,
-    seed: int = 0,
-    repeats: int = 1,
-    warmup: int = 1,
-    use_cache: bool = True,
+    settings: RunSettings | None = None,
     progress: ProgressFactory | None = None,
-    recall_at: tuple[int, ...] = DEFAULT_RECALL_AT,
-    threads: int | dict[str, Any] | None = None,
-    stream: bool | None = None,
     first: Method | None = None,
+    **fields: Any,
 ) -> RunResult:
-    """Run ``method_name`` with ``config`` on ``pair``: ``warmup`` untimed and ``repeats`` timed runs.
+    """Run ``method_name`` with ``config`` on ``pair`` by ``settings`` (:class:`RunSettings`, any of
+    whose fields ``fields`` replaces, e.g. ``warmup=0``): ``warmup`` untimed and ``repeats`` timed runs.
 
     Each repeat builds a fresh method instance from the same seed, so training is timed every time
     and the results are identical; the metrics come from the last repeat. Methods rank the top K of
@@ -92,45 +104,18 @@ def run_method(
     ``seed`` (the command line makes it while it checks the options and the memory), so that a
     method is instantiated once per pass and never once more for its checks.
     """
+    settings = replace(settings or RunSettings(), **fields)
     exports = export_settings()
-    k = export_k(recall_at, exports)
-    with ranking_width(max(k, *recall_at)), thread_policy(threads) as policy:
-        run = _run(
-            method_name,
-            config,
-            pair,
-            seed,
-            repeats,
-            warmup,
-            use_cache,
-            progress,
-            recall_at,
-            k,
-            exports,
-            policy["threads"],
-            stream,
-            first,
-        )
+    k = export_k(settings.recall_at, exports)
+    with ranking_width(max(k, *settings.recall_at)), thread_policy(settings.threads) as policy:
+        run = _run(method_name, config, pair, settings, progress, k, exports, policy["threads"], first)
         run.settings["threads"] = policy | applied_counts()
         return run
 
 
-def _run(
-    method_name,
-    config,
-    pair,
-    seed,
-    repeats,
-    warmup,
-    use_cache,
-    progress,
-    recall_at,
-    k,
-    exports,
-    threads,
-    stream,
-    first,
-):
+def _run(method_name, config, pair, settings: RunSettings, progress, k, exports, threads, first):
+    seed, repeats, warmup, use_cache = settings.seed, settings.repeats, settings.warmup, settings.use_cache
+    recall_at, stream = settings.recall_at, settings.stream
     cls = method_class(method_name)
     if first is not None and (type(first) is not cls or first.seed != seed):
         raise ValueError(f"first pass instance {first!r} is not method {method_name!r} with seed {seed}")
