@@ -319,8 +319,12 @@ class Method:
         }
 
 
-def check_seed(seed: Any) -> int:
-    """A seed as an int in [0, 2**32); anything else is a :class:`UserError`."""
+def check_seed(seed: Any, what: str = "seed", example: str = "0") -> int:
+    """A seed as an int in [0, 2**32); anything else is a :class:`UserError` naming ``what`` (the
+    option or key the seed came from) with an ``example`` of a good one. The one seed check of the
+    API, the command line (``--seed``) and sweep specs (``seeds``)."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) < 2**32:
-        raise UserError(f"seed must be an integer in [0, 2**32), got {seed!r}")
+        raise UserError(
+            f"{what} must be an integer in [0, 2**32) (0 to {2**32 - 1}), got {seed!r}; give e.g. {example}"
+        )
     return int(seed)

@@ -34,27 +34,41 @@ def handle_errors(func: Callable) -> Callable:
     return wrapper
 
 
-def _configs_and_pair(names, choice: PairChoice):
-    """Route ``--set`` options to the methods (each gets the keys it has) and the dataset, then
-    resolve the pair: shared by ``run`` and ``compare``. ``--seed`` also seeds the dataset
-    (its ``seed`` option, e.g. synthetic's world) and the query resampling (``resample_seed``)
-    unless those are set with ``--set``."""
+def route_set_options(
+    names, choice: PairChoice, dataset_keys: dict | None = None
+) -> tuple[dict[str, dict], dict]:
+    """Route ``--set`` options: each method gets the keys it has (a ``method.`` key must belong to
+    at least one), the dataset and the query resampling the rest (``dataset_keys``: their defaults,
+    when the caller has them); the one routing of ``run``, ``compare`` and ``compare
+    --seeds/--workers``. Returns (each method's keys, the dataset's)."""
     from vprbench.core.config import parse_set_options, split_set_options
     from vprbench.core.registry import method_class
 
+    defaults = {name: method_class(name).default_config for name in names}
     union: dict[str, Any] = {}
     for name in names:
-        union.update(method_class(name).default_config)
+        union.update(defaults[name])
     which = f"method {names[0]!r}" if len(names) == 1 else f"any of the compared methods ({', '.join(names)})"
+    if dataset_keys is None:
+        dataset_keys = dataset_option_defaults(choice.dataset_name, choice.reference, choice.query)
+    method_over, dataset_over = split_set_options(
+        parse_set_options(choice.set_options), union, dataset_keys, methods=which
+    )
+    per_method = {name: {k: v for k, v in method_over.items() if k in defaults[name]} for name in names}
+    return per_method, dataset_over
+
+
+def _configs_and_pair(names, choice: PairChoice):
+    """The configurations (:func:`route_set_options`) and the pair: shared by ``run`` and
+    ``compare``. ``--seed`` also seeds the dataset (its ``seed`` option, e.g. synthetic's world) and
+    the query resampling (``resample_seed``) unless those are set with ``--set``."""
     c = choice
     dataset_keys = dataset_option_defaults(c.dataset_name, c.reference, c.query)
-    method_over, dataset_over = split_set_options(
-        parse_set_options(c.set_options), union, dataset_keys, methods=which
-    )
+    per_method, dataset_over = route_set_options(names, choice, dataset_keys)
     for key in ("seed", "resample_seed"):
         if key in dataset_keys:
             dataset_over.setdefault(key, c.seed)
-    configs = {name: method_config(name, method_over, c.device) for name in names}
+    configs = {name: method_config(name, per_method[name], c.device) for name in names}
     pair = resolve_pair(
         c.dataset_name,
         c.root,
@@ -73,12 +87,7 @@ def _check_run_settings(seed: int, tolerance: float | None) -> None:
     from vprbench.api.method import check_seed
     from vprbench.data.dataset import check_tolerance
 
-    try:
-        check_seed(seed)
-    except UserError:
-        raise UserError(
-            f"--seed must be a whole number from 0 to {2**32 - 1} (2**32 - 1), got {seed}; give e.g. --seed 0"
-        ) from None
+    check_seed(seed, "--seed", "--seed 0")
     if tolerance is not None:
         check_tolerance(tolerance, "frames or metres")
 

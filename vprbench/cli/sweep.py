@@ -180,11 +180,11 @@ def sweep_cmd(
     seeds) and report.md sum them up. Rerunning skips complete cells.
     """
     from vprbench.sweep import load_spec
+    from vprbench.sweep.engine import check_one_executor
 
     spec = load_spec(spec_file)
     out = Path(output) if output else Path("runs") / f"sweep-{Path(spec_file).stem}"
-    if workers and scheduler:
-        raise UserError("give --workers N or --scheduler ADDRESS, not both")
+    check_one_executor(workers, scheduler)
     check_pairs(spec)  # the same checks in --dry-run as in the run, in the spec's words
     if dry_run:
         return _dry_run(spec, out)
@@ -272,24 +272,14 @@ def compare_sweep(
     folder replaces its old one only once it is complete). ``--set``
     options route as for ``compare``: each method gets the keys it has, the dataset the rest.
     """
-    from vprbench.core.config import parse_set_options, split_set_options
-    from vprbench.core.registry import method_class
-    from vprbench.data.pairing import dataset_option_defaults
+    from vprbench.cli._prepare import route_set_options
     from vprbench.sweep import parse_seeds
     from vprbench.sweep.spec import Spec, method_variants, pair_specs
 
-    union: dict = {}
-    for name in names:
-        union.update(method_class(name).default_config)
-    method_over, dataset_over = split_set_options(
-        parse_set_options(choice.set_options),
-        union,
-        dataset_option_defaults(choice.dataset_name, choice.reference, choice.query),
-    )
+    per_method, dataset_over = route_set_options(names, choice)
     methods = []
     for i, name in enumerate(names):
-        options = {k: v for k, v in method_over.items() if k in method_class(name).default_config}
-        methods.extend(method_variants({"name": name, "options": options}, i, choice.device))
+        methods.extend(method_variants({"name": name, "options": per_method[name]}, i, choice.device))
     entry = {
         "dataset": choice.dataset_name,
         "root": choice.root,

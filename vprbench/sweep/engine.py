@@ -251,8 +251,6 @@ def run_sweep(
     from vprbench.sweep.report import write_reports
     from vprbench.sweep.worker import run_cell
 
-    if opts.workers is not None and opts.scheduler:
-        raise UserError("give --workers N or --scheduler ADDRESS, not both")
     check_parallel(opts)
     from vprbench.core.output_checks import check_sweep_output
 
@@ -331,11 +329,18 @@ def run_sweep(
     return outcome
 
 
+def check_one_executor(workers: int | None, scheduler: str | None) -> None:
+    """``--workers`` (local) or ``--scheduler`` (a Dask cluster) chooses the executor: never both."""
+    if workers is not None and scheduler:
+        raise UserError("give --workers N or --scheduler ADDRESS, not both")
+
+
 def check_parallel(opts: SweepOptions) -> None:
     """``--workers`` and ``--scheduler`` before any work: one of them, a usable address, and no more
     local workers than cores unless ``oversubscribe`` says so knowingly."""
     from vprbench.sweep.worker import cpu_count
 
+    check_one_executor(opts.workers, opts.scheduler)
     if opts.workers is not None and opts.workers < 1:
         raise UserError(f"--workers must be at least 1, got {opts.workers}")
     if opts.scheduler:

@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from vprbench.api.method import check_seed
 from vprbench.core.errors import UserError
 from vprbench.results.evaluate import DEFAULT_RECALL_AT, parse_recall_at
 from vprbench.sweep.limits import check_cell_count, check_seed_count, check_variant_count
@@ -216,10 +217,9 @@ def parse_seeds(value: Any) -> list[int]:
     check_seed_count(len(items), "")
     seeds = []
     for s in items:
-        if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < 2**32:
-            raise UserError(f"seeds: each seed must be an integer in [0, 2**32), got {s!r}")
-        if s not in seeds:
-            seeds.append(s)
+        seed = check_seed(s, "seeds: each seed", 'seeds = "0-4"')
+        if seed not in seeds:
+            seeds.append(seed)
     if not seeds:
         raise UserError('seeds: give at least one seed, e.g. seeds = "0-4"')
     return seeds
