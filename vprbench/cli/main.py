@@ -149,38 +149,13 @@ def run_cmd(
 @full_axes_option
 @stream_option
 @handle_errors
-def compare_cmd(
-    method_names,
-    robustness,
-    repeats,
-    warmup,
-    recall_at,
-    no_cache,
-    output,
-    force,
-    top_k,
-    no_descriptors,
-    as_json,
-    full_axes,
-    **options,
-):
+def compare_cmd(top_k, no_descriptors, as_json, **options):
     """Run several methods on one pair: a run folder each, summary.csv and report.md."""
     from vprbench.cli._json_out import emit, human_to_stderr, result_document
     from vprbench.results.exports import exporting
 
     with exporting(top_k, not no_descriptors), human_to_stderr(as_json):
-        out = _compare(
-            method_names,
-            robustness,
-            repeats,
-            warmup,
-            recall_at,
-            no_cache,
-            output,
-            force,
-            full_axes,
-            **options,
-        )
+        out = _compare(**options)  # every other option, by name
     if as_json:
         emit(result_document("compare", out))
 
