@@ -34,27 +34,41 @@ def handle_errors(func: Callable) -> Callable:
     return wrapper
 
 
-def _configs_and_pair(names, choice: PairChoice):
-    """Route ``--set`` options to the methods (each gets the keys it has) and the dataset, then
-    resolve the pair: shared by ``run`` and ``compare``. ``--seed`` also seeds the dataset
-    (its ``seed`` option, e.g. synthetic's world) and the query resampling (``resample_seed``)
-    unless those are set with ``--set``."""
+def route_set_options(
+    names, choice: PairChoice, dataset_keys: dict | None = None
+) -> tuple[dict[str, dict], dict]:
+    """Route ``--set`` options: each method gets the keys it has (a ``method.`` key must belong to
+    at least one), the dataset and the query resampling the rest (``dataset_keys``: their defaults,
+    when the caller has them); the one routing of ``run``, ``compare`` and ``compare
+    --seeds/--workers``. Returns (each method's keys, the dataset's)."""
     from vprbench.core.config import parse_set_options, split_set_options
     from vprbench.core.registry import method_class
 
+    defaults = {name: method_class(name).default_config for name in names}
     union: dict[str, Any] = {}
     for name in names:
-        union.update(method_class(name).default_config)
+        union.update(defaults[name])
     which = f"method {names[0]!r}" if len(names) == 1 else f"any of the compared methods ({', '.join(names)})"
+    if dataset_keys is None:
+        dataset_keys = dataset_option_defaults(choice.dataset_name, choice.reference, choice.query)
+    method_over, dataset_over = split_set_options(
+        parse_set_options(choice.set_options), union, dataset_keys, methods=which
+    )
+    per_method = {name: {k: v for k, v in method_over.items() if k in defaults[name]} for name in names}
+    return per_method, dataset_over
+
+
+def _configs_and_pair(names, choice: PairChoice):
+    """The configurations (:func:`route_set_options`) and the pair: shared by ``run`` and
+    ``compare``. ``--seed`` also seeds the dataset (its ``seed`` option, e.g. synthetic's world) and
+    the query resampling (``resample_seed``) unless those are set with ``--set``."""
     c = choice
     dataset_keys = dataset_option_defaults(c.dataset_name, c.reference, c.query)
-    method_over, dataset_over = split_set_options(
-        parse_set_options(c.set_options), union, dataset_keys, methods=which
-    )
+    per_method, dataset_over = route_set_options(names, choice, dataset_keys)
     for key in ("seed", "resample_seed"):
         if key in dataset_keys:
             dataset_over.setdefault(key, c.seed)
-    configs = {name: method_config(name, method_over, c.device) for name in names}
+    configs = {name: method_config(name, per_method[name], c.device) for name in names}
     pair = resolve_pair(
         c.dataset_name,
         c.root,
@@ -73,12 +87,7 @@ def _check_run_settings(seed: int, tolerance: float | None) -> None:
     from vprbench.api.method import check_seed
     from vprbench.data.dataset import check_tolerance
 
-    try:
-        check_seed(seed)
-    except UserError:
-        raise UserError(
-            f"--seed must be a whole number from 0 to {2**32 - 1} (2**32 - 1), got {seed}; give e.g. --seed 0"
-        ) from None
+    check_seed(seed, "--seed", "--seed 0")
     if tolerance is not None:
         check_tolerance(tolerance, "frames or metres")
 
@@ -114,42 +123,51 @@ def _prepare(
     chosen: bool = False,
     stream: bool | None = None,
 ):
-    """Check the settings and the output, resolve configurations and pair, check the output again
-    against every input and the free space for ``runs`` run folders (queries up to
-    ``query_factor`` times longer, ``k`` retrievals each): all before any image is decoded. A name
-    vprbench ``chosen`` (no --output) that another run took meanwhile is no error: the checks look at
-    the next free name beside it, where the result will go (:class:`vprbench.core.output.FreeName`).
-    Returns (configs, pair, inputs, the id of the result --force may replace)."""
+    """Resolve configurations and pair, then check the output once against every input (the one
+    :func:`~vprbench.core.output_checks.check_output` of the command: the writer is told it was
+    done), the ``save_model`` paths, the free space for ``runs`` run folders (queries up to
+    ``query_factor`` times longer, ``k`` retrievals each) and the memory: all before any image is
+    decoded. A name vprbench ``chosen`` (no --output) that another run took meanwhile is no error:
+    the check looks at the next free name beside it, where the result will go
+    (:class:`vprbench.core.output.FreeName`). Each method is instantiated here once (its options and
+    seed checked), and that instance is the first pass of its run (``run_method(first=...)``).
+    Returns (configs, pair, inputs, the id of the result --force may replace, the instances)."""
     from vprbench.core.output import first_free
     from vprbench.core.output_checks import check_free_space, check_output, result_id
+    from vprbench.core.registry import method_class
     from vprbench.results.exports import run_size_estimate
 
-    def where() -> Path:
-        return first_free(out) if chosen else out
-
-    early = _arg_inputs(choice.root, choice.reference, choice.query, choice.ground_truth)
-    check_output(where(), force, early)
     configs, pair = _configs_and_pair(names, choice)
-    inputs = early + _pair_inputs(pair, configs)
-    check_output(where(), force, inputs)
+    inputs = _arg_inputs(choice.root, choice.reference, choice.query, choice.ground_truth)
+    inputs += _pair_inputs(pair, configs)
+    check_output(first_free(out) if chosen else out, force, inputs)
     _check_model_files(configs, force, inputs, out)
     size = run_size_estimate(len(pair.query) * query_factor, len(pair.reference), k)
     check_free_space(out, runs * size)
-    check_memory(configs, len(pair.query) * query_factor, len(pair.reference), stream)
-    return configs, pair, inputs, result_id(out)
+    methods = {name: method_class(name)(seed=choice.seed, **configs[name]) for name in names}
+    check_memory(configs, len(pair.query) * query_factor, len(pair.reference), stream, methods)
+    return configs, pair, inputs, result_id(out), methods
 
 
-def check_memory(configs: dict[str, dict], n_query: int, n_ref: int, stream: bool | None = None) -> None:
+def check_memory(
+    configs: dict[str, dict],
+    n_query: int,
+    n_ref: int,
+    stream: bool | None = None,
+    methods: dict[str, Any] | None = None,
+) -> None:
     """Refuse, before any allocation, a method whose run cannot fit in the memory this machine has
     available (``MemAvailable``), by the one estimate of :func:`vprbench.api.streaming.estimate_memory`
-    (S whole, or streamed: ``stream`` as ``--stream``); one line that says how much and why."""
+    (S whole, or streamed: ``stream`` as ``--stream``); one line that says how much and why.
+    ``methods``: instances already made (their frame size is read from them, none is made here)."""
     from vprbench.api.streaming import estimate_memory
     from vprbench.core.registry import method_class
     from vprbench.sweep.engine import frame_bytes, mem_available
 
     for name, config in configs.items():
-        cls = method_class(name)
-        estimate = estimate_memory(cls, n_query, n_ref, frame_bytes(name, config), stream)
+        made = (methods or {}).get(name)
+        cls = method_class(name) if made is None else type(made)
+        estimate = estimate_memory(cls, n_query, n_ref, frame_bytes(name, config, made), stream)
         available = mem_available()
         if available is None or estimate.bytes <= available:
             continue

@@ -29,22 +29,11 @@ def robustness_seeds(seeds=None, workers=None, scheduler=None, bootstrap=None, *
 
 
 def robustness_compare(
-    names,
-    configs,
-    pair,
-    seed,
-    repeats,
-    warmup,
-    no_cache,
-    out,
-    force,
-    inputs,
-    seen,
-    seeds=None,
-    recall_at=(1, 5, 10),
-    full_axes=False,
-    free=None,
+    names, configs, pair, settings, out, force, inputs, seen, seeds=None, full_axes=False, free=None
 ) -> None:
+    """Run and write ``compare --robustness`` into ``out``, which the caller checked
+    (``_prepare``: the one output check of the command); ``settings``: a
+    :class:`~vprbench.run.runner.RunSettings` of every run (its seed for unseeded methods)."""
     from rich.markup import escape
 
     from vprbench.core.output import atomic_folder
@@ -52,7 +41,7 @@ def robustness_compare(
     from vprbench.run.writer import write_run_files
 
     progress, factory = progress_factory()
-    with atomic_folder(out, force, "robustness", inputs, seen, free=free) as tmp:
+    with atomic_folder(out, force, "robustness", inputs, seen, free=free, checked=True) as tmp:
 
         def keep(condition: str, run, run_seed: int | None) -> None:
             folder = tmp / "runs" / _safe(condition) / _safe(run.method.label)
@@ -62,19 +51,7 @@ def robustness_compare(
             write_run_files(run, folder)
 
         with progress or nullcontext():
-            result = run_robustness(
-                names,
-                configs,
-                pair,
-                seed,
-                repeats,
-                warmup,
-                not no_cache,
-                progress=factory,
-                on_run=keep,
-                seeds=seeds,
-                recall_at=recall_at,
-            )
+            result = run_robustness(names, configs, pair, settings, factory, on_run=keep, seeds=seeds)
         full = result.table
         import pandas as pd
 

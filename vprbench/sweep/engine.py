@@ -69,11 +69,14 @@ def estimate_bytes(n_ref: int, n_query: int, frame_bytes: int, method: str | Non
     return estimate_memory(cls, n_query, n_ref, frame_bytes).bytes
 
 
-def frame_bytes(method_name: str, config: dict) -> int:
-    """Bytes of one decoded frame as the method preprocesses it (0 for methods that read no images)."""
+def frame_bytes(method_name: str, config: dict, method: Any = None) -> int:
+    """Bytes of one decoded frame as the method preprocesses it (0 for methods that read no images);
+    ``method``: an instance of it with ``config`` already made (else one is made here)."""
     from vprbench.core.registry import method_class
 
-    prep = method_class(method_name)(seed=0, **config).preprocess()
+    if method is None:
+        method = method_class(method_name)(seed=0, **config)
+    prep = method.preprocess()
     return 0 if prep is None else prep.width * prep.height * (1 if prep.grey else 3)
 
 
@@ -248,8 +251,6 @@ def run_sweep(
     from vprbench.sweep.report import write_reports
     from vprbench.sweep.worker import run_cell
 
-    if opts.workers is not None and opts.scheduler:
-        raise UserError("give --workers N or --scheduler ADDRESS, not both")
     check_parallel(opts)
     from vprbench.core.output_checks import check_sweep_output
 
@@ -328,11 +329,18 @@ def run_sweep(
     return outcome
 
 
+def check_one_executor(workers: int | None, scheduler: str | None) -> None:
+    """``--workers`` (local) or ``--scheduler`` (a Dask cluster) chooses the executor: never both."""
+    if workers is not None and scheduler:
+        raise UserError("give --workers N or --scheduler ADDRESS, not both")
+
+
 def check_parallel(opts: SweepOptions) -> None:
     """``--workers`` and ``--scheduler`` before any work: one of them, a usable address, and no more
     local workers than cores unless ``oversubscribe`` says so knowingly."""
     from vprbench.sweep.worker import cpu_count
 
+    check_one_executor(opts.workers, opts.scheduler)
     if opts.workers is not None and opts.workers < 1:
         raise UserError(f"--workers must be at least 1, got {opts.workers}")
     if opts.scheduler:
