@@ -81,12 +81,13 @@ def bare_product(root: Path) -> float:
     return time.perf_counter() - start
 
 
-def full_run(root: Path, out: Path) -> dict:
-    """``vprbench run`` on the pair in a child process: wall seconds, peak RSS, its metrics."""
+def full_run(root: Path, out: Path, extra: tuple[str, ...] = ()) -> dict:
+    """``vprbench run`` on the pair in a child process (``extra``: more options): wall seconds,
+    peak RSS, its metrics."""
     cmd = [
         str(ROOT / ".venv" / "bin" / "vprbench"), "run", "--dataset", "descriptors", "--root", str(root),
         "--method", "external-descriptors", "--no-descriptors", "--warmup", "0", "--force",
-        "--output", str(out),
+        "--output", str(out), *extra,
     ]  # fmt: skip
     start = time.perf_counter()
     child = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)

@@ -9,6 +9,8 @@ best match is the first of the top-K and its confidence its score.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from vprbench.algorithms.descriptors import descriptor_similarity
@@ -53,3 +55,11 @@ def match_descriptor_sets(query: np.ndarray, reference: np.ndarray, metric: str 
     if fits_dense(len(query), len(reference)):
         return MatchResult.from_scores(descriptor_similarity(query, reference, metric))
     return result_from_topk(*streamed_topk(query, reference, metric, rank_width()))
+
+
+def topk_of_rows(
+    query: Any, reference: Any, rows: slice, metric: str, k: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The streamed top-``k`` of queries ``rows`` over every reference (``reference`` may be
+    memory-mapped: it is read one block at a time)."""
+    return streamed_topk(np.asarray(query[rows]), reference, metric, k)

@@ -102,13 +102,17 @@ class ExternalMethod(Method):
             return seqslam_match(difference, timer=self.timer, **self.seq_options())
         return MatchResult.from_scores(scores)  # best and confidence from the float64 scores
 
-    def match_descriptors(self, reference_features: np.ndarray, query_features: np.ndarray) -> MatchResult:
-        """S from two descriptor sets with ``metric`` (timed as ``difference``), then :meth:`finish`."""
+    def check_widths(self, reference_features: np.ndarray, query_features: np.ndarray) -> None:
+        """One line when the two descriptor sets differ in width."""
         if reference_features.shape[1] != query_features.shape[1]:
             raise UserError(
                 f"descriptor dimensions differ: reference {reference_features.shape[1]}, query "
                 f"{query_features.shape[1]}; write both traverses with the same network and settings"
             )
+
+    def match_descriptors(self, reference_features: np.ndarray, query_features: np.ndarray) -> MatchResult:
+        """S from two descriptor sets with ``metric`` (timed as ``difference``), then :meth:`finish`."""
+        self.check_widths(reference_features, query_features)
         if self.opts.backend == "none":  # nearest neighbour: S streamed past KEEP_SCORES_LIMIT
             from vprbench.api.descriptor_match import match_descriptor_sets
 

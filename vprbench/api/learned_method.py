@@ -17,7 +17,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from vprbench.algorithms.resize import Preprocess
-from vprbench.api.descriptor_match import match_descriptor_sets
+from vprbench.api.descriptor_match import match_descriptor_sets, topk_of_rows
 from vprbench.api.method import MatchResult, Method
 from vprbench.core.errors import UserError
 from vprbench.core.options import Option
@@ -161,6 +161,10 @@ class LearnedMethod(Method):
     def match(self, reference_features, query_features) -> MatchResult:
         with self.timer("difference"):  # S streamed past KEEP_SCORES_LIMIT
             return match_descriptor_sets(query_features, reference_features, "cosine")
+
+    def topk_block(self, reference_features, query_features, rows: slice, k: int):
+        """The top-K of a query block (the streamed search of :meth:`match`)."""
+        return topk_of_rows(query_features, reference_features, rows, "cosine", k)
 
     def model_size(self, n_ref: int) -> dict[str, int]:
         import torch

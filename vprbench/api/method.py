@@ -232,6 +232,15 @@ class Method:
         ``streams = True``). Called after :meth:`fit`, possibly for blocks in any order."""
         raise NotImplementedError(f"method {self.name!r} does not compute S in blocks")
 
+    def topk_block(
+        self, reference_features: Any, query_features: Any, rows: slice, k: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Optional, for methods with ``streams = True``: the exact top-``k`` of queries ``rows``
+        over every reference, (indices int64, scores float32), each (len(rows), k), best first,
+        -1/-inf padded. :func:`vprbench.api.streaming.match_streamed` prefers it to
+        :meth:`score_block` (e.g. a nearest-neighbour search that never forms S)."""
+        raise NotImplementedError(f"method {self.name!r} does not rank query blocks itself")
+
     def finish_streamed(
         self, reference_features: Any, query_features: Any, indices: np.ndarray, scores: np.ndarray
     ) -> MatchResult:

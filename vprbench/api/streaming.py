@@ -6,6 +6,9 @@ each block's top-K exactly into the queries' running top-K (:mod:`vprbench.algor
 the spec's tie rule: score first, ties to the lower reference index) and hands the top-K to
 :meth:`Method.finish_streamed`. Memory is O(n_query x K + one block) instead of n_query x n_ref.
 
+A method that ranks a whole query block itself (:meth:`Method.topk_block`: the descriptor methods,
+backed by :mod:`vprbench.algorithms.knn`) is asked for that instead of blocks of S.
+
 Query blocks are independent: ``map_blocks(fn, query_slices)`` runs ``fn`` over them (serially here
 by default; an executor may run them elsewhere and return them in any order). ``fn`` is a
 :func:`functools.partial` of a module-level function, so it pickles.
@@ -63,11 +66,15 @@ def ticking_map(tick: Callable[[int], None]) -> MapBlocks:
     return run
 
 
-def query_block_count(method: Method, reference_features: Any, query_features: Any) -> int:
-    """How many query blocks :func:`match_streamed` makes with its default block sizes."""
+def query_block_count(
+    method: Method, reference_features: Any, query_features: Any, block_query: int | None = None
+) -> int:
+    """How many query blocks :func:`match_streamed` makes (``block_query`` queries each, default
+    :func:`block_shape`'s)."""
     n_query = method.feature_count(query_features)
-    block_query, _ = block_shape(n_query, method.feature_count(reference_features))
-    return -(-n_query // block_query)
+    if block_query is None:
+        block_query, _ = block_shape(n_query, method.feature_count(reference_features))
+    return -(-n_query // max(1, int(block_query)))
 
 
 def query_block_topk(
@@ -82,6 +89,14 @@ def query_block_topk(
     """The exact top-``k`` of queries ``rows`` over every reference, S scored ``block_ref``
     references at a time: (rows, indices, scores), each (len(rows), k)."""
     n_rows = rows.stop - rows.start
+    if has_topk_block(method):  # the method ranks a query block over every reference itself
+        idx, sc = method.topk_block(reference_features, query_features, rows, k)
+        if getattr(idx, "shape", None) != (n_rows, k) or getattr(sc, "shape", None) != (n_rows, k):
+            raise RuntimeError(
+                f"method {method.label} returned an invalid top-K block: expected ({n_rows}, {k}) indices "
+                f"and scores, got {getattr(idx, 'shape', None)} and {getattr(sc, 'shape', None)}"
+            )
+        return rows, np.asarray(idx, dtype=np.int64), np.asarray(sc, dtype=np.float32)
     acc = TopKAccumulator(n_rows, k, rank=top_k)
     for cols in block_slices(n_ref, block_ref):
         block = method.score_block(reference_features, query_features, rows, cols)
@@ -93,6 +108,22 @@ def query_block_topk(
             )
         acc.add(0, cols.start, block)
     return rows, acc.indices, acc.scores
+
+
+def has_topk_block(method: Method | type[Method]) -> bool:
+    """Whether ``method`` (or its class) overrides :meth:`Method.topk_block` (its own exact top-K
+    of a query block)."""
+    cls = method if isinstance(method, type) else type(method)
+    return cls.topk_block is not Method.topk_block
+
+
+def check_can_split(cls: type[Method]) -> None:
+    """One line when ``cls`` can neither score blocks of S nor rank a query block itself."""
+    if not (cls.streams or has_topk_block(cls)):
+        raise UserError(
+            f"method {cls.name} cannot split its queries into blocks (vprbench info {cls.name}: "
+            "streams: no): drop --blocks/--workers/--scheduler, or use a method that streams (e.g. sad)"
+        )
 
 
 def match_streamed(
@@ -107,7 +138,7 @@ def match_streamed(
     """The method's result from S streamed in blocks: the exact top-``k`` of every query, then
     :meth:`Method.finish_streamed`. Block sizes default to :func:`block_shape`'s;
     ``map_blocks(fn, query_slices)`` is the executor (default :func:`serial_map`)."""
-    if not method.streams:
+    if not (method.streams or has_topk_block(method)):
         raise UserError(f"method {method.label} does not stream its scores (vprbench info {method.name})")
     n_ref = method.feature_count(reference_features)
     n_query = method.feature_count(query_features)

@@ -18,6 +18,7 @@ from vprbench.cli._options import (
     full_axes_option,
     stream_option,
 )
+from vprbench.cli._pair_cluster import blocks_option, check_split, pair_cluster_options, pair_executor
 from vprbench.cli._prepare import _check_run_settings, _prepare, handle_errors
 from vprbench.cli.sweep import sweep_options
 from vprbench.core.config import safe_name as _safe
@@ -63,6 +64,7 @@ def quiet_libraries() -> None:
 @dataset_options
 @export_options
 @stream_option
+@pair_cluster_options
 @handle_errors
 def run_cmd(
     method_name,
@@ -77,6 +79,10 @@ def run_cmd(
     no_descriptors,
     as_json,
     stream=None,
+    workers=None,
+    scheduler=None,
+    scheduler_timeout=None,
+    blocks=None,
     **pair_options,
 ):
     """Run one method on one pair and write its run folder."""
@@ -89,15 +95,23 @@ def run_cmd(
     choice = PairChoice(**pair_options)
     seed = choice.seed
     _check_run_settings(seed, choice.tolerance)
+    check_split(stream, blocks, workers, scheduler, [method_name])
+    split = blocks is not None or workers is not None or bool(scheduler)
     out = _output_path(output, method_name)
     configs, pair, inputs, seen = _prepare(
-        out, force, [method_name], choice, k=top_k or max(recall_at), chosen=output is None, stream=stream
+        out,
+        force,
+        [method_name],
+        choice,
+        k=top_k or max(recall_at),
+        chosen=output is None,
+        stream=True if split else stream,
     )
     progress, factory = progress_factory()
     from vprbench.cli._json_out import emit, human_to_stderr, result_document
 
     with write_policy(force, inputs, [out]), exporting(top_k, not no_descriptors), human_to_stderr(as_json):
-        with progress or nullcontext():
+        with pair_executor(workers, scheduler, scheduler_timeout) as executor, progress or nullcontext():
             run = run_method(
                 method_name,
                 configs[method_name],
@@ -110,6 +124,8 @@ def run_cmd(
                 recall_at=recall_at,
                 threads=threads,
                 stream=stream,
+                blocks=blocks,
+                executor=executor,
             )
         out = write_run(
             run,
@@ -158,6 +174,7 @@ def run_cmd(
 @sweep_options  # --seeds, --workers, --scheduler, --bootstrap: through the sweep engine (sweep_cli)
 @full_axes_option
 @stream_option
+@blocks_option
 @handle_errors
 def compare_cmd(
     method_names,
@@ -209,10 +226,13 @@ def _compare(
 
     threads = options.pop("threads", None)
     stream = options.pop("stream", None)
+    blocks = options.pop("blocks", None)
     choice = PairChoice.pop_from(options)
     sweep = options  # --seeds, --workers, --scheduler, --bootstrap
     seed = choice.seed
     _check_run_settings(seed, choice.tolerance)
+    # --blocks with --workers/--scheduler: each run's query blocks on the cluster, not a sweep
+    cluster = {} if blocks is None else _pair_cluster(sweep, robustness)
     twice = sorted({n for n in method_names if method_names.count(n) > 1})
     if twice:
         raise UserError(
@@ -223,6 +243,7 @@ def _compare(
     names = list(dict.fromkeys(method_names)) or [
         n for n in list_methods() if method_class(n).in_default_compare
     ]
+    check_split(stream, blocks, cluster.get("workers"), cluster.get("scheduler"), names)
     seeds = None
     parallel = any(v is not None for k, v in sweep.items() if k not in ("scheduler_timeout", "oversubscribe"))
     if threads is not None and (robustness or parallel):
@@ -271,7 +292,7 @@ def _compare(
         query_factor=2 if robustness else 1,
         k=export_k(recall_at),
         chosen=output is None,
-        stream=stream,
+        stream=True if blocks is not None else stream,
     )
     if robustness:
         with write_policy(force, inputs, [out]):
@@ -302,7 +323,7 @@ def _compare(
         write_policy(force, inputs, [out]),
         atomic_folder(out, force, "compare", inputs, seen, free=free) as tmp,
     ):
-        with progress or nullcontext():
+        with pair_executor(**cluster) if cluster else nullcontext() as executor, progress or nullcontext():
             for name in names:
                 run = run_method(
                     name,
@@ -316,6 +337,8 @@ def _compare(
                     recall_at=recall_at,
                     threads=policy,
                     stream=stream,
+                    blocks=blocks,
+                    executor=executor,
                 )
                 folder = tmp / _safe(run.method.label)
                 folder.mkdir()
@@ -330,6 +353,23 @@ def _compare(
     )
     make_console().print(escape(f"wrote {out}/ (report.md, summary.csv, one folder per method)"))
     return out
+
+
+def _pair_cluster(sweep: dict, robustness: bool) -> dict:
+    """``compare --blocks``: take --workers/--scheduler/--scheduler-timeout out of ``sweep`` (they
+    then split each run's queries instead of running a sweep); {} without a cluster."""
+    workers, scheduler = sweep.get("workers"), sweep.get("scheduler")
+    if robustness or sweep.get("seeds") or sweep.get("bootstrap"):
+        raise UserError(
+            "--blocks splits one pair's queries into blocks (on --workers/--scheduler if given); "
+            "--robustness, --seeds and --bootstrap run whole runs: drop --blocks or those"
+        )
+    if workers is None and not scheduler:
+        return {}
+    timeout = sweep.pop("scheduler_timeout", None)
+    for key in ("workers", "scheduler", "oversubscribe"):
+        sweep.pop(key, None)
+    return {"workers": workers, "scheduler": scheduler, "timeout": timeout}
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:

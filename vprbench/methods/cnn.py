@@ -14,7 +14,7 @@ import numpy as np
 
 from vprbench.algorithms import backbones
 from vprbench.algorithms.resize import Preprocess
-from vprbench.api.descriptor_match import match_descriptor_sets
+from vprbench.api.descriptor_match import match_descriptor_sets, topk_of_rows
 from vprbench.api.method import MatchResult, Method
 from vprbench.core.errors import UserError
 from vprbench.core.options import Option
@@ -89,6 +89,10 @@ class CNN(Method):
     def match(self, reference_features, query_features) -> MatchResult:
         with self.timer("difference"):  # S streamed past KEEP_SCORES_LIMIT
             return match_descriptor_sets(query_features, reference_features, self.opts.metric)
+
+    def topk_block(self, reference_features, query_features, rows: slice, k: int):
+        """The top-K of a query block (the streamed search of :meth:`match`)."""
+        return topk_of_rows(query_features, reference_features, rows, self.opts.metric, k)
 
     def model_size(self, n_ref: int) -> dict[str, int]:
         return backbones.backbone_size(backbones.build_backbone(self.opts.arch, self.opts.layer))

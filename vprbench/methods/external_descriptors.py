@@ -77,6 +77,18 @@ class ExternalDescriptors(ExternalMethod):
     def match(self, reference_features, query_features) -> MatchResult:
         return self.match_descriptors(reference_features, query_features)
 
+    def topk_block(self, reference_features, query_features, rows: slice, k: int):
+        """The top-K of a query block from the descriptors (backend=none only: SeqSLAM needs S)."""
+        if self.opts.backend != "none":
+            raise UserError(
+                f"method {self.label} with backend=seqslam needs the whole score matrix, so its queries "
+                "cannot be split into blocks; use backend=none, or drop --blocks/--workers/--scheduler"
+            )
+        self.check_widths(reference_features, query_features)
+        from vprbench.api.descriptor_match import topk_of_rows
+
+        return topk_of_rows(query_features, reference_features, rows, self.config["metric"], k)
+
     @classmethod
     def conformance_config(cls, workdir: Path, pair: Any) -> dict[str, Any]:
         ref, query = simple_descriptors(pair.reference), simple_descriptors(pair.query)

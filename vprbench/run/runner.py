@@ -9,7 +9,13 @@ from typing import Any, Callable
 import numpy as np
 
 from vprbench.api.method import MatchResult, Method, rank_width, ranking_width
-from vprbench.api.streaming import match_streamed, query_block_count, ticking_map, use_streaming
+from vprbench.api.streaming import (
+    check_can_split,
+    match_streamed,
+    query_block_count,
+    ticking_map,
+    use_streaming,
+)
 from vprbench.core.registry import method_class
 from vprbench.core.threads import applied_counts, set_torch_threads, thread_policy
 from vprbench.core.timing import StageTimer, load_average, peak_rss_mb, reset_peak_rss, rss_mb, summarise
@@ -68,6 +74,8 @@ def run_method(
     recall_at: tuple[int, ...] = DEFAULT_RECALL_AT,
     threads: int | dict[str, Any] | None = None,
     stream: bool | None = None,
+    blocks: int | None = None,
+    executor: Any = None,
 ) -> RunResult:
     """Run ``method_name`` with ``config`` on ``pair``: ``warmup`` untimed and ``repeats`` timed runs.
 
@@ -86,6 +94,11 @@ def run_method(
     (:func:`vprbench.api.streaming.match_streamed`; a method that cannot is a UserError), False keeps
     the method's own ``match``, None (default) streams where the method can and S would exceed
     ``KEEP_SCORES_LIMIT`` entries. ``settings["scores"]`` records which.
+
+    ``blocks`` (``--blocks``) splits the queries into that many blocks and ``executor`` (a
+    :class:`vprbench.sweep.dask_pair.DaskBlocks`: ``--workers``/``--scheduler``) scores them
+    elsewhere; either streams S (the method must score blocks) and gives the result of the same
+    run in this process. ``settings["query_blocks"]`` records the count.
     """
     exports = export_settings()
     k = export_k(recall_at, exports)
@@ -104,6 +117,8 @@ def run_method(
             exports,
             policy["threads"],
             stream,
+            blocks,
+            executor,
         )
         run.settings["threads"] = policy | applied_counts()
         return run
@@ -123,9 +138,15 @@ def _run(
     exports,
     threads,
     stream,
+    blocks=None,
+    executor=None,
 ):
     cls = method_class(method_name)
-    streamed = use_streaming(cls, len(pair.query), len(pair.reference), stream)
+    split = blocks is not None or executor is not None
+    if split:
+        check_can_split(cls)
+    streamed = split or use_streaming(cls, len(pair.query), len(pair.reference), stream)
+    n_blocks = None
     load_start = load_average()
     per_run_peak = reset_peak_rss()
     rss_start = rss_mb()
@@ -153,11 +174,14 @@ def _run(
             query_feats = method.extract(query_images, pair.query, "query")
         with timer("match"):
             if streamed:
-                blocks = None
-                if progress:  # a bar of query blocks per pass (a large pair takes minutes)
-                    n_blocks = query_block_count(method, ref_feats, query_feats)
-                    blocks = ticking_map(progress(f"scoring {method.label} in blocks", n_blocks))
-                result = match_streamed(method, ref_feats, query_feats, k=rank_width(), map_blocks=blocks)
+                bq = _block_query(method, ref_feats, query_feats, blocks, executor)
+                n_blocks = query_block_count(method, ref_feats, query_feats, bq)
+                # a bar of query blocks per pass (a large pair takes minutes)
+                bar = progress(f"scoring {method.label} in blocks", n_blocks) if progress else None
+                mapper = executor.map_blocks(bar) if executor is not None else bar and ticking_map(bar)
+                result = match_streamed(
+                    method, ref_feats, query_feats, k=rank_width(), block_query=bq, map_blocks=mapper
+                )
             else:
                 result = method.match(ref_feats, query_feats)
         if i >= warmup:
@@ -208,11 +232,24 @@ def _run(
             "top_k": k,
             "descriptors": descriptors is not None,
             "scores": "streamed" if streamed else ("dense" if result.scores is not None else "own blocks"),
+            **({"query_blocks": n_blocks} if split else {}),
         },
         load={"start": load_start, "end": load_average()},
         descriptors=descriptors,
         multi_curve=curves.get("multi"),
     )
+
+
+def _block_query(
+    method: Method, ref_feats: Any, query_feats: Any, blocks: int | None, executor: Any
+) -> int | None:
+    """Queries per block: ``blocks`` blocks, else the executor's choice, else the default."""
+    n_query = method.feature_count(query_feats)
+    if blocks is not None:
+        return max(1, -(-n_query // max(1, int(blocks))))
+    if executor is not None:
+        return executor.block_query(method, n_query, method.feature_count(ref_feats))
+    return None
 
 
 def _sync_for(device: Any) -> Callable[[], None] | None:

@@ -178,8 +178,11 @@ def run_on_dask(
     tasks: list[tuple[Any, dict]],
     on_done: Callable[[Any, dict], None],
     no_worker_s: float = DEFAULT_TIMEOUT,
+    func: Callable[[Any], Any] = run_cell,
+    retries: int = 0,
 ) -> None:
-    """Submit every (cell, task) and call ``on_done(cell, outcome)`` as each one finishes.
+    """Submit every (cell, task) as ``func(task)`` (default :func:`run_cell`; ``retries`` times
+    again where it fails) and call ``on_done(cell, outcome)`` as each one finishes.
 
     A worker that dies on a cell (out of memory, killed) makes that cell a failed one. When the
     cluster has had no worker for ``no_worker_s`` seconds (all died or left), every cell still
@@ -189,7 +192,7 @@ def run_on_dask(
 
     futures = {}
     for cell, task in tasks:
-        future = client.submit(run_cell, task, key=f"vprbench-cell-{cell.key}", pure=False)
+        future = client.submit(func, task, key=f"vprbench-cell-{cell.key}", pure=False, retries=retries)
         futures[future] = cell
     pending = as_completed(list(futures))
     alone_since: float | None = None
