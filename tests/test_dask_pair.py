@@ -151,6 +151,19 @@ def test_a_worker_killed_mid_run_gives_the_same_results(tmp_path):
     assert_same_results(tmp_path / "one", tmp_path / "two")
 
 
+def test_compare_splits_each_runs_queries(tmp_path):
+    args = ["compare", "--method", "sad", "--method", "prior", "--dataset", "synthetic"]
+    args += ["--set", "dataset.n=50", *COMMON, "--blocks", "3"]
+    one = vprbench(*args, "--output", str(tmp_path / "one"))
+    two = vprbench(*args, "--workers", "2", "--output", str(tmp_path / "two"))
+    assert one.returncode == 0 and two.returncode == 0, one.stderr + two.stderr
+    for name in ("sad", "prior"):
+        assert_same_results(tmp_path / "one" / name, tmp_path / "two" / name)
+        assert json.loads((tmp_path / "two" / name / "config.json").read_text())["query_blocks"] == 3
+    seeds = vprbench(*args, "--workers", "2", "--seeds", "0-1")
+    assert seeds.returncode != 0 and "drop --blocks" in seeds.stderr, seeds.stderr
+
+
 def test_a_cluster_without_workers_fails_in_bounded_time(tmp_path):
     with dask_cluster(tmp_path, 0) as c:
         start = time.monotonic()
@@ -170,5 +183,9 @@ def test_local_workers_match_and_refusals_are_one_line(tmp_path):
     assert_same_results(tmp_path / "one", tmp_path / "two")
     bad = vprbench(*SAD, "--no-stream", "--workers", "2")
     assert bad.returncode != 0 and "--no-stream" in bad.stderr and "Traceback" not in bad.stderr
+    root = descriptor_root(tmp_path, 60, 20, 8)
+    seq = vprbench(*descriptors_run(root), *COMMON, "--set", "method.backend=seqslam", "--workers", "1")
+    assert seq.returncode != 0 and "backend=seqslam needs the whole score matrix" in seq.stderr, seq.stderr
+    assert len(seq.stderr.strip().splitlines()) == 1, seq.stderr
     flynet = vprbench("run", "--method", "flynet", "--dataset", "synthetic", "--blocks", "3", *COMMON)
     assert flynet.returncode != 0 and "cannot split its queries" in flynet.stderr, flynet.stderr

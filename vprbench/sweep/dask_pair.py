@@ -82,10 +82,29 @@ def _portable_partial(fn: Callable[[slice], BlockResult]) -> Any:
     return functools.partial(fn.func, *[portable(a) for a in fn.args], **fn.keywords)
 
 
-def score_block_task(task: tuple[Callable[[slice], BlockResult], slice]) -> BlockResult:
+def warm_up() -> None:
+    """Import what unpickling a block's function needs (run on every worker, in the background)."""
+    import vprbench.algorithms.knn  # noqa: F401
+    import vprbench.api.streaming  # noqa: F401
+    from vprbench.core.registry import list_methods
+
+    list_methods()
+
+
+@dataclass(frozen=True)
+class Refused:
+    """A block the method refused with a :class:`UserError` (returned, not raised: no retry)."""
+
+    message: str
+
+
+def score_block_task(task: tuple[Callable[[slice], BlockResult], slice]) -> BlockResult | Refused:
     """One query block on a worker: ``fn(rows)``."""
     fn, rows = task
-    return fn(rows)
+    try:
+        return fn(rows)
+    except UserError as exc:
+        return Refused(str(exc))
 
 
 @dataclass(frozen=True)
@@ -112,6 +131,9 @@ class DaskBlocks:
         self.timeout = timeout
         self.retries = retries
         self.n_workers = worker_layout(client, wait_s=timeout)[0]
+        # the workers import vprbench's methods now, while this process reads and extracts the pair
+        workers = list(client.scheduler_info().get("workers", {}))
+        self._warm = [client.submit(warm_up, pure=False, workers=[w]) for w in workers]
 
     def block_query(self, method: Any, n_query: int, n_ref: int) -> int:
         """Queries per block for ``method`` on ``n_query`` x ``n_ref``."""
@@ -141,8 +163,12 @@ class DaskBlocks:
         tasks = [(_Block(f"block-{token}-{i}", rows), (shared, rows)) for i, rows in enumerate(slices)]
         results: list[BlockResult] = []
         failed: list[str] = []
+        refused: list[str] = []
 
         def done(block: _Block, outcome: Any) -> None:
+            if isinstance(outcome, Refused):
+                refused.append(outcome.message)
+                return
             if isinstance(outcome, dict):  # run_on_dask's record of a block that could not run
                 failed.append(str(outcome.get("error", "failed")))
                 return
@@ -161,6 +187,8 @@ class DaskBlocks:
             )
         finally:
             shared.release()
+        if refused:
+            raise UserError(refused[0])
         if failed:
             raise UserError(
                 f"{len(failed)} of {len(slices)} query block(s) could not be scored on the Dask cluster "
