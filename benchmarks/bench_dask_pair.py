@@ -18,7 +18,6 @@ The pair is :func:`bench_knn.prepare`'s (``synthetic`` descriptors, seed 0; made
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -95,15 +94,10 @@ def write_report(results: dict, command: str) -> list[str]:
 
 
 def main() -> None:
-    from bench_knn import full_run, prepare
+    from bench_knn import full_run, pair_arguments, prepare
 
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--refs", type=int, default=1_000_000)
-    parser.add_argument("--queries", type=int, default=10_000)
-    parser.add_argument("--dim", type=int, default=256)
-    parser.add_argument("--rounds", type=int, default=2)
+    parser = pair_arguments(__doc__.split("\n")[0])
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--workdir", type=Path, default=Path("/tmp/vprbench-knn-bench"))
     args = parser.parse_args()
     root = prepare(args.workdir, args.refs, args.queries, args.dim)
     tag = f"{args.refs}x{args.queries}"

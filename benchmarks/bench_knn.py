@@ -248,15 +248,22 @@ def write_report(results: dict, command: str) -> list[str]:
     return notes
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def pair_arguments(description: str) -> argparse.ArgumentParser:
+    """A parser with the pair's size (``--refs``, ``--queries``, ``--dim``), ``--rounds`` and
+    ``--workdir`` (where :func:`prepare` keeps the pair)."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--refs", type=int, default=1_000_000)
     parser.add_argument("--queries", type=int, default=10_000)
     parser.add_argument("--dim", type=int, default=256)
     parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--workdir", type=Path, default=Path("/tmp/vprbench-knn-bench"))
+    return parser
+
+
+def main() -> None:
+    parser = pair_arguments(__doc__.split("\n")[0])
     parser.add_argument("--gt-positions", type=int, default=1_000_000)
     parser.add_argument("--gt-rounds", type=int, default=3)
-    parser.add_argument("--workdir", type=Path, default=Path("/tmp/vprbench-knn-bench"))
     parser.add_argument("--faiss-python", default="", help="an interpreter with faiss-cpu (optional)")
     parser.add_argument(
         "--gt-only", action="store_true", help="re-measure the ground truth only, keep the rest of the report"

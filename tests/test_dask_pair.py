@@ -160,15 +160,18 @@ def test_compare_splits_each_runs_queries(tmp_path):
     for name in ("sad", "prior"):
         assert_same_results(tmp_path / "one" / name, tmp_path / "two" / name)
         assert json.loads((tmp_path / "two" / name / "config.json").read_text())["query_blocks"] == 3
-    seeds = vprbench(*args, "--workers", "2", "--seeds", "0-1")
+    seeds = vprbench(*args, "--workers", "2", "--seeds", "0-1", "--output", str(tmp_path / "seeds"))
     assert seeds.returncode != 0 and "drop --blocks" in seeds.stderr, seeds.stderr
+    assert not (tmp_path / "seeds").exists()
 
 
 def test_a_cluster_without_workers_fails_in_bounded_time(tmp_path):
     with dask_cluster(tmp_path, 0) as c:
         start = time.monotonic()
-        proc = vprbench(*SAD, "--scheduler", c.address, "--scheduler-timeout", "2", timeout=60)
+        out = tmp_path / "never"
+        proc = vprbench(*SAD, "--scheduler", c.address, "--scheduler-timeout", "2", "--output", str(out))
         took = time.monotonic() - start
+    assert not out.exists()  # nothing written
     assert proc.returncode != 0
     lines = [line for line in proc.stderr.strip().splitlines() if line.strip()]
     assert len(lines) == 1 and "no workers after 2 s" in lines[0], proc.stderr
@@ -181,11 +184,32 @@ def test_local_workers_match_and_refusals_are_one_line(tmp_path):
     two = vprbench(*SAD, "--blocks", "4", "--workers", "2", "--output", str(tmp_path / "two"))
     assert one.returncode == 0 and two.returncode == 0, two.stderr
     assert_same_results(tmp_path / "one", tmp_path / "two")
-    bad = vprbench(*SAD, "--no-stream", "--workers", "2")
+    bad = vprbench(*SAD, "--no-stream", "--workers", "2", "--output", str(tmp_path / "bad"))
     assert bad.returncode != 0 and "--no-stream" in bad.stderr and "Traceback" not in bad.stderr
     root = descriptor_root(tmp_path, 60, 20, 8)
-    seq = vprbench(*descriptors_run(root), *COMMON, "--set", "method.backend=seqslam", "--workers", "1")
+    seq = vprbench(
+        *descriptors_run(root),
+        *COMMON,
+        "--set",
+        "method.backend=seqslam",
+        "--workers",
+        "1",
+        "--output",
+        str(tmp_path / "seq"),
+    )
     assert seq.returncode != 0 and "backend=seqslam needs the whole score matrix" in seq.stderr, seq.stderr
     assert len(seq.stderr.strip().splitlines()) == 1, seq.stderr
-    flynet = vprbench("run", "--method", "flynet", "--dataset", "synthetic", "--blocks", "3", *COMMON)
+    flynet = vprbench(
+        "run",
+        "--method",
+        "flynet",
+        "--dataset",
+        "synthetic",
+        "--blocks",
+        "3",
+        *COMMON,
+        "--output",
+        str(tmp_path / "flynet"),
+    )
     assert flynet.returncode != 0 and "cannot split its queries" in flynet.stderr, flynet.stderr
+    assert not any((tmp_path / name).exists() for name in ("bad", "seq", "flynet"))

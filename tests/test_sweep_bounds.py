@@ -123,37 +123,10 @@ def empty_scheduler():
 def scheduler_process(tmp_path):
     """A real ``dask scheduler`` with no workers, in a process of its own, as a user runs one (a
     scheduler inside the test's own process shares its event loops with the client under test)."""
-    import json
-    import subprocess
-    import sys
+    from dask_cluster import dask_cluster
 
-    from test_sweep_dask import _stop
-
-    file = tmp_path / "scheduler.json"
-    log = open(tmp_path / "scheduler.log", "w")  # noqa: SIM115 - closed below
-    dask_cli = str(Path(sys.executable).parent / "dask")
-    args = [
-        "scheduler",
-        "--host",
-        "127.0.0.1",
-        "--port",
-        "0",
-        "--no-dashboard",
-        "--scheduler-file",
-        str(file),
-    ]
-    proc = subprocess.Popen([dask_cli, *args], stdout=log, stderr=subprocess.STDOUT)
-    try:
-        deadline = time.monotonic() + 60
-        while not file.is_file() or not file.read_text().strip():
-            assert proc.poll() is None and time.monotonic() < deadline, (
-                tmp_path / "scheduler.log"
-            ).read_text()
-            time.sleep(0.1)
-        yield json.loads(file.read_text())["address"]
-    finally:
-        _stop([proc])
-        log.close()
+    with dask_cluster(tmp_path, 0) as cluster:
+        yield cluster.address
 
 
 def test_scheduler_without_workers_fails_in_bounded_time_and_keeps_finished_cells(

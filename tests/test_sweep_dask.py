@@ -9,18 +9,17 @@ the same sweep run sequentially.
 from __future__ import annotations
 
 import json
-import os
-import signal
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import pandas as pd
 import pytest
 
 pytest.importorskip("distributed")
+
+from dask_cluster import dask_cluster  # noqa: E402
 
 BIN = Path(sys.executable).parent
 SPEC = """
@@ -116,88 +115,15 @@ def test_local_cluster_of_two_workers_matches_sequential(sequential, tmp_path: P
     check_parallel(tmp_path / "local", expected, 2)
 
 
-def _stop(procs: list[subprocess.Popen]) -> None:
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
-    deadline = time.monotonic() + 20
-    for p in procs:
-        try:
-            p.wait(timeout=max(0.1, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait(timeout=10)
-
-
 def test_existing_cluster_through_scheduler_matches_sequential(sequential, tmp_path: Path) -> None:
     spec, expected = sequential
-    scheduler_file = tmp_path / "scheduler.json"
-    env = dict(os.environ)
-    procs: list[subprocess.Popen] = []
-    logs = [open(tmp_path / f"dask-{i}.log", "w") for i in range(3)]
-    try:
-        procs.append(
-            subprocess.Popen(
-                [
-                    str(BIN / "dask"),
-                    "scheduler",
-                    "--host",
-                    "127.0.0.1",
-                    "--port",
-                    "0",
-                    "--no-dashboard",
-                    "--scheduler-file",
-                    str(scheduler_file),
-                ],
-                stdout=logs[0],
-                stderr=subprocess.STDOUT,
-                env=env,
-            )
-        )
-        deadline = time.monotonic() + 60
-        while not scheduler_file.is_file() or not scheduler_file.read_text().strip():
-            log = (tmp_path / "dask-0.log").read_text()
-            assert procs[0].poll() is None and time.monotonic() < deadline, log
-            time.sleep(0.2)
-        address = json.loads(scheduler_file.read_text())["address"]
+    with dask_cluster(tmp_path, 2) as cluster:
+        address = cluster.address
         assert address.startswith("tcp://127.0.0.1:")
-        for i in (1, 2):
-            procs.append(
-                subprocess.Popen(
-                    [
-                        str(BIN / "dask"),
-                        "worker",
-                        address,
-                        "--nthreads",
-                        "1",
-                        "--nworkers",
-                        "1",
-                        "--host",
-                        "127.0.0.1",
-                        "--no-dashboard",
-                        "--name",
-                        f"w{i}",
-                        "--death-timeout",
-                        "60",
-                    ],
-                    stdout=logs[i],
-                    stderr=subprocess.STDOUT,
-                    env=env,
-                )
-            )
-        from distributed import Client
-
-        with Client(address, timeout="60s") as client:
-            client.wait_for_workers(2, timeout=120)
         proc = sweep(spec, tmp_path / "cluster", "--scheduler", address)
         assert f"on the Dask cluster at {address}" in proc.stderr
         check_parallel(tmp_path / "cluster", expected, 2)
         # rerun: everything is complete, the cluster gets no work
         proc = sweep(spec, tmp_path / "cluster", "--scheduler", address)
         assert "12 complete, 0 to run" in proc.stderr
-    finally:
-        _stop(procs[1:])
-        _stop(procs[:1])
-        for log in logs:
-            log.close()
-    assert all(p.poll() is not None for p in procs)
+    assert all(p.poll() is not None for p in [cluster.scheduler, *cluster.workers])
