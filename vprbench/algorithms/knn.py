@@ -30,6 +30,10 @@ METRICS = ("cosine", "ip", "l2")
 #: entries of one block of S (2048 queries x 8192 references: 64 MB of float32)
 BLOCK_ENTRIES = 2048 * 8192
 BLOCK_QUERY = 2048
+#: a product of fewer query rows is computed on this many (zero rows added): OpenBLAS takes another
+#: kernel for a few rows, whose float32 sums differ in the last bit, and a query's scores would then
+#: depend on how many queries share its block (a pair split into query blocks must give the same)
+MIN_PRODUCT_ROWS = 16
 
 
 def _unit_rows(x: np.ndarray) -> np.ndarray:
@@ -141,7 +145,12 @@ def knn_topk(
             for q0 in range(0, n_query, bq):
                 qb = q[q0 : q0 + bq]
                 block = buf[: len(qb) * len(ref)].reshape(len(qb), len(ref))
-                np.matmul(qb, ref.T, out=block)
+                if len(qb) < MIN_PRODUCT_ROWS:  # BLAS sums a product of few rows in another order
+                    padded = np.zeros((MIN_PRODUCT_ROWS, qb.shape[1]), dtype=np.float32)
+                    padded[: len(qb)] = qb
+                    block[:] = (padded @ ref.T)[: len(qb)]
+                else:
+                    np.matmul(qb, ref.T, out=block)
                 acc.add(q0, r0, block, mask[: block.size].reshape(block.shape))
     finally:
         if pool is not None:
