@@ -213,3 +213,30 @@ def test_local_workers_match_and_refusals_are_one_line(tmp_path):
     )
     assert flynet.returncode != 0 and "cannot split its queries" in flynet.stderr, flynet.stderr
     assert not any((tmp_path / name).exists() for name in ("bad", "seq", "flynet"))
+
+
+def test_progress_counts_the_blocks_done():
+    """The run's progress display gets one tick per block that comes back from the cluster."""
+    from distributed import Client, LocalCluster
+
+    from vprbench.core.registry import list_methods
+    from vprbench.run.runner import run_method
+    from vprbench.run.testing import hard_pair
+    from vprbench.sweep.dask_pair import DaskBlocks
+
+    list_methods()  # loaded before the in-process worker warms up (it loads the same registry)
+    bars: dict[str, list] = {}
+
+    def progress(label: str, total: int):
+        bars[label] = [total]
+        return lambda n: bars[label].append(n)
+
+    with (
+        LocalCluster(n_workers=1, processes=False, dashboard_address=None) as local,
+        Client(local) as client,
+    ):
+        run = run_method(
+            "sad", {}, hard_pair(), warmup=0, blocks=5, executor=DaskBlocks(client), progress=progress
+        )
+    assert bars["scoring sad in blocks"] == [5, 1, 1, 1, 1, 1]
+    assert run.settings["query_blocks"] == 5
