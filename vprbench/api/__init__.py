@@ -12,7 +12,7 @@ Nothing here does work at import time.
 from __future__ import annotations
 
 from vprbench.algorithms.resize import Preprocess
-from vprbench.api.descriptor_match import match_descriptor_sets
+from vprbench.api.descriptor_match import match_descriptor_sets, topk_of_rows
 from vprbench.api.external_base import ExternalMethod, metric_option, shared_options, simple_descriptors
 from vprbench.api.learned_method import (
     LEARNED_OPTIONS,
@@ -52,6 +52,7 @@ __all__ = [
     "rank_width",
     "best_outside",
     "match_descriptor_sets",
+    "topk_of_rows",
     # base classes and their options
     "PatchNormalised",
     "PATCH_NORMALISED_OPTIONS",

@@ -21,6 +21,7 @@ from vprbench.api import (
     UserError,
     match_descriptor_sets,
     register_method,
+    topk_of_rows,
 )
 
 
@@ -98,6 +99,10 @@ class CNN(Method):
     def match(self, reference_features, query_features) -> MatchResult:
         with self.timer("difference"):  # S streamed past KEEP_SCORES_LIMIT
             return match_descriptor_sets(query_features, reference_features, self.opts.metric)
+
+    def topk_block(self, reference_features, query_features, rows: slice, k: int):
+        """The top-K of a query block (the streamed search of :meth:`match`)."""
+        return topk_of_rows(query_features, reference_features, rows, self.opts.metric, k)
 
     def model_size(self, n_ref: int) -> dict[str, int]:
         return backbones.backbone_size(backbones.build_backbone(self.opts.arch, self.opts.layer))

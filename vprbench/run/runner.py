@@ -9,7 +9,13 @@ from typing import Any, Callable
 import numpy as np
 
 from vprbench.api.method import MatchResult, Method, rank_width, ranking_width
-from vprbench.api.streaming import match_streamed, query_block_count, ticking_map, use_streaming
+from vprbench.api.streaming import (
+    check_can_split,
+    match_streamed,
+    query_block_count,
+    ticking_map,
+    use_streaming,
+)
 from vprbench.core.registry import method_class
 from vprbench.core.threads import applied_counts, set_torch_threads, thread_policy
 from vprbench.core.timing import StageTimer, load_average, peak_rss_mb, reset_peak_rss, rss_mb, summarise
@@ -79,6 +85,8 @@ def run_method(
     settings: RunSettings | None = None,
     progress: ProgressFactory | None = None,
     first: Method | None = None,
+    blocks: int | None = None,
+    executor: Any = None,
     **fields: Any,
 ) -> RunResult:
     """Run ``method_name`` with ``config`` on ``pair`` by ``settings`` (:class:`RunSettings`, any of
@@ -103,23 +111,46 @@ def run_method(
     ``first``: the instance of the first pass, made by the caller from the same ``config`` and
     ``seed`` (the command line makes it while it checks the options and the memory), so that a
     method is instantiated once per pass and never once more for its checks.
+
+    ``blocks`` (``--blocks``) splits the queries into that many blocks and ``executor`` (a
+    :class:`vprbench.sweep.dask_pair.DaskBlocks`: ``--workers``/``--scheduler``) scores them
+    elsewhere; either streams S (the method must score blocks) and gives the result of the same
+    run in this process. ``settings["query_blocks"]`` records the count.
     """
     settings = replace(settings or RunSettings(), **fields)
     exports = export_settings()
     k = export_k(settings.recall_at, exports)
     with ranking_width(max(k, *settings.recall_at)), thread_policy(settings.threads) as policy:
-        run = _run(method_name, config, pair, settings, progress, k, exports, policy["threads"], first)
+        run = _run(
+            method_name,
+            config,
+            pair,
+            settings,
+            progress,
+            k,
+            exports,
+            policy["threads"],
+            first,
+            blocks,
+            executor,
+        )
         run.settings["threads"] = policy | applied_counts()
         return run
 
 
-def _run(method_name, config, pair, settings: RunSettings, progress, k, exports, threads, first):
+def _run(
+    method_name, config, pair, settings: RunSettings, progress, k, exports, threads, first, blocks, executor
+):
     seed, repeats, warmup, use_cache = settings.seed, settings.repeats, settings.warmup, settings.use_cache
     recall_at, stream = settings.recall_at, settings.stream
     cls = method_class(method_name)
     if first is not None and (type(first) is not cls or first.seed != seed):
         raise ValueError(f"first pass instance {first!r} is not method {method_name!r} with seed {seed}")
-    streamed = use_streaming(cls, len(pair.query), len(pair.reference), stream)
+    split = blocks is not None or executor is not None
+    if split:
+        check_can_split(cls)
+    streamed = split or use_streaming(cls, len(pair.query), len(pair.reference), stream)
+    n_blocks = None
     load_start = load_average()
     per_run_peak = reset_peak_rss()
     rss_start = rss_mb()
@@ -151,11 +182,14 @@ def _run(method_name, config, pair, settings: RunSettings, progress, k, exports,
             query_feats = method.extract(query_images, pair.query, "query")
         with timer("match"):
             if streamed:
-                blocks = None
-                if progress:  # a bar of query blocks per pass (a large pair takes minutes)
-                    n_blocks = query_block_count(method, ref_feats, query_feats)
-                    blocks = ticking_map(progress(f"scoring {method.label} in blocks", n_blocks))
-                result = match_streamed(method, ref_feats, query_feats, k=rank_width(), map_blocks=blocks)
+                bq = _block_query(method, ref_feats, query_feats, blocks, executor)
+                n_blocks = query_block_count(method, ref_feats, query_feats, bq)
+                # a bar of query blocks per pass (a large pair takes minutes)
+                bar = progress(f"scoring {method.label} in blocks", n_blocks) if progress else None
+                mapper = executor.map_blocks(bar) if executor is not None else bar and ticking_map(bar)
+                result = match_streamed(
+                    method, ref_feats, query_feats, k=rank_width(), block_query=bq, map_blocks=mapper
+                )
             else:
                 result = method.match(ref_feats, query_feats)
         if i >= warmup:
@@ -206,11 +240,24 @@ def _run(method_name, config, pair, settings: RunSettings, progress, k, exports,
             "top_k": k,
             "descriptors": descriptors is not None,
             "scores": "streamed" if streamed else ("dense" if result.scores is not None else "own blocks"),
+            **({"query_blocks": n_blocks} if split else {}),
         },
         load={"start": load_start, "end": load_average()},
         descriptors=descriptors,
         multi_curve=curves.get("multi"),
     )
+
+
+def _block_query(
+    method: Method, ref_feats: Any, query_feats: Any, blocks: int | None, executor: Any
+) -> int | None:
+    """Queries per block: ``blocks`` blocks, else the executor's choice, else the default."""
+    n_query = method.feature_count(query_feats)
+    if blocks is not None:
+        return max(1, -(-n_query // max(1, int(blocks))))
+    if executor is not None:
+        return executor.block_query(method, n_query, method.feature_count(ref_feats))
+    return None
 
 
 def _sync_for(device: Any) -> Callable[[], None] | None:
