@@ -1,4 +1,7 @@
-"""Shared fixtures: an isolated cache, the real data beside the repository, small pairs."""
+"""Shared fixtures: an isolated cache, the real data beside the repository, small pairs, a run folder.
+
+Plain helpers (paths, the CLI runner, sweep specs) are in ``helpers.py``; the names imported from it
+here stay importable from ``conftest`` too."""
 
 from __future__ import annotations
 
@@ -7,11 +10,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import GARDENS, NORDLAND_SHARED, REPO, SHARED_DATA, run_cli, write_images
 
-REPO = Path(__file__).resolve().parents[1]
-SHARED_DATA = Path(os.environ.get("VPRBENCH_SHARED_DATA", REPO.parent / "shared" / "data"))
-GARDENS = SHARED_DATA / "gardens_point_walking"
-NORDLAND_SHARED = SHARED_DATA / "nordland_subset_100"
+__all__ = ["GARDENS", "NORDLAND_SHARED", "REPO", "SHARED_DATA", "write_images"]
 
 
 def pytest_configure(config):
@@ -34,19 +35,6 @@ def gardens() -> Path:
     return GARDENS
 
 
-def write_images(folder: Path, images: list[np.ndarray], names: list[str] | None = None) -> list[Path]:
-    """Write uint8 arrays as PNG files (``0.png``, ``1.png``, ... unless names are given)."""
-    import cv2
-
-    folder.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for i, image in enumerate(images):
-        path = folder / (names[i] if names else f"{i}.png")
-        assert cv2.imwrite(str(path), image)
-        paths.append(path)
-    return paths
-
-
 @pytest.fixture
 def tiny_folders(tmp_path: Path) -> tuple[Path, Path]:
     """Two index-aligned folders of 12 random-texture frames (query = noisy reference)."""
@@ -56,3 +44,20 @@ def tiny_folders(tmp_path: Path) -> tuple[Path, Path]:
     write_images(tmp_path / "ref", ref)
     write_images(tmp_path / "query", qry)
     return tmp_path / "ref", tmp_path / "query"
+
+
+@pytest.fixture
+def own_cache(tmp_path: Path, monkeypatch) -> Path:
+    """A cache of the test's own (``pytestmark = pytest.mark.usefixtures("own_cache")`` in a file)."""
+    monkeypatch.setenv("VPRBENCH_CACHE", str(tmp_path / "cache"))
+    return tmp_path / "cache"
+
+
+@pytest.fixture
+def run_folder(tmp_path: Path, capsys) -> Path:
+    """A finished run folder: sad on a 12-frame synthetic pair."""
+    out = tmp_path / "a-run"
+    args = ("run", "--dataset", "synthetic", "--set", "n=12", "--warmup", "0", "--output", str(out))
+    code, _, err = run_cli(capsys, *args)
+    assert code == 0, err
+    return out

@@ -1,0 +1,159 @@
+"""Helpers shared by the tests of every package: paths, tiny images, the CLI runner and its one-line
+error checks, sweep specs, metric lists and a Dask scheduler process. Fixtures live in ``conftest.py``."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED_DATA = Path(os.environ.get("VPRBENCH_SHARED_DATA", REPO.parent / "shared" / "data"))
+GARDENS = SHARED_DATA / "gardens_point_walking"
+NORDLAND_SHARED = SHARED_DATA / "nordland_subset_100"
+BIN = Path(sys.executable).parent
+
+#: the evaluator's scores that lie in [0, 1]
+SCORES = (
+    "auc_pr",
+    "average_precision",
+    "recall_at_1",
+    "recall_at_5",
+    "recall_at_10",
+    "recall_at_100_precision",
+    "max_f1",
+)
+#: the scores and the query count: what two runs of the same matches agree on
+METRICS = (*SCORES, "n_queries")
+
+#: the queries of the ``colour_pair`` fixture that show another place: (query, reference it copies)
+SWAPPED = {2: 8, 5: 11, 9: 3}
+
+#: a one-cell sweep: sad on a 12-frame synthetic pair, seed 0
+SYNTH = """
+[sweep]
+seeds = [0]
+warmup = 0
+
+[[method]]
+name = "sad"
+
+[[pair]]
+dataset = "synthetic"
+options = { n = 12 }
+"""
+
+
+def two_method_spec(epochs: int = 2, seeds: str = "0-1", pair_name: str | None = None) -> str:
+    """A sweep spec of sad and flynet (``epochs``) on a 30-frame synthetic pair over ``seeds``."""
+    name = f'name = "{pair_name}"\n' if pair_name else ""
+    return (
+        f'[sweep]\nseeds = "{seeds}"\nwarmup = 0\n\n[[method]]\nname = "sad"\n\n'
+        f'[[method]]\nname = "flynet"\noptions = {{ epochs = {epochs} }}\n\n'
+        f'[[pair]]\ndataset = "synthetic"\n{name}options = {{ n = 30 }}\n'
+    )
+
+
+def write_images(folder: Path, images: list[np.ndarray], names: list[str] | None = None) -> list[Path]:
+    """Write uint8 arrays as PNG files (``0.png``, ``1.png``, ... unless names are given)."""
+    import cv2
+
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for i, image in enumerate(images):
+        path = folder / (names[i] if names else f"{i}.png")
+        assert cv2.imwrite(str(path), image)
+        paths.append(path)
+    return paths
+
+
+def run_cli(capsys, *args: str) -> tuple[int, str, str]:
+    """Run ``vprbench ARGS`` through the real entry point; return (exit code, stdout, stderr)."""
+    from vprbench.cli import main as cli
+
+    old = sys.argv
+    sys.argv = ["vprbench", *args]
+    try:
+        cli.main()
+        code = 0
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else 1
+    finally:
+        sys.argv = old
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_user_error(code: int, err: str, *needles: str) -> None:
+    """A failed command that said one line, ``error: ...`` (warnings aside), naming every needle."""
+    assert code != 0
+    lines = [line for line in err.strip().splitlines() if not line.startswith("warning:")]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("error: ") and "Traceback" not in err
+    for needle in needles:
+        assert needle in lines[0]
+
+
+def one_line_error(code: int, err: str, *needles: str) -> None:
+    """A failed command whose last line is ``error: ...`` naming every needle (progress may precede it)."""
+    lines = [line for line in err.strip().splitlines() if not line.startswith("warning:")]
+    assert code != 0 and lines and lines[-1].startswith("error: ") and "Traceback" not in err, err
+    for needle in needles:
+        assert needle in lines[-1], lines[-1]
+
+
+def write_spec(folder: Path, text: str, name: str = "spec.toml") -> Path:
+    """Write a (dedented) sweep spec into ``folder``."""
+    path = folder / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def make_sweep(tmp_path: Path, capsys) -> Path:
+    """A finished one-cell sweep folder (``SYNTH``)."""
+    out = tmp_path / "a-sweep"
+    code, _, err = run_cli(capsys, "sweep", str(write_spec(tmp_path, SYNTH)), "--output", str(out))
+    assert code == 0, err
+    return out
+
+
+def snapshot_bytes(folder: Path) -> dict[str, bytes]:
+    """Every file below ``folder`` and its bytes."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def start_scheduler(folder: Path, log) -> tuple[subprocess.Popen, str]:
+    """A real ``dask scheduler`` process on 127.0.0.1 without workers; returns it and its address."""
+    file = folder / "scheduler.json"
+    args = ["scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard"]
+    args += ["--scheduler-file", str(file)]
+    proc = subprocess.Popen([str(BIN / "dask"), *args], stdout=log, stderr=subprocess.STDOUT)
+    deadline = time.monotonic() + 60
+    while not file.is_file() or not file.read_text().strip():
+        if proc.poll() is not None or time.monotonic() > deadline:
+            stop_processes([proc])
+            log.flush()
+            raise AssertionError(f"the dask scheduler did not start:\n{Path(log.name).read_text()}")
+        time.sleep(0.1)
+    return proc, json.loads(file.read_text())["address"]
+
+
+def stop_processes(procs: list[subprocess.Popen]) -> None:
+    """SIGTERM each process still running, wait up to 20 s in all, then kill what is left."""
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + 20
+    for p in procs:
+        try:
+            p.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(timeout=10)
