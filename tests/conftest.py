@@ -27,6 +27,13 @@ def pytest_configure(config):
     os.environ.setdefault("MPLBACKEND", "Agg")
 
 
+def pytest_collection_modifyitems(config, items):
+    """Tests that take the real data (the ``gardens`` fixture) are marked ``data``."""
+    for item in items:
+        if "gardens" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.data)
+
+
 @pytest.fixture
 def gardens() -> Path:
     """The Gardens Point Walking copy in ../shared/data (skips when absent)."""

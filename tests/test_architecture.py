@@ -198,6 +198,7 @@ HIDE_INSTALLED = (
 )
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("installed", [True, False], ids=["beside-an-install", "no-entry-points"])
 def test_a_plain_checkout_imports_the_builtin_plugins(tmp_path, installed):
     """Without installing: the package source copied elsewhere and put first on PYTHONPATH (the

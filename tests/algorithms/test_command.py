@@ -153,6 +153,7 @@ def test_unrunnable_programs_are_user_errors(tmp_path, argv, message):
         run_command(argv, 30, tmp_path)
 
 
+@pytest.mark.subprocess
 def test_timeout_stops_the_whole_group(tmp_path):
     argv, pgid_file = sleeper(tmp_path, children=2)
     start = time.monotonic()
@@ -163,6 +164,7 @@ def test_timeout_stops_the_whole_group(tmp_path):
     assert not group_alive(int(wait_for(pgid_file)))
 
 
+@pytest.mark.subprocess
 def test_a_command_that_ignores_sigterm_is_killed(tmp_path, monkeypatch):
     monkeypatch.setattr(cmd, "KILL_GRACE_S", 0.5)
     argv, pgid_file = sleeper(tmp_path, children=1, ignore_term=True)
@@ -171,6 +173,7 @@ def test_a_command_that_ignores_sigterm_is_killed(tmp_path, monkeypatch):
     assert not group_alive(int(wait_for(pgid_file)))
 
 
+@pytest.mark.subprocess
 def test_background_child_holding_the_output_does_not_keep_us_waiting(tmp_path):
     script = (
         "import subprocess, sys, os\n"
@@ -184,6 +187,7 @@ def test_background_child_holding_the_output_does_not_keep_us_waiting(tmp_path):
     assert not group_alive(int(wait_for(tmp_path / "pgid")))  # and the child is stopped
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("how", ["keyboard-interrupt", "sigterm"])
 def test_an_interrupt_stops_the_group_and_is_re_raised(tmp_path, how):
     if how == "sigterm" and signal.getsignal(signal.SIGTERM) != signal.SIG_DFL:
@@ -204,6 +208,7 @@ def test_an_interrupt_stops_the_group_and_is_re_raised(tmp_path, how):
     assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL  # the handler was only lent
 
 
+@pytest.mark.subprocess
 def test_group_alive_for_a_running_and_a_finished_process(tmp_path):
     import subprocess
 

@@ -317,6 +317,7 @@ def test_unmatched_confidence_reads_as_unmatched_not_a_huge_number(compare_folde
 # ---- no plotting import before a figure is drawn ---------------------------------------------------
 
 
+@pytest.mark.subprocess
 def test_importing_vprbench_the_cli_and_methods_imports_no_matplotlib() -> None:
     code = (
         "import sys\n"

@@ -33,6 +33,7 @@ FROZEN_RUN = textwrap.dedent(
 )
 
 
+@pytest.mark.subprocess
 def test_two_runs_started_at_once_with_the_same_default_name_both_keep_their_work(tmp_path: Path) -> None:
     env = dict(os.environ, PYTHONPATH=str(REPO))
     procs = [

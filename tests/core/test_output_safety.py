@@ -242,6 +242,7 @@ def tiny_disk(tmp_path):
     subprocess.run(["umount", "-l", str(disk)], capture_output=True)
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("command", ["run", "compare"])
 def test_a_full_disk_gives_one_line_and_no_leftovers(capsys, tiny_folders, tiny_disk, command, monkeypatch):
     from collections import namedtuple
@@ -257,12 +258,14 @@ def test_a_full_disk_gives_one_line_and_no_leftovers(capsys, tiny_folders, tiny_
     assert list(tiny_disk.iterdir()) == []
 
 
+@pytest.mark.subprocess
 def test_too_little_space_is_refused_up_front(capsys, tiny_folders, tiny_disk, no_compute):
     code, _, err = run_cli(capsys, "run", *folder_args(tiny_folders), "--output", str(tiny_disk / "a" / "r"))
     assert_user_error(code, err, "space", "free")
     assert list(tiny_disk.iterdir()) == []
 
 
+@pytest.mark.subprocess
 def test_a_read_only_file_system_is_refused_up_front(capsys, tiny_folders, tiny_disk, no_compute):
     assert subprocess.run(["mount", "-o", "remount,ro", str(tiny_disk)], capture_output=True).returncode == 0
     code, _, err = run_cli(capsys, "run", *folder_args(tiny_folders), "--output", str(tiny_disk / "r"))
@@ -316,6 +319,7 @@ def test_the_run_that_finishes_second_loses_and_says_so(tmp_path):
     assert no_hidden(tmp_path) == []
 
 
+@pytest.mark.subprocess
 def test_two_real_runs_into_one_output(tmp_path):
     if not VPRBENCH.exists():
         pytest.skip(f"console script not found at {VPRBENCH}")
@@ -379,6 +383,7 @@ def _start_long_compare(tmp_path: Path, name: str) -> tuple[subprocess.Popen, Pa
     return proc, out
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
 def test_signals_clean_up_like_ctrl_c(tmp_path, sig):
     if not VPRBENCH.exists():
@@ -393,6 +398,7 @@ def test_signals_clean_up_like_ctrl_c(tmp_path, sig):
     assert not out.exists() and no_hidden(tmp_path) == []
 
 
+@pytest.mark.subprocess
 def test_the_next_run_removes_what_a_killed_run_left(capsys, tmp_path, tiny_folders):
     if not VPRBENCH.exists():
         pytest.skip(f"console script not found at {VPRBENCH}")
@@ -406,6 +412,7 @@ def test_the_next_run_removes_what_a_killed_run_left(capsys, tmp_path, tiny_fold
     assert no_hidden(tmp_path) == [] and result_marker.is_result(out)
 
 
+@pytest.mark.subprocess
 def test_leftovers_of_live_runs_and_of_other_names_are_kept(tmp_path):
     target = tmp_path / "cmp"
     host = safe_io._host_tag()
@@ -425,6 +432,7 @@ def test_leftovers_of_live_runs_and_of_other_names_are_kept(tmp_path):
     assert live.exists() and other_host.exists() and other_name.exists() and user_file.exists()
 
 
+@pytest.mark.subprocess
 def test_a_result_moved_aside_by_a_killed_force_run_comes_back(tmp_path):
     target = tmp_path / "run"
     aside = tmp_path / f".run.old-{safe_io._host_tag()}-{dead_pid()}-0123abcd"

@@ -76,6 +76,7 @@ def _python(code: str, *args: str, env: dict | None = None, cwd: Path | None = N
     )
 
 
+@pytest.mark.subprocess
 def test_a_file_dropped_into_methods_is_registered_and_passes_conformance(tmp_path):
     scratch = _scratch_methods(tmp_path)
     (scratch / "mean_grey.py").write_text(NEW_METHOD)
@@ -86,6 +87,7 @@ def test_a_file_dropped_into_methods_is_registered_and_passes_conformance(tmp_pa
     assert out["n"] >= 5 and out["failed"] == []
 
 
+@pytest.mark.subprocess
 def test_a_broken_builtin_fails_loudly(tmp_path):
     scratch = _scratch_methods(tmp_path)
     (scratch / "broken_method.py").write_text("raise ImportError('a bug in a built-in method')\n")
@@ -94,6 +96,7 @@ def test_a_broken_builtin_fails_loudly(tmp_path):
     assert "built-in method plugins failed to load" in proc.stderr and "a bug in a built-in" in proc.stderr
 
 
+@pytest.mark.subprocess
 def test_a_third_party_package_runs_the_conformance_suite_on_itself(tmp_path):
     pytest.importorskip("setuptools", reason="installing the plugin package needs setuptools")
     pkg = tmp_path / "toyplug"

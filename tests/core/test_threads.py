@@ -149,6 +149,7 @@ def test_cli_run_records_the_threads_in_config_json(tmp_path):
         assert bad.exit_code != 0 and "--threads" in bad.output and not (tmp_path / "bad").exists()
 
 
+@pytest.mark.subprocess
 def test_compare_refuses_threads_where_the_runs_choose_their_own(tmp_path):
     args = ["compare", "--method", "sad", "--dataset", "synthetic", "--set", "dataset.n=30", "--threads", "1"]
     for extra in (["--robustness"], ["--workers", "2"]):

@@ -131,6 +131,7 @@ def _table_rows(text: str, after: str) -> list[dict[str, str]]:
     return [dict(zip(head, (c.strip() for c in row.strip("|").split("|")))) for row in block[2:]]
 
 
+@pytest.mark.subprocess
 @pytest.mark.docs
 def test_every_readme_command_runs_in_order_and_prints_what_the_readme_says(tmp_path: Path) -> None:
     text = README.read_text()

@@ -54,6 +54,7 @@ def _differences(expected: dict, actual: dict) -> list[str]:
 
 
 @pytest.mark.slow
+@pytest.mark.data
 @pytest.mark.parametrize("pair", sorted(FIXTURE["runs"]))
 def test_metrics_identical_to_the_committed_numbers(pair):
     missing = freeze.data_missing(pair)

@@ -390,6 +390,7 @@ def test_a_hanging_command_times_out_and_leaves_nothing_running(tiny_pair, tmp_p
     assert not group_alive(int(pgid.read_text()))
 
 
+@pytest.mark.subprocess
 def test_a_background_child_does_not_keep_vprbench_waiting(tiny_pair, tmp_path):
     script = tmp_path / "net.py"
     child = "subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'])\n"
@@ -438,6 +439,7 @@ def test_any_file_name_reaches_the_command(tiny_pair, tmp_path):
     np.testing.assert_array_equal(renamed.result.scores, plain.result.scores)
 
 
+@pytest.mark.subprocess
 def test_sigterm_to_vprbench_stops_the_command(tiny_folders, tmp_path):
     """`vprbench run` with a sleeping command: SIGTERM ends vprbench, and the sleeper with it."""
     pgid = tmp_path / "pgid"

@@ -194,6 +194,7 @@ def test_cann_ratio_confidence_is_the_peak_over_the_second(summer):
     assert (res.confidence >= 1).all()
 
 
+@pytest.mark.cuda
 @pytest.mark.skipif(not __import__("torch").cuda.is_available(), reason="no CUDA GPU here")
 @pytest.mark.parametrize("name", ["flynet", "flynet+rnn", "flynet+cann"])
 def test_cuda_gives_the_cpu_result(name, summer):

@@ -23,10 +23,14 @@ PAIRS = {
 }
 RATIO_RTOL = 1e-5  # OpenSeqSLAM works in single precision (the fixtures' README)
 
-pytestmark = pytest.mark.skipif(
-    not (GOLDEN / "inputs").is_dir(),
-    reason=f"OpenSeqSLAM golden fixtures not found at {GOLDEN} (../shared/reference beside the repository)",
-)
+pytestmark = [
+    pytest.mark.data,
+    pytest.mark.skipif(
+        not (GOLDEN / "inputs").is_dir(),
+        reason=f"OpenSeqSLAM golden fixtures not found at {GOLDEN} "
+        "(../shared/reference beside the repository)",
+    ),
+]
 
 
 def read_png(path: Path) -> np.ndarray:

@@ -7,6 +7,7 @@ import json
 import subprocess
 import sys
 
+import pytest
 from click.testing import CliRunner
 
 from vprbench.cli.main import cli
@@ -15,6 +16,7 @@ from vprbench.core.result_marker import read_marker
 from vprbench.run import writer
 
 
+@pytest.mark.subprocess
 def test_importing_vprbench_the_cli_and_a_method_imports_no_plotting():
     code = (
         "import sys, vprbench, vprbench.cli.main, vprbench.run.runner\n"

@@ -20,6 +20,7 @@ def _git(cwd: Path, *args: str) -> str:
     ).stdout.strip()
 
 
+@pytest.mark.subprocess
 def test_checkout_commit_when_run_from_the_source_tree():
     if not (REPO / ".git").exists():
         pytest.skip("not running from a git checkout of vprbench")
@@ -28,6 +29,7 @@ def test_checkout_commit_when_run_from_the_source_tree():
     assert source["commit_from"] == "checkout"
 
 
+@pytest.mark.subprocess
 def test_installed_inside_a_foreign_git_repository_reports_vprbench_not_the_host(tmp_path):
     pytest.importorskip("setuptools", reason="building the package needs setuptools")
     if not (REPO / ".git").exists():

@@ -219,6 +219,7 @@ def test_sweep_writes_run_folders_tables_and_reports_then_resumes(tmp_path: Path
     assert code == 0 and json.loads(stdout)[0]["method_label"] == "sad"
 
 
+@pytest.mark.subprocess
 def test_compare_with_seeds_runs_through_the_sweep_engine_and_resumes(tmp_path: Path, capsys) -> None:
     out = tmp_path / "cmp"
     args = [

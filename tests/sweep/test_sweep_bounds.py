@@ -130,6 +130,7 @@ def scheduler_process(tmp_path):
         log.close()
 
 
+@pytest.mark.subprocess
 def test_scheduler_without_workers_fails_in_bounded_time_and_keeps_finished_cells(
     tmp_path, capsys, scheduler_process
 ):
@@ -155,6 +156,7 @@ def test_scheduler_without_workers_fails_in_bounded_time_and_keeps_finished_cell
     assert sorted(p.name for p in (sweep / "cells").iterdir()) == before
 
 
+@pytest.mark.subprocess
 def test_cells_waiting_when_no_worker_is_left_fail_in_bounded_time(empty_scheduler):
     """The watchdog of run_on_dask: cells submitted to a cluster without any worker fail after the
     grace time with the reason, instead of waiting for ever."""
@@ -174,6 +176,7 @@ def test_cells_waiting_when_no_worker_is_left_fail_in_bounded_time(empty_schedul
     assert all("no Dask worker was left" in o["error"] for o in done)
 
 
+@pytest.mark.subprocess
 def test_workers_above_the_cores_need_oversubscribe(tmp_path, capsys):
     n = cpu_count() + 1
     code, err, took = _sweep(capsys, tmp_path, "--workers", str(n))
@@ -240,6 +243,7 @@ def test_compare_seeds_and_bootstrap_ranges(tmp_path, capsys):
     assert not (tmp_path / "c").exists()
 
 
+@pytest.mark.subprocess
 def test_a_worker_killed_mid_sweep_fails_the_waiting_cells_in_bounded_time(tmp_path, empty_scheduler):
     """A real worker process (no nanny, so nothing restarts it) is killed while the sweep runs on it:
     the sweep ends in bounded time, the waiting cells failed with the reason, the finished cell kept."""

@@ -95,6 +95,7 @@ def check_parallel(out: Path, expected: pd.Series, workers: int) -> None:
     assert "‡" in (out / "report.md").read_text()
 
 
+@pytest.mark.subprocess
 def test_local_cluster_of_two_workers_matches_sequential(sequential, tmp_path: Path) -> None:
     spec, expected = sequential
     proc = sweep(spec, tmp_path / "local", "--workers", "2")
@@ -102,6 +103,7 @@ def test_local_cluster_of_two_workers_matches_sequential(sequential, tmp_path: P
     check_parallel(tmp_path / "local", expected, 2)
 
 
+@pytest.mark.subprocess
 def test_existing_cluster_through_scheduler_matches_sequential(sequential, tmp_path: Path) -> None:
     spec, expected = sequential
     env = dict(os.environ)

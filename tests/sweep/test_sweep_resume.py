@@ -50,6 +50,7 @@ def files(folders: list[Path]) -> dict[str, tuple[int, int]]:
     }
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("extra", [[], ["--workers", "2"]], ids=["sequential", "workers-2"])
 def test_sigkill_midway_then_rerun(tmp_path: Path, extra: list[str]) -> None:
     spec = tmp_path / "spec.toml"
