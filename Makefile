@@ -4,7 +4,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: venv demo test lint clean
+.PHONY: venv demo test test-fast lint clean
 
 venv: $(VENV)/.installed
 
@@ -20,6 +20,11 @@ demo: venv
 
 test: venv
 	$(BIN)/python -m pytest -q
+
+# the fast lane: everything but the tests marked slow (> ~5 s) or spawning processes; `make test` and CI
+# keep running every test
+test-fast: venv
+	$(BIN)/python -m pytest -q -m "not slow and not subprocess"
 
 clean:
 	rm -rf $(VENV) build *.egg-info vprbench/algorithms/*.so

@@ -51,14 +51,16 @@ options = { n = 12 }
 """
 
 
-def two_method_spec(epochs: int = 2, seeds: str = "0-1", pair_name: str | None = None) -> str:
-    """A sweep spec of sad and flynet (``epochs``) on a 30-frame synthetic pair over ``seeds``."""
+def sweep_spec(
+    n: int = 30, seeds: str | None = "0-1", epochs: int | None = 2, pair_name: str | None = None
+) -> str:
+    """A sweep spec: sad, and flynet trained ``epochs`` (none if None), on an ``n``-frame synthetic pair."""
+    text = "[sweep]\n" + (f'seeds = "{seeds}"\n' if seeds else "")
+    text += 'warmup = 0\n\n[[method]]\nname = "sad"\n\n'
+    if epochs is not None:
+        text += f'[[method]]\nname = "flynet"\noptions = {{ epochs = {epochs} }}\n\n'
     name = f'name = "{pair_name}"\n' if pair_name else ""
-    return (
-        f'[sweep]\nseeds = "{seeds}"\nwarmup = 0\n\n[[method]]\nname = "sad"\n\n'
-        f'[[method]]\nname = "flynet"\noptions = {{ epochs = {epochs} }}\n\n'
-        f'[[pair]]\ndataset = "synthetic"\n{name}options = {{ n = 30 }}\n'
-    )
+    return text + f'[[pair]]\ndataset = "synthetic"\n{name}options = {{ n = {n} }}\n'
 
 
 def write_images(folder: Path, images: list[np.ndarray], names: list[str] | None = None) -> list[Path]:
@@ -89,6 +91,16 @@ def run_cli(capsys, *args: str) -> tuple[int, str, str]:
         sys.argv = old
     out, err = capsys.readouterr()
     return code, out, err
+
+
+def pair_args(reference: Path, query: Path, tolerance: int = 1) -> tuple[str, ...]:
+    """``--reference REF --query QRY --tolerance N``: a pair of image folders on the command line."""
+    return ("--reference", str(reference), "--query", str(query), "--tolerance", str(tolerance))
+
+
+def method_args(*names: str) -> tuple[str, ...]:
+    """``--method A --method B ...`` on the command line."""
+    return tuple(arg for name in names for arg in ("--method", name))
 
 
 def assert_user_error(code: int, err: str, *needles: str) -> None:
@@ -127,6 +139,12 @@ def make_sweep(tmp_path: Path, capsys) -> Path:
 def snapshot_bytes(folder: Path) -> dict[str, bytes]:
     """Every file below ``folder`` and its bytes."""
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def pip_install_target(source: Path, site: Path) -> subprocess.CompletedProcess:
+    """``pip install --no-deps --no-build-isolation --target SITE SOURCE``, captured, 10 min at most."""
+    args = ["install", "-q", "--no-deps", "--no-build-isolation", "--target", str(site), str(source)]
+    return subprocess.run([sys.executable, "-m", "pip", *args], capture_output=True, text=True, timeout=600)
 
 
 def start_scheduler(folder: Path, log) -> tuple[subprocess.Popen, str]:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import assert_user_error, run_cli
+from helpers import assert_user_error, pair_args, run_cli
 
 from vprbench.results.evaluate import auc_pr, average_precision, max_f1, pr_curve, recall_at_100_precision
 
@@ -91,12 +91,7 @@ def test_run_on_gardens_point_writes_consistent_files(capsys, tmp_path, gardens)
         "run",
         "--method",
         "sad",
-        "--reference",
-        str(gardens / "day_right"),
-        "--query",
-        str(gardens / "night_right"),
-        "--tolerance",
-        "2",
+        *pair_args(gardens / "day_right", gardens / "night_right", 2),
         "--output",
         str(out),
         "--repeats",
@@ -131,12 +126,7 @@ def test_compare_and_report(capsys, tiny_folders, tmp_path):
         "compare",
         "--method",
         "sad",
-        "--reference",
-        str(ref),
-        "--query",
-        str(qry),
-        "--tolerance",
-        "1",
+        *pair_args(ref, qry),
         "--output",
         str(out),
         "--warmup",
@@ -150,12 +140,7 @@ def test_compare_and_report(capsys, tiny_folders, tmp_path):
         "compare",
         "--method",
         "sad",
-        "--reference",
-        str(ref),
-        "--query",
-        str(qry),
-        "--tolerance",
-        "1",
+        *pair_args(ref, qry),
         "--output",
         str(out),
         "--warmup",
@@ -214,12 +199,7 @@ def test_non_image_files_are_skipped_with_a_warning(capsys, tmp_path, tiny_folde
     code, _, err = run_cli(
         capsys,
         "run",
-        "--reference",
-        str(ref),
-        "--query",
-        str(qry),
-        "--tolerance",
-        "1",
+        *pair_args(ref, qry),
         "--output",
         str(tmp_path / "ok"),
         "--warmup",

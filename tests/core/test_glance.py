@@ -342,7 +342,7 @@ def test_no_pyplot_anywhere_in_vprbench() -> None:
 
 def test_full_axes_reaches_the_figures_of_compare_and_sweep(compare_folder, tmp_path: Path) -> None:
     from click.testing import CliRunner
-    from helpers import write_spec
+    from helpers import sweep_spec, write_spec
 
     from vprbench.cli.main import cli
     from vprbench.plots.captions import FITTED
@@ -353,18 +353,7 @@ def test_full_axes_reaches_the_figures_of_compare_and_sweep(compare_folder, tmp_
     result = CliRunner().invoke(cli, [*args, "--warmup", "0", "--output", str(out)])
     assert result.exit_code == 0, result.output
     assert FITTED.strip() not in (out / "report.md").read_text()
-    spec = write_spec(
-        tmp_path,
-        """
-        [sweep]
-        warmup = 0
-        [[method]]
-        name = "sad"
-        [[pair]]
-        dataset = "synthetic"
-        options = { n = 30 }
-    """,
-    )
+    spec = write_spec(tmp_path, sweep_spec(seeds=None, epochs=None))
     for flag, fitted in (("--full-axes", False), (None, True)):
         folder = tmp_path / f"sweep-{fitted}"
         args = ["sweep", str(spec), "--output", str(folder), *([flag] if flag else [])]

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from helpers import assert_user_error, run_cli
+from helpers import assert_user_error, method_args, run_cli
 
 from vprbench.core.suggest import close_names, did_you_mean
 
@@ -59,10 +59,7 @@ def test_compare_refuses_a_method_given_twice(capsys, tmp_path: Path) -> None:
     code, _, err = run_cli(
         capsys,
         "compare",
-        "--method",
-        "sad",
-        "--method",
-        "sad",
+        *method_args("sad", "sad"),
         "--dataset",
         "synthetic",
         "--output",

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import assert_user_error, run_cli
+from helpers import assert_user_error, method_args, run_cli
 
 from vprbench.core import output, output_consts, result_marker, safe_io
 from vprbench.core.errors import UserError
@@ -598,10 +598,7 @@ def test_method_option_typos(capsys, tmp_path, no_compute):
     code, _, err = run_cli(
         capsys,
         "compare",
-        "--method",
-        "sad",
-        "--method",
-        "seqslam",
+        *method_args("sad", "seqslam"),
         *SMALL,
         "--set",
         "method.dss=3",
@@ -615,10 +612,7 @@ def test_a_method_key_of_one_compared_method_is_fine(capsys, tmp_path):
     code, _, err = run_cli(
         capsys,
         "compare",
-        "--method",
-        "sad",
-        "--method",
-        "seqslam",
+        *method_args("sad", "seqslam"),
         *SMALL,
         "--set",
         "method.ds=5",

@@ -12,6 +12,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from helpers import pip_install_target
 
 import vprbench.methods
 
@@ -132,23 +133,7 @@ def test_a_third_party_package_runs_the_conformance_suite_on_itself(tmp_path):
     """)
     )
     site = tmp_path / "site"
-    install = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pip",
-            "install",
-            "-q",
-            "--no-deps",
-            "--no-build-isolation",
-            "--target",
-            str(site),
-            str(pkg),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    install = pip_install_target(pkg, site)
     assert install.returncode == 0, install.stderr
     env = {**os.environ, "PYTHONPATH": str(site)}
     proc = subprocess.run(

@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from helpers import method_args
 
 import vprbench.run.runner as runner
 from vprbench.algorithms.resize import Preprocess
@@ -163,10 +164,7 @@ def test_compare_runs_every_method_with_the_threads_chosen_once(tmp_path, monkey
     monkeypatch.setattr(thr, "auto_threads", lambda: next(chosen))  # a second choice would raise
     args = [
         "compare",
-        "--method",
-        "sad",
-        "--method",
-        "seqslam",
+        *method_args("sad", "seqslam"),
         "--dataset",
         "synthetic",
         "--threads",

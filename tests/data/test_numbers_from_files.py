@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import assert_user_error, run_cli
+from helpers import assert_user_error, pair_args, run_cli
 
 
 def run_on_descriptors(capsys, folders, path: Path, out: Path, *extra: str) -> tuple[int, str, str]:
@@ -18,12 +18,7 @@ def run_on_descriptors(capsys, folders, path: Path, out: Path, *extra: str) -> t
         "run",
         "--method",
         "external-descriptors",
-        "--reference",
-        str(folders[0]),
-        "--query",
-        str(folders[1]),
-        "--tolerance",
-        "1",
+        *pair_args(folders[0], folders[1]),
         "--set",
         f"ref_descriptors={path}",
         "--set",
@@ -74,12 +69,7 @@ def test_a_similarity_beyond_float32_is_refused(capsys, tiny_folders, tmp_path) 
         "run",
         "--method",
         "external-similarity",
-        "--reference",
-        str(tiny_folders[0]),
-        "--query",
-        str(tiny_folders[1]),
-        "--tolerance",
-        "1",
+        *pair_args(tiny_folders[0], tiny_folders[1]),
         "--set",
         f"similarity={path}",
         "--output",

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import METRICS
+from helpers import METRICS, pair_args
 
 from vprbench.algorithms.descriptors import descriptor_similarity
 from vprbench.algorithms.patchnorm import patch_normalise
@@ -458,12 +458,7 @@ def test_sigterm_to_vprbench_stops_the_command(tiny_folders, tmp_path):
             "run",
             "--method",
             "external-command",
-            "--reference",
-            str(tiny_folders[0]),
-            "--query",
-            str(tiny_folders[1]),
-            "--tolerance",
-            "0",
+            *pair_args(tiny_folders[0], tiny_folders[1], 0),
             "--set",
             f"command={sys.executable} {sleeper} {pgid} {{out}}",
             "--output",

@@ -252,25 +252,9 @@ def test_compare_writes_and_links_the_three_figures(tmp_path: Path, capsys) -> N
 
 
 def test_sweep_writes_and_links_figures_per_pair(tmp_path: Path, capsys) -> None:
-    from helpers import write_spec
+    from helpers import sweep_spec, write_spec
 
-    spec = write_spec(
-        tmp_path,
-        """
-        [sweep]
-        seeds = "0-1"
-        warmup = 0
-        [[method]]
-        name = "sad"
-        [[method]]
-        name = "flynet"
-        options = { epochs = 2 }
-        [[pair]]
-        dataset = "synthetic"
-        name = "summer → fall"
-        options = { n = 30 }
-    """,
-    )
+    spec = write_spec(tmp_path, sweep_spec(pair_name="summer → fall"))
     out = tmp_path / "sweep"
     code, _, err = run_cli(capsys, "sweep", str(spec), "--output", str(out))
     assert code == 0, err

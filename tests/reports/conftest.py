@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import SWAPPED, run_cli, write_images
+from helpers import SWAPPED, pair_args, run_cli, write_images
 
 
 @pytest.fixture
@@ -29,19 +29,6 @@ def colour_pair(tmp_path: Path) -> tuple[Path, Path]:
 def run_dir(capsys, colour_pair, tmp_path) -> Path:
     ref, qry = colour_pair
     out = tmp_path / "run"
-    code, _, err = run_cli(
-        capsys,
-        "run",
-        "--reference",
-        str(ref),
-        "--query",
-        str(qry),
-        "--tolerance",
-        "1",
-        "--warmup",
-        "0",
-        "--output",
-        str(out),
-    )
+    code, _, err = run_cli(capsys, "run", *pair_args(ref, qry), "--warmup", "0", "--output", str(out))
     assert code == 0, err
     return out

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import SWAPPED, assert_user_error, run_cli, write_images
+from helpers import SWAPPED, assert_user_error, method_args, pair_args, run_cli, write_images
 
 from vprbench.groundtruth.groundtruth import GroundTruth
 from vprbench.groundtruth.truth_file import read_truth
@@ -174,18 +174,10 @@ def test_compare_report_shows_each_method(capsys, colour_pair, tmp_path):
     code, _, err = run_cli(
         capsys,
         "compare",
-        "--method",
-        "sad",
-        "--method",
-        "seqslam",
+        *method_args("sad", "seqslam"),
         "--set",
         "method.ds=4",
-        "--reference",
-        str(ref),
-        "--query",
-        str(qry),
-        "--tolerance",
-        "1",
+        *pair_args(ref, qry),
         "--warmup",
         "0",
         "--output",

@@ -11,29 +11,14 @@ from pathlib import Path
 import pandas as pd
 import pytest
 from click.testing import CliRunner
-from helpers import assert_user_error, run_cli
+from helpers import assert_user_error, method_args, run_cli, sweep_spec
 
 from vprbench import __version__
 from vprbench.cli.main import cli
 from vprbench.core.config import safe_name
 
 SYNTHETIC = ("--dataset", "synthetic", "--warmup", "0")
-SPEC = """
-[sweep]
-seeds = "0-1"
-warmup = 0
-
-[[method]]
-name = "sad"
-
-[[method]]
-name = "flynet"
-options = { epochs = 2 }
-
-[[pair]]
-dataset = "synthetic"
-options = { n = 30 }
-"""
+SPEC = sweep_spec()
 
 
 def invoke(*args: str) -> None:
@@ -52,10 +37,7 @@ def made(tmp_path_factory) -> dict[str, Path]:
     invoke("run", "--method", "sad", *SYNTHETIC, *gt_args)
     invoke(
         "compare",
-        "--method",
-        "sad",
-        "--method",
-        "prior",
+        *method_args("sad", "prior"),
         *SYNTHETIC,
         "--set",
         "n=30",

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from helpers import REPO
+from helpers import REPO, pip_install_target
 
 from vprbench.results import provenance
 
@@ -45,23 +45,7 @@ def test_installed_inside_a_foreign_git_repository_reports_vprbench_not_the_host
     )
     host_commit = _git(host, "rev-parse", "HEAD")
     site = host / "site"
-    install = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pip",
-            "install",
-            "-q",
-            "--no-deps",
-            "--no-build-isolation",
-            "--target",
-            str(site),
-            str(REPO),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    install = pip_install_target(REPO, site)
     assert install.returncode == 0, install.stderr[-2000:]
     code = "import json, vprbench.results.provenance as p; print(json.dumps(p.provenance()))"
     out = subprocess.run(

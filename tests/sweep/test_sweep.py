@@ -8,29 +8,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from helpers import REPO, one_line_error, run_cli, write_spec
+from helpers import REPO, method_args, one_line_error, run_cli, sweep_spec, write_spec
 
 from vprbench.core.errors import UserError
 from vprbench.sweep import SweepOptions, load_spec, parse_seeds, run_sweep
 from vprbench.sweep.engine import estimate_bytes
 from vprbench.sweep.store import Store
 
-FAST = """
-[sweep]
-seeds = "0-1"
-warmup = 0
-
-[[method]]
-name = "sad"
-
-[[method]]
-name = "flynet"
-options = { epochs = 5 }
-
-[[pair]]
-dataset = "synthetic"
-options = { n = 30 }
-"""
+FAST = sweep_spec(epochs=5)
 
 
 # ---- the spec -----------------------------------------------------------------------------------
@@ -224,10 +209,7 @@ def test_compare_with_seeds_runs_through_the_sweep_engine_and_resumes(tmp_path: 
     out = tmp_path / "cmp"
     args = [
         "compare",
-        "--method",
-        "sad",
-        "--method",
-        "flynet",
+        *method_args("sad", "flynet"),
         "--dataset",
         "synthetic",
         "--set",
