@@ -21,8 +21,8 @@ demo: venv
 test: venv
 	$(BIN)/python -m pytest -q
 
-# the fast lane: everything but the tests marked slow (> ~5 s) or spawning processes; `make test` and CI
-# keep running every test
+# the fast lane (under a minute on 2 cores): every test but those marked slow (> ~0.5 s) or spawning
+# processes; `make test` and CI keep running every test
 test-fast: venv
 	$(BIN)/python -m pytest -q -m "not slow and not subprocess"
 

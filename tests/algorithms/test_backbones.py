@@ -56,6 +56,7 @@ def test_vgg16_conv5_is_thirteen_layers_and_its_maps():
     assert maps.shape == (1, 512, 4, 4)  # conv5_3 after ReLU, before the last max-pool
 
 
+@pytest.mark.slow
 def test_resnet_cuts_and_their_size():
     assert build_backbone("resnet18", "layer3").eval()(torch.zeros(1, 3, 64, 64)).shape == (1, 256, 4, 4)
     full, cut = backbone_size(build_backbone("resnet18")), backbone_size(build_backbone("resnet18", "layer2"))
@@ -87,6 +88,7 @@ def test_pooling():
     assert torch.equal(mpf[:, 4], maps[:, :, 2:, 1:].amax(dim=(2, 3)))  # bottom-right shares the middle
 
 
+@pytest.mark.slow
 def test_strict_loading(resnet18_file, tmp_path):
     state = torch.load(resnet18_file, weights_only=True)
     model = build_backbone("resnet18")
@@ -112,6 +114,7 @@ def test_strict_loading(resnet18_file, tmp_path):
         load_weights(build_backbone("resnet18"), "resnet18", str(tmp_path / "missing.pth"))
 
 
+@pytest.mark.slow
 def test_random_weights_are_seeded_and_load_in_eval_mode(resnet18_file, tmp_path):
     again = save_random_weights("resnet18", tmp_path / "again.pth")
     other = save_random_weights("resnet18", tmp_path / "other.pth", seed=1)
@@ -122,6 +125,7 @@ def test_random_weights_are_seeded_and_load_in_eval_mode(resnet18_file, tmp_path
     assert torch.equal(model.state_dict()["conv1.weight"], a["conv1.weight"])
 
 
+@pytest.mark.slow
 def test_feature_maps_take_bgr_frames_in_batches(resnet18_file):
     model = load_backbone("resnet18", "layer2", str(resnet18_file))
     frames = np.random.default_rng(0).integers(0, 256, (5, 64, 64, 3), dtype=np.uint8)

@@ -64,6 +64,7 @@ def test_compiled_sums_equal_opencv_bit_for_bit(kernel, n_query, n_ref, n_pixels
     np.testing.assert_array_equal(got, naive(q, r))
 
 
+@pytest.mark.slow
 @needs_kernel
 @pytest.mark.parametrize("kernel", KERNELS)
 def test_threads_and_views_do_not_change_the_sums(kernel):
@@ -119,6 +120,7 @@ def test_the_kernel_variable_is_checked(monkeypatch):
     assert sad.sad_kernel() == "opencv"
 
 
+@pytest.mark.slow
 def test_info_and_config_name_the_kernel_and_opencv_gives_the_same_result(tmp_path, monkeypatch):
     import json
 

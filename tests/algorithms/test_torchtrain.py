@@ -39,6 +39,7 @@ def fit_match(method, ref, qry):
     return method.match(ref_codes, method.extract(qry, None, "query"))
 
 
+@pytest.mark.slow
 def test_adam_full_batch_minimises_the_loss():
     x = torch.zeros(3, requires_grad=True)
     target = torch.tensor([1.0, -2.0, 0.5])
@@ -49,6 +50,7 @@ def test_adam_full_batch_minimises_the_loss():
     assert y.tolist() == [1.0, 1.0]  # no steps, no change
 
 
+@pytest.mark.slow
 def test_train_fc_is_seeded_and_separates_distinct_codes():
     codes = np.eye(12, 16, dtype=np.uint8) + np.eye(12, 16, k=3, dtype=np.uint8)
     a = train_fc(codes, seed=1, epochs=100, lr=0.05, device="cpu")
@@ -184,6 +186,7 @@ def per_tensor_adam(params, loss_fn, epochs, lr):
         opt.step()
 
 
+@pytest.mark.slow
 def test_rnn_training_is_bit_identical_to_the_sliced_per_tensor_path():
     ref, _, fast = pinned_rnn_setup()
     _, _, slow = pinned_rnn_setup()

@@ -136,6 +136,7 @@ def test_every_streaming_method_streams_the_dense_metrics(name, options, small_b
     _assert_same_run(dense, streamed, 20)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", STREAMING)
 def test_every_streaming_method_on_a_gardens_point_slice(name, small_blocks, gardens, tmp_path):
     from vprbench.data.pairing import resolve_pair
@@ -290,6 +291,7 @@ def test_compare_stream_with_robustness_is_refused_in_one_line(capsys, tmp_path)
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_compare_streams_when_asked(capsys, tmp_path):
     out = tmp_path / "c"
     code, _, err = _cli(

@@ -84,6 +84,7 @@ def _check_metrics_follow_from_matches(folder: Path, tolerance: int, n_ref: int)
     return metrics
 
 
+@pytest.mark.slow
 def test_run_on_gardens_point_writes_consistent_files(capsys, tmp_path, gardens):
     out = tmp_path / "gp"
     code, stdout, err = run_cli(
@@ -118,6 +119,7 @@ def test_output_is_never_silently_overwritten(capsys, tiny_folders, tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out.")]  # no temporary leftovers
 
 
+@pytest.mark.slow
 def test_compare_and_report(capsys, tiny_folders, tmp_path):
     ref, qry = tiny_folders
     out = tmp_path / "cmp"
@@ -316,6 +318,7 @@ def test_seed_reaches_the_dataset_and_the_resampling_unless_set_apart(capsys, tm
     assert apart["options"]["seed"] == 2 and apart["resample"]["resample_seed"] == 3
 
 
+@pytest.mark.slow
 def test_a_run_that_cannot_fit_in_memory_is_refused_before_any_work(capsys, tmp_path):
     out = tmp_path / "huge"
     code, _, err = run_cli(

@@ -156,6 +156,7 @@ def test_cli_get_and_list(server, tmp_path, monkeypatch):
     assert result.exit_code == 1 and "no known weights file 'nothing-like-it'" in result.output
 
 
+@pytest.mark.slow
 def test_the_real_catalog_names_every_method_default():
     files = weights.catalog()
     for method, name in weights.DEFAULT_FILES.items():

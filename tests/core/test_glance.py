@@ -191,6 +191,7 @@ def compare_folder(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_report_prints_a_rich_table_on_a_terminal_and_markdown_when_piped(
     compare_folder, monkeypatch
 ) -> None:
@@ -302,6 +303,7 @@ def test_score_caption_explains_filled_edge_columns() -> None:
     assert filled_edges(np.random.default_rng(1).uniform(size=(5, 5))) == (0, 0)
 
 
+@pytest.mark.slow
 def test_unmatched_confidence_reads_as_unmatched_not_a_huge_number(compare_folder) -> None:
     from vprbench.reports.inspect_plots import _fmt
     from vprbench.results.inspection import load_run
@@ -340,6 +342,7 @@ def test_no_pyplot_anywhere_in_vprbench() -> None:
     assert users == []
 
 
+@pytest.mark.slow
 def test_full_axes_reaches_the_figures_of_compare_and_sweep(compare_folder, tmp_path: Path) -> None:
     from click.testing import CliRunner
     from helpers import sweep_spec, write_spec

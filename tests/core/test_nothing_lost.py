@@ -76,6 +76,7 @@ def umask_022():
 SMALL = ("--method", "sad", "--dataset", "synthetic", "--set", "n=30", "--warmup", "0")
 
 
+@pytest.mark.slow
 def test_every_result_gets_the_umask_permissions(tmp_path: Path, capsys, umask_022) -> None:
     spec = tmp_path / "spec.toml"
     spec.write_text(
@@ -126,6 +127,7 @@ def test_provenance_records_the_working_directory_and_absolute_paths(
     }
 
 
+@pytest.mark.slow
 def test_report_output_never_goes_into_another_result(tmp_path: Path, capsys) -> None:
     spec = tmp_path / "spec.toml"
     spec.write_text(

@@ -76,6 +76,7 @@ def test_sweep_into_a_run_or_a_foreign_folder_is_refused(tmp_path: Path, capsys,
     assert snapshot_bytes(theirs) == {"sweep.json": b'{"my": "own plan"}'}
 
 
+@pytest.mark.slow
 def test_resume_refuses_a_sweep_folder_with_a_users_file(tmp_path: Path, capsys, sweep_folder) -> None:
     (sweep_folder / "notes.txt").write_text("mine")
     before = snapshot_bytes(sweep_folder)
@@ -95,6 +96,7 @@ def test_compare_seeds_force_never_replaces_a_run_folder(tmp_path: Path, capsys,
     assert snapshot_bytes(run_folder) == before
 
 
+@pytest.mark.slow
 def test_run_and_inspect_output_inside_a_sweep_or_another_result(
     tmp_path: Path, capsys, run_folder, sweep_folder
 ) -> None:

@@ -61,6 +61,7 @@ def dead_pid() -> int:
 # ---- the marker and --force ---------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_every_result_folder_carries_the_marker(capsys, tmp_path, tiny_folders):
     run = tmp_path / "run"
     assert run_cli(capsys, "run", *folder_args(tiny_folders), "--output", str(run))[0] == 0
@@ -608,6 +609,7 @@ def test_method_option_typos(capsys, tmp_path, no_compute):
     assert_user_error(code, err, "method.dss", "compared methods", "method.ds")
 
 
+@pytest.mark.slow
 def test_a_method_key_of_one_compared_method_is_fine(capsys, tmp_path):
     code, _, err = run_cli(
         capsys,

@@ -159,6 +159,7 @@ def test_compare_refuses_threads_where_the_runs_choose_their_own(tmp_path):
         assert not (tmp_path / "c").exists()
 
 
+@pytest.mark.slow
 def test_compare_runs_every_method_with_the_threads_chosen_once(tmp_path, monkeypatch):
     chosen = iter([{"policy": "auto", "threads": 1, "cores": 2, "busy_cores": 1}])
     monkeypatch.setattr(thr, "auto_threads", lambda: next(chosen))  # a second choice would raise

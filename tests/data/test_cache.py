@@ -87,6 +87,7 @@ def test_clear_removes_only_the_cache_files_and_cli(cache_folder):
     assert (cache_folder / "notes.txt").read_text() == "mine"
 
 
+@pytest.mark.slow
 def test_a_damaged_entry_does_not_change_a_result(cache_folder, tmp_path):
     runner = CliRunner()
     first = runner.invoke(cli, ["run", "--warmup", "0", "--output", str(tmp_path / "a")])

@@ -76,6 +76,7 @@ def test_hloc_global_features_round_trip(tmp_path, capsys, h5py):
     assert np.array_equal(back, ref.astype(np.float16).astype(np.float32))  # exported as read
 
 
+@pytest.mark.slow
 def test_hloc_file_with_both_traverses_under_folders(tmp_path, capsys, h5py):
     ref_names, q_names, _ = _names(capsys, tmp_path)
     rng = np.random.default_rng(1)

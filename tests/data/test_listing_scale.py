@@ -62,6 +62,7 @@ def test_many_empty_files_listed_without_a_stat_each(tmp_path, monkeypatch):
         list_image_tree(root, role="test", strict=True)
 
 
+@pytest.mark.slow
 def test_utm_folders_of_many_images(tmp_path):
     root = tmp_path / "utm"
     touch_many(root / "database", utm_names(20000, 0))

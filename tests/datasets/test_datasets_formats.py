@@ -329,6 +329,7 @@ def test_vprbench_format_refuses_a_pickle_that_runs_code(tmp_path):
     assert not marker.exists()
 
 
+@pytest.mark.slow
 def test_vprbench_format_on_gardens_point_matches_the_cli_ground_truth_route(gardens, tmp_path, capsys):
     from helpers import run_cli
 

@@ -46,6 +46,7 @@ def test_rows_beyond_one_chunk_are_made_like_the_first():
     np.testing.assert_array_equal(d[CHUNK:], make_descriptors(pos[CHUNK:], 4, 0.0, seed=2, role=0))
 
 
+@pytest.mark.slow
 def test_run_end_to_end(capsys, tmp_path):
     code, _, err = run_cli(
         capsys, "run", "--dataset", "synthetic", "--set", "kind=descriptors", "--set", "n=4000",

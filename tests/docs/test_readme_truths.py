@@ -7,6 +7,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import pytest
 from helpers import REPO, assert_user_error, run_cli
 
 from vprbench.sweep import load_spec
@@ -38,6 +39,7 @@ def test_a_missing_spec_is_answered_without_a_checkouts_file(capsys, tmp_path: P
     assert "benchmarks/" not in err
 
 
+@pytest.mark.slow
 def test_a_report_of_several_folders_keeps_the_sweeps_pair_names(capsys, tmp_path: Path) -> None:
     spec = tmp_path / "s.toml"
     spec.write_text(

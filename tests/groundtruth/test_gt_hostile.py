@@ -204,6 +204,7 @@ def test_payload_size_must_match_shape_exactly(tmp_path):
         refused(path, 1, 1, "needs 8 bytes")
 
 
+@pytest.mark.slow
 def test_memo_bomb_of_the_issue_is_capped_fast(tmp_path):
     """One memoised list of 10**6 ints referenced 200 times (4.9 MB): refused in seconds, not 152 s."""
     chunks = (MARK + b"".join(J(v) for v in range(s, s + 1000)) + APPENDS for s in range(0, 10**6, 1000))

@@ -82,6 +82,7 @@ def _write(path: Path, arr: np.ndarray, protocol: int | None) -> None:
         pickle.dump(arr, fh, protocol=protocol)
 
 
+@pytest.mark.slow
 @settings(max_examples=200)
 @given(data=st.data(), gt=ground_truths(), protocol=st.sampled_from([None, 0, 2, 3, 4, 5]))
 def test_vprbench_pickle_round_trip(tmp_path, data, gt, protocol):
@@ -144,6 +145,7 @@ def _load_or_user_error(path: Path, n_query: int, n_ref: int) -> None:
     assert time.perf_counter() - start < 5
 
 
+@pytest.mark.slow
 @settings(max_examples=250)
 @given(gt=ground_truths(max_n=10), data=st.data(), protocol=st.sampled_from([None, 0, 2, 5]))
 def test_mutated_vprbench_files_only_give_user_errors(tmp_path, gt, data, protocol):
@@ -162,6 +164,7 @@ _OPCODES = [
 ]
 
 
+@pytest.mark.slow
 @settings(max_examples=150)
 @given(gt=ground_truths(max_n=6), data=st.data(), protocol=st.sampled_from([None, 2]))
 def test_opcode_substitutions_only_give_user_errors(tmp_path, gt, data, protocol):
@@ -187,6 +190,7 @@ def test_opcode_substitutions_only_give_user_errors(tmp_path, gt, data, protocol
 # ---- CSV --------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @settings(max_examples=120)
 @given(gt=ground_truths(), data=st.data())
 def test_csv_round_trip_in_any_accepted_layout(tmp_path, gt, data):
@@ -302,6 +306,7 @@ def _metrics(sets, n_ref, scores, unmatched):
     return evaluate(MatchResult.from_scores(scores, valid=~unmatched), gt)[0]
 
 
+@pytest.mark.slow
 @settings(max_examples=120)
 @given(case=scored_pairs(distinct=False))
 def test_metrics_lie_in_unit_interval(case):
@@ -311,6 +316,7 @@ def test_metrics_lie_in_unit_interval(case):
     assert m["n_queries"] == sum(1 for s in case[0] if s)
 
 
+@pytest.mark.slow
 @settings(max_examples=100)
 @given(case=scored_pairs(distinct=False), data=st.data())
 def test_metrics_do_not_depend_on_query_order(case, data):

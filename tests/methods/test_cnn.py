@@ -52,6 +52,7 @@ def test_options_are_declared_and_the_network_is_lazy(resnet18_file):
     assert not method.network.training and "network" in vars(method)
 
 
+@pytest.mark.slow
 def test_cnn_run_uses_the_loaded_weights(tiny_folders, resnet18_file, tmp_path):
     pair = folder_pair(*tiny_folders, tolerance=0)
     config = {"arch": "resnet18", "weights": str(resnet18_file), "width": 64, "height": 64}

@@ -213,6 +213,7 @@ def counting_command(tmp_path: Path) -> tuple[str, Path]:
     return f"{sys.executable} {script} {{images}} {{out}} {calls}", calls
 
 
+@pytest.mark.slow
 def test_command_runs_once_per_traverse_and_is_cached(tiny_pair, tmp_path):
     command, calls = counting_command(tmp_path)
     first = run_method("external-command", {"command": command}, tiny_pair, warmup=1, repeats=2)
@@ -377,6 +378,7 @@ def test_literal_braces_reach_the_command(tiny_pair, tmp_path):
     assert (run.result.best == np.arange(12)).all()
 
 
+@pytest.mark.slow
 def test_a_hanging_command_times_out_and_leaves_nothing_running(tiny_pair, tmp_path):
     pgid = tmp_path / "pgid"
     command = (
@@ -417,6 +419,7 @@ ODD_NAMES = [
 ]
 
 
+@pytest.mark.slow
 def test_any_file_name_reaches_the_command(tiny_pair, tmp_path):
     """Odd names (the issue's Image1²2.jpg, spaces, quotes, newlines) give the descriptors of the images."""
     import shutil

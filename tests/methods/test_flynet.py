@@ -33,6 +33,7 @@ def run(method, ref_images, query_images, traverse=None):
 # ---- determinism, saving -----------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["flynet", "flynet+rnn"])
 def test_same_seed_same_scores_other_seed_other_model(name, summer):
     traverse, images = summer
@@ -69,6 +70,7 @@ def test_model_file_holds_the_fna_matrix_and_weights(summer, tmp_path):
 # ---- query = reference: every place recalled ---------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_flynet_recalls_every_place_whose_code_is_unique(summer):
     traverse, images = summer
     # seed 6 gives 100 distinct codes on this traverse: every place is recalled exactly
@@ -87,6 +89,7 @@ def test_flynet_recalls_every_place_whose_code_is_unique(summer):
     np.testing.assert_allclose(res.confidence, res.scores.max(axis=1), rtol=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name,seed", [("flynet+cann", 0), ("flynet+rnn", 0), ("flynet+seqslam", 6)])
 def test_sequence_methods_recall_every_place(name, seed, summer):
     """flynet+seqslam at seed 6, whose 100 codes are distinct: through seed 0's colliding frames

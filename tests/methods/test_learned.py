@@ -80,6 +80,7 @@ def reference_descriptors(net, images: np.ndarray) -> np.ndarray:
         return net.eval()(x).numpy()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", LEARNED)
 def test_round_trip_torch_format_gives_identical_descriptors(name, tmp_path):
     cls, config = tiny(name)
@@ -100,6 +101,7 @@ def test_round_trip_torch_format_gives_identical_descriptors(name, tmp_path):
     assert not np.allclose(cls(**config, weights=str(other)).extract(images, None, "r"), got)
 
 
+@pytest.mark.slow
 def test_round_trip_mixvpr_lightning_checkpoint(tmp_path):
     cls, config = tiny("mixvpr")
     plain = save_random(cls(**config), tmp_path / "plain.pth")
@@ -139,6 +141,7 @@ def write_netvlad_mat(net, path: Path, mean=(122.5, 116.0, 104.25)) -> None:
     savemat(str(path), {"net": {"layers": layers, "meta": {"normalization": {"averageImage": image}}}})
 
 
+@pytest.mark.slow
 def test_round_trip_netvlad_matconvnet_struct(tmp_path):
     cls, config = tiny("netvlad")
     pth = save_random(cls(**config), tmp_path / "w.pth", seed=5)
@@ -167,6 +170,7 @@ def test_round_trip_netvlad_matconvnet_struct(tmp_path):
 # ---- refusals -------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_a_wrong_file_is_refused_in_one_line(tmp_path):
     cls, config = tiny("cosplace")
     r18 = save_random(cls(**config), tmp_path / "ResNet18_16_cosplace.pth")
@@ -216,6 +220,7 @@ def test_without_weights_the_method_names_its_file_and_url(name):
     assert info["weights_file"] == {"name": entry.name, "url": entry.url} and info["paper"]
 
 
+@pytest.mark.slow
 def test_the_weights_cache_is_used_when_no_file_is_given(tmp_path):
     from vprbench.data.weights import weights_dir
 
@@ -231,6 +236,7 @@ def test_the_weights_cache_is_used_when_no_file_is_given(tmp_path):
 # ---- runs -----------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_config_records_the_weights_sha256_and_model_size_counts_the_network(tiny_folders, tmp_path):
     from vprbench.run.writer import run_config
 
@@ -251,6 +257,7 @@ def test_config_records_the_weights_sha256_and_model_size_counts_the_network(tin
     assert run.timing["extract_per_frame_s"] > 0 and "extract/network" in run.timing["stages"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", LEARNED)
 def test_runs_on_gardens_point_from_a_published_format_file(name, gardens, tmp_path):
     for role, folder in (("ref", "day_right"), ("query", "night_right")):

@@ -15,6 +15,7 @@ from vprbench.run.runner import run_method
 pytestmark = pytest.mark.usefixtures("own_cache")
 
 
+@pytest.mark.slow
 def test_fusion_and_sequence_beat_single_frame_sad_on_summer_to_winter():
     pair = get_dataset("nordland-100").pair("summer", "winter")
     mpf = run_method("mpf", {}, pair, warmup=0)
@@ -24,6 +25,7 @@ def test_fusion_and_sequence_beat_single_frame_sad_on_summer_to_winter():
     assert {"extract/hog", "extract/sad", "match/fusion", "match/sequence"} <= set(mpf.timing["stages"])
 
 
+@pytest.mark.slow
 def test_with_cnn_processes_and_random_weights(tiny_folders, tmp_path):
     """RANDOMLY INITIALISED resnet18 weights: exercises the four-process path, not its accuracy."""
     weights = save_random_weights("resnet18", tmp_path / "r18.pth")

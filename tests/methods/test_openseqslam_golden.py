@@ -91,6 +91,7 @@ def test_seqslam_matches_openseqslam(pair, ds):
     check_against_openseqslam(result, pair, ds)
 
 
+@pytest.mark.slow
 def test_seqslam_from_the_original_images(gardens):
     """End to end from the original JPEGs (vprbench's own resize): OpenSeqSLAM's matches again."""
     from vprbench.core.registry import get_method

@@ -239,6 +239,7 @@ def image_links(report: str) -> list[str]:
     return re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
 
 
+@pytest.mark.slow
 def test_compare_writes_and_links_the_three_figures(tmp_path: Path, capsys) -> None:
     out = tmp_path / "cmp"
     args = ["compare", "--dataset", "synthetic", "--set", "n=40", "--method", "sad", "--method", "seqslam"]
@@ -251,6 +252,7 @@ def test_compare_writes_and_links_the_three_figures(tmp_path: Path, capsys) -> N
     assert png_size(out / "sad" / "pr_curve.png") == (560, 440)
 
 
+@pytest.mark.slow
 def test_sweep_writes_and_links_figures_per_pair(tmp_path: Path, capsys) -> None:
     from helpers import sweep_spec, write_spec
 

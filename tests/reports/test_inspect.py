@@ -44,6 +44,7 @@ def test_config_records_traverse_files(run_dir, colour_pair):
     assert record["query"]["files"] == [f"{i}.png" for i in range(12)]
 
 
+@pytest.mark.slow
 def test_inspect_writes_pictures_of_the_most_confident_failures(capsys, run_dir):
     code, out, err = run_cli(capsys, "inspect", str(run_dir), "--n", "2")
     assert code == 0, err
@@ -105,6 +106,7 @@ def test_nearest_true_definition():
     assert nearest_true(np.array([], dtype=int), 3, row) == -1
 
 
+@pytest.mark.slow
 def test_moved_images_give_one_line_and_the_score_matrix(capsys, run_dir, colour_pair, tmp_path):
     moved = tmp_path / "moved"
     shutil.move(str(colour_pair[0].parent), str(moved))
@@ -126,6 +128,7 @@ def test_not_a_run_folder(capsys, tmp_path):
     assert_user_error(code, err, "not a vprbench run folder", "no such folder")
 
 
+@pytest.mark.slow
 def test_second_inspect_needs_force_and_foreign_files_are_kept(capsys, run_dir, tmp_path):
     assert run_cli(capsys, "inspect", str(run_dir))[0] == 0
     before = {name: (run_dir / name).read_bytes() for name in FILES}
@@ -146,6 +149,7 @@ def test_second_inspect_needs_force_and_foreign_files_are_kept(capsys, run_dir, 
     assert sorted(p.name for p in other.iterdir()) == ["inspect.md"]
 
 
+@pytest.mark.slow
 def test_without_similarity_and_without_image_files(capsys, run_dir, tmp_path):
     (run_dir / "similarity.npy").unlink()
     (run_dir / "unmatched.npy").unlink(missing_ok=True)
@@ -168,6 +172,7 @@ def test_without_similarity_and_without_image_files(capsys, run_dir, tmp_path):
     assert _png_size(synth / "inspect_failures.png")[0] == 740
 
 
+@pytest.mark.slow
 def test_compare_report_shows_each_method(capsys, colour_pair, tmp_path):
     ref, qry = colour_pair
     out = tmp_path / "cmp"

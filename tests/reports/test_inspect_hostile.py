@@ -56,6 +56,7 @@ def test_symbolic_link_out_of_the_traverse_folder_is_refused(capsys, run_dir, co
     assert not (run_dir / "inspect_failures.png").exists()
 
 
+@pytest.mark.slow
 def test_relative_or_wrong_type_folder_and_short_file_lists(capsys, run_dir):  # noqa: F811
     _edit_config(run_dir, "reference", folder="relative/images")
     code, _, err = run_cli(capsys, "inspect", str(run_dir))

@@ -83,6 +83,7 @@ def table_rows(markdown: str) -> list[list[str]]:
     return [[c.strip() for c in line.strip("|").split("|")] for line in lines[2:]]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fmt", ["markdown", "csv", "json"])
 @pytest.mark.parametrize("kind", ["run", "compare", "robustness"])
 def test_each_folder_kind_gives_one_row_per_run(capsys, made, kind, fmt) -> None:
@@ -102,6 +103,7 @@ def test_each_folder_kind_gives_one_row_per_run(capsys, made, kind, fmt) -> None
         assert len(rows) == expected and {r["kind"] for r in rows} == {kind}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fmt", ["markdown", "csv", "json"])
 def test_a_single_sweep_keeps_its_own_report(capsys, made, fmt) -> None:
     out = report(capsys, str(made["sweep"]), "--format", fmt)
@@ -115,6 +117,7 @@ def test_a_single_sweep_keeps_its_own_report(capsys, made, fmt) -> None:
         )
 
 
+@pytest.mark.slow
 def test_robustness_rows_carry_their_condition(capsys, made) -> None:
     rows = json.loads(report(capsys, str(made["robustness"]), "--format", "json"))
     conditions = list(dict.fromkeys(pd.read_csv(made["robustness"] / "robustness.csv")["condition"]))
@@ -125,6 +128,7 @@ def test_robustness_rows_carry_their_condition(capsys, made) -> None:
     assert any(r["dataset"] != r["pair"] for r in rows)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fmt", ["markdown", "csv", "json"])
 def test_a_mix_of_all_four_kinds(capsys, made, fmt) -> None:
     kinds = ("run", "compare", "robustness", "sweep")
@@ -155,6 +159,7 @@ def test_a_mix_of_all_four_kinds(capsys, made, fmt) -> None:
         assert {r[2] for r in rows if r[0] == "sad"} == conditions | {""}
 
 
+@pytest.mark.slow
 def test_the_tolerance_only_where_it_made_the_ground_truth(capsys, made) -> None:
     rows = json.loads(report(capsys, str(made["run"]), str(made["gt"]), "--format", "json"))
     assert (rows[0]["tolerance"], rows[0]["tolerance_unit"]) == (2.0, "metres")
@@ -163,6 +168,7 @@ def test_the_tolerance_only_where_it_made_the_ground_truth(capsys, made) -> None
     assert [r[4] for r in md] == ["2 m", "–"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "dataset, expected",
     [
@@ -186,6 +192,7 @@ def test_tolerance_from_any_config(capsys, made, tmp_path, dataset, expected) ->
     assert row["tolerance"] == expected and (row["tolerance_unit"] is None) == (expected is None)
 
 
+@pytest.mark.slow
 def test_compare_summary_has_seed_version_and_tolerance(made) -> None:
     summary = pd.read_csv(made["compare"] / "summary.csv")
     assert list(summary.columns[:7]) == [
@@ -202,6 +209,7 @@ def test_compare_summary_has_seed_version_and_tolerance(made) -> None:
     assert set(summary["run"]) == {"sad", "prior"}
 
 
+@pytest.mark.slow
 def test_every_recall_at_k_is_a_column_in_order(capsys, made, tmp_path) -> None:
     run = tmp_path / "k20"
     shutil.copytree(made["run"], run)
@@ -228,6 +236,7 @@ def test_every_recall_at_k_is_a_column_in_order(capsys, made, tmp_path) -> None:
     assert tidy.loc[tidy["metric"] == "recall_at_20", "value"].tolist() == [0.97]
 
 
+@pytest.mark.slow
 def test_report_output_files_are_recognised_for_every_kind(capsys, made, tmp_path) -> None:
     mix = [str(made[k]) for k in ("run", "compare", "robustness", "sweep")]
     for inputs in (mix, [str(made["sweep"])]):
@@ -242,6 +251,7 @@ def test_report_output_files_are_recognised_for_every_kind(capsys, made, tmp_pat
             assert code == 0, err
 
 
+@pytest.mark.slow
 def test_not_a_result_is_one_line(capsys, made, tmp_path) -> None:
     junk = tmp_path / "junk"
     junk.mkdir()
@@ -270,6 +280,7 @@ def test_not_a_result_is_one_line(capsys, made, tmp_path) -> None:
         assert code == 2
 
 
+@pytest.mark.slow
 def test_robustness_runs_one_folder_per_seed(capsys, made, tmp_path) -> None:
     """``runs/CONDITION/METHOD/seed-S/`` (``compare --robustness --seeds``) is read as well."""
     rob = tmp_path / "rob"

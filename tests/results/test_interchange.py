@@ -173,6 +173,7 @@ def test_check_json(capsys):
     assert code == 0
 
 
+@pytest.mark.slow
 def test_compare_json_rows_are_the_report_rows(tmp_path, capsys):
     out = tmp_path / "c"
     code, stdout, err = run_cli(
@@ -227,6 +228,7 @@ def test_descriptors_count_in_the_free_space_check(tmp_path, capsys, monkeypatch
     assert code == 0, err  # without descriptors/ the run fits
 
 
+@pytest.mark.slow
 def test_cnn_descriptors_reproduce_its_scores(tmp_path, tiny_folders, monkeypatch):
     from vprbench.algorithms.backbones import save_random_weights
     from vprbench.algorithms.descriptors import descriptor_similarity

@@ -187,6 +187,7 @@ def _check_folders(out, ks):
 FAST = ["--set", "epochs=20", "--warmup", "0", "--recall-at", "1,5,10,20"]
 
 
+@pytest.mark.slow
 def test_unmatched_rows_are_minus_inf_and_recall_at_k_follows_from_the_files(tmp_path, capsys):
     """On Nordland-100, recall@K from similarity.npy, and from retrievals.npz alone, equal
     metrics.json for every built-in method."""
@@ -204,6 +205,7 @@ def test_unmatched_rows_are_minus_inf_and_recall_at_k_follows_from_the_files(tmp
     assert some_unmatched  # seqslam and flynet+seqslam leave the sequence ends unmatched
 
 
+@pytest.mark.slow
 def test_recall_at_k_from_retrievals_on_gardens_point(tmp_path, capsys, gardens):
     out = tmp_path / "cmp"
     code, _, err = run_cli(

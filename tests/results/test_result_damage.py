@@ -102,6 +102,7 @@ def test_damaged_summary_csv_is_one_line(tmp_path: Path, capsys, edit, field):
         assert out == ""
 
 
+@pytest.mark.slow
 def test_damaged_cell_metrics_and_matches_on_resume(tmp_path: Path, capsys):
     sweep = make_sweep(tmp_path, capsys)
     cell = next(p for p in (sweep / "cells").iterdir() if not p.name.startswith("."))

@@ -15,6 +15,7 @@ from vprbench.results.schema import SCHEMA_VERSION
 REPORTS = REPO / "reports"
 
 
+@pytest.mark.slow
 def test_run_and_compare_files_carry_the_schema_version(tmp_path):
     out = tmp_path / "cmp"
     result = CliRunner().invoke(

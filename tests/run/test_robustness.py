@@ -38,6 +38,7 @@ def rows(out: Path) -> pd.DataFrame:
     return pd.read_csv(out / "robustness.csv", dtype={"seed": "Int64"})
 
 
+@pytest.mark.slow
 def test_one_folder_per_seed_for_seeded_methods_one_for_the_others(seeded: Path) -> None:
     for folder in FOLDERS:
         for label in (FC, FLY):
@@ -70,6 +71,7 @@ def md_cells(out: Path, heading: str, method: str) -> dict[str, str]:
 NUMBER = r"([+-]?\d+\.\d+)"
 
 
+@pytest.mark.slow
 def test_md_cells_are_mean_sd_min_max_of_the_per_seed_rows(seeded: Path) -> None:
     text = (seeded / "robustness.md").read_text()
     assert text.startswith("# Robustness: ") and "(seeds 0-2)" in text.splitlines()[0]
@@ -89,6 +91,7 @@ def test_md_cells_are_mean_sd_min_max_of_the_per_seed_rows(seeded: Path) -> None
         assert sad == f"{value['value'].iloc[0]:.3f}"  # unseeded: the single value
 
 
+@pytest.mark.slow
 def test_gains_pair_seed_with_seed_and_use_an_unseeded_methods_single_value(seeded: Path) -> None:
     table = rows(seeded)
 
@@ -120,6 +123,7 @@ def test_gains_pair_seed_with_seed_and_use_an_unseeded_methods_single_value(seed
     assert (row["n"], row["mean"]) == (3, pytest.approx(np.mean(gains)))
 
 
+@pytest.mark.slow
 def test_without_seeds_the_report_of_one_seed(tmp_path: Path, capsys) -> None:
     out = tmp_path / "one"
     code, stdout, err = run_cli(capsys, *BASE, "--method", "sad", "--output", str(out))

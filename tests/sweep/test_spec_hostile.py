@@ -68,6 +68,7 @@ SPEC = st.fixed_dictionaries(
 MINIMAL = '[[method]]\nname = "sad"\n[[pair]]\ndataset = "synthetic"\n'
 
 
+@pytest.mark.slow
 @settings(max_examples=150)
 @given(SPEC)
 def test_any_spec_table_parses_or_is_one_line(data):

@@ -98,6 +98,7 @@ def test_spec_mistakes_are_one_line(tmp_path: Path, capsys, text: str, needle: s
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 def test_memory_refusal_before_anything_is_built(tmp_path: Path, capsys, monkeypatch) -> None:
     from vprbench.sweep import engine
 
@@ -151,6 +152,7 @@ def snapshot(folder: Path) -> dict[str, int]:
     return {str(p.relative_to(folder)): p.stat().st_mtime_ns for p in folder.rglob("*") if p.is_file()}
 
 
+@pytest.mark.slow
 def test_sweep_writes_run_folders_tables_and_reports_then_resumes(tmp_path: Path, capsys) -> None:
     spec = write_spec(tmp_path, FAST)
     out = tmp_path / "sweep"
@@ -242,6 +244,7 @@ def test_compare_with_seeds_runs_through_the_sweep_engine_and_resumes(tmp_path: 
     one_line_error(code, err, "--robustness does not combine")
 
 
+@pytest.mark.slow
 def test_spec_changes_add_and_drop_cells_without_recomputing(tmp_path: Path, capsys) -> None:
     out = tmp_path / "sweep"
     first = write_spec(tmp_path, FAST, "first.toml")
@@ -256,6 +259,7 @@ def test_spec_changes_add_and_drop_cells_without_recomputing(tmp_path: Path, cap
     assert sorted(results[results.method == "flynet"]["seed"].dropna().unique()) == [1, 2]  # seed 0 dropped
 
 
+@pytest.mark.slow
 def test_a_raising_cell_is_recorded_and_retried(tmp_path: Path, capsys) -> None:
     sim = tmp_path / "sim.npy"
     spec = write_spec(
@@ -312,6 +316,7 @@ def test_output_that_is_not_a_sweep_folder_is_refused(tmp_path: Path, capsys) ->
     one_line_error(code, err, "not a sweep folder")
 
 
+@pytest.mark.slow
 def test_bootstrap_intervals_bracket_the_estimate_and_repeat(tmp_path: Path) -> None:
     spec = load_spec(write_spec(tmp_path, FAST))
     out = tmp_path / "sweep"

@@ -82,6 +82,7 @@ def test_malformed_scheduler_addresses_are_refused_at_once(tmp_path, capsys, add
     assert took < 5 and not (tmp_path / "sw").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "reply", [None, b"HTTP/1.0 200 OK\r\n\r\n" + b"hello " * 200], ids=["silent", "http"]
 )
@@ -96,6 +97,7 @@ def test_a_server_that_is_not_dask_is_one_line_in_bounded_time(tmp_path, capsys,
     assert took < 15, took
 
 
+@pytest.mark.slow
 def test_nothing_listening_is_one_line_in_bounded_time(tmp_path, capsys):
     address = f"tcp://127.0.0.1:{_free_port()}"
     code, err, took = _sweep(capsys, tmp_path, "--scheduler", address, "--scheduler-timeout", "1")
@@ -187,6 +189,7 @@ def test_workers_above_the_cores_need_oversubscribe(tmp_path, capsys):
     one_line_error(code, err, "--workers 1000", "--oversubscribe")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "spec_edit, extra, needle",
     [
