@@ -1,6 +1,6 @@
 """MATLAB rgb2gray and imresize lanczos3 (vprbench.algorithms.resize) on small synthetic images.
 
-Real-image checks against the OpenSeqSLAM fixtures are in tests/test_openseqslam_golden.py.
+Real-image checks against the OpenSeqSLAM fixtures are in tests/methods/test_openseqslam_golden.py.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """SeqSLAM back end and method: against a plain-loop restatement, ends, velocities, ds, errors, SAD.
 
 The comparison with OpenSeqSLAM itself (its own output, on real data) is
-tests/test_openseqslam_golden.py; the loops here restate the definitions of seqsearch's docstring.
+tests/methods/test_openseqslam_golden.py; the loops here restate the definitions of seqsearch's docstring.
 """
 
 from __future__ import annotations

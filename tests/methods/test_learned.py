@@ -117,7 +117,7 @@ def test_round_trip_mixvpr_lightning_checkpoint(tmp_path):
 
 
 def write_netvlad_mat(net, path: Path, mean=(122.5, 116.0, 104.25)) -> None:
-    """``net``'s tensors as a MatConvNet struct in the layout hloc reads (tests/learned_layouts)."""
+    """``net``'s tensors as a MatConvNet struct in the layout hloc reads (tests/methods/learned_layouts)."""
     from scipy.io import savemat
 
     state = {k: v.detach().numpy().astype(np.float32) for k, v in net.state_dict().items()}

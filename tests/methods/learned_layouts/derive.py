@@ -1,6 +1,6 @@
 """Derive the tensor names and shapes of the published weights files of the learned baselines.
 
-Run ``python tests/learned_layouts/derive.py`` to rewrite ``layouts.json`` beside it. This script
+Run ``python tests/methods/learned_layouts/derive.py`` to rewrite ``layouts.json`` beside it. This script
 imports nothing from vprbench on purpose: it spells out, from the authors' code, what each released
 file holds, so that the test comparing it with vprbench's networks can fail.
 
