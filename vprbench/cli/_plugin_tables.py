@@ -43,15 +43,21 @@ def dataset_row(cls: Any) -> tuple[str, str, str, str]:
     return (f"`{cls.name}`", cls.layout or cls.needs, pair, cls.truth_note or default_truth)
 
 
-def markdown_table(kind: str) -> str:
-    """The table of every registered plugin of ``kind`` ('methods' or 'datasets'), in list order."""
+def markdown_table(kind: str, builtin: bool = False) -> str:
+    """The table of every registered plugin of ``kind`` ('methods' or 'datasets'), in list order;
+    ``builtin``: only vprbench's own (the README's table, whatever else is installed)."""
     from vprbench.core.registry import dataset_class, list_datasets, list_methods, method_class
 
     if kind == "methods":
         classes = [method_class(n) for n in list_methods()]
-        return _table(METHOD_HEADER, map(method_row, sorted(classes, key=_order)))
-    classes = [dataset_class(n) for n in list_datasets()]
-    return _table(DATASET_HEADER, map(dataset_row, sorted(classes, key=_order)))
+    else:
+        classes = [dataset_class(n) for n in list_datasets()]
+    if builtin:
+        classes = [c for c in classes if c.__module__.startswith(f"vprbench.{kind}.")]
+    row = method_row if kind == "methods" else dataset_row
+    return _table(
+        METHOD_HEADER if kind == "methods" else DATASET_HEADER, map(row, sorted(classes, key=_order))
+    )
 
 
 def _order(cls: Any) -> tuple[int, str]:
