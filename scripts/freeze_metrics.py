@@ -9,7 +9,7 @@ Nordland-100 (FlyNet's Nordland-Subset-100, summer -> winter) and on the shared 
 user files (weights, descriptors, a command) gets the files its conformance test uses
 (``Method.conformance_config``: seeded random weights at a small input size, stand-in descriptors), and
 the fixture records those options. Every key of the run's ``metrics.json`` but ``timing`` is kept at
-full precision (this machine's paths as ``$WORKDIR``/``$PYTHON``); ``tests/test_builtin_metrics.py``
+full precision (this machine's paths as ``$WORKDIR``/``$PYTHON``); ``tests/methods/test_builtin_metrics.py``
 runs the same and compares with ``==``.
 """
 

@@ -22,7 +22,7 @@ class SeqSLAM(SequenceBackEnd, PatchNormalised, Method):
     """SeqSLAM: patch-normalised 64x32 SAD, local contrast enhancement, sequence search.
 
     Every default is OpenSeqSLAM's (2013 MATLAB code, ``defaultParameters.m``), checked against its
-    own output by ``tests/test_openseqslam_golden.py`` at ds 10, 11 and 20 on three real pairs.
+    own output by ``tests/methods/test_openseqslam_golden.py`` at ds 10, 11 and 20 on three real pairs.
 
     Front end: grey and resize to ``width`` x ``height`` (64 x 32) with ``interpolation``; the
     default ``matlab-lanczos3`` is MATLAB's ``rgb2gray`` (0.2989/0.5870/0.1140) and
