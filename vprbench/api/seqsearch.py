@@ -41,7 +41,7 @@ implementation     settings                                  checked
 OpenSeqSLAM        the defaults: ``even_ds=true              golden tests against its own output
 (2013 MATLAB)      vgrid=moves rounding=floor                (Octave) at ds 10, 11 (run as 12), 20 on
                    search=centred enhance_window=inclusive   three real pairs: every ref_index, ratio
-                   ratio_window=inclusive``                  to 1e-5 (tests/methods/test_openseqslam_golden.py)
+                   ratio_window=inclusive``                  to 1e-5 (test_openseqslam_golden.py)
 pySeqSLAM          ``vgrid=whole-moves``                     not run here; grid and window unit
 (tmadl, 56dee08)   ``ratio_window=half-open``                tested; same matches as OpenSeqSLAM at
                    (its uint8 wrap-around in D is a bug,     ds 10 and 20 (the fixtures' README)
