@@ -17,6 +17,8 @@ from typing import Iterator
 
 import numpy as np
 
+from vprbench.results.evaluate import METRIC_KEYS
+
 REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = Path(os.environ.get("VPRBENCH_SHARED_DATA", REPO.parent / "shared" / "data"))
 GARDENS = SHARED_DATA / "gardens_point_walking"
@@ -25,16 +27,9 @@ BIN = Path(sys.executable).parent
 #: the dask command as this interpreter runs it (a venv may have no `dask` script)
 DASK = [sys.executable, "-m", "dask"]
 
-#: the evaluator's scores that lie in [0, 1]
-SCORES = (
-    "auc_pr",
-    "average_precision",
-    "recall_at_1",
-    "recall_at_5",
-    "recall_at_10",
-    "recall_at_100_precision",
-    "max_f1",
-)
+#: the evaluator's scores that lie in [0, 1] and every run has (not the multi-match AUC, which
+#: needs S, nor extended precision)
+SCORES = tuple(k for k in METRIC_KEYS if k not in ("auc_pr_multi", "extended_precision", "n_queries"))
 #: the scores and the query count: what two runs of the same matches agree on
 METRICS = (*SCORES, "n_queries")
 

@@ -20,6 +20,7 @@ class FakeEntryPoint:
 
 
 def test_third_party_entry_point_registers_like_a_builtin(monkeypatch):
+    registry.list_methods()  # the built-ins load into the real registry first, not into the stand-in
     reg = Registry("method", "vprbench.methods")
     monkeypatch.setattr(registry, "METHODS", reg)
     fakes = [FakeEntryPoint("toy", "plugins.toy_method"), FakeEntryPoint("broken", "x", fail=True)]

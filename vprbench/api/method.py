@@ -20,7 +20,7 @@ from vprbench.algorithms.ranking import TOP_K, top_k
 from vprbench.algorithms.resize import Preprocess
 from vprbench.core.config import config_name
 from vprbench.core.errors import UserError
-from vprbench.core.options import Option, options_from_defaults, options_type, parse_options
+from vprbench.core.options import Option, options_type, parse_options, settle_options
 from vprbench.core.timing import StageTimer
 from vprbench.data.traverse import Traverse
 
@@ -195,10 +195,7 @@ class Method:
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
-        if "options" in cls.__dict__:
-            cls.default_config = {key: spec.default for key, spec in cls.options.items()}
-        elif "default_config" in cls.__dict__:
-            cls.options = options_from_defaults(cls.default_config)
+        settle_options(cls)
         cls.Options = options_type(f"{cls.__name__}Options", cls.options)
 
     def __init__(self, seed: int = 0, timer: StageTimer | None = None, **config: Any) -> None:

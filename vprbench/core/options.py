@@ -101,3 +101,12 @@ def options_type(name: str, specs: Mapping[str, Option]) -> type:
             )
         )
     return make_dataclass(name, fields, frozen=True)
+
+
+def settle_options(cls: Any) -> None:
+    """A plugin class's ``options`` and ``default_config``, each derived from the other: from the
+    ``options`` it declares, or from the plain ``default_config`` dict a plugin may set instead."""
+    if "options" in cls.__dict__:
+        cls.default_config = {key: spec.default for key, spec in cls.options.items()}
+    elif "default_config" in cls.__dict__:
+        cls.options = options_from_defaults(cls.default_config)

@@ -12,7 +12,7 @@ import numpy as np
 
 from vprbench.core.config import config_name
 from vprbench.core.errors import UserError
-from vprbench.core.options import Option, options_from_defaults, parse_options
+from vprbench.core.options import Option, parse_options, settle_options
 from vprbench.data.traverse import DatasetPair, Traverse
 from vprbench.groundtruth.groundtruth import GroundTruth
 
@@ -77,10 +77,7 @@ class Dataset:
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
-        if "options" in cls.__dict__:
-            cls.default_config = {key: spec.default for key, spec in cls.options.items()}
-        elif "default_config" in cls.__dict__:
-            cls.options = options_from_defaults(cls.default_config)
+        settle_options(cls)
 
     def __init__(self, root: str | Path | None = None, **config: Any) -> None:
         self.config = parse_options(f"dataset {self.name!r}", self.options, config)
