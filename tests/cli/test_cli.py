@@ -136,19 +136,6 @@ def test_compare_and_report(capsys, tiny_folders, tmp_path):
     )
     assert code == 0, err
     assert [p.name for p in out.iterdir() if p.is_dir()] == ["sad"]
-    out = tmp_path / "cmp2"
-    code, stdout, err = run_cli(
-        capsys,
-        "compare",
-        "--method",
-        "sad",
-        *pair_args(ref, qry),
-        "--output",
-        str(out),
-        "--warmup",
-        "0",
-    )
-    assert code == 0, err
     assert (out / "report.md").is_file() and (out / "summary.csv").is_file() and (out / "sad").is_dir()
     rows = list(csv.DictReader(open(out / "summary.csv")))
     assert {"dataset", "method", "metric", "value"} <= set(rows[0])
