@@ -206,6 +206,13 @@ def cann_throughput(repeats: int, device: str) -> dict:
     }
 
 
+def load_words(info: dict) -> str:
+    """How loaded the machine was at the start, in words (the 1-minute load against the cores)."""
+    if info["load_average_start"][0] > info["cpu_count"]:
+        return "more runnable work than cores: other work shared the machine and the timings are inflated"
+    return "no more runnable work than cores at the start"
+
+
 def cann_lines(qps: dict) -> list[str]:
     """The report's paragraph on FlyNet+CANN after training."""
     lines = [
@@ -267,8 +274,8 @@ def write_cann_report(out: Path, qps: dict, info: dict, command: str) -> None:
         f"Machine: {info['cpu']}, {info['cpu_count']} cores (torch threads {info['torch_threads']}), "
         f"device {info['device']}; Python {info['python']}, numpy {info['numpy']}, torch {info['torch']}; "
         f"git {info['git_commit']}; {info['date']}. Load average at start: "
-        f"{', '.join(f'{x:.2f}' for x in info['load_average_start'])} (the machine is shared, so "
-        "timings are noisy; the two paths are interleaved so that they share its load).",
+        f"{', '.join(f'{x:.2f}' for x in info['load_average_start'])} ({load_words(info)}; the two "
+        "paths are interleaved so that they share the machine's load).",
         "",
         *cann_lines(qps),
         "",
@@ -335,7 +342,7 @@ def write_reports(out: Path, t1: list[dict], t3: list[dict], qps: dict, info: di
         f"device {info['device']}{' (' + info['gpu'] + ')' if info['gpu'] else ''}; Python {info['python']}, "
         f"numpy {info['numpy']}, torch {info['torch']}; git {info['git_commit']}; {info['date']}. "
         f"Load average at start: {', '.join(f'{x:.2f}' for x in info['load_average_start'])} "
-        "(the machine is shared, so timings are noisy).",
+        f"({load_words(info)}).",
         "",
         "Extract = reference features + training + query features; match = scoring + temporal "
         "back end; per query = (extract + match) / 1 000, as the paper's Table III. Medians over the "
