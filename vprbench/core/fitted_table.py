@@ -10,11 +10,11 @@ written by :mod:`vprbench.core.formatting`; the best value of a column (per grou
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass
 from typing import Any, Callable
 
 from vprbench.core.formatting import fmt_metric
+from vprbench.core.metric_columns import MetricColumn, is_count, view
 
 MARK = "*"
 #: name columns are cut to this many characters before any column is left out, and at most to LABEL_MIN
@@ -37,34 +37,16 @@ class Column:
     label: bool = False
 
 
-#: the metrics of a run in their fixed order (recall@K for other K go after R@10)
-RUN_METRICS = (
-    Column("auc_pr", "AUC-PR", 90, "high"),
-    Column("average_precision", "AP", 40, "high"),
-    Column("recall_at_1", "R@1", 85, "high"),
-    Column("recall_at_5", "R@5", 50, "high"),
-    Column("recall_at_10", "R@10", 35, "high"),
-    Column("recall_at_100_precision", "R@100%P", 60, "high"),
-    Column("max_f1", "maxF1", 55, "high"),
-    Column("n_unmatched", "unmatched", 80),
-)
-RUN_TIMING = (
-    Column("extract_s", "extract s", 30, "low"),
-    Column("match_s", "match s", 25, "low"),
-    Column("per_query_s", "s/query", 70, "low"),
-)
-RECALL_AT = re.compile(r"recall_at_(\d+)")
+def metric_column(col: MetricColumn) -> Column:
+    """The terminal column of a declared metric (:mod:`vprbench.core.metric_columns`)."""
+    return Column(col.key, col.short, col.keep, col.better)
 
 
 def run_columns(rows: list[dict], names: tuple[Column, ...] = (Column("method", "method", 100, label=True),)):
-    """The columns of a table of runs: ``names``, every metric, recall@K for each K the rows hold,
-    then the timings."""
-    ks = sorted({int(m.group(1)) for row in rows for k in row if (m := RECALL_AT.fullmatch(k))} - {1, 5, 10})
-    extra = tuple(Column(f"recall_at_{k}", f"R@{k}", 34, "high") for k in ks)
-    metrics = RUN_METRICS[:5] + extra + RUN_METRICS[5:]
-    if any("auc_pr_multi" in row for row in rows):  # metric spec v1.2's multi-match AUC, beside auc_pr
-        metrics = metrics[:1] + (Column("auc_pr_multi", "AUC multi", 38, "high"),) + metrics[1:]
-    return [*names, *metrics, *RUN_TIMING]
+    """The columns of a table of runs: ``names``, then the declared terminal view of the metrics
+    (recall@K for each K the rows hold, the multi-match AUC where a row has it, the timings)."""
+    present = {k for row in rows for k in row}
+    return [*names, *(metric_column(c) for c in view("terminal", present))]
 
 
 def abbreviate(text: str, width: int) -> str:
@@ -112,11 +94,11 @@ def best_cells(
 
 
 def cell_text(row: dict, key: str) -> str:
-    """A cell as :func:`fmt_metric` writes it; a count (``n_...``) that is whole as a whole number
-    (a count read beside a missing one arrives as a float)."""
+    """A cell as :func:`fmt_metric` writes it; a declared count that is whole as a whole number (a
+    count read beside a missing one arrives as a float)."""
     value = row.get(key)
     number = _number(value)
-    if key.startswith("n_") and number is not None and number.is_integer():
+    if is_count(key) and number is not None and number.is_integer():
         return str(int(number))
     return fmt_metric(value)
 

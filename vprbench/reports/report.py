@@ -16,28 +16,14 @@ from typing import Any, Iterable
 import pandas as pd
 
 from vprbench.core.errors import UserError
+from vprbench.core.metric_columns import RECALL_AT, in_group, view, view_keys
 from vprbench.results.result_schema import read_json_object
 
-#: recall@K for every whole K a metrics.json holds (recall_at_100_precision is not one)
-RECALL_AT = re.compile(r"recall_at_([1-9][0-9]*)")
-RECALL_ALWAYS = ("recall_at_1", "recall_at_5", "recall_at_10")
-BEFORE_RECALL = ("auc_pr", "average_precision")
-AFTER_RECALL = ("recall_at_100_precision", "max_f1")
-#: metrics shown only where some run has them
-OPTIONAL_METRICS = ("auc_pr_multi", "extended_precision", "n_unmatched")
-TIMING_COLUMNS = ("extract_s", "match_s", "per_query_s", "peak_rss_mb")
-MODEL_COLUMNS = ("params", "layers", "neurons")
-WIDE_COLUMNS = (
-    "dataset",
-    "method",
-    *BEFORE_RECALL,
-    *RECALL_ALWAYS,
-    *AFTER_RECALL,
-    "n_queries",
-    *TIMING_COLUMNS,
-    *MODEL_COLUMNS,
-)
-METRIC_COLUMNS = WIDE_COLUMNS[2:]
+#: the timing and model numbers of a run row, from the declared report view
+TIMING_COLUMNS = in_group(view("report"), "timing")
+MODEL_COLUMNS = in_group(view("report"), "model")
+#: every metric column of the report (recall@K of any K besides)
+METRIC_COLUMNS = view_keys("report")
 #: where a run came from (report tables only) and what its config.json says
 ORIGIN_COLUMNS = ("kind", "pair", "condition")
 CONFIG_COLUMNS = ("seed", "tolerance", "tolerance_unit")
@@ -57,13 +43,9 @@ def dig(data: Any, *keys: str) -> Any:
 
 
 def _metric_names(keys: Iterable[str]) -> list[str]:
-    """The metric columns of runs with these keys: recall@K for every K (ordered by K), the
-    optional metrics where present."""
-    recall = sorted({*RECALL_ALWAYS, *(k for k in keys if RECALL_AT.fullmatch(k))}, key=lambda k: int(k[10:]))
-    keys = set(keys)
-    before = [BEFORE_RECALL[0], *(["auc_pr_multi"] if "auc_pr_multi" in keys else []), *BEFORE_RECALL[1:]]
-    optional = [k for k in OPTIONAL_METRICS if k in keys and k != "auc_pr_multi"]
-    return [*before, *recall, *AFTER_RECALL, *optional, "n_queries"]
+    """The metric columns of runs with these keys (the declared report view): recall@K for every K
+    (ordered by K), the optional metrics where present."""
+    return list(in_group(view("report", keys), ""))
 
 
 def _config_columns(folder: Path) -> dict:
@@ -123,7 +105,7 @@ def read_run(folder: str | Path, origin: dict | None = None) -> dict:
 
 
 def _is_metric(column: str) -> bool:
-    return column in METRIC_COLUMNS or column in OPTIONAL_METRICS or bool(RECALL_AT.fullmatch(column))
+    return column in METRIC_COLUMNS or bool(RECALL_AT.fullmatch(column))
 
 
 def _frame(rows: list[dict]) -> pd.DataFrame:
@@ -219,10 +201,7 @@ def markdown_columns(wide: pd.DataFrame) -> list[str]:
     cols = ["dataset", "method"]
     cols += ["kind"] if "kind" in wide else []
     cols += ["condition"] if "condition" in wide and (wide["condition"].fillna("") != "").any() else []
-    scores = [
-        c for c in wide.columns if _is_metric(c) and c not in (*TIMING_COLUMNS, *MODEL_COLUMNS, "n_queries")
-    ]
-    return [*cols, "seed", "tolerance", *scores, "extract_s", "match_s", "per_query_s", "params"]
+    return [*cols, "seed", "tolerance", *view_keys("report_markdown", wide.columns)]
 
 
 def markdown_table(wide: pd.DataFrame, columns: Iterable[str] | None = None) -> str:
@@ -256,8 +235,7 @@ def grouped_markdown(wide: pd.DataFrame, found: list[Found]) -> str:
     for (condition, tolerance), sub in tidy.groupby(["condition", "tolerance"], sort=False):
         for _, row in summary_table(sub).iterrows():
             stats[(row["method_label"], row["pair"], condition, tolerance, row["metric"])] = row
-    skip = ("average_precision", "n_queries", *TIMING_COLUMNS, *MODEL_COLUMNS)
-    metrics = [*(c for c in wide.columns if _is_metric(c) and c not in skip), "per_query_s"]
+    metrics = list(view_keys("report_grouped", wide.columns))
     shown = ["method", "pair", *(["condition"] if (wide["condition"] != "").any() else []), "tolerance"]
     lines = [
         "| " + " | ".join([*shown, "runs", "seeds", *metrics]) + " |",

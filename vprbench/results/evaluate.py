@@ -28,20 +28,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from vprbench.api.method import MatchResult
+from vprbench.core.metric_columns import view_keys
 from vprbench.groundtruth.groundtruth import GroundTruth
 
-METRIC_KEYS = (
-    "auc_pr",
-    "auc_pr_multi",
-    "average_precision",
-    "recall_at_1",
-    "recall_at_5",
-    "recall_at_10",
-    "recall_at_100_precision",
-    "max_f1",
-    "extended_precision",
-    "n_queries",
-)
+#: the metrics of the spec in metrics.json order, from the one declared table of metric columns
+METRIC_KEYS = view_keys("evaluator")
 #: the K of recall@K reported unless ``--recall-at`` says otherwise
 DEFAULT_RECALL_AT = (1, 5, 10)
 #: a larger K is refused (recall@K past a few hundred says nothing about place recognition)

@@ -21,12 +21,12 @@ from pathlib import Path
 from typing import Any
 
 from vprbench.core.errors import UserError
+from vprbench.core.metric_columns import keys_of
 
-UNIT_METRICS = frozenset(
-    {"auc_pr", "auc_pr_multi", "average_precision", "recall_at_100_precision", "max_f1", "extended_precision"}
-)
+#: the shares in [0, 1] and the whole counts of metrics.json, from the declared metric columns
+UNIT_METRICS = frozenset(keys_of("share"))
 RECALL = re.compile(r"recall_at_\d+")
-COUNTS = ("n_queries", "n_queries_total", "n_unmatched")
+COUNTS = keys_of("count")
 #: the fields of timing and model that are read back (other fields are kept, not read)
 NUMBERS = {
     "timing": ("extract_s", "match_s", "per_query_s", "decode_s", "peak_rss_mb", "rss_start_mb", "repeats"),

@@ -18,13 +18,14 @@ from typing import Any, Callable
 
 import pandas as pd
 
+from vprbench.core.metric_columns import view_keys
 from vprbench.core.registry import list_methods, method_class
 from vprbench.data.resample import resample_pair
 from vprbench.data.traverse import DatasetPair
 from vprbench.run.runner import RunResult, RunSettings, run_method
 
 CONTROL = "prior"
-METRICS = ("auc_pr", "recall_at_1", "recall_at_100_precision")
+METRICS = view_keys("robustness")  # the declared columns kept per condition
 KEYS = ["condition", "method", "name", "metric"]
 
 

@@ -15,20 +15,10 @@ from typing import Any
 import pandas as pd
 
 from vprbench.core.errors import UserError
+from vprbench.core.metric_columns import is_count, view
 from vprbench.sweep.spec import Cell
 from vprbench.sweep.store import Store, iter_planned
 
-#: (metric, heading) of the report's pivot tables
-SECTIONS = (
-    ("auc_pr", "auc_pr"),
-    ("auc_pr_multi", "auc_pr, multi-match"),
-    ("recall_at_1", "recall@1"),
-    ("recall_at_100_precision", "recall@100% precision"),
-    ("per_query_s", "seconds per query"),
-    ("n_unmatched", "unmatched queries (the method gave no match)"),
-)
-#: which way is better in the pivot tables (the best cell of each pair is bold)
-LOWER_IS_BETTER = ("per_query_s",)
 PARALLEL_MARK = "‡"
 
 
@@ -38,7 +28,7 @@ def spread(row: Any, ci: bool = True, brief: bool = False) -> str:
     from vprbench.core.formatting import fmt_like, fmt_spread
 
     mean, sd = row["mean"], row.get("sd")
-    if row.get("metric") == "n_unmatched" and float(mean).is_integer() and not (row["n"] > 1 and sd > 0):
+    if is_count(row.get("metric", "")) and float(mean).is_integer() and not (row["n"] > 1 and sd > 0):
         return str(int(mean))  # a count, the same for every seed
     if row["n"] <= 1:
         text = fmt_spread(row["mean"])
@@ -59,11 +49,12 @@ def pivot_markdown(summary: pd.DataFrame, metric: str, methods: list[str], pairs
     mark = f" {PARALLEL_MARK}" if bool(sel["timing_parallel"].any()) else ""
     lines = ["| method | " + " | ".join(pairs) + " |", "|---" * (len(pairs) + 1) + "|"]
     best = set()
-    if metric in LOWER_IS_BETTER or metric in ("auc_pr", "recall_at_1", "recall_at_100_precision"):
-        from vprbench.core.fitted_table import Column, best_cells
+    bold = [c for c in view("sweep_best") if c.key == metric]  # bold: the best of each pair
+    if bold:
+        from vprbench.core.fitted_table import best_cells, metric_column
 
         rows = [{"pair": p, metric: r["mean"]} for (_, p), r in cells.items()]
-        col = Column(metric, metric, 0, "low" if metric in LOWER_IS_BETTER else "high")
+        col = metric_column(bold[0])
         keys = list(cells)
         best = {keys[i] for i, _ in best_cells(rows, [col], lambda r, k: r[k], lambda r: r["pair"])}
     for m in methods:
@@ -81,9 +72,9 @@ def markdown_report(summary: pd.DataFrame, failed: list[dict], title: str, intro
     methods = list(dict.fromkeys(summary["method_label"]))
     pairs = list(dict.fromkeys(summary["pair"]))
     parts = [f"# {title}", "", *intro, ""]
-    for metric, heading in SECTIONS:
-        if (summary["metric"] == metric).any():
-            parts += [f"## {heading}", "", pivot_markdown(summary, metric, methods, pairs)]
+    for col in view("sweep_sections"):  # one section per declared column, headed by its long label
+        if (summary["metric"] == col.key).any():
+            parts += [f"## {col.long}", "", pivot_markdown(summary, col.key, methods, pairs)]
     if bool(summary["timing_parallel"].any()):
         parts += [
             f"{PARALLEL_MARK} timed while several cells ran at once on the same machine(s): "

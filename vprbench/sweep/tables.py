@@ -10,7 +10,6 @@ from resampling the queries (the same resample for every seed of a group).
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 from typing import Any
 
@@ -18,13 +17,10 @@ import numpy as np
 import pandas as pd
 
 from vprbench.core.errors import UserError
-from vprbench.results.evaluate import METRIC_KEYS
+from vprbench.core.metric_columns import in_group, view, view_keys
 from vprbench.sweep.spec import Cell
 
-METRICS = (*METRIC_KEYS, "n_unmatched")  # the metrics of metrics.json, one row each
-TIMING = ("extract_s", "match_s", "per_query_s", "decode_s", "peak_rss_mb")
-MODEL = ("params", "layers", "neurons")
-BOOTSTRAPPED = ("auc_pr", "recall_at_1")
+BOOTSTRAPPED = view_keys("bootstrap")
 RESULT_COLUMNS = (
     "key",
     "cell",
@@ -70,11 +66,11 @@ def cell_rows(cell: Cell, folder: Path, marker: dict) -> list[dict[str, Any]]:
         "schema_version": marker.get("schema_version"),
     }
     rows = []
-    extra = sorted(
-        (k for k in metrics if re.fullmatch(r"recall_at_\d+", k) and k not in METRICS),
-        key=lambda k: int(k.rsplit("_", 1)[1]),
-    )  # --recall-at beyond 1, 5, 10
-    parts = ((metrics, METRICS + tuple(extra), False), (timing, TIMING, True), (model, MODEL, False))
+    # the declared sweep view: the metrics (recall@K of --recall-at's other K after them), the
+    # timings (marked where cells ran in parallel) and the model size
+    shown = view("sweep", metrics)
+    parts = ((metrics, in_group(shown, ""), False), (timing, in_group(shown, "timing"), True))
+    parts += ((model, in_group(shown, "model"), False),)
     for group, names, parallel_marked in parts:
         for name in names:
             value = group.get(name)
