@@ -67,7 +67,7 @@ def n_runs(made: dict[str, Path], kind: str) -> int:
         return len(list(folder.glob("*/.vprbench-result")))
     if kind == "robustness":
         return len(list((folder / "runs").glob("*/*/.vprbench-result")))
-    cells = [json.loads(p.read_text()) for p in folder.glob("cells/*/cell.json")]
+    cells = [json.loads(p.read_text())["cell"] for p in folder.glob("cells/*/.vprbench-result")]
     return sum(c["status"] == "ok" for c in cells)
 
 

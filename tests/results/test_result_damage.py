@@ -53,15 +53,16 @@ def test_damaged_metrics_json_is_one_line_in_report_and_inspect(capsys, run_fold
 )
 def test_damaged_cell_marker_is_one_line_in_report_dry_run_and_resume(tmp_path: Path, capsys, damage):
     sweep = make_sweep(tmp_path, capsys)
-    marker = next((sweep / "cells").glob("*/cell.json"))
+    marker = next((sweep / "cells").glob("*/.vprbench-result"))
     text = marker.read_text()
-    data = json.loads(text)
+    whole = json.loads(text)
+    data = whole["cell"]
     edits = {"status": 5, "seed": "zero", "parallel": {"workers": -4}, "not_counted": ["a"]}
     changes = {
         "truncated": text[: len(text) // 2],
         "list": "[1, 2]",
         **{
-            k: json.dumps({**data, key: edits[key]})
+            k: json.dumps({**whole, "cell": {**data, key: edits[key]}})
             for k, key in (
                 ("status", "status"),
                 ("seed", "seed"),
@@ -79,7 +80,7 @@ def test_damaged_cell_marker_is_one_line_in_report_dry_run_and_resume(tmp_path: 
         ("sweep", str(spec), "--output", str(sweep)),
     ):
         code, _, err = run_cli(capsys, *args)
-        one_line_error(code, err, "cell.json", "field")
+        one_line_error(code, err, ".vprbench-result", "field")
 
 
 @pytest.mark.parametrize(

@@ -162,9 +162,9 @@ def test_sweep_writes_run_folders_tables_and_reports_then_resumes(tmp_path: Path
     assert len(cells) == 1 + 2  # sad unseeded, flynet x 2 seeds
     for cell in cells:
         folder = out / "cells" / cell.folder_name
-        for name in ("config.json", "metrics.json", "matches.csv", "pr_curve.csv", "cell.json"):
+        for name in ("config.json", "metrics.json", "matches.csv", "pr_curve.csv", ".vprbench-result"):
             assert (folder / name).is_file(), name
-        assert json.loads((folder / "cell.json").read_text())["status"] == "ok"
+        assert json.loads((folder / ".vprbench-result").read_text())["cell"]["status"] == "ok"
         assert json.loads((folder / "config.json").read_text())["parallel"]["workers"] == 1
     results = pd.read_parquet(out / "results.parquet")
     assert set(results.columns) >= {
@@ -233,7 +233,7 @@ def test_compare_with_seeds_runs_through_the_sweep_engine_and_resumes(tmp_path: 
     # the same cells as a spec that says the same
     spec = load_spec(write_spec(tmp_path, FAST))
     assert {c.key for c in spec.cells()} == {
-        json.loads(p.read_text())["key"] for p in (out / "cells").glob("*/cell.json")
+        json.loads(p.read_text())["cell"]["key"] for p in (out / "cells").glob("*/.vprbench-result")
     }
     before = snapshot(out / "cells")
     code, _, err = run_cli(capsys, *args)

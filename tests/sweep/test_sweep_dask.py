@@ -63,7 +63,7 @@ def quality(out: Path) -> pd.Series:
 
 
 def markers(out: Path) -> list[dict]:
-    return [json.loads(p.read_text()) for p in sorted((out / "cells").glob("*/cell.json"))]
+    return [json.loads(p.read_text())["cell"] for p in sorted((out / "cells").glob("*/.vprbench-result"))]
 
 
 @pytest.fixture(scope="module")

@@ -38,7 +38,7 @@ def complete(out: Path) -> list[Path]:
     cells = out / "cells"
     if not cells.is_dir():
         return []
-    return [p for p in cells.iterdir() if not p.name.startswith(".") and (p / "cell.json").is_file()]
+    return [p for p in cells.iterdir() if not p.name.startswith(".") and (p / ".vprbench-result").is_file()]
 
 
 def files(folders: list[Path]) -> dict[str, tuple[int, int]]:
@@ -91,7 +91,8 @@ def test_sigkill_midway_then_rerun(tmp_path: Path, extra: list[str]) -> None:
     results = pd.read_parquet(out / "results.parquet")
     per_cell = results.groupby(["key", "metric"]).size()
     assert per_cell.max() == 1 and results["key"].nunique() == N_CELLS
-    assert all(json.loads((p / "cell.json").read_text())["status"] == "ok" for p in complete(out))
+    markers = [json.loads((p / ".vprbench-result").read_text()) for p in complete(out)]
+    assert all(m["cell"]["status"] == "ok" for m in markers)
     # no Dask worker of the killed sweep is left running (they shared its process group)
     deadline = time.monotonic() + 30
     while True:

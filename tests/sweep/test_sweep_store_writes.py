@@ -1,5 +1,6 @@
-"""A sweep cell is written like every result: its files and its one marker (cell.json) in a hidden
-temporary folder, synced as a whole, then moved into place by the no-replace rename."""
+"""A sweep cell is written like every result: its files, synced, then its one marker
+(.vprbench-result, with the cell's record) in a hidden temporary folder, then moved into place by the
+no-replace rename."""
 
 from __future__ import annotations
 
@@ -40,8 +41,9 @@ def test_a_cell_is_synced_whole_before_it_is_renamed(tmp_path: Path, monkeypatch
         again = store.write_outcome(cell, {"status": "failed", "error": "boom"})  # replaces its own cell
     finally:
         store.close()
-    assert synced == [{"metrics.json", "cell.json"}, {"cell.json"}]  # every file, the marker included
+    assert synced == [{"metrics.json"}, set()]  # every file synced before the marker is written
     assert [f for _, f in placed] == [cell.folder_name] * 2 and all(t.startswith(".") for t, _ in placed)
-    assert final == again and json.loads((final / "cell.json").read_text())["status"] == "failed"
-    assert sorted(p.name for p in final.iterdir()) == ["cell.json"]
+    marker = json.loads((final / ".vprbench-result").read_text())
+    assert final == again and marker["kind"] == "failed-cell" and marker["cell"]["status"] == "failed"
+    assert sorted(p.name for p in final.iterdir()) == [".vprbench-result"]
     assert [p.name for p in (tmp_path / "sweep" / "cells").iterdir()] == [cell.folder_name]  # no leftovers

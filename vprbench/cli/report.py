@@ -129,6 +129,11 @@ def collect(path: str | Path) -> Found:
             runs = [(p, _origin("compare")) for p in _subfolders(path) if _is_run(p)]
         elif kind == "robustness":
             runs = _robustness_runs(path)
+        elif kind == "failed-cell":
+            raise UserError(
+                f"{str(path)!r} is a sweep cell whose method failed: it holds no run; fix the cause and "
+                "rerun the sweep with --retry-failed"
+            )
         else:
             raise UserError(
                 f"{str(path)!r} is not a vprbench result (no .vprbench-result marker, no sweep.json): "

@@ -23,7 +23,8 @@ RUN_FILES = (
 #: written last into every result folder vprbench creates; what --force looks for
 MARKER = ".vprbench-result"
 MARKER_SCHEMA = 1
-RESULT_KINDS = ("run", "compare", "robustness")
+#: "failed-cell": a sweep cell whose method failed (its folder holds only the marker)
+RESULT_KINDS = ("run", "compare", "robustness", "failed-cell")
 #: longest folder or file name accepted (the hidden temporary names add about 40 bytes)
 MAX_NAME_BYTES = 200
 

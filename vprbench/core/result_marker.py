@@ -1,5 +1,11 @@
 """The ``.vprbench-result`` marker: written last into every result folder vprbench makes, so a
-folder without it is never a finished result and ``--force`` may replace only folders that have it."""
+folder without it is never a finished result and ``--force`` may replace only folders that have it.
+
+A sweep cell has this one marker too: kind ``run`` for a complete cell (an ordinary run folder),
+``failed-cell`` for a cell whose method failed (the folder holds only the marker), with the cell's
+record (key, status, method, pair, seed, ...) under ``cell``. Cells written before the record
+moved into the marker kept it in a second file, ``cell.json`` (:data:`OLD_CELL_MARKER`), which
+the sweep's store still reads."""
 
 from __future__ import annotations
 
@@ -19,13 +25,18 @@ from vprbench.core.output_consts import MARKER, MARKER_SCHEMA, RESULT_KINDS
 
 # ---- the marker ------------------------------------------------------------------------------------
 
+#: a marker larger than this is not one of vprbench's (a failed cell's record holds its traceback)
+MAX_MARKER_BYTES = 1 << 20
+#: the second marker of a sweep cell written before its record moved into the one marker (read only)
+OLD_CELL_MARKER = "cell.json"
+
 
 def _marker_data(folder: str | os.PathLike) -> dict | None:
     """The marker file of ``folder`` as a JSON object of vprbench's, any schema (None: none)."""
     path = Path(folder) / MARKER
     try:
         st = os.lstat(path)
-        if not stat.S_ISREG(st.st_mode) or st.st_size > 65536:
+        if not stat.S_ISREG(st.st_mode) or st.st_size > MAX_MARKER_BYTES:
             return None
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError, RecursionError):
@@ -105,9 +116,12 @@ def is_result(folder: str | os.PathLike) -> bool:
     return os.path.isdir(folder) and not os.path.islink(folder) and read_marker(folder) is not None
 
 
-def write_marker(folder: str | os.PathLike, kind: str, pending: tuple[str, ...] = ()) -> None:
-    """Write the marker (the last file of every result folder). ``pending`` names files (figures)
-    still to be drawn into the finished result; :func:`clear_pending` removes them when they are."""
+def write_marker(
+    folder: str | os.PathLike, kind: str, pending: tuple[str, ...] = (), cell: dict | None = None
+) -> None:
+    """Write the marker (the last file of every result folder) and sync it. ``pending`` names files
+    (figures) still to be drawn into the finished result; :func:`clear_pending` removes them when
+    they are. ``cell``: a sweep cell's record (:func:`vprbench.sweep.store.marker_for`)."""
     from vprbench import __version__
 
     if kind not in RESULT_KINDS:
@@ -122,8 +136,10 @@ def write_marker(folder: str | os.PathLike, kind: str, pending: tuple[str, ...] 
     }
     if pending:
         data["pending"] = list(pending)
+    if cell is not None:
+        data["cell"] = cell
     with open(Path(folder) / MARKER, "w", encoding="utf-8") as fh:
-        fh.write(json.dumps(data) + "\n")
+        fh.write(json.dumps(data, default=str) + "\n")
         fh.flush()
         os.fsync(fh.fileno())
 

@@ -130,6 +130,8 @@ def load_run(folder: str | os.PathLike) -> RunData:
     marker = read_marker(folder)
     if marker is None:
         raise _not_a_run(folder, "no .vprbench-result marker")
+    if marker["kind"] == "failed-cell":
+        raise _not_a_run(folder, "a sweep cell whose method failed; rerun the sweep with --retry-failed")
     if marker["kind"] != "run":
         raise _not_a_run(folder, f"it is a {marker['kind']} folder")
     for name in ("config.json", "matches.csv", NAME):

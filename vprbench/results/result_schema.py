@@ -4,9 +4,9 @@ and finiteness before it is used, and a damaged one is one line naming the file 
 
 - ``metrics.json``: ``method``/``dataset`` names; every metric a finite number in [0, 1] or null;
   counts whole numbers >= 0; ``timing``/``model`` objects whose read fields are finite numbers >= 0 (or null).
-- ``cell.json`` (a sweep cell's marker): ``key`` text, ``status`` ok or failed, ``seed`` a whole
-  number or null, ``method``/``pair``/``parallel`` objects, ``not_counted``/``ignored`` lists of
-  query indices.
+- a sweep cell's record (``cell`` in its ``.vprbench-result``; ``cell.json`` of an older cell):
+  ``key`` text, ``status`` ok or failed, ``seed`` a whole number or null, ``method``/``pair``/
+  ``parallel`` objects, ``not_counted``/``ignored`` lists of query indices.
 - ``matches.csv``: the four columns, ``ref_index`` >= -1, ``correct`` 0 or 1, ``score`` a number.
 - ``summary.csv``: its key columns, ``n`` >= 1, the statistics numbers (NaN only where undefined).
 """
@@ -110,7 +110,7 @@ def check_schema_version(data: dict, path: str | os.PathLike) -> dict:
 
 
 def check_cell_marker(data: Any, path: str | os.PathLike) -> dict:
-    """``data`` (a sweep cell's cell.json) when its fields are of the kinds vprbench writes."""
+    """``data`` (a sweep cell's record) when its fields are of the kinds vprbench writes."""
     if not isinstance(data, dict):
         raise damaged(path, "(the whole file)", type(data).__name__, "a JSON object")
     check_schema_version(data, path)

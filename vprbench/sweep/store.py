@@ -6,18 +6,24 @@ Layout::
       sweep.json          the spec as given and the plan (every cell's key, folder and settings)
       cells/<label>__<pair>__s<seed>-<key>/
                           the ordinary run folder of one cell (config.json, metrics.json,
-                          matches.csv, similarity.npy, pr_curve.csv/png), then ``cell.json``
+                          matches.csv, similarity.npy, pr_curve.csv/png), then its one marker,
+                          ``.vprbench-result``, with the cell's record under ``cell``
       results.parquet     tidy: one row per cell and metric (also results.csv)
       failed.csv          the cells whose method raised, with the error
       summary.csv         per method, pair and metric: mean, sd, min, max over seeds (+ bootstrap)
       report.md, report.json
 
-A cell is built in a hidden temporary folder beside its final one; ``cell.json`` (the marker) is
-written last, then the folder is renamed into place, so a cell folder either is complete or does not
-exist. A marker with ``status = "failed"`` records an error (the folder then holds only the marker)
-and is rerun by ``--retry-failed``. Cells are found by the key at the end of their folder's name:
-a cell dropped from the spec keeps its folder (and is left out of the tables), so adding it back
-costs nothing. Only one sweep writes to a folder at a time (an advisory lock on ``.lock``).
+A cell is built in a hidden temporary folder beside its final one: its files are synced, then its
+one marker is written (once, last, itself synced: the ``.vprbench-result`` of every result folder,
+kind ``run``, with the cell's record: key, status, method, pair, seed, parallel workers, the
+queries left out), then the folder is renamed into place, so a cell folder either is complete or
+does not exist. A cell whose method failed has only its marker (kind ``failed-cell``, ``status =
+"failed"`` and the error) and is rerun by ``--retry-failed``. Cells written before the record moved
+into the marker kept it in a second file, ``cell.json``; they are read as they are (a newer
+``schema_version`` in either is one line saying to upgrade). Cells are found by the key at the end
+of their folder's name: a cell dropped from the spec keeps its folder (and is left out of the
+tables), so adding it back costs nothing. Only one sweep writes to a folder at a time (an advisory
+lock on ``.lock``).
 """
 
 from __future__ import annotations
@@ -31,12 +37,15 @@ from pathlib import Path
 from typing import Any, Iterable, Iterator
 
 from vprbench.core.errors import UserError
+from vprbench.core.output_consts import MARKER, MARKER_SCHEMA
+from vprbench.core.result_marker import MAX_MARKER_BYTES, OLD_CELL_MARKER, write_marker
 from vprbench.core.safe_io import _fsync_dir, _fsync_tree, _place_folder, make_temp_folder, signals_deferred
 from vprbench.sweep.nofollow import open_dir, open_lock, read_at, refuse_links, write_at
 from vprbench.sweep.spec import Cell
 
-MARKER = "cell.json"
 CELLS = "cells"
+#: the longest traceback a failed cell's marker keeps (its end, where the error is)
+TRACEBACK_CHARS = 20_000
 
 
 class Store:
@@ -135,7 +144,7 @@ class Store:
                 except OSError:  # not a folder, or a link
                     continue
                 try:
-                    marker = _parse_marker(read_at(fd, MARKER), self.cells_dir / name / MARKER)
+                    marker = read_cell(fd, self.cells_dir / name)
                 finally:
                     os.close(fd)
                 if marker is not None and marker.get("key") == name.rsplit("-", 1)[-1]:
@@ -151,11 +160,13 @@ class Store:
         return make_temp_folder(self.cells_dir, f".{cell.key}.tmp-")
 
     def commit(self, cell: Cell, tmp: Path, marker: dict) -> Path:
-        """Write the marker last into ``tmp``, sync every file of it, and rename it to the cell's
-        folder with the project's no-replace rename (:mod:`vprbench.core.safe_io`), after moving a
-        failed or unmarked folder with the same key aside; another folder there is never replaced."""
-        (tmp / MARKER).write_text(json.dumps(marker, indent=2, default=str) + "\n")
+        """Sync every file of ``tmp``, write its one marker last (synced, with the cell's record
+        ``marker``), and rename it to the cell's folder with the project's no-replace rename
+        (:mod:`vprbench.core.safe_io`), after moving a failed or unmarked folder with the same key
+        aside; another folder there is never replaced."""
         _fsync_tree(tmp)
+        write_marker(tmp, "run" if marker.get("status") == "ok" else "failed-cell", cell=marker)
+        _fsync_dir(tmp)
         final = self.cells_dir / cell.folder_name
         with signals_deferred():
             old = [
@@ -181,7 +192,7 @@ class Store:
         try:
             if outcome.get("status") == "ok":
                 for name, data in (outcome.get("files") or {}).items():
-                    if "/" in name or "\\" in name or name in ("", ".", "..", MARKER):
+                    if "/" in name or "\\" in name or name in ("", ".", "..", MARKER, OLD_CELL_MARKER):
                         raise RuntimeError(f"worker returned an unexpected file name {name!r}")
                     (tmp / name).write_bytes(data)
             else:  # a failed cell keeps only its marker
@@ -225,22 +236,40 @@ def _check_plan_version(path: Path) -> None:
         check_schema_version(data, path)
 
 
-def _parse_marker(data: bytes | None, path: Path) -> dict | None:
-    """A cell's marker, schema-checked (a damaged one is one line naming the file and field); None
-    when the folder has none."""
+def read_cell(fd: int, folder: Path) -> dict | None:
+    """The record of the cell folder open as ``fd``, schema-checked: from its marker, or from the
+    ``cell.json`` of a cell written before the record moved into the marker; None when it has
+    neither (a damaged one, or one of a newer vprbench, is one line naming the file)."""
+    from vprbench.core.result_marker import newer_vprbench
     from vprbench.results.result_schema import check_cell_marker, damaged
+
+    path = folder / MARKER
+    data = _parse_json(read_at(fd, MARKER, MAX_MARKER_BYTES), path)
+    if data is not None and not (isinstance(data, dict) and data.get("written_by") == "vprbench"):
+        raise damaged(path, "(the whole file)", data, "the JSON object vprbench writes")
+    if data is not None and "cell" in data:
+        schema = data.get("schema")
+        if isinstance(schema, int) and not isinstance(schema, bool) and schema > MARKER_SCHEMA:
+            raise newer_vprbench(path, "schema", schema, MARKER_SCHEMA, data.get("version"))
+        return check_cell_marker(data["cell"], path)
+    old = _parse_json(read_at(fd, OLD_CELL_MARKER), folder / OLD_CELL_MARKER)
+    return None if old is None else check_cell_marker(old, folder / OLD_CELL_MARKER)
+
+
+def _parse_json(data: bytes | None, path: Path) -> Any:
+    """``data`` as JSON (a damaged file is one line naming it); None when there is no file."""
+    from vprbench.results.result_schema import damaged
 
     if data is None:
         return None
     try:
-        marker = json.loads(data)
+        return json.loads(data)
     except (ValueError, RecursionError):
         raise damaged(path, "(the whole file)", data[:20], "the JSON object vprbench writes") from None
-    return check_cell_marker(marker, path)
 
 
 def marker_for(cell: Cell, outcome: dict) -> dict:
-    """The ``cell.json`` of a cell: what it is, where it ran, and how it ended."""
+    """The record of a cell (under ``cell`` in its marker): what it is, where it ran, how it ended."""
     from vprbench import __version__
     from vprbench.results.schema import SCHEMA_VERSION
 
@@ -269,7 +298,10 @@ def marker_for(cell: Cell, outcome: dict) -> dict:
     if marker["status"] == "ok":
         marker.update(not_counted=outcome.get("not_counted", []), ignored=outcome.get("ignored", []))
     else:
-        marker.update(error=outcome.get("error", "unknown error"), traceback=outcome.get("traceback"))
+        trace = outcome.get("traceback")
+        if isinstance(trace, str) and len(trace) > TRACEBACK_CHARS:
+            trace = "…" + trace[-TRACEBACK_CHARS:]
+        marker.update(error=outcome.get("error", "unknown error"), traceback=trace)
     return marker
 
 

@@ -147,11 +147,12 @@ def run_cell(task: dict[str, Any], folder: str | None = None) -> dict[str, Any]:
             not_counted=np.flatnonzero(~counted).tolist(),
             ignored=np.flatnonzero(ignored).tolist(),
         )
+        # the cell's one marker is the store's to write, last (vprbench.sweep.store.Store.commit)
         if folder is not None:
-            write_run_files(run, Path(folder))
+            write_run_files(run, Path(folder), marker=False)
         else:
             with tempfile.TemporaryDirectory(prefix="vprbench-cell-") as tmp:
-                write_run_files(run, Path(tmp))
+                write_run_files(run, Path(tmp), marker=False)
                 out["files"] = {p.name: p.read_bytes() for p in sorted(Path(tmp).iterdir()) if p.is_file()}
     except Exception as exc:  # a failing method is a result of the sweep, not its end
         from vprbench.core.errors import UserError
