@@ -8,8 +8,8 @@ family: K 1, 5 and 10 are declared rows, any other K is :func:`recall_column` (`
 
 :data:`VIEWS` says which columns each output shows, in its order: the evaluator's metric keys, the
 terminal table, the report (``summary.csv``'s metric rows, the markdown of ``report.md`` and
-``vprbench report``), a sweep's tidy results and its report sections, the robustness report and
-the bootstrap. A view's entry ``"KEY?"`` is shown only where some row has it; ``"recall_at_K"``
+``vprbench report``), a sweep's tidy results and its report sections, the robustness report,
+the bootstrap and inspect.md. A view's entry ``"KEY?"`` is shown only where some row has it; ``"recall_at_K"``
 stands for recall@K of every other K the rows hold, by K, in its place; ``"recall_at_*"`` for
 recall@1, 5 and 10 and every other K the rows hold, all by K. Every user reads its columns here
 (:func:`view`, :func:`view_keys`); nothing keeps its own list.
@@ -181,6 +181,8 @@ VIEWS: dict[str, tuple[str, ...]] = {
     "robustness": ("auc_pr", "recall_at_1", "recall_at_100_precision"),
     # a sweep's --bootstrap intervals
     "bootstrap": ("auc_pr", "recall_at_1"),
+    # the first line of a run's inspect.md
+    "inspect": ("auc_pr", "recall_at_1"),
 }
 
 

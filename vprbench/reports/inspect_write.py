@@ -196,12 +196,11 @@ def _table(picks: list[Pick]) -> list[str]:
 def markdown(run: RunData, selection: Selection, caption: str, notes: list[str]) -> str:
     """inspect.md: the counts, both strips with their tables, the score matrix and the definitions."""
     from vprbench.core.formatting import fmt_metric
+    from vprbench.core.metric_columns import view_keys
 
     c = selection.counts
     m = run.metrics
-    metrics = ", ".join(
-        f"{k} {fmt_metric(m[k])}" for k in ("auc_pr", "recall_at_1") if isinstance(m.get(k), float)
-    )
+    metrics = ", ".join(f"{k} {fmt_metric(m[k])}" for k in view_keys("inspect") if isinstance(m.get(k), float))
     score = "S[q, r] from similarity.npy" if run.similarity is not None else "the confidence from matches.csv"
     lines = [
         f"{MD_HEAD} {run.label}",
