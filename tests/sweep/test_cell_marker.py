@@ -136,3 +136,22 @@ def test_a_cell_of_a_newer_vprbench_is_one_line_to_upgrade(tmp_path: Path, capsy
     field = "schema" if where == "marker" else "schema_version"
     code, _, err = run_cli(capsys, "report", str(sweep), str(FIXTURE.parent / "run-v1"))
     one_line_error(code, err, path.name, "written by", f"({field} ", "upgrade vprbench")
+
+
+def test_a_failed_cell_keeps_the_end_of_a_long_traceback(tmp_path: Path) -> None:
+    from vprbench.core.result_marker import MAX_MARKER_BYTES
+    from vprbench.sweep.spec import parse_spec
+
+    [cell] = parse_spec({"method": [{"name": "prior"}], "pair": [{"dataset": "synthetic"}]}, tmp_path).cells()
+    trace = "frame\n" * 100_000 + "ValueError: the cause"
+    store = Store(tmp_path / "sweep")
+    store.open()
+    try:
+        folder = store.write_outcome(cell, {"status": "failed", "error": "boom", "traceback": trace})
+    finally:
+        store.close()
+    path = folder / ".vprbench-result"
+    assert path.stat().st_size < MAX_MARKER_BYTES
+    _, record = Store(tmp_path / "sweep").markers()[cell.key]
+    assert record["traceback"].endswith("ValueError: the cause") and len(record["traceback"]) < len(trace)
+    assert record["error"] == "boom" and record["status"] == "failed"
