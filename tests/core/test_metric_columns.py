@@ -84,6 +84,8 @@ def test_the_report_terminal_and_sweep_tables_follow_the_table(tmp_path: Path, m
     from vprbench.core.fitted_table import run_columns
     from vprbench.reports.report import markdown_columns, tidy_table, wide_table
     from vprbench.sweep.report import markdown_report
+    from vprbench.sweep.spec import parse_spec
+    from vprbench.sweep.tables import cell_rows
 
     run = _fake_run(tmp_path / "run", {"recall_at_20": 0.75})
     report = list(mc.VIEWS["report"])
@@ -91,7 +93,7 @@ def test_the_report_terminal_and_sweep_tables_follow_the_table(tmp_path: Path, m
     monkeypatch.setitem(mc.VIEWS, "report", ("max_f1", *report))
     monkeypatch.setitem(mc.VIEWS, "report_markdown", ("max_f1", "recall_at_*"))
     monkeypatch.setitem(mc.VIEWS, "terminal", ("recall_at_1", "auc_pr"))
-    monkeypatch.setitem(mc.VIEWS, "sweep", ("max_f1", "recall_at_K"))
+    monkeypatch.setitem(mc.VIEWS, "sweep", ("max_f1", "recall_at_K", "per_query_s"))
     monkeypatch.setitem(mc._BY_KEY, "auc_pr", mc.MetricColumn("auc_pr", "AUC!", "auc!", "share", "high", ""))
     wide = wide_table([run])
     metrics = list(dict.fromkeys(tidy_table(wide)["metric"]))
@@ -107,6 +109,8 @@ def test_the_report_terminal_and_sweep_tables_follow_the_table(tmp_path: Path, m
             for m in ("auc_pr", "recall_at_1")
         ]
     )
+    [cell] = parse_spec({"method": [{"name": "prior"}], "pair": [{"dataset": "synthetic"}]}, tmp_path).cells()
+    assert [r["metric"] for r in cell_rows(cell, run, {})] == ["max_f1", *ks, "per_query_s"]
     monkeypatch.setitem(mc.VIEWS, "sweep_sections", ("recall_at_1", "auc_pr"))
     text = markdown_report(summary, [], "t", [])
     assert text.index("## recall@1") < text.index("## auc!")
