@@ -93,14 +93,26 @@ def run_cli(capsys, *args: str) -> tuple[int, str, str]:
     return code, out, err
 
 
-def pair_args(reference: Path, query: Path, tolerance: int = 1) -> tuple[str, ...]:
-    """``--reference REF --query QRY --tolerance N``: a pair of image folders on the command line."""
-    return ("--reference", str(reference), "--query", str(query), "--tolerance", str(tolerance))
+def pair_args(
+    reference: Path, query: Path, tolerance: int = 1, ground_truth: Path | None = None
+) -> tuple[str, ...]:
+    """``--reference REF --query QRY --tolerance N`` (``--ground-truth FILE`` instead of the tolerance
+    where one is given): a pair of image folders on the command line."""
+    truth = ("--ground-truth", str(ground_truth)) if ground_truth else ("--tolerance", str(tolerance))
+    return ("--reference", str(reference), "--query", str(query), *truth)
 
 
 def method_args(*names: str) -> tuple[str, ...]:
     """``--method A --method B ...`` on the command line."""
     return tuple(arg for name in names for arg in ("--method", name))
+
+
+def run_compare(
+    capsys, out: Path, reference: Path, query: Path, methods: tuple[str, ...], *extra: str
+) -> tuple[int, str, str]:
+    """``vprbench compare`` of ``methods`` on a pair of image folders into ``out``, no warm-up."""
+    args = ("compare", *method_args(*methods), *extra, *pair_args(reference, query))
+    return run_cli(capsys, *args, "--warmup", "0", "--output", str(out))
 
 
 def assert_user_error(code: int, err: str, *needles: str) -> None:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import assert_user_error, pair_args, run_cli
+from helpers import assert_user_error, pair_args, run_cli, run_compare
 
 from vprbench.results.evaluate import auc_pr, average_precision, max_f1, pr_curve, recall_at_100_precision
 
@@ -123,17 +123,7 @@ def test_output_is_never_silently_overwritten(capsys, tiny_folders, tmp_path):
 def test_compare_and_report(capsys, tiny_folders, tmp_path):
     ref, qry = tiny_folders
     out = tmp_path / "cmp"
-    code, stdout, err = run_cli(
-        capsys,
-        "compare",
-        "--method",
-        "sad",
-        *pair_args(ref, qry),
-        "--output",
-        str(out),
-        "--warmup",
-        "0",
-    )
+    code, stdout, err = run_compare(capsys, out, ref, qry, ("sad",))
     assert code == 0, err
     assert [p.name for p in out.iterdir() if p.is_dir()] == ["sad"]
     assert (out / "report.md").is_file() and (out / "summary.csv").is_file() and (out / "sad").is_dir()
@@ -207,28 +197,10 @@ def test_different_lengths_under_frame_tolerance(capsys, tmp_path, tiny_folders)
 def test_ground_truth_wrong_shape_out_of_range_and_evil(capsys, tmp_path, tiny_folders):
     ref, qry = tiny_folders
     np.save(tmp_path / "shape.npy", np.eye(5, dtype=bool))
-    code, err = _bad(
-        capsys,
-        tmp_path,
-        "--reference",
-        str(ref),
-        "--query",
-        str(qry),
-        "--ground-truth",
-        str(tmp_path / "shape.npy"),
-    )
+    code, err = _bad(capsys, tmp_path, *pair_args(ref, qry, ground_truth=tmp_path / "shape.npy"))
     assert_user_error(code, err, "shape (5, 5)")
     (tmp_path / "range.csv").write_text("0,0\n1,40\n")
-    code, err = _bad(
-        capsys,
-        tmp_path,
-        "--reference",
-        str(ref),
-        "--query",
-        str(qry),
-        "--ground-truth",
-        str(tmp_path / "range.csv"),
-    )
+    code, err = _bad(capsys, tmp_path, *pair_args(ref, qry, ground_truth=tmp_path / "range.csv"))
     assert_user_error(code, err, "reference 40")
 
     class Evil:
@@ -238,16 +210,7 @@ def test_ground_truth_wrong_shape_out_of_range_and_evil(capsys, tmp_path, tiny_f
     arr = np.empty((1, 2), dtype=object)
     arr[0, 0], arr[0, 1] = 0, Evil()
     np.save(tmp_path / "evil.npy", arr, allow_pickle=True)
-    code, err = _bad(
-        capsys,
-        tmp_path,
-        "--reference",
-        str(ref),
-        "--query",
-        str(qry),
-        "--ground-truth",
-        str(tmp_path / "evil.npy"),
-    )
+    code, err = _bad(capsys, tmp_path, *pair_args(ref, qry, ground_truth=tmp_path / "evil.npy"))
     assert_user_error(code, err, "refused")
     assert not (tmp_path / "pwned").exists()
 

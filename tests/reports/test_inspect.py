@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import SWAPPED, assert_user_error, method_args, pair_args, run_cli, write_images
+from helpers import SWAPPED, assert_user_error, run_cli, run_compare
 
 from vprbench.groundtruth.groundtruth import GroundTruth
 from vprbench.groundtruth.truth_file import read_truth
@@ -176,18 +176,7 @@ def test_without_similarity_and_without_image_files(capsys, run_dir, tmp_path):
 def test_compare_report_shows_each_method(capsys, colour_pair, tmp_path):
     ref, qry = colour_pair
     out = tmp_path / "cmp"
-    code, _, err = run_cli(
-        capsys,
-        "compare",
-        *method_args("sad", "seqslam"),
-        "--set",
-        "method.ds=4",
-        *pair_args(ref, qry),
-        "--warmup",
-        "0",
-        "--output",
-        str(out),
-    )
+    code, _, err = run_compare(capsys, out, ref, qry, ("sad", "seqslam"), "--set", "method.ds=4")
     assert code == 0, err
     report = (out / "report.md").read_text()
     assert "## Failures" in report

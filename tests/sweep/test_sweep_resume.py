@@ -6,31 +6,15 @@ import json
 import os
 import signal
 import subprocess
-import sys
-import textwrap
 import time
 from pathlib import Path
 
 import pandas as pd
 import pytest
+from helpers import BIN, sweep_spec, write_spec
 
-BIN = Path(sys.executable).parent
-SPEC = """
-[sweep]
-seeds = "0-5"
-warmup = 0
-
-[[method]]
-name = "flynet"
-options = { epochs = 60 }
-
-[[method]]
-name = "sad"
-
-[[pair]]
-dataset = "synthetic"
-options = { n = 40 }
-"""
+#: flynet trained 60 epochs (6 seeds) and sad (unseeded: one cell) on a 40-frame synthetic pair
+SPEC = sweep_spec(n=40, seeds="0-5", epochs=60)
 N_CELLS = 6 + 1
 
 
@@ -53,8 +37,7 @@ def files(folders: list[Path]) -> dict[str, tuple[int, int]]:
 @pytest.mark.subprocess
 @pytest.mark.parametrize("extra", [[], ["--workers", "2"]], ids=["sequential", "workers-2"])
 def test_sigkill_midway_then_rerun(tmp_path: Path, extra: list[str]) -> None:
-    spec = tmp_path / "spec.toml"
-    spec.write_text(textwrap.dedent(SPEC))
+    spec = write_spec(tmp_path, SPEC)
     out = tmp_path / "sweep"
     cmd = [str(BIN / "vprbench"), "sweep", str(spec), "--output", str(out), *extra]
     log = open(tmp_path / "first.log", "w")
