@@ -107,6 +107,16 @@ def method_args(*names: str) -> tuple[str, ...]:
     return tuple(arg for name in names for arg in ("--method", name))
 
 
+def synthetic_args(n: int) -> tuple[str, ...]:
+    """``--dataset synthetic --set n=N``: an ``n``-frame synthetic pair on the command line."""
+    return ("--dataset", "synthetic", "--set", f"n={n}")
+
+
+def set_args(**values: object) -> tuple[str, ...]:
+    """``--set KEY=VALUE`` for each keyword, in order."""
+    return tuple(arg for key, value in values.items() for arg in ("--set", f"{key}={value}"))
+
+
 def run_compare(
     capsys, out: Path, reference: Path, query: Path, methods: tuple[str, ...], *extra: str
 ) -> tuple[int, str, str]:

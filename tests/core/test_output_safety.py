@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import assert_user_error, method_args, run_cli
+from helpers import assert_user_error, method_args, run_cli, synthetic_args
 
 from vprbench.core import output, output_consts, result_marker, safe_io
 from vprbench.core.errors import UserError
@@ -359,21 +359,8 @@ def test_two_real_runs_into_one_output(tmp_path):
 
 def _start_long_compare(tmp_path: Path, name: str) -> tuple[subprocess.Popen, Path]:
     out = tmp_path / name
-    cmd = [
-        str(VPRBENCH),
-        "compare",
-        "--method",
-        "sad",
-        "--dataset",
-        "synthetic",
-        "--set",
-        "n=3000",
-        "--no-cache",
-        "--warmup",
-        "0",
-        "--output",
-        str(out),
-    ]
+    cmd = [str(VPRBENCH), "compare", *method_args("sad"), *synthetic_args(3000), "--no-cache"]
+    cmd += ["--warmup", "0", "--output", str(out)]
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not any(p.name.startswith(f".{name}.tmp-") for p in tmp_path.iterdir()):

@@ -8,7 +8,7 @@ import pickle
 
 import numpy as np
 import pytest
-from helpers import assert_user_error, run_cli
+from helpers import assert_user_error, run_cli, set_args
 
 from vprbench.groundtruth.gtpickle import Refused, parse_object_array
 
@@ -147,19 +147,8 @@ def _save_protocol2(path, obj):
 
 
 def _run_sim(capsys, out, path):
-    return run_cli(
-        capsys,
-        *[
-            "run",
-            *SYNTH,
-            "--method",
-            "external-similarity",
-            "--set",
-            f"similarity={path}",
-            "--output",
-            str(out),
-        ],
-    )
+    args = ("--method", "external-similarity", *set_args(similarity=path))
+    return run_cli(capsys, "run", *SYNTH, *args, "--output", str(out))
 
 
 @pytest.mark.parametrize("variant", ["npy", "protocol2", "rows_as_lists"])

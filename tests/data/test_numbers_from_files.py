@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import assert_user_error, pair_args, run_cli
+from helpers import assert_user_error, pair_args, run_cli, set_args
 
 
 def run_on_descriptors(capsys, folders, path: Path, out: Path, *extra: str) -> tuple[int, str, str]:
@@ -64,17 +64,8 @@ def test_large_finite_descriptors_give_finite_scores(capsys, tiny_folders, tmp_p
 def test_a_similarity_beyond_float32_is_refused(capsys, tiny_folders, tmp_path) -> None:
     path = tmp_path / "s.npy"
     np.save(path, np.full((12, 12), 1e300))
-    code, _, err = run_cli(
-        capsys,
-        "run",
-        "--method",
-        "external-similarity",
-        *pair_args(tiny_folders[0], tiny_folders[1]),
-        "--set",
-        f"similarity={path}",
-        "--output",
-        str(tmp_path / "out"),
-    )
+    args = ("--method", "external-similarity", *set_args(similarity=path))
+    code, _, err = run_cli(capsys, "run", *args, *pair_args(*tiny_folders), "--output", str(tmp_path / "out"))
     assert_user_error(code, err, "beyond +-3.4e+38", str(path))
 
 

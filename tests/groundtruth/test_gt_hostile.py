@@ -151,31 +151,13 @@ def _field_dtype_state(offset: int, with_dict: bool) -> bytes:
 
 @pytest.mark.parametrize("with_dict", [True, False])
 def test_dtype_with_a_field_past_its_itemsize_is_refused_without_echoing_memory(tmp_path, with_dict):
-    evil_dtype = (
-        G("numpy", "dtype")
-        + U("V8")
-        + FALSE
-        + TRUE
-        + T3
-        + REDUCE
-        + _field_dtype_state(1 << 20, with_dict)
-        + BUILD
-    )
+    evil_dtype = dtype("V8", _field_dtype_state(1 << 20, with_dict))
     evil_array = reconstruct((1,), evil_dtype, B(b"\x00" * 8))
     path = write_npy(tmp_path / "gt.npy", rows_pickle([(K(0), evil_array)]), (1, 2))
     msg = refused(path, 1, 1, "refused ground-truth file")
     assert "dict" in msg or "dtype" in msg
     # the same field trick on an accepted integer name
-    evil_dtype = (
-        G("numpy", "dtype")
-        + U("i8")
-        + FALSE
-        + TRUE
-        + T3
-        + REDUCE
-        + _field_dtype_state(1 << 20, with_dict)
-        + BUILD
-    )
+    evil_dtype = dtype("i8", _field_dtype_state(1 << 20, with_dict))
     path = write_npy(
         tmp_path / "gt2.npy", rows_pickle([(K(0), reconstruct((1,), evil_dtype, B(b"\0" * 8)))]), (1, 2)
     )

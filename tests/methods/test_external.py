@@ -43,6 +43,12 @@ def save(path: Path, array) -> str:
     return str(path)
 
 
+def descriptor_files(folder: Path, ref, query) -> dict[str, str]:
+    """external-descriptors' options naming the reference and query descriptors saved in ``folder``."""
+    ref_file, query_file = save(folder / "r.npy", ref), save(folder / "q.npy", query)
+    return {"ref_descriptors": ref_file, "query_descriptors": query_file}
+
+
 def front_end(pair, interpolation: str):
     """The sad/seqslam front end as an outside tool would write it: patch-normalised 64x32, flat."""
     prep = Preprocess(width=64, height=32, interpolation=interpolation)
@@ -62,11 +68,7 @@ def builtin_features(pair, name: str):
 
 def test_descriptors_from_outside_give_the_metrics_of_sad(nordland_pair, tmp_path):
     ref, query = builtin_features(nordland_pair, "sad")
-    config = {
-        "ref_descriptors": save(tmp_path / "r.npy", ref),
-        "query_descriptors": save(tmp_path / "q.npy", query),
-        "metric": "l1",
-    }
+    config = {**descriptor_files(tmp_path, ref, query), "metric": "l1"}
     outside = run_method("external-descriptors", config, nordland_pair, warmup=0)
     builtin = run_method("sad", {}, nordland_pair, warmup=0)
     assert {k: outside.metrics[k] for k in METRICS} == {k: builtin.metrics[k] for k in METRICS}
@@ -77,12 +79,7 @@ def test_descriptors_from_outside_give_the_metrics_of_sad(nordland_pair, tmp_pat
 
 def test_descriptors_with_seqslam_back_end_give_the_metrics_of_seqslam(nordland_pair, tmp_path):
     ref, query = builtin_features(nordland_pair, "seqslam")
-    config = {
-        "ref_descriptors": save(tmp_path / "r.npy", ref),
-        "query_descriptors": save(tmp_path / "q.npy", query),
-        "metric": "l1",
-        "backend": "seqslam",
-    }
+    config = {**descriptor_files(tmp_path, ref, query), "metric": "l1", "backend": "seqslam"}
     outside = run_method("external-descriptors", config, nordland_pair, warmup=0)
     builtin = run_method("seqslam", {}, nordland_pair, warmup=0)
     assert {k: outside.metrics[k] for k in METRICS} == {k: builtin.metrics[k] for k in METRICS}
@@ -93,10 +90,7 @@ def test_cosine_and_l2_scores(tiny_pair, tmp_path):
     rng = np.random.default_rng(1)
     ref = rng.normal(size=(12, 5))
     query = ref * rng.uniform(0.5, 3.0, size=(12, 1)) + rng.normal(scale=0.05, size=(12, 5))
-    files = {
-        "ref_descriptors": save(tmp_path / "r.npy", ref),
-        "query_descriptors": save(tmp_path / "q.npy", query),
-    }
+    files = descriptor_files(tmp_path, ref, query)
     cos = run_method("external-descriptors", files, tiny_pair, warmup=0).result.scores
     rn = ref / np.linalg.norm(ref, axis=1, keepdims=True)
     qn = query / np.linalg.norm(query, axis=1, keepdims=True)

@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from helpers import run_cli
+from helpers import run_cli, set_args
 
 from vprbench.api.method import MatchResult, ranking_width, top_k
 from vprbench.results.retrievals import retrievals
@@ -199,32 +199,12 @@ def test_descriptors_count_in_the_free_space_check(tmp_path, capsys, monkeypatch
     np.save(tmp_path / "ref.npy", rng.normal(size=(30, 4)))
     np.save(tmp_path / "query.npy", rng.normal(size=(30, 4)))
     out = tmp_path / "r"
-    code, _, err = run_cli(
-        capsys,
-        *[
-            "run",
-            *SYNTH,
-            "--method",
-            "external-descriptors",
-            "--set",
-            f"ref_descriptors={tmp_path / 'ref.npy'}",
-        ]
-        + ["--set", f"query_descriptors={tmp_path / 'query.npy'}", "--output", str(out)],
-    )
+    files = set_args(ref_descriptors=tmp_path / "ref.npy", query_descriptors=tmp_path / "query.npy")
+    args = ("run", *SYNTH, "--method", "external-descriptors", *files, "--output", str(out))
+    code, _, err = run_cli(capsys, *args)
     assert code == 2 and "space" in err and len(err.strip().splitlines()) == 1, err
     assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
-    code, _, err = run_cli(
-        capsys,
-        *[
-            "run",
-            *SYNTH,
-            "--method",
-            "external-descriptors",
-            "--set",
-            f"ref_descriptors={tmp_path / 'ref.npy'}",
-        ]
-        + ["--set", f"query_descriptors={tmp_path / 'query.npy'}", "--output", str(out), "--no-descriptors"],
-    )
+    code, _, err = run_cli(capsys, *args, "--no-descriptors")
     assert code == 0, err  # without descriptors/ the run fits
 
 

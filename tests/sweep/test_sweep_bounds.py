@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers import SYNTH, make_sweep, one_line_error, run_cli, write_spec
+from helpers import SYNTH, make_sweep, method_args, one_line_error, run_cli, synthetic_args, write_spec
 
 from vprbench.sweep.worker import cpu_count
 
@@ -225,17 +225,7 @@ def test_work_beyond_reach_is_refused_before_anything_starts(tmp_path, capsys, s
 
 
 def test_compare_seeds_and_bootstrap_ranges(tmp_path, capsys):
-    base = (
-        "compare",
-        "--method",
-        "sad",
-        "--dataset",
-        "synthetic",
-        "--set",
-        "n=12",
-        "--output",
-        str(tmp_path / "c"),
-    )
+    base = ("compare", *method_args("sad"), *synthetic_args(12), "--output", str(tmp_path / "c"))
     code, _, err = run_cli(capsys, *base, "--seeds", "0-99999999999")
     one_line_error(code, err, "seeds", "give at most 10,000")
     code, _, err = run_cli(capsys, *base, "--seeds", "0-1", "--bootstrap", "10000000")
