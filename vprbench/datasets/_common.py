@@ -1,4 +1,5 @@
-"""Helpers shared by the file-based datasets: lat/lon to UTM metres, example images, image trees.
+"""Helpers shared by the file-based datasets: lat/lon to UTM metres, example images, image trees, the
+``strict`` option and folder-per-traverse reading.
 
 Not a dataset family (it registers nothing and has no entry point).
 """
@@ -13,7 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
-from vprbench.api import IMAGE_SUFFIXES, UserError, natural_key
+from vprbench.api import IMAGE_SUFFIXES, Option, Traverse, UserError, natural_key
 
 # ---- geodesy: WGS84 -> UTM with the Krueger series (sub-millimetre inside a zone) -------------------
 
@@ -83,7 +84,38 @@ class UTMGrid:
         return latlon_to_utm(lat, lon, self.zone, self.south)
 
 
+class OwnGrid:
+    """Mixin of a dataset whose traverses share one :class:`UTMGrid` (made at the first use)."""
+
+    def setup_grid(self) -> UTMGrid:
+        if getattr(self, "_grid", None) is None:
+            self._grid = UTMGrid()
+        return self._grid
+
+
 # ---- image trees ----------------------------------------------------------------------------------
+
+#: the ``strict`` option of the datasets that list image folders
+STRICT = Option(False, "refuse a folder that holds non-image files instead of skipping them with a warning")
+
+
+class FolderTraverses:
+    """Mixin of a dataset whose traverse NAME is the image folder ``ROOT/NAME`` (its ``strict`` option
+    refuses non-image files there)."""
+
+    def traverse(self, name: str) -> Traverse:
+        self.check_traverse_name(name)
+        return Traverse.from_folder(
+            self.root / name, name=name, role=f"{self.name} {name}", strict=self.config["strict"]
+        )
+
+
+def warn_tolerance_ignored(dataset: str, tolerance: float) -> None:
+    """Warn that ``--tolerance`` has no effect where the ground-truth file fixes the correct references."""
+    if tolerance:
+        warnings.warn(
+            f"{dataset}: --tolerance {tolerance:g} is ignored; the tolerance is in the ground-truth file"
+        )
 
 
 def list_image_tree(
@@ -174,6 +206,12 @@ def write_images(
             raise OSError(f"could not write {path}")
         paths.append(path)
     return paths
+
+
+def write_pair(root: Path, reference: str, query: str, names: Sequence[str]) -> None:
+    """The same tiny places under ``root/reference`` and ``root/query``, the query's a changed variant."""
+    write_images(root / reference, names)
+    write_images(root / query, names, variant=1)
 
 
 def read_csv_rows(path: Path, limit_bytes: int = 512 * 2**20) -> list[list[str]]:

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from vprbench.api import Dataset, Option, Traverse, UserError, register_dataset
+from vprbench.datasets._common import STRICT, OwnGrid
 
 X_NAMES = ("x", "easting", "east", "utm_east", "utm_easting")
 Y_NAMES = ("y", "northing", "north", "utm_north", "utm_northing")
@@ -18,7 +19,7 @@ LON_NAMES = ("lon", "lng", "long", "longitude")
 
 
 @register_dataset
-class Folders(Dataset):
+class Folders(OwnGrid, Dataset):
     """Two image folders under ROOT and where each image was taken, from a positions CSV.
 
     Layout: ``ROOT/reference/`` and ``ROOT/query/`` (any subfolders can be named with
@@ -50,22 +51,13 @@ class Folders(Dataset):
     tolerance_unit = "metres"
     options = {
         "positions": Option("positions.csv", "name of the positions file in each folder or the root"),
-        "strict": Option(
-            False, "refuse a folder that holds non-image files instead of skipping them with a warning"
-        ),
+        "strict": STRICT,
     }
     needs = (
         "reference/ and query/ image folders with positions.csv (name,x,y metres or "
         "name,lat,lon) in each folder or one ROOT/positions.csv naming folder/file"
     )
     root_folder = "folders"
-
-    def setup_grid(self):
-        from vprbench.datasets._common import UTMGrid
-
-        if getattr(self, "_grid", None) is None:
-            self._grid = UTMGrid()
-        return self._grid
 
     def traverse(self, name: str) -> Traverse:
         from vprbench.datasets._common import list_image_tree
@@ -109,12 +101,11 @@ class Folders(Dataset):
     @classmethod
     def example(cls, workdir: Path) -> dict[str, Any]:
         """Eight tiny frames per folder 5 m apart; reference in metres, query in lat/lon."""
-        from vprbench.datasets._common import latlon_to_utm, write_images
+        from vprbench.datasets._common import latlon_to_utm, write_pair
 
         root = workdir / "folders"
         names = [f"{i:04d}.png" for i in range(8)]
-        write_images(root / "reference", names)
-        write_images(root / "query", names, variant=1)
+        write_pair(root, "reference", "query", names)
         lat = 51.7520 + np.arange(8) * 5 / 111_200.0  # about 5 m per frame northwards
         lon = np.full(8, -1.2577)
         metres = latlon_to_utm(lat, lon, zone=30)

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from vprbench.api import Dataset, GroundTruth, Option, Traverse, UserError, register_dataset
+from vprbench.datasets._common import STRICT
 
 EMBEDDED = Path(__file__).resolve().parent / "data" / "nordland100"
 SEASONS = ("spring", "summer", "fall", "winter")
@@ -78,9 +79,7 @@ class Nordland(Dataset):
         "start": Option(0, "first frame used", low=0),
         "length": Option(1000, "frames used from start (0 = to the end)", low=0),
         "step": Option(1, "use every step-th frame", low=1),
-        "strict": Option(
-            False, "refuse a folder that holds non-image files instead of skipping them with a warning"
-        ),
+        "strict": STRICT,
     }
     needs = (
         "season folders spring/, summer/, fall/, winter/ (at least the two compared), each "

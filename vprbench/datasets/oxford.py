@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from vprbench.api import Dataset, Option, Traverse, UserError, read_image, register_dataset
+from vprbench.datasets._common import STRICT, OwnGrid
 
 #: The FlyNet paper's traverses (it names conditions, not runs; see the class docstring).
 PRESETS = {
@@ -29,7 +30,7 @@ BAYER = {
 
 
 @register_dataset
-class OxfordRobotCar(Dataset):
+class OxfordRobotCar(OwnGrid, Dataset):
     """Oxford RobotCar runs as downloaded: ``ROOT/<run>/stereo/centre/<timestamp>.png`` + ``gps/ins.csv``.
 
     A traverse is one run folder, named by its run (``2014-12-16-18-44-24``) or by a preset of the
@@ -84,22 +85,13 @@ class OxfordRobotCar(Dataset):
         "bayer": Option(
             "gbrg", "Bayer pattern of the raw images (none = already colour)", choices=(*BAYER, "none")
         ),
-        "strict": Option(
-            False, "refuse a folder that holds non-image files instead of skipping them with a warning"
-        ),
+        "strict": STRICT,
     }
     needs = (
         "a folder per run (e.g. 2014-12-09-13-21-02/) with stereo/centre/<timestamp>.png images "
         "and gps/ins.csv, as the RobotCar downloads extract"
     )
     root_folder = "oxford_robotcar"
-
-    def setup_grid(self):
-        from vprbench.datasets._common import UTMGrid
-
-        if getattr(self, "_grid", None) is None:
-            self._grid = UTMGrid()
-        return self._grid
 
     def run_folder(self, name: str) -> Path:
         return self.root / PRESETS.get(name, name)

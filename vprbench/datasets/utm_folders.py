@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from vprbench.api import Dataset, Option, Traverse, UserError, register_dataset
+from vprbench.datasets._common import STRICT
 
 #: a plain ASCII decimal number (no "1_0", "inf", "nan", spaces or Unicode digits)
 _NUMBER = re.compile(r"[+-]?[0-9]+(\.[0-9]*)?([eE][+-]?[0-9]{1,3})?")
@@ -61,9 +62,7 @@ class UTMFolders(Dataset):
     tolerance_unit = "metres"
     options = {
         "split": Option("test", "images/<split>/ subfolder used when the traverses are not at the root"),
-        "strict": Option(
-            False, "refuse a folder that holds non-image files instead of skipping them with a warning"
-        ),
+        "strict": STRICT,
     }
     needs = "database/ and queries/ of @UTM_east@UTM_north@...@.jpg images (or images/<split>/...)"
     root_folder = "utm"

@@ -2,19 +2,19 @@
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from vprbench.api import Dataset, GroundTruth, Option, Traverse, UserError, register_dataset
+from vprbench.datasets._common import STRICT, FolderTraverses, warn_tolerance_ignored
 
 SOFT_MODES = ("off", "ignore", "correct")
 
 
 @register_dataset
-class VPRTutorialFormat(Dataset):
+class VPRTutorialFormat(FolderTraverses, Dataset):
     """Two image folders under ROOT and boolean ground-truth matrices, as in VPR_Tutorial.
 
     Layout: ``ROOT/<reference>/``, ``ROOT/<query>/`` (default names ``reference`` and ``query``;
@@ -56,21 +56,13 @@ class VPRTutorialFormat(Dataset):
     options = {
         "gt_file": Option("GT.npz", "ground-truth file in the root (GThard/GTsoft)"),
         "soft": Option("off", "how soft ground truth counts", choices=tuple(SOFT_MODES)),
-        "strict": Option(
-            False, "refuse a folder that holds non-image files instead of skipping them with a warning"
-        ),
+        "strict": STRICT,
     }
     needs = (
         "two image folders (reference/ and query/ unless named) and GT.npz with GThard and "
         "GTsoft [references x queries], or GThard.npy (+ GTsoft.npy)"
     )
     root_folder = "vpr_tutorial"
-
-    def traverse(self, name: str) -> Traverse:
-        self.check_traverse_name(name)
-        return Traverse.from_folder(
-            self.root / name, name=name, role=f"vpr-tutorial-format {name}", strict=self.config["strict"]
-        )
 
     def matrices(self, n_query: int, n_ref: int) -> tuple[np.ndarray, np.ndarray | None, str]:
         """(GThard, GTsoft or None, where from), read by the strict readers of groundtruth.gtfiles."""
@@ -107,11 +99,7 @@ class VPRTutorialFormat(Dataset):
         return matrices[0], matrices[1] if need_soft else None, "GThard.npy"
 
     def ground_truth(self, reference: Traverse, query: Traverse, tolerance: float) -> GroundTruth:
-        if tolerance:
-            warnings.warn(
-                f"{self.name}: --tolerance {tolerance:g} is ignored; the tolerance is in the "
-                "ground-truth file"
-            )
+        warn_tolerance_ignored(self.name, tolerance)
         n_q, n_r = len(query), len(reference)
         hard, soft, source = self.matrices(n_q, n_r)
         mode = self.config["soft"]
@@ -133,11 +121,10 @@ class VPRTutorialFormat(Dataset):
     @classmethod
     def example(cls, workdir: Path) -> dict[str, Any]:
         """Eight tiny frames per folder, GThard = identity, GTsoft = band of +-2 (as [db x q])."""
-        from vprbench.datasets._common import write_images
+        from vprbench.datasets._common import write_pair
 
         root = workdir / "vpr_tutorial"
-        write_images(root / "reference", [f"{i:03d}.jpg" for i in range(8)])
-        write_images(root / "query", [f"{i:03d}.jpg" for i in range(8)], variant=1)
+        write_pair(root, "reference", "query", [f"{i:03d}.jpg" for i in range(8)])
         idx = np.arange(8)
         np.savez(
             root / "GT.npz", GThard=np.eye(8, dtype=bool), GTsoft=np.abs(idx[:, None] - idx[None, :]) <= 2

@@ -18,12 +18,13 @@ from vprbench.api import (
     register_dataset,
     vprbench_reference_sets,
 )
+from vprbench.datasets._common import STRICT, FolderTraverses, warn_tolerance_ignored
 
 GT_FILE = "ground_truth_new.npy"
 
 
 @register_dataset
-class VPRBenchFormat(Dataset):
+class VPRBenchFormat(FolderTraverses, Dataset):
     """A dataset folder as VPR-Bench ships it: ``ROOT/ref/``, ``ROOT/query/``, ``ROOT/ground_truth_new.npy``.
 
     Images are sorted naturally (VPR-Bench's ``0000000.jpg``, ... sort the same way). The ground
@@ -50,25 +51,13 @@ class VPRBenchFormat(Dataset):
     tolerance_unit = "file"
     options = {
         "gt_file": Option(GT_FILE, "ground-truth file in the root"),
-        "strict": Option(
-            False, "refuse a folder that holds non-image files instead of skipping them with a warning"
-        ),
+        "strict": STRICT,
     }
     needs = f"a VPR-Bench dataset folder: ref/ and query/ of images and {GT_FILE}"
     root_folder = "vprbench"
 
-    def traverse(self, name: str) -> Traverse:
-        self.check_traverse_name(name)
-        return Traverse.from_folder(
-            self.root / name, name=name, role=f"vprbench-format {name}", strict=self.config["strict"]
-        )
-
     def ground_truth(self, reference: Traverse, query: Traverse, tolerance: float) -> GroundTruth:
-        if tolerance:
-            warnings.warn(
-                f"{self.name}: --tolerance {tolerance:g} is ignored; the tolerance is in the "
-                "ground-truth file"
-            )
+        warn_tolerance_ignored(self.name, tolerance)
         path = self.root / self.config["gt_file"]
         if not path.is_file():
             raise UserError(f"vprbench-format: no ground-truth file {path.name} in {self.root}; {self.needs}")
@@ -77,12 +66,10 @@ class VPRBenchFormat(Dataset):
     @classmethod
     def example(cls, workdir: Path) -> dict[str, Any]:
         """Eight tiny frames in ref/ and query/ and a VPR-Bench ground truth padded past the end."""
-        from vprbench.datasets._common import write_images
+        from vprbench.datasets._common import write_pair
 
         root = workdir / "vprbench_format"
-        names = [f"{i:07d}.jpg" for i in range(8)]
-        write_images(root / "ref", names)
-        write_images(root / "query", names, variant=1)
+        write_pair(root, "ref", "query", [f"{i:07d}.jpg" for i in range(8)])
         write_vprbench_ground_truth(root / GT_FILE, [list(range(max(q - 1, 0), q + 2)) for q in range(8)])
         return {"root": root}
 
