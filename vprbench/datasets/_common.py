@@ -110,6 +110,14 @@ class FolderTraverses:
         )
 
 
+class ReferenceQuery:
+    """Mixin of a dataset of two traverses, ``reference`` and ``query``, which are the default pair."""
+
+    traverses: tuple[str, ...] = ("reference", "query")
+    default_reference = "reference"
+    default_query = "query"
+
+
 def warn_tolerance_ignored(dataset: str, tolerance: float) -> None:
     """Warn that ``--tolerance`` has no effect where the ground-truth file fixes the correct references."""
     if tolerance:

@@ -9,12 +9,13 @@ from typing import Any
 import numpy as np
 
 from vprbench.api import Dataset, GroundTruth, Option, Traverse, UserError, register_dataset
+from vprbench.datasets._common import ReferenceQuery
 
 GT_NAMES = ("ground_truth.npz", "ground_truth.npy", "ground_truth.csv")
 
 
 @register_dataset
-class Descriptors(Dataset):
+class Descriptors(ReferenceQuery, Dataset):
     """Descriptor files of a reference and a query traverse, and their ground truth; no image folders.
 
     ``ROOT/reference.npy`` and ``ROOT/query.npy`` (options ``reference_file``, ``query_file``: names
@@ -40,9 +41,6 @@ class Descriptors(Dataset):
     truth_note = "25 m (KD-tree), or the file"
     list_order = 100
     summary = "reference/query descriptor .npy files + positions or a ground-truth file; no images"
-    traverses = ("reference", "query")
-    default_reference = "reference"
-    default_query = "query"
     default_tolerance = 25.0
     tolerance_unit = "metres"
     options = {

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from vprbench.api import Dataset, Option, Traverse, UserError, register_dataset
-from vprbench.datasets._common import STRICT, OwnGrid
+from vprbench.datasets._common import STRICT, OwnGrid, ReferenceQuery
 
 X_NAMES = ("x", "easting", "east", "utm_east", "utm_easting")
 Y_NAMES = ("y", "northing", "north", "utm_north", "utm_northing")
@@ -19,7 +19,7 @@ LON_NAMES = ("lon", "lng", "long", "longitude")
 
 
 @register_dataset
-class Folders(OwnGrid, Dataset):
+class Folders(ReferenceQuery, OwnGrid, Dataset):
     """Two image folders under ROOT and where each image was taken, from a positions CSV.
 
     Layout: ``ROOT/reference/`` and ``ROOT/query/`` (any subfolders can be named with
@@ -43,10 +43,7 @@ class Folders(OwnGrid, Dataset):
     )
     list_order = 90
     summary = "your own reference/query folders with a positions CSV (name,x,y or name,lat,lon)"
-    traverses = ("reference", "query")
     any_subfolder = True
-    default_reference = "reference"
-    default_query = "query"
     default_tolerance = 25.0
     tolerance_unit = "metres"
     options = {

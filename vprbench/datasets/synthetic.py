@@ -7,6 +7,7 @@ import functools
 import numpy as np
 
 from vprbench.api import Dataset, Option, Traverse, register_dataset
+from vprbench.datasets._common import ReferenceQuery
 
 #: low-resolution world columns per metre of route; a frame sees ``VIEW`` columns
 COLS_PER_M = 4
@@ -18,7 +19,7 @@ RENDER_VERSION = 2
 
 
 @register_dataset
-class Synthetic(Dataset):
+class Synthetic(ReferenceQuery, Dataset):
     """A synthetic route: ``n`` reference places one metre apart, and a query drive of the same route.
 
     The world is a seeded low-resolution strip (smooth value noise plus blocky "buildings" and
@@ -48,9 +49,6 @@ class Synthetic(Dataset):
     truth_note = "2 m along the route"
     list_order = 20
     summary = "procedural seeded route of any length with an appearance-changed query"
-    traverses = ("reference", "query")
-    default_reference = "reference"
-    default_query = "query"
     default_tolerance = 2.0
     tolerance_unit = "metres"
     options = {

@@ -8,13 +8,13 @@ from typing import Any
 import numpy as np
 
 from vprbench.api import Dataset, GroundTruth, Option, Traverse, UserError, register_dataset
-from vprbench.datasets._common import STRICT, FolderTraverses, warn_tolerance_ignored
+from vprbench.datasets._common import STRICT, FolderTraverses, ReferenceQuery, warn_tolerance_ignored
 
 SOFT_MODES = ("off", "ignore", "correct")
 
 
 @register_dataset
-class VPRTutorialFormat(FolderTraverses, Dataset):
+class VPRTutorialFormat(ReferenceQuery, FolderTraverses, Dataset):
     """Two image folders under ROOT and boolean ground-truth matrices, as in VPR_Tutorial.
 
     Layout: ``ROOT/<reference>/``, ``ROOT/<query>/`` (default names ``reference`` and ``query``;
@@ -47,10 +47,7 @@ class VPRTutorialFormat(FolderTraverses, Dataset):
     )
     list_order = 70
     summary = "VPR_Tutorial layout: two image folders + GThard/GTsoft matrices"
-    traverses = ("reference", "query")
     any_subfolder = True
-    default_reference = "reference"
-    default_query = "query"
     default_tolerance = 0
     tolerance_unit = "file"
     options = {
