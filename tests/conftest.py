@@ -6,11 +6,12 @@ here stay importable from ``conftest`` too."""
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import GARDENS, NORDLAND_SHARED, REPO, SHARED_DATA, run_cli, write_images
+from helpers import GARDENS, NORDLAND_SHARED, REPO, SHARED_DATA, make_sweep, run_cli, write_images
 
 __all__ = ["GARDENS", "NORDLAND_SHARED", "REPO", "SHARED_DATA", "write_images"]
 
@@ -60,11 +61,30 @@ def own_cache(tmp_path: Path, monkeypatch) -> Path:
     return tmp_path / "cache"
 
 
-@pytest.fixture
-def run_folder(tmp_path: Path, capsys) -> Path:
-    """A finished run folder: sad on a 12-frame synthetic pair."""
-    out = tmp_path / "a-run"
+@pytest.fixture(scope="session")
+def finished_run(tmp_path_factory) -> Path:
+    """One finished run folder, sad on a 12-frame synthetic pair, made once a session: never change it."""
+    out = tmp_path_factory.mktemp("finished-run") / "a-run"
     args = ("run", "--dataset", "synthetic", "--set", "n=12", "--warmup", "0", "--output", str(out))
-    code, _, err = run_cli(capsys, *args)
-    assert code == 0, err
+    code, _, _ = run_cli(None, *args)
+    assert code == 0 and (out / "metrics.json").is_file()
     return out
+
+
+@pytest.fixture
+def run_folder(tmp_path: Path, finished_run: Path) -> Path:
+    """A finished run folder of the test's own (a copy of ``finished_run``): sad on a 12-frame
+    synthetic pair."""
+    return Path(shutil.copytree(finished_run, tmp_path / "a-run", symlinks=True))
+
+
+@pytest.fixture(scope="session")
+def finished_sweep(tmp_path_factory) -> Path:
+    """One finished one-cell sweep (``helpers.SYNTH``), made once a session: read it, never change it."""
+    return make_sweep(tmp_path_factory.mktemp("finished-sweep"), None)
+
+
+@pytest.fixture
+def sweep_folder(tmp_path: Path, finished_sweep: Path) -> Path:
+    """A finished one-cell sweep folder of the test's own (a copy of ``finished_sweep``) to damage."""
+    return Path(shutil.copytree(finished_sweep, tmp_path / "a-sweep", symlinks=True))

@@ -77,7 +77,9 @@ def write_images(folder: Path, images: list[np.ndarray], names: list[str] | None
 
 
 def run_cli(capsys, *args: str) -> tuple[int, str, str]:
-    """Run ``vprbench ARGS`` through the real entry point; return (exit code, stdout, stderr)."""
+    """Run ``vprbench ARGS`` through the real entry point; return (exit code, stdout, stderr).
+
+    ``capsys`` None (a fixture wider than one test): the output is left to pytest, "" returned."""
     from vprbench.cli import main as cli
 
     old = sys.argv
@@ -89,7 +91,7 @@ def run_cli(capsys, *args: str) -> tuple[int, str, str]:
         code = exc.code if isinstance(exc.code, int) else 1
     finally:
         sys.argv = old
-    out, err = capsys.readouterr()
+    out, err = capsys.readouterr() if capsys is not None else ("", "")
     return code, out, err
 
 
@@ -151,10 +153,11 @@ def write_spec(folder: Path, text: str, name: str = "spec.toml") -> Path:
 
 
 def make_sweep(tmp_path: Path, capsys) -> Path:
-    """A finished one-cell sweep folder (``SYNTH``)."""
+    """A finished one-cell sweep folder (``SYNTH``); tests take a copy of one through the
+    ``sweep_folder`` fixture."""
     out = tmp_path / "a-sweep"
     code, _, err = run_cli(capsys, "sweep", str(write_spec(tmp_path, SYNTH)), "--output", str(out))
-    assert code == 0, err
+    assert code == 0 and (out / "sweep.json").is_file(), err
     return out
 
 

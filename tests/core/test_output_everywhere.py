@@ -12,7 +12,6 @@ import pytest
 from helpers import (
     SYNTH,
     assert_user_error,
-    make_sweep,
     one_line_error,
     run_cli,
     snapshot_bytes,
@@ -28,11 +27,6 @@ def images(tmp_path: Path) -> tuple[Path, Path]:
     write_images(tmp_path / "data" / "ref", frames)
     write_images(tmp_path / "data" / "qry", frames)
     return tmp_path / "data" / "ref", tmp_path / "data" / "qry"
-
-
-@pytest.fixture
-def sweep_folder(tmp_path: Path, capsys) -> Path:
-    return make_sweep(tmp_path, capsys)
 
 
 def test_sweep_output_inside_or_around_an_input_is_refused(tmp_path: Path, capsys, images) -> None:

@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 import pytest
-from helpers import SYNTH, assert_user_error, make_sweep, one_line_error, run_cli, write_spec
+from helpers import SYNTH, assert_user_error, one_line_error, run_cli, write_spec
 
 NAN = float("nan")
 
@@ -51,8 +51,10 @@ def test_damaged_metrics_json_is_one_line_in_report_and_inspect(capsys, run_fold
     "damage",
     ["truncated", "list", "status", "seed", "workers", "not_counted"],
 )
-def test_damaged_cell_marker_is_one_line_in_report_dry_run_and_resume(tmp_path: Path, capsys, damage):
-    sweep = make_sweep(tmp_path, capsys)
+def test_damaged_cell_marker_is_one_line_in_report_dry_run_and_resume(
+    tmp_path: Path, capsys, sweep_folder, damage
+):
+    sweep = sweep_folder
     marker = next((sweep / "cells").glob("*/cell.json"))
     text = marker.read_text()
     data = json.loads(text)
@@ -92,8 +94,8 @@ def test_damaged_cell_marker_is_one_line_in_report_dry_run_and_resume(tmp_path: 
     ],
     ids=["string-mean", "zero-n", "columns-missing", "infinite-mean"],
 )
-def test_damaged_summary_csv_is_one_line(tmp_path: Path, capsys, edit, field):
-    sweep = make_sweep(tmp_path, capsys)
+def test_damaged_summary_csv_is_one_line(tmp_path: Path, capsys, sweep_folder, edit, field):
+    sweep = sweep_folder
     path = sweep / "summary.csv"
     path.write_text(edit(path.read_text()))
     for fmt in ("markdown", "csv", "json"):
@@ -103,8 +105,8 @@ def test_damaged_summary_csv_is_one_line(tmp_path: Path, capsys, edit, field):
 
 
 @pytest.mark.slow
-def test_damaged_cell_metrics_and_matches_on_resume(tmp_path: Path, capsys):
-    sweep = make_sweep(tmp_path, capsys)
+def test_damaged_cell_metrics_and_matches_on_resume(tmp_path: Path, capsys, sweep_folder):
+    sweep = sweep_folder
     cell = next(p for p in (sweep / "cells").iterdir() if not p.name.startswith("."))
     spec = write_spec(tmp_path, SYNTH)
     good = (cell / "metrics.json").read_text()

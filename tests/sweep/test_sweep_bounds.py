@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers import SYNTH, make_sweep, method_args, one_line_error, run_cli, synthetic_args, write_spec
+from helpers import SYNTH, method_args, one_line_error, run_cli, synthetic_args, write_spec
 
 from vprbench.sweep.worker import cpu_count
 
@@ -131,9 +131,9 @@ def scheduler_process(tmp_path):
 
 @pytest.mark.subprocess
 def test_scheduler_without_workers_fails_in_bounded_time_and_keeps_finished_cells(
-    tmp_path, capsys, scheduler_process
+    tmp_path, capsys, scheduler_process, sweep_folder
 ):
-    sweep = make_sweep(tmp_path, capsys)  # sad on the pair: one finished cell
+    sweep = sweep_folder  # sad on the pair: one finished cell
     before = sorted(p.name for p in (sweep / "cells").iterdir())
     more = SYNTH.replace(
         'name = "sad"', 'name = "sad"\n\n[[method]]\nname = "flynet"\noptions = { epochs = 2 }'

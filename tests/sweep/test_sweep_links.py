@@ -9,12 +9,7 @@ from pathlib import Path
 from typing import Callable
 
 import pytest
-from helpers import SYNTH, make_sweep, one_line_error, run_cli, snapshot_bytes, write_spec
-
-
-@pytest.fixture
-def sweep_folder(tmp_path: Path, capsys) -> Path:
-    return make_sweep(tmp_path, capsys)
+from helpers import SYNTH, one_line_error, run_cli, snapshot_bytes, write_spec
 
 
 def _cell(sweep: Path) -> Path:
