@@ -48,6 +48,7 @@ def test_architectures_have_torchvisions_names_and_sizes(arch, params, n_keys, s
         assert ("layer1.0.downsample.0.weight" in state) == (arch == "resnet50")
 
 
+@pytest.mark.slow
 def test_vgg16_conv5_is_thirteen_layers_and_its_maps():
     model = build_backbone("vgg16")
     assert backbone_size(model)["layers"] == 13  # the count the FlyNet paper gives for MPF's VGG-16

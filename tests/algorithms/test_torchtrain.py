@@ -94,6 +94,7 @@ def test_rnn_classifier_is_seeded_and_leaves_the_global_rng_alone():
     ]
 
 
+@pytest.mark.slow
 def test_rnn_forward_is_the_plain_fc_then_rnn():
     net = rnn_classifier(16, 10, 8, 5, seed=0, device="cpu")
     x = torch.rand(3, 6, 16)
@@ -123,6 +124,7 @@ def test_base_class_draws_the_fna_from_the_seed_and_checks_the_fraction():
         TinyFlyNet(**{**TINY, "fna_fraction": 0.01})  # 0.32 of one input per unit
 
 
+@pytest.mark.slow
 def test_model_file_round_trip_and_checks(tmp_path):
     ref, qry = frames(20), frames(20, seed=1)
     path = tmp_path / "sub" / "tiny.npz"

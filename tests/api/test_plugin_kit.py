@@ -100,6 +100,7 @@ print(json.dumps({"names": names, "module": module, "n": len(results), "failed":
 """
 
 
+@pytest.mark.slow
 def test_the_example_loads_as_a_third_party_plugin_and_passes_conformance(tmp_path):
     """An installed package is found through its dist-info's entry points: the same folder layout
     pip writes, on PYTHONPATH, with the example module importable beside it."""

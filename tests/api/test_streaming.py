@@ -251,6 +251,7 @@ def test_a_streaming_method_states_its_streamed_estimate(capsys, tmp_path, monke
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_run_stream_writes_no_similarity_and_the_dense_metrics(capsys, tmp_path):
     args = ["run", "--method", "sad", "--dataset", "synthetic", "--set", "n=40", "--warmup", "0"]
     code, _, err = _cli(capsys, *args, "--output", str(tmp_path / "dense"))

@@ -22,7 +22,7 @@ from vprbench.run.runner import run_method
         ("external-descriptors", {}),
         ("external-descriptors", {"metric": "l1"}),
         ("external-descriptors", {"metric": "l2"}),
-        ("cnn", {}),
+        pytest.param("cnn", {}, marks=pytest.mark.slow),  # a random-weight CNN: seconds on a CPU
     ],
 )
 def test_query_blocks_give_the_methods_own_search(name, options, monkeypatch, tmp_path):

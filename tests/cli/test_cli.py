@@ -240,6 +240,7 @@ def test_folders_need_ground_truth(capsys, tmp_path, tiny_folders):
     assert_user_error(code, err, "--query")
 
 
+@pytest.mark.slow
 def test_seed_reaches_the_dataset_and_the_resampling_unless_set_apart(capsys, tmp_path):
     def dataset_options(*extra: str) -> dict:
         out = tmp_path / f"s{len(list(tmp_path.iterdir()))}"

@@ -524,6 +524,7 @@ def test_save_model_follows_the_output_rules(capsys, tmp_path, tiny_folders, no_
     assert_user_error(code, err, "input")
 
 
+@pytest.mark.slow
 def test_report_output_follows_the_rules(capsys, tmp_path, tiny_folders):
     run = tmp_path / "run"
     assert run_cli(capsys, "run", *folder_args(tiny_folders), "--output", str(run))[0] == 0
@@ -562,6 +563,7 @@ def test_frame_tolerances(capsys, tmp_path, tiny_folders, value, needle, no_comp
     assert_user_error(code, err, "--tolerance")
 
 
+@pytest.mark.slow
 def test_tolerances_that_are_fine(capsys, tmp_path, tiny_folders):
     code, _, err = run_cli(capsys, "run", *folder_args(tiny_folders, "2.0"), "--output", str(tmp_path / "a"))
     assert code == 0, err

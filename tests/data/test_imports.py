@@ -21,11 +21,12 @@ def _metrics(folder):
     return {k: data[k] for k in ("auc_pr", "auc_pr_multi", "recall_at_1", "recall_at_5", "max_f1")}
 
 
-def _names(capsys, tmp_path):
-    """The synthetic pair's frame names as retrievals.npz records them."""
-    out = tmp_path / "names"
-    code, _, err = run_cli(capsys, "run", *SYNTH, "--output", str(out))
-    assert code == 0, err
+@pytest.fixture(scope="module")
+def synthetic_run(tmp_path_factory) -> tuple[list[str], list[str], np.ndarray]:
+    """The synthetic pair's frame names as retrievals.npz records them, and sad's S (one run a module)."""
+    out = tmp_path_factory.mktemp("names") / "names"
+    code, _, _ = run_cli(None, "run", *SYNTH, "--output", str(out))
+    assert code == 0
     with np.load(out / "retrievals.npz") as npz:
         refs, queries = [str(n) for n in npz["reference_names"]], [str(n) for n in npz["query_names"]]
     return refs, queries, np.load(out / "similarity.npy")
@@ -58,8 +59,9 @@ def _run_desc(capsys, out, ref, query, *extra):
     )
 
 
-def test_hloc_global_features_round_trip(tmp_path, capsys, h5py):
-    ref_names, q_names, _ = _names(capsys, tmp_path)
+@pytest.mark.slow
+def test_hloc_global_features_round_trip(tmp_path, capsys, h5py, synthetic_run):
+    ref_names, q_names, _ = synthetic_run
     rng = np.random.default_rng(0)
     ref, query = rng.normal(size=(N, 8)), rng.normal(size=(N, 8))
     order = rng.permutation(N)  # the file's order is not the traverse's: names decide
@@ -77,8 +79,8 @@ def test_hloc_global_features_round_trip(tmp_path, capsys, h5py):
 
 
 @pytest.mark.slow
-def test_hloc_file_with_both_traverses_under_folders(tmp_path, capsys, h5py):
-    ref_names, q_names, _ = _names(capsys, tmp_path)
+def test_hloc_file_with_both_traverses_under_folders(tmp_path, capsys, h5py, synthetic_run):
+    ref_names, q_names, _ = synthetic_run
     rng = np.random.default_rng(1)
     ref, query = rng.normal(size=(N, 4)), rng.normal(size=(N, 4))
     both = tmp_path / "global-feats-netvlad.h5"
@@ -92,8 +94,8 @@ def test_hloc_file_with_both_traverses_under_folders(tmp_path, capsys, h5py):
     assert _metrics(tmp_path / "a") == _metrics(tmp_path / "b")
 
 
-def test_bad_hloc_files_are_one_line(tmp_path, capsys, h5py):
-    ref_names, q_names, _ = _names(capsys, tmp_path)
+def test_bad_hloc_files_are_one_line(tmp_path, capsys, h5py, synthetic_run):
+    ref_names, q_names, _ = synthetic_run
     rng = np.random.default_rng(2)
     good = tmp_path / "q.h5"
     _write_h5(good, q_names, rng.normal(size=(N, 4)))
@@ -152,8 +154,8 @@ def _run_sim(capsys, out, path):
 
 
 @pytest.mark.parametrize("variant", ["npy", "protocol2", "rows_as_lists"])
-def test_vprbench_precomputed_round_trip(tmp_path, capsys, variant):
-    _, _, S = _names(capsys, tmp_path)
+def test_vprbench_precomputed_round_trip(tmp_path, capsys, variant, synthetic_run):
+    _, _, S = synthetic_run
     order = np.random.default_rng(3).permutation(N)
     plain = tmp_path / "S.npy"
     np.save(plain, S.astype(np.float64))
@@ -184,8 +186,8 @@ class _Evil:
         return (os.system, ("echo pwned > /dev/null",))
 
 
-def test_bad_vprbench_files_are_one_line(tmp_path, capsys):
-    _, _, S = _names(capsys, tmp_path)
+def test_bad_vprbench_files_are_one_line(tmp_path, capsys, synthetic_run):
+    _, _, S = synthetic_run
     S = S.astype(np.float64)
     order = np.arange(N)
     cases = {}

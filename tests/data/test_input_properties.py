@@ -9,6 +9,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -21,6 +22,7 @@ from vprbench.datasets.utm_folders import parse_utm_name
 NAME_CHARS = st.characters(blacklist_categories=("Cs",), blacklist_characters="/\0")
 
 
+@pytest.mark.slow
 @settings(max_examples=150)
 @given(st.text(max_size=60))
 def test_utm_names_parse_or_give_one_line(name):

@@ -99,6 +99,7 @@ def test_prior_finds_an_offset_start(nordland):
     assert run.metrics["recall_at_1"] > 0.9
 
 
+@pytest.mark.slow
 def test_robustness_report(tmp_path, nordland):
     from vprbench.run.robustness import derived, markdown, method_set, plot, run_robustness
 

@@ -328,6 +328,7 @@ def test_metrics_do_not_depend_on_query_order(case, data):
         assert (a[key] is None and b[key] is None) or a[key] == pytest.approx(b[key], abs=1e-12), key
 
 
+@pytest.mark.slow
 @settings(max_examples=100)
 @given(case=scored_pairs(distinct=True))
 def test_recall_at_k_grows_with_k(case):

@@ -221,6 +221,7 @@ def test_command_runs_once_per_traverse_and_is_cached(tiny_pair, tmp_path):
     assert len(calls.read_text().split()) == 4
 
 
+@pytest.mark.slow
 def test_command_descriptors_equal_the_descriptor_files(tiny_pair, tmp_path):
     command, _ = counting_command(tmp_path)
     via_command = run_method("external-command", {"command": command}, tiny_pair, warmup=0)

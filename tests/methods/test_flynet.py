@@ -46,6 +46,7 @@ def test_same_seed_same_scores_other_seed_other_model(name, summer):
     assert not np.allclose(a.scores, c.scores)
 
 
+@pytest.mark.slow
 def test_model_file_holds_the_fna_matrix_and_weights(summer, tmp_path):
     traverse, images = summer
     path = tmp_path / "m.npz"
@@ -186,6 +187,7 @@ def test_flynet_seqslam_runs_the_back_end_at_ds_20():
     }
 
 
+@pytest.mark.slow
 def test_cann_ratio_confidence_is_the_peak_over_the_second(summer):
     from vprbench.algorithms.cann import peak_ratio
 

@@ -103,6 +103,7 @@ def _colour_pixels(fig, ax, colour: str) -> int:
     return int((np.abs(crop - target).max(axis=-1) < 12).sum())
 
 
+@pytest.mark.slow
 def test_two_curves_along_p1_stay_distinguishable() -> None:
     fig = draw_pr({"a": PERFECT, "b": PERFECT})
     ax = main_axes(fig)
@@ -138,6 +139,7 @@ def test_read_pr_csv_round_trips_infinite_thresholds(tmp_path: Path) -> None:
 # ---- AUC bars ---------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_bars_are_the_means_and_error_bars_the_sds(tmp_path: Path) -> None:
     from matplotlib.container import BarContainer, ErrorbarContainer
 

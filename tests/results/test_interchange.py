@@ -104,6 +104,7 @@ def test_seqslam_top_k_without_scores_equals_the_kept_scores():
     assert (a.indices[~matched] == -1).all() and (a.scores[~matched] == -np.inf).all()
 
 
+@pytest.mark.slow
 def test_descriptors_round_trip_from_external_descriptors(tmp_path, capsys):
     rng = np.random.default_rng(0)
     ref, query = rng.normal(size=(30, 16)), rng.normal(size=(30, 16))

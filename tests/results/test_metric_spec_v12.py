@@ -118,6 +118,7 @@ def test_v12_metrics_in_metrics_json_report_and_files(tmp_path, capsys):
     assert "auc_pr_multi" not in row and row["auc_pr"] == pytest.approx(metrics["auc_pr"])
 
 
+@pytest.mark.slow
 def test_sweep_summary_has_auc_pr_multi(tmp_path, capsys):
     spec = tmp_path / "s.toml"
     spec.write_text(

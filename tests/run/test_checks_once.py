@@ -67,6 +67,7 @@ def test_run_makes_one_instance_per_pass(here: Path) -> None:
     assert counts["check_output"] == 1 and counts["write_marker"] == 1
 
 
+@pytest.mark.slow
 def test_compare_checks_once_and_writes_a_marker_per_folder(here: Path) -> None:
     args = ["compare", "--method", "sad", "--method", "prior", *SMALL, "--warmup", "0", "--output", "cmp"]
     counts = count_calls(args)
@@ -76,6 +77,7 @@ def test_compare_checks_once_and_writes_a_marker_per_folder(here: Path) -> None:
     assert counts["instance"] == 2
 
 
+@pytest.mark.slow
 def test_robustness_checks_its_output_once(here: Path) -> None:
     args = ["compare", "--robustness", "--method", "prior", *SMALL, "--warmup", "0", "--output", "rob"]
     counts = count_calls(args)

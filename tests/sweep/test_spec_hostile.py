@@ -121,6 +121,7 @@ def test_hostile_toml_text_is_one_line(tmp_path: Path, capsys, text: str, needle
     one_line_error(code, err, needle)
 
 
+@pytest.mark.slow
 def test_unicode_labels_are_kept_and_file_names_stay_safe(tmp_path: Path, capsys):
     spec = write_spec(
         tmp_path,
