@@ -20,7 +20,14 @@ from vprbench.algorithms.ranking import TOP_K, top_k
 from vprbench.algorithms.resize import Preprocess
 from vprbench.core.config import config_name
 from vprbench.core.errors import UserError
-from vprbench.core.options import Option, options_type, parse_options, settle_options
+from vprbench.core.options import (
+    Option,
+    describe_options,
+    options_type,
+    parse_options,
+    plugin_doc,
+    settle_options,
+)
 from vprbench.core.timing import StageTimer
 from vprbench.data.traverse import Traverse
 
@@ -317,12 +324,11 @@ class Method:
     @classmethod
     def describe(cls) -> dict[str, Any]:
         """What ``vprbench info`` shows."""
-        doc = (cls.__doc__ or "").strip()
+        doc, summary = plugin_doc(cls)
         return {
             "name": cls.name,
-            "summary": cls.summary or doc.split("\n")[0],
-            "defaults": dict(cls.default_config),
-            "options": {key: spec.describe() for key, spec in cls.options.items()},
+            "summary": summary,
+            **describe_options(cls),
             "stages": list(cls.stages),
             "seeded": cls.seeded,
             "sequential": cls.sequential,

@@ -110,3 +110,17 @@ def settle_options(cls: Any) -> None:
         cls.default_config = {key: spec.default for key, spec in cls.options.items()}
     elif "default_config" in cls.__dict__:
         cls.options = options_from_defaults(cls.default_config)
+
+
+def plugin_doc(cls: Any) -> tuple[str, str]:
+    """A plugin class's docstring and its one-line summary (``summary``, else the docstring's first line)."""
+    doc = (cls.__doc__ or "").strip()
+    return doc, cls.summary or doc.split("\n")[0]
+
+
+def describe_options(cls: Any) -> dict[str, Any]:
+    """A plugin class's ``defaults`` and ``options``, as ``vprbench info`` shows them."""
+    return {
+        "defaults": dict(cls.default_config),
+        "options": {key: spec.describe() for key, spec in cls.options.items()},
+    }

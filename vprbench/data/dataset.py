@@ -12,7 +12,7 @@ import numpy as np
 
 from vprbench.core.config import config_name
 from vprbench.core.errors import UserError
-from vprbench.core.options import Option, parse_options, settle_options
+from vprbench.core.options import Option, describe_options, parse_options, plugin_doc, settle_options
 from vprbench.data.traverse import DatasetPair, Traverse
 from vprbench.groundtruth.groundtruth import GroundTruth
 
@@ -193,16 +193,15 @@ class Dataset:
 
     @classmethod
     def describe(cls) -> dict[str, Any]:
-        doc = (cls.__doc__ or "").strip()
+        doc, summary = plugin_doc(cls)
         return {
             "name": cls.name,
-            "summary": cls.summary or doc.split("\n")[0],
+            "summary": summary,
             "traverses": list(cls.traverses),
             "default_pair": [cls.default_reference, cls.default_query],
             "tolerance": cls.default_tolerance,
             "tolerance_unit": cls.tolerance_unit,
-            "defaults": dict(cls.default_config),
-            "options": {key: spec.describe() for key, spec in cls.options.items()},
+            **describe_options(cls),
             "needs": cls.needs,
             "looks_in": (
                 f"--root DIR, then $VPRBENCH_DATA/{cls.root_folder}" if cls.root_folder else "built in"
