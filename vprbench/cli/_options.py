@@ -37,6 +37,11 @@ class PairChoice:
         return cls(**{f.name: options.pop(f.name) for f in fields(cls) if f.name in options})
 
 
+def count_option(flag: str, low: int, default: int, help: str) -> Callable:
+    """``FLAG N``: a whole number of at least ``low``, whose default ``--help`` shows."""
+    return click.option(flag, type=click.IntRange(min=low), default=default, show_default=True, help=help)
+
+
 def full_axes_option(func: Callable) -> Callable:
     """``--full-axes``: figures on the full 0-1 frame instead of axes fitted to the data."""
     return click.option(
@@ -97,20 +102,8 @@ def dataset_options(func: Callable) -> Callable:
             "world) and the query resampling's, unless set apart with --set dataset.seed=...",
         ),
         click.option("--device", default=None, help="cpu (default) or cuda, for methods that use torch."),
-        click.option(
-            "--repeats",
-            type=click.IntRange(min=1),
-            default=1,
-            show_default=True,
-            help="Timed runs; timings are medians over them.",
-        ),
-        click.option(
-            "--warmup",
-            type=click.IntRange(min=0),
-            default=1,
-            show_default=True,
-            help="Untimed runs before the timed ones.",
-        ),
+        count_option("--repeats", 1, 1, "Timed runs; timings are medians over them."),
+        count_option("--warmup", 0, 1, "Untimed runs before the timed ones."),
         click.option(
             "--threads",
             default=None,

@@ -7,7 +7,7 @@ import sys
 
 import click
 
-from vprbench.cli._options import json_option
+from vprbench.cli._options import count_option, json_option
 from vprbench.cli._prepare import handle_errors
 from vprbench.core.errors import UserError
 from vprbench.core.terminal import make_console
@@ -77,13 +77,7 @@ def list_cmd(kind: str, as_json: bool, markdown: bool) -> None:
 
 @click.command("info")
 @click.argument("name")
-@click.option(
-    "--n-ref",
-    type=click.IntRange(min=1),
-    default=1000,
-    show_default=True,
-    help="Number of reference places for the model size.",
-)
+@count_option("--n-ref", 1, 1000, "Number of reference places for the model size.")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 @handle_errors
 def info_cmd(name: str, n_ref: int, as_json: bool) -> None:
