@@ -47,7 +47,7 @@ def same_results(a: Path, b: Path) -> dict:
 
 
 def write_report(results: dict, command: str) -> list[str]:
-    from bench_seqslam import machine
+    from bench_seqslam import machine, machine_line
 
     from vprbench.results.schema import report_document
 
@@ -76,8 +76,7 @@ def write_report(results: dict, command: str) -> list[str]:
     lines = [
         "# One descriptor pair on 2 local Dask workers vs one process",
         "",
-        f"Machine: {info['cpu']}, {info['cores']} cores, {info['memory_gb']} GiB; Python {info['python']}, "
-        f"numpy {info['numpy']}; {info['date']}. Command: `{command}`.",
+        f"{machine_line(info)} Command: `{command}`.",
         "",
         "| round | single process (s) | --workers 2 (s) | ratio | identical | load before / after |",
         "|---|---|---|---|---|---|",

@@ -175,7 +175,7 @@ def faiss_run(python: str, root: Path, ours: np.ndarray) -> dict:
 
 
 def write_report(results: dict, command: str) -> list[str]:
-    from bench_seqslam import machine
+    from bench_seqslam import machine, machine_line
 
     from vprbench.results.schema import report_document
 
@@ -226,8 +226,7 @@ def write_report(results: dict, command: str) -> list[str]:
     lines = [
         "# Exact nearest neighbours at scale: descriptor pair, top-10, every metric",
         "",
-        f"Machine: {info['cpu']}, {info['cores']} cores, {info['memory_gb']} GiB; Python {info['python']}, "
-        f"numpy {info['numpy']}; {info['date']}. 1-minute load average {min(loads):.1f} to {max(loads):.1f} "
+        f"{machine_line(info)} 1-minute load average {min(loads):.1f} to {max(loads):.1f} "
         f"during the rounds ({info['cores']} cores: above that other work shared the machine).",
         "",
         f"Command: `{command}`",

@@ -101,7 +101,7 @@ def notes_for(row: dict, default: str) -> list[str]:
 
 
 def write_report(rows: list[dict], command: str, default: str, available: list[str]) -> None:
-    from bench_seqslam import machine
+    from bench_seqslam import machine, machine_line
 
     from vprbench.results.schema import report_document
 
@@ -127,9 +127,8 @@ def write_report(rows: list[dict], command: str, default: str, available: list[s
     lines = [
         "# Exact SAD difference matrix: compiled kernel against OpenCV",
         "",
-        f"Machine: {info['cpu']}, {info['cores']} cores, {info['memory_gb']} GiB; Python {info['python']}, "
-        f"numpy {info['numpy']}, OpenCV {info['opencv']}; {info['date']}. Compiled kernels this CPU "
-        f"runs: {', '.join(available) or 'none (extension not built)'}; default: {default}.",
+        f"{machine_line(info, opencv=True)} Compiled kernels this CPU runs: "
+        f"{', '.join(available) or 'none (extension not built)'}; default: {default}.",
         "",
         f"Command: `{command}`",
         "",

@@ -234,6 +234,15 @@ def machine() -> dict:
     }
 
 
+def machine_line(info: dict, opencv: bool = False) -> str:
+    """The ``Machine: ...`` sentence of a benchmark report, from :func:`machine`."""
+    versions = f"numpy {info['numpy']}" + (f", OpenCV {info['opencv']}" if opencv else "")
+    return (
+        f"Machine: {info['cpu']}, {info['cores']} cores, {info['memory_gb']} GiB; Python {info['python']}, "
+        f"{versions}; {info['date']}."
+    )
+
+
 def target_notes(rows: list[dict]) -> list[str]:
     """One line per target of issue 11: the figure, the target, met or by how much it missed."""
 
@@ -293,8 +302,7 @@ def write_report(
     lines = [
         "# SeqSLAM benchmark (synthetic traverses)",
         "",
-        f"Machine: {info['cpu']}, {info['cores']} cores, {info['memory_gb']} GiB; Python {info['python']}, "
-        f"numpy {info['numpy']}, OpenCV {info['opencv']}; {info['date']}.",
+        machine_line(info, opencv=True),
         "",
         f"Command: `{command}`",
         "",

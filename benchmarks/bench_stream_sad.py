@@ -125,7 +125,7 @@ def _ours(path: Path) -> bool:
 
 
 def write_report(rows: list[dict], command: str) -> None:
-    from bench_seqslam import machine
+    from bench_seqslam import machine, machine_line
 
     from vprbench.core.output import write_text_atomic
     from vprbench.results.schema import report_document
@@ -165,8 +165,7 @@ def write_report(rows: list[dict], command: str) -> None:
     lines = [
         f"# Streamed SAD: exact top-{K} of N x N frames of 2 048 bytes",
         "",
-        f"Machine: {info['cpu']}, {info['cores']} cores, {info['memory_gb']} GiB; Python {info['python']}, "
-        f"numpy {info['numpy']}; {info['date']}.",
+        machine_line(info),
         "",
         f"Command: `{command}`",
         "",
