@@ -23,9 +23,9 @@ from vprbench.core.errors import UserError
 from vprbench.core.options import (
     Option,
     describe_options,
+    describe_plugin,
     options_type,
     parse_options,
-    plugin_doc,
     settle_options,
 )
 from vprbench.core.timing import StageTimer
@@ -324,18 +324,15 @@ class Method:
     @classmethod
     def describe(cls) -> dict[str, Any]:
         """What ``vprbench info`` shows."""
-        doc, summary = plugin_doc(cls)
-        return {
-            "name": cls.name,
-            "summary": summary,
+        return describe_plugin(
+            cls,
             **describe_options(cls),
-            "stages": list(cls.stages),
-            "seeded": cls.seeded,
-            "sequential": cls.sequential,
-            "front_end": cls.front_end,
-            "streams": cls.stream_mode(),
-            "doc": doc,
-        }
+            stages=list(cls.stages),
+            seeded=cls.seeded,
+            sequential=cls.sequential,
+            front_end=cls.front_end,
+            streams=cls.stream_mode(),
+        )
 
 
 def check_seed(seed: Any, what: str = "seed", example: str = "0") -> int:

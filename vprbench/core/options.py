@@ -112,10 +112,11 @@ def settle_options(cls: Any) -> None:
         cls.options = options_from_defaults(cls.default_config)
 
 
-def plugin_doc(cls: Any) -> tuple[str, str]:
-    """A plugin class's docstring and its one-line summary (``summary``, else the docstring's first line)."""
+def describe_plugin(cls: Any, **fields: Any) -> dict[str, Any]:
+    """What ``vprbench info`` shows of a plugin class: its name, its one-line summary (``summary``,
+    else the docstring's first line), ``fields`` in their order, then its docstring."""
     doc = (cls.__doc__ or "").strip()
-    return doc, cls.summary or doc.split("\n")[0]
+    return {"name": cls.name, "summary": cls.summary or doc.split("\n")[0], **fields, "doc": doc}
 
 
 def describe_options(cls: Any) -> dict[str, Any]:

@@ -12,7 +12,7 @@ import numpy as np
 
 from vprbench.core.config import config_name
 from vprbench.core.errors import UserError
-from vprbench.core.options import Option, describe_options, parse_options, plugin_doc, settle_options
+from vprbench.core.options import Option, describe_options, describe_plugin, parse_options, settle_options
 from vprbench.data.traverse import DatasetPair, Traverse
 from vprbench.groundtruth.groundtruth import GroundTruth
 
@@ -193,21 +193,17 @@ class Dataset:
 
     @classmethod
     def describe(cls) -> dict[str, Any]:
-        doc, summary = plugin_doc(cls)
-        return {
-            "name": cls.name,
-            "summary": summary,
-            "traverses": list(cls.traverses),
-            "default_pair": [cls.default_reference, cls.default_query],
-            "tolerance": cls.default_tolerance,
-            "tolerance_unit": cls.tolerance_unit,
+        looks_in = f"--root DIR, then $VPRBENCH_DATA/{cls.root_folder}" if cls.root_folder else "built in"
+        return describe_plugin(
+            cls,
+            traverses=list(cls.traverses),
+            default_pair=[cls.default_reference, cls.default_query],
+            tolerance=cls.default_tolerance,
+            tolerance_unit=cls.tolerance_unit,
             **describe_options(cls),
-            "needs": cls.needs,
-            "looks_in": (
-                f"--root DIR, then $VPRBENCH_DATA/{cls.root_folder}" if cls.root_folder else "built in"
-            ),
-            "doc": doc,
-        }
+            needs=cls.needs,
+            looks_in=looks_in,
+        )
 
 
 def folder_pair(
