@@ -9,12 +9,11 @@ written by :mod:`vprbench.core.formatting`; the best value of a column (per grou
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from vprbench.core.formatting import fmt_metric
+from vprbench.core.formatting import as_number, fmt_metric
 
 MARK = "*"
 #: name columns are cut to this many characters before any column is left out, and at most to LABEL_MIN
@@ -78,16 +77,6 @@ def abbreviate(text: str, width: int) -> str:
     return text[:head] + "…" + (text[-tail:] if tail else "")
 
 
-def _number(value: Any) -> float | None:
-    if isinstance(value, (bool, str)) or value is None:
-        return None
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        return None
-    return number if math.isfinite(number) else None
-
-
 def best_cells(
     rows: list[dict], columns: list[Column], value: Callable[[dict, str], Any], group: Callable[[dict], Any]
 ) -> set[tuple[int, str]]:
@@ -99,7 +88,7 @@ def best_cells(
             continue
         groups: dict[Any, list[tuple[int, float]]] = {}
         for i, row in enumerate(rows):
-            number = _number(value(row, col.key))
+            number = as_number(value(row, col.key), finite=True)
             if number is not None:
                 groups.setdefault(group(row), []).append((i, number))
         for members in groups.values():
@@ -115,7 +104,7 @@ def cell_text(row: dict, key: str) -> str:
     """A cell as :func:`fmt_metric` writes it; a count (``n_...``) that is whole as a whole number
     (a count read beside a missing one arrives as a float)."""
     value = row.get(key)
-    number = _number(value)
+    number = as_number(value, finite=True)
     if key.startswith("n_") and number is not None and number.is_integer():
         return str(int(number))
     return fmt_metric(value)

@@ -21,15 +21,16 @@ SCIENTIFIC_FROM = 1e5
 _ZERO = re.compile(r"-(?=[0.]*(e[+-]?\d+)?$)")  # the sign of a text that reads as zero
 
 
-def _number(value: Any) -> float | None:
-    """``value`` as a float, or None when it is missing (None, NaN, pandas' NA) or not a number."""
+def as_number(value: Any, finite: bool = False) -> float | None:
+    """``value`` as a float, or None when it is missing (None, NaN, pandas' NA), not a number, or
+    (with ``finite``) infinite."""
     if value is None or isinstance(value, (bool, str)):
         return None
     try:
         number = float(value)
     except (TypeError, ValueError):
         return None
-    return None if math.isnan(number) else number
+    return None if math.isnan(number) or (finite and math.isinf(number)) else number
 
 
 def _unsigned_zero(text: str) -> str:
@@ -60,7 +61,7 @@ def fmt_metric(value: Any, digits: int = DIGITS, signed: bool = False) -> str:
         return str(value)
     if isinstance(value, int) or (hasattr(value, "dtype") and getattr(value.dtype, "kind", "") in "iu"):
         return f"{int(value):+d}" if signed and int(value) > 0 else str(int(value))
-    number = _number(value)
+    number = as_number(value)
     if number is None:
         return MISSING
     if math.isinf(number):
@@ -76,7 +77,7 @@ def fmt_metric(value: Any, digits: int = DIGITS, signed: bool = False) -> str:
 def fmt_like(value: Any, template: str, signed: bool = False) -> str:
     """``value`` in the notation of ``template`` (a text :func:`fmt_metric` wrote): the same decimals,
     or scientific with the same digits."""
-    number = _number(value)
+    number = as_number(value)
     if number is None or math.isinf(number):
         return fmt_metric(value, signed=signed)
     sign = "+" if signed else ""
@@ -94,10 +95,10 @@ def fmt_spread(mean: Any, sd: Any = None, low: Any = None, high: Any = None, sig
     """``mean ± sd`` (+ `` [low, high]`` where given), all in the mean's notation; the mean alone
     where there is no sd."""
     head = fmt_metric(mean, signed=signed)
-    number = _number(mean)
-    if _number(sd) is None or number is None or math.isinf(number):
+    number = as_number(mean)
+    if as_number(sd) is None or number is None or math.isinf(number):
         return head
     text = f"{head} ± {fmt_like(sd, head.lstrip('+'))}"
-    if _number(low) is not None and _number(high) is not None:
+    if as_number(low) is not None and as_number(high) is not None:
         text += f" [{fmt_like(low, head, signed)}, {fmt_like(high, head, signed)}]"
     return text
