@@ -77,7 +77,9 @@ def write_images(folder: Path, images: list[np.ndarray], names: list[str] | None
 
 
 def run_cli(capsys, *args: str) -> tuple[int, str, str]:
-    """Run ``vprbench ARGS`` through the real entry point; return (exit code, stdout, stderr)."""
+    """Run ``vprbench ARGS`` through the real entry point; return (exit code, stdout, stderr).
+
+    ``capsys`` None (a fixture wider than one test): the output is left to pytest, "" returned."""
     from vprbench.cli import main as cli
 
     old = sys.argv
@@ -89,18 +91,40 @@ def run_cli(capsys, *args: str) -> tuple[int, str, str]:
         code = exc.code if isinstance(exc.code, int) else 1
     finally:
         sys.argv = old
-    out, err = capsys.readouterr()
+    out, err = capsys.readouterr() if capsys is not None else ("", "")
     return code, out, err
 
 
-def pair_args(reference: Path, query: Path, tolerance: int = 1) -> tuple[str, ...]:
-    """``--reference REF --query QRY --tolerance N``: a pair of image folders on the command line."""
-    return ("--reference", str(reference), "--query", str(query), "--tolerance", str(tolerance))
+def pair_args(
+    reference: Path, query: Path, tolerance: int = 1, ground_truth: Path | None = None
+) -> tuple[str, ...]:
+    """``--reference REF --query QRY --tolerance N`` (``--ground-truth FILE`` instead of the tolerance
+    where one is given): a pair of image folders on the command line."""
+    truth = ("--ground-truth", str(ground_truth)) if ground_truth else ("--tolerance", str(tolerance))
+    return ("--reference", str(reference), "--query", str(query), *truth)
 
 
 def method_args(*names: str) -> tuple[str, ...]:
     """``--method A --method B ...`` on the command line."""
     return tuple(arg for name in names for arg in ("--method", name))
+
+
+def synthetic_args(n: int) -> tuple[str, ...]:
+    """``--dataset synthetic --set n=N``: an ``n``-frame synthetic pair on the command line."""
+    return ("--dataset", "synthetic", "--set", f"n={n}")
+
+
+def set_args(**values: object) -> tuple[str, ...]:
+    """``--set KEY=VALUE`` for each keyword, in order."""
+    return tuple(arg for key, value in values.items() for arg in ("--set", f"{key}={value}"))
+
+
+def run_compare(
+    capsys, out: Path, reference: Path, query: Path, methods: tuple[str, ...], *extra: str
+) -> tuple[int, str, str]:
+    """``vprbench compare`` of ``methods`` on a pair of image folders into ``out``, no warm-up."""
+    args = ("compare", *method_args(*methods), *extra, *pair_args(reference, query))
+    return run_cli(capsys, *args, "--warmup", "0", "--output", str(out))
 
 
 def assert_user_error(code: int, err: str, *needles: str) -> None:
@@ -129,10 +153,11 @@ def write_spec(folder: Path, text: str, name: str = "spec.toml") -> Path:
 
 
 def make_sweep(tmp_path: Path, capsys) -> Path:
-    """A finished one-cell sweep folder (``SYNTH``)."""
+    """A finished one-cell sweep folder (``SYNTH``); tests take a copy of one through the
+    ``sweep_folder`` fixture."""
     out = tmp_path / "a-sweep"
     code, _, err = run_cli(capsys, "sweep", str(write_spec(tmp_path, SYNTH)), "--output", str(out))
-    assert code == 0, err
+    assert code == 0 and (out / "sweep.json").is_file(), err
     return out
 
 

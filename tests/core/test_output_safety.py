@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import assert_user_error, method_args, run_cli
+from helpers import assert_user_error, method_args, run_cli, synthetic_args
 
 from vprbench.core import output, output_consts, result_marker, safe_io
 from vprbench.core.errors import UserError
@@ -359,21 +359,8 @@ def test_two_real_runs_into_one_output(tmp_path):
 
 def _start_long_compare(tmp_path: Path, name: str) -> tuple[subprocess.Popen, Path]:
     out = tmp_path / name
-    cmd = [
-        str(VPRBENCH),
-        "compare",
-        "--method",
-        "sad",
-        "--dataset",
-        "synthetic",
-        "--set",
-        "n=3000",
-        "--no-cache",
-        "--warmup",
-        "0",
-        "--output",
-        str(out),
-    ]
+    cmd = [str(VPRBENCH), "compare", *method_args("sad"), *synthetic_args(3000), "--no-cache"]
+    cmd += ["--warmup", "0", "--output", str(out)]
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not any(p.name.startswith(f".{name}.tmp-") for p in tmp_path.iterdir()):
@@ -537,6 +524,7 @@ def test_save_model_follows_the_output_rules(capsys, tmp_path, tiny_folders, no_
     assert_user_error(code, err, "input")
 
 
+@pytest.mark.slow
 def test_report_output_follows_the_rules(capsys, tmp_path, tiny_folders):
     run = tmp_path / "run"
     assert run_cli(capsys, "run", *folder_args(tiny_folders), "--output", str(run))[0] == 0
@@ -575,6 +563,7 @@ def test_frame_tolerances(capsys, tmp_path, tiny_folders, value, needle, no_comp
     assert_user_error(code, err, "--tolerance")
 
 
+@pytest.mark.slow
 def test_tolerances_that_are_fine(capsys, tmp_path, tiny_folders):
     code, _, err = run_cli(capsys, "run", *folder_args(tiny_folders, "2.0"), "--output", str(tmp_path / "a"))
     assert code == 0, err

@@ -20,7 +20,14 @@ from vprbench.algorithms.ranking import TOP_K, top_k
 from vprbench.algorithms.resize import Preprocess
 from vprbench.core.config import config_name
 from vprbench.core.errors import UserError
-from vprbench.core.options import Option, options_type, parse_options, settle_options
+from vprbench.core.options import (
+    Option,
+    describe_options,
+    describe_plugin,
+    options_type,
+    parse_options,
+    settle_options,
+)
 from vprbench.core.timing import StageTimer
 from vprbench.data.traverse import Traverse
 
@@ -317,19 +324,15 @@ class Method:
     @classmethod
     def describe(cls) -> dict[str, Any]:
         """What ``vprbench info`` shows."""
-        doc = (cls.__doc__ or "").strip()
-        return {
-            "name": cls.name,
-            "summary": cls.summary or doc.split("\n")[0],
-            "defaults": dict(cls.default_config),
-            "options": {key: spec.describe() for key, spec in cls.options.items()},
-            "stages": list(cls.stages),
-            "seeded": cls.seeded,
-            "sequential": cls.sequential,
-            "front_end": cls.front_end,
-            "streams": cls.stream_mode(),
-            "doc": doc,
-        }
+        return describe_plugin(
+            cls,
+            **describe_options(cls),
+            stages=list(cls.stages),
+            seeded=cls.seeded,
+            sequential=cls.sequential,
+            front_end=cls.front_end,
+            streams=cls.stream_mode(),
+        )
 
 
 def check_seed(seed: Any, what: str = "seed", example: str = "0") -> int:

@@ -9,11 +9,10 @@ written by :mod:`vprbench.core.formatting`; the best value of a column (per grou
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from vprbench.core.formatting import fmt_metric
+from vprbench.core.formatting import as_number, fmt_metric
 from vprbench.core.metric_columns import MetricColumn, is_count, view
 
 MARK = "*"
@@ -60,16 +59,6 @@ def abbreviate(text: str, width: int) -> str:
     return text[:head] + "…" + (text[-tail:] if tail else "")
 
 
-def _number(value: Any) -> float | None:
-    if isinstance(value, (bool, str)) or value is None:
-        return None
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        return None
-    return number if math.isfinite(number) else None
-
-
 def best_cells(
     rows: list[dict], columns: list[Column], value: Callable[[dict, str], Any], group: Callable[[dict], Any]
 ) -> set[tuple[int, str]]:
@@ -81,7 +70,7 @@ def best_cells(
             continue
         groups: dict[Any, list[tuple[int, float]]] = {}
         for i, row in enumerate(rows):
-            number = _number(value(row, col.key))
+            number = as_number(value(row, col.key), finite=True)
             if number is not None:
                 groups.setdefault(group(row), []).append((i, number))
         for members in groups.values():
@@ -97,7 +86,7 @@ def cell_text(row: dict, key: str) -> str:
     """A cell as :func:`fmt_metric` writes it; a declared count that is whole as a whole number (a
     count read beside a missing one arrives as a float)."""
     value = row.get(key)
-    number = _number(value)
+    number = as_number(value, finite=True)
     if is_count(key) and number is not None and number.is_integer():
         return str(int(number))
     return fmt_metric(value)

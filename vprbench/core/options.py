@@ -110,3 +110,18 @@ def settle_options(cls: Any) -> None:
         cls.default_config = {key: spec.default for key, spec in cls.options.items()}
     elif "default_config" in cls.__dict__:
         cls.options = options_from_defaults(cls.default_config)
+
+
+def describe_plugin(cls: Any, **fields: Any) -> dict[str, Any]:
+    """What ``vprbench info`` shows of a plugin class: its name, its one-line summary (``summary``,
+    else the docstring's first line), ``fields`` in their order, then its docstring."""
+    doc = (cls.__doc__ or "").strip()
+    return {"name": cls.name, "summary": cls.summary or doc.split("\n")[0], **fields, "doc": doc}
+
+
+def describe_options(cls: Any) -> dict[str, Any]:
+    """A plugin class's ``defaults`` and ``options``, as ``vprbench info`` shows them."""
+    return {
+        "defaults": dict(cls.default_config),
+        "options": {key: spec.describe() for key, spec in cls.options.items()},
+    }

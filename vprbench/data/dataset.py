@@ -12,7 +12,7 @@ import numpy as np
 
 from vprbench.core.config import config_name
 from vprbench.core.errors import UserError
-from vprbench.core.options import Option, parse_options, settle_options
+from vprbench.core.options import Option, describe_options, describe_plugin, parse_options, settle_options
 from vprbench.data.traverse import DatasetPair, Traverse
 from vprbench.groundtruth.groundtruth import GroundTruth
 
@@ -193,22 +193,17 @@ class Dataset:
 
     @classmethod
     def describe(cls) -> dict[str, Any]:
-        doc = (cls.__doc__ or "").strip()
-        return {
-            "name": cls.name,
-            "summary": cls.summary or doc.split("\n")[0],
-            "traverses": list(cls.traverses),
-            "default_pair": [cls.default_reference, cls.default_query],
-            "tolerance": cls.default_tolerance,
-            "tolerance_unit": cls.tolerance_unit,
-            "defaults": dict(cls.default_config),
-            "options": {key: spec.describe() for key, spec in cls.options.items()},
-            "needs": cls.needs,
-            "looks_in": (
-                f"--root DIR, then $VPRBENCH_DATA/{cls.root_folder}" if cls.root_folder else "built in"
-            ),
-            "doc": doc,
-        }
+        looks_in = f"--root DIR, then $VPRBENCH_DATA/{cls.root_folder}" if cls.root_folder else "built in"
+        return describe_plugin(
+            cls,
+            traverses=list(cls.traverses),
+            default_pair=[cls.default_reference, cls.default_query],
+            tolerance=cls.default_tolerance,
+            tolerance_unit=cls.tolerance_unit,
+            **describe_options(cls),
+            needs=cls.needs,
+            looks_in=looks_in,
+        )
 
 
 def folder_pair(
