@@ -7,15 +7,20 @@ import pytest
 import torch
 
 from vprbench.algorithms.fna import fna_matrix
+from vprbench.algorithms.rnn_windows import first_path_forward, per_tensor_adam, window_rnn
+from vprbench.api import torchtrain
 from vprbench.api.torchtrain import (
     TRAIN_OPTIONS,
     FlyNetSoftmax,
     adam_full_batch,
     causal_windows,
     check_device,
+    check_precision,
     fc_softmax,
+    native_bf16,
     rnn_classifier,
     train_fc,
+    train_rnn,
 )
 from vprbench.core.errors import UserError
 
@@ -162,44 +167,95 @@ def pinned_rnn_setup():
     return ref, qry, rnn_classifier(16, 24, 32, 48, seed=7, device="cpu")
 
 
-def sliced_forward(net, x):
-    """FlyNet+RNN's forward as first written (steps sliced out of u), the reference of the fast path."""
-    r = net.rnn
-    u = x @ (r.weight_ih_l0 @ net.fc.weight).T + (r.bias_ih_l0 + r.bias_hh_l0)
-    h = torch.tanh(u[:, 0])
-    for t in range(1, u.shape[1]):
-        h = torch.tanh(u[:, t] + h @ r.weight_hh_l0.T)
-    return net.out(h)
-
-
-def train_pinned(net, ref, forward, adam):
-    x, labels, loss = causal_windows(ref, 6, "cpu"), torch.arange(48), torch.nn.CrossEntropyLoss()
-    adam(net.parameters(), lambda: loss(forward(net, x), labels), 40, 0.01)
+def train_pinned(net, ref, train=None):
+    """Train ``net`` on ``ref`` (window 6, 40 epochs, lr 0.01): by default as flynet+rnn's fit does."""
+    if train is None:
+        train_rnn(net, ref, 6, 40, 0.01)
+    else:
+        x, labels, loss = causal_windows(ref, 6, "cpu"), torch.arange(48), torch.nn.CrossEntropyLoss()
+        train(net.parameters(), lambda: loss(first_path_forward(net, x), labels), 40, 0.01)
     return {k: v.detach().numpy() for k, v in net.state_dict().items()}
 
 
-def per_tensor_adam(params, loss_fn, epochs, lr):
-    opt = torch.optim.Adam(params, lr=lr, foreach=False)
-    for _ in range(epochs):
-        opt.zero_grad(set_to_none=True)
-        loss_fn().backward()
-        opt.step()
+@pytest.mark.parametrize("window", [1, 2, 6])
+def test_window_rnn_gradients_are_autograds_through_the_windows(window):
+    """In float64 (rounding out of the way) the written-out backward is the first path's autograd."""
+    net = rnn_classifier(16, 24, 32, 20, seed=1, device="cpu").double()
+    codes = torch.from_numpy((np.random.default_rng(3).random((20, 16)) < 0.4).astype(np.float64))
+    grads = []
+    for forward in (
+        lambda: first_path_forward(net, causal_windows(codes.numpy(), window, "cpu").double()),
+        lambda: net.forward_windows(codes, window),
+    ):
+        net.zero_grad()
+        out = forward()
+        (out * torch.linspace(-1, 1, out.numel(), dtype=out.dtype).reshape(out.shape)).sum().backward()
+        grads.append(
+            {k: torch.zeros_like(p) if p.grad is None else p.grad.clone() for k, p in net.named_parameters()}
+        )
+    for k, want in grads[0].items():
+        torch.testing.assert_close(grads[1][k], want, rtol=1e-10, atol=1e-12, msg=k)
+    assert grads[1]["rnn.weight_hh_l0"].abs().max() > 0 or window == 1
 
 
-@pytest.mark.slow
-def test_rnn_training_is_bit_identical_to_the_sliced_per_tensor_path():
+def test_window_rnn_forward_is_the_network_on_causal_windows():
+    net = rnn_classifier(16, 24, 32, 30, seed=2, device="cpu")
+    codes = (np.random.default_rng(4).random((30, 16)) < 0.4).astype(np.float32)
+    with torch.no_grad():
+        want = net(causal_windows(codes, 5, "cpu"))
+        torch.testing.assert_close(
+            net.forward_windows(torch.from_numpy(codes), 5), want, rtol=1e-5, atol=1e-6
+        )
+    with pytest.raises(ValueError, match="window_rnn"):
+        window_rnn(torch.zeros(3, 4), torch.zeros(4, 4), 5)
+
+
+def test_window_rnn_under_bf16_autocast_keeps_fp32_state_near_fp32():
+    torch.manual_seed(0)
+    p, w = torch.randn(40, 32), (torch.randn(32, 32) / 8).requires_grad_()
+    exact = window_rnn(p, w, 8)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        low = window_rnn(p, w, 8)
+    assert low.dtype == torch.float32
+    assert 0 < float((low - exact).detach().abs().max()) < 0.05  # bf16 products: close, not equal
+    low.sum().backward()
+    assert w.grad.dtype == torch.float32 and torch.isfinite(w.grad).all()
+
+
+def test_rnn_training_is_the_first_path_up_to_rounding():
+    """The written-out training against the first path (sliced steps, per-tensor Adam): the same
+    gradients in float64 (above); in fp32 after 40 epochs the weights differ in their last bits only."""
     ref, _, fast = pinned_rnn_setup()
     _, _, slow = pinned_rnn_setup()
-    got = train_pinned(fast, ref, lambda net, x: net(x), adam_full_batch)
-    want = train_pinned(slow, ref, sliced_forward, per_tensor_adam)
+    got, want = train_pinned(fast, ref), train_pinned(slow, ref, per_tensor_adam)
     assert sorted(got) == sorted(want)
     for k in want:
-        np.testing.assert_array_equal(got[k], want[k], err_msg=k)
+        np.testing.assert_allclose(got[k], want[k], rtol=1e-4, atol=1e-5, err_msg=k)
+
+
+def test_bf16_is_refused_without_native_bf16_or_off_the_cpu(monkeypatch):
+    check_precision("flynet+rnn", "fp32", "cuda")  # fp32: nothing to check
+    with pytest.raises(UserError, match="bf16' is for --device cpu"):
+        check_precision("flynet+rnn", "bf16", "cuda")
+    monkeypatch.setattr(torchtrain, "native_bf16", lambda: False)
+    with pytest.raises(UserError, match="needs a CPU with native bf16"):
+        check_precision("flynet+rnn", "bf16", "cpu")
+    monkeypatch.setattr(torchtrain, "native_bf16", lambda: True)
+    check_precision("flynet+rnn", "bf16", "cpu")
+
+
+@pytest.mark.skipif(not native_bf16(), reason="this CPU has no native bf16")
+def test_bf16_training_learns_the_places():
+    ref, _, net = pinned_rnn_setup()
+    train_rnn(net, ref, 6, 40, 0.01, precision="bf16")
+    with torch.no_grad():
+        logits = net(causal_windows(ref, 6, "cpu"))
+    assert (logits.argmax(dim=1) == torch.arange(48)).float().mean() > 0.9
 
 
 def test_rnn_training_matches_the_pinned_weights_and_scores():
     ref, qry, net = pinned_rnn_setup()
-    got = train_pinned(net, ref, lambda net, x: net(x), adam_full_batch)
+    got = train_pinned(net, ref)
     with np.load(RNN_PINNED) as pinned:
         for k in got:  # bit-identical on the machine that wrote the file; BLAS kernels differ elsewhere
             np.testing.assert_allclose(got[k], pinned[k], rtol=1e-4, atol=1e-5, err_msg=k)

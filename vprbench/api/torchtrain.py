@@ -115,10 +115,71 @@ def rnn_classifier(n_in: int, fc_units: int, rnn_units: int, n_out: int, seed: i
                 h = torch.tanh(u_t + h @ w_hh)
             return self.out(h)
 
+        def forward_windows(self, codes, window: int):
+            """Logits of the N causal windows of one sequence ``codes`` (N, n_in), as ``forward`` on
+            ``causal_windows(codes, window)``: the input projection once per frame, the recurrence
+            through :func:`vprbench.algorithms.rnn_windows.window_rnn` (its backward written out)."""
+            from vprbench.algorithms.rnn_windows import window_rnn
+
+            r = self.rnn
+            padded = codes[torch.arange(1 - window, len(codes), device=codes.device).clamp_(min=0)]
+            p = padded @ (r.weight_ih_l0 @ self.fc.weight).T + (r.bias_ih_l0 + r.bias_hh_l0)
+            return self.out(window_rnn(p, r.weight_hh_l0, window))
+
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         net = Net()
     return net.to(device)
+
+
+#: matrix-product precisions of flynet+rnn's training
+PRECISIONS = ("fp32", "bf16")
+
+
+def native_bf16() -> bool:
+    """Whether this CPU multiplies bf16 natively (AMX or AVX512_BF16), as torch's CPU probe says."""
+    import torch
+
+    probes = ("_is_amx_tile_supported", "_is_avx512_bf16_supported")
+    return any(getattr(torch.cpu, name, lambda: False)() for name in probes)
+
+
+def check_precision(owner: str, precision: str, device: str) -> None:
+    """A :class:`UserError` for ``bf16`` where the matrix products cannot run in native bf16 here."""
+    if precision != "bf16":
+        return
+    if device != "cpu":
+        raise UserError(f"{owner}: precision 'bf16' is for --device cpu (got {device!r}); use precision=fp32")
+    if not native_bf16():
+        raise UserError(
+            f"{owner}: precision 'bf16' needs a CPU with native bf16 (AMX or AVX512_BF16), "
+            "and this one has neither; use precision=fp32"
+        )
+
+
+def train_rnn(net: Any, codes: np.ndarray, window: int, epochs: int, lr: float, precision: str = "fp32"):
+    """Train :func:`rnn_classifier`'s network: place t is class t, its input the window ending at t.
+
+    All N windows are one full batch (:meth:`forward_windows`: the projection once per frame, the
+    recurrence's backward written out), cross-entropy, ``epochs`` Adam steps at ``lr``. ``precision``
+    ``bf16``: the matrix products under ``torch.autocast("cpu", bfloat16)``; weights, the RNN's state
+    and the loss stay fp32.
+    """
+    import torch
+
+    device = next(net.parameters()).device
+    x = torch.from_numpy(np.ascontiguousarray(codes, dtype=np.float32)).to(device)
+    labels = torch.arange(len(x), device=device)
+    loss = torch.nn.CrossEntropyLoss()
+    bf16 = precision == "bf16"
+
+    def loss_fn():
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            logits = net.forward_windows(x, window)
+        return loss(logits.float(), labels)
+
+    net.train()
+    adam_full_batch(net.parameters(), loss_fn, epochs, lr)
 
 
 def causal_windows(codes: np.ndarray, length: int, device: Any):

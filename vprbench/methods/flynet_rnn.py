@@ -10,7 +10,7 @@ import numpy as np
 
 from vprbench.algorithms.fna import FNA_OPTIONS
 from vprbench.api import TRAIN_OPTIONS, MatchResult, Option, TorchMethod, register_method
-from vprbench.api.torchtrain import adam_full_batch, causal_windows, rnn_classifier
+from vprbench.api.torchtrain import PRECISIONS, causal_windows, check_precision, rnn_classifier, train_rnn
 
 
 @register_method
@@ -23,8 +23,9 @@ class FlyNetRNN(TorchMethod):
     consecutive frames ending at t (causal; the first frames are padded by repeating frame 0), from
     the RNN's last hidden state. Training: every reference place t is one class, its input the
     reference window ending at t; all N windows as one full batch, Adam (``lr`` 0.001),
-    cross-entropy, ``epochs`` (200) steps, end to end (FC, RNN and output FC). Weights are
-    initialised with torch's defaults under ``torch.manual_seed(seed)`` inside
+    cross-entropy, ``epochs`` (200) steps, end to end (FC, RNN and output FC), in fp32 (or, opt-in,
+    ``precision=bf16``: the matrix products in bf16, refused on CPUs without native bf16). Weights
+    are initialised with torch's defaults under ``torch.manual_seed(seed)`` inside
     ``torch.random.fork_rng`` (the global RNG is left as it was). S = softmax; confidence = max.
 
     Velocities: none searched. The RNN learns reference windows at one place per frame; a query
@@ -50,9 +51,18 @@ class FlyNetRNN(TorchMethod):
         ),
         "rnn_units": Option(512, "hidden units of the vanilla RNN", low=1, high=16_384),
         "window": Option(10, "frames per window (the query and those before it)", low=1, high=10_000),
+        "precision": Option(
+            "fp32",
+            "training's matrix products: fp32 (the paper) or bf16 (CPUs with AMX or AVX512_BF16)",
+            choices=PRECISIONS,
+        ),
     }
     output_weight_key = "out.weight"
     model_kind = "flynet+rnn"
+
+    def check_config(self) -> None:
+        super().check_config()
+        check_precision(self.name, self.opts.precision, self.opts.device)
 
     def _fc_units(self, n_ref: int) -> int:
         return self.opts.fc_units or n_ref
@@ -77,11 +87,7 @@ class FlyNetRNN(TorchMethod):
             self._net.load_state_dict({k: torch.from_numpy(v) for k, v in loaded.items()})
             return
         with self.timer("train"):
-            x = self.windows(reference_features)
-            labels = torch.arange(n_ref, device=self.device)
-            loss = torch.nn.CrossEntropyLoss()
-            self._net.train()
-            adam_full_batch(self._net.parameters(), lambda: loss(self._net(x), labels), o.epochs, o.lr)
+            train_rnn(self._net, reference_features, o.window, o.epochs, o.lr, o.precision)
         self.after_fit()
 
     def weights(self) -> dict[str, np.ndarray]:

@@ -1,0 +1,107 @@
+"""A vanilla tanh RNN over the causal windows of one sequence, with its backward written out.
+
+FlyNet+RNN trains on every window of ``window`` consecutive frames ending at frame t (the first
+frames padded by repeating frame 0). Step k of every window reads frame t - window + 1 + k, so the
+pre-activations of the N windows at step k are the rows k .. k + N - 1 of one ``(N + window - 1, H)``
+matrix ``p`` (one row per padded frame): the input projection is taken once per frame, not once per
+window slot. :func:`window_rnn` runs the recurrence ``h_0 = tanh(p_0)``, ``h_k = tanh(p_k + h_{k-1}
+W^T)`` and returns the last hidden state; its backward does the ``window - 1`` sequential ``dh`` GEMMs,
+then ``dW`` as one GEMM over all steps, with tanh's derivative in place and no per-step allocation.
+
+:func:`first_path_forward` and :func:`per_tensor_adam` are the network's training as first written
+(autograd through sliced steps, Adam's per-tensor loop), kept as the reference the fast path is
+measured against. This module imports torch: import it only where a network is trained.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Iterable
+
+import torch
+
+
+def _mm_dtype() -> torch.dtype | None:
+    """The dtype of the matrix products: torch.autocast's CPU dtype where it is on, else None (as given)."""
+    return torch.get_autocast_dtype("cpu") if torch.is_autocast_enabled("cpu") else None
+
+
+def _narrow(t: torch.Tensor, dtype: torch.dtype | None) -> torch.Tensor:
+    return t if dtype is None else t.to(dtype)
+
+
+class _WindowRNN(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx: Any, p: torch.Tensor, w_hh: torch.Tensor, window: int) -> torch.Tensor:
+        n = p.shape[0] - window + 1
+        dtype = _mm_dtype()
+        with torch.autocast("cpu", enabled=False):
+            p = p.to(w_hh.dtype)
+            w_t = _narrow(w_hh.detach().t(), dtype)
+            hs = p.new_empty(window, n, p.shape[1])  # h_0 .. h_{window-1}, kept for the backward
+            torch.tanh(p[:n], out=hs[0])
+            for k in range(1, window):
+                if dtype is None:
+                    torch.mm(hs[k - 1], w_t, out=hs[k]).add_(p[k : k + n])
+                else:  # the product in autocast's dtype, the sum and the state in w_hh's
+                    torch.add(p[k : k + n], torch.mm(hs[k - 1].to(dtype), w_t), out=hs[k])
+                hs[k].tanh_()
+        ctx.save_for_backward(hs, w_hh)
+        ctx.mm_dtype = dtype
+        return hs[-1].clone()
+
+    @staticmethod
+    def backward(ctx: Any, grad: torch.Tensor):
+        hs, w_hh = ctx.saved_tensors
+        dtype = ctx.mm_dtype
+        window, n, units = hs.shape
+        tanh_backward = torch.ops.aten.tanh_backward.grad_input
+        with torch.autocast("cpu", enabled=False):
+            w = _narrow(w_hh.detach(), dtype)
+            deltas = torch.empty_like(hs)  # dL/d(pre-activation) of every step
+            tanh_backward(grad.to(hs.dtype), hs[-1], grad_input=deltas[-1])
+            for k in range(window - 1, 0, -1):
+                if dtype is None:
+                    dh = torch.mm(deltas[k], w, out=deltas[k - 1])
+                else:
+                    dh = deltas[k - 1].copy_(torch.mm(deltas[k].to(dtype), w))
+                tanh_backward(dh, hs[k - 1], grad_input=deltas[k - 1])
+            grad_w = None
+            if ctx.needs_input_grad[1]:  # one product over all steps: sum_k delta_k^T h_{k-1}
+                steps, prev = deltas[1:].reshape(-1, units), hs[:-1].reshape(-1, units)
+                grad_w = torch.mm(_narrow(steps.t(), dtype), _narrow(prev, dtype)).to(w_hh.dtype)
+            grad_p = hs.new_zeros(n + window - 1, units)
+            for k in range(window):
+                grad_p[k : k + n] += deltas[k]
+        return grad_p, grad_w, None
+
+
+def window_rnn(p: torch.Tensor, w_hh: torch.Tensor, window: int) -> torch.Tensor:
+    """The last hidden state ``(N, H)`` of a tanh RNN over the N causal windows of a sequence.
+
+    ``p``: ``(N + window - 1, H)`` pre-activations (input projection plus both biases) of the padded
+    frames, row j being frame j - window + 1 (frame 0 for the first ``window - 1`` rows); ``w_hh``:
+    the ``(H, H)`` recurrent weights. Differentiable in both. Under ``torch.autocast("cpu")`` the
+    matrix products run in autocast's dtype and the state stays fp32.
+    """
+    if p.ndim != 2 or p.shape[0] < window or window < 1:
+        raise ValueError(f"window_rnn: p must be (N + window - 1, H) with N >= 1, got {tuple(p.shape)}")
+    return _WindowRNN.apply(p, w_hh, window)
+
+
+def first_path_forward(net: Any, x: torch.Tensor) -> torch.Tensor:
+    """FlyNet+RNN's forward as first written: the input projection sliced per step (the reference)."""
+    r = net.rnn
+    u = x @ (r.weight_ih_l0 @ net.fc.weight).T + (r.bias_ih_l0 + r.bias_hh_l0)
+    h = torch.tanh(u[:, 0])
+    for t in range(1, u.shape[1]):
+        h = torch.tanh(u[:, t] + h @ r.weight_hh_l0.T)
+    return net.out(h)
+
+
+def per_tensor_adam(params: Iterable[Any], loss_fn: Callable[[], Any], epochs: int, lr: float) -> None:
+    """``epochs`` full-batch Adam steps with torch's per-tensor loop (``foreach=False``, the reference)."""
+    opt = torch.optim.Adam(params, lr=lr, foreach=False)
+    for _ in range(epochs):
+        opt.zero_grad(set_to_none=True)
+        loss_fn().backward()
+        opt.step()
