@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from vprbench.algorithms.fna import fna_matrix
-from vprbench.algorithms.rnn_windows import first_path_forward, per_tensor_adam, window_rnn
+from vprbench.algorithms.rnn_windows import first_path_forward, reference_training, window_rnn
 from vprbench.api import torchtrain
 from vprbench.api.torchtrain import (
     TRAIN_OPTIONS,
@@ -167,13 +167,13 @@ def pinned_rnn_setup():
     return ref, qry, rnn_classifier(16, 24, 32, 48, seed=7, device="cpu")
 
 
-def train_pinned(net, ref, train=None):
-    """Train ``net`` on ``ref`` (window 6, 40 epochs, lr 0.01): by default as flynet+rnn's fit does."""
-    if train is None:
-        train_rnn(net, ref, 6, 40, 0.01)
+def train_pinned(net, ref, first=False):
+    """Train ``net`` on ``ref`` (window 6, 40 epochs, lr 0.01) as flynet+rnn's fit does, or as first
+    written (``first``)."""
+    if first:
+        reference_training(net, causal_windows(ref, 6, "cpu"), 40, 0.01, first=True)
     else:
-        x, labels, loss = causal_windows(ref, 6, "cpu"), torch.arange(48), torch.nn.CrossEntropyLoss()
-        train(net.parameters(), lambda: loss(first_path_forward(net, x), labels), 40, 0.01)
+        train_rnn(net, ref, 6, 40, 0.01)
     return {k: v.detach().numpy() for k, v in net.state_dict().items()}
 
 
@@ -227,7 +227,7 @@ def test_rnn_training_is_the_first_path_up_to_rounding():
     gradients in float64 (above); in fp32 after 40 epochs the weights differ in their last bits only."""
     ref, _, fast = pinned_rnn_setup()
     _, _, slow = pinned_rnn_setup()
-    got, want = train_pinned(fast, ref), train_pinned(slow, ref, per_tensor_adam)
+    got, want = train_pinned(fast, ref), train_pinned(slow, ref, first=True)
     assert sorted(got) == sorted(want)
     for k in want:
         np.testing.assert_allclose(got[k], want[k], rtol=1e-4, atol=1e-5, err_msg=k)

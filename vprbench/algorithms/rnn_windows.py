@@ -8,14 +8,14 @@ window slot. :func:`window_rnn` runs the recurrence ``h_0 = tanh(p_0)``, ``h_k =
 W^T)`` and returns the last hidden state; its backward does the ``window - 1`` sequential ``dh`` GEMMs,
 then ``dW`` as one GEMM over all steps, with tanh's derivative in place and no per-step allocation.
 
-:func:`first_path_forward` and :func:`per_tensor_adam` are the network's training as first written
-(autograd through sliced steps, Adam's per-tensor loop), kept as the reference the fast path is
-measured against. This module imports torch: import it only where a network is trained.
+:func:`reference_training` is the network's training by autograd (as first written: sliced steps and
+Adam's per-tensor loop; or through the network's own forward), kept as the reference the written-out
+path is tested and measured against. This module imports torch: import it only where a network is trained.
 """
 
 from __future__ import annotations
 
-from typing import Any, Callable, Iterable
+from typing import Any
 
 import torch
 
@@ -98,10 +98,15 @@ def first_path_forward(net: Any, x: torch.Tensor) -> torch.Tensor:
     return net.out(h)
 
 
-def per_tensor_adam(params: Iterable[Any], loss_fn: Callable[[], Any], epochs: int, lr: float) -> None:
-    """``epochs`` full-batch Adam steps with torch's per-tensor loop (``foreach=False``, the reference)."""
-    opt = torch.optim.Adam(params, lr=lr, foreach=False)
+def reference_training(net: Any, x: torch.Tensor, epochs: int, lr: float, first: bool = False) -> None:
+    """Train ``net`` by autograd on the windows ``x`` (N, window, n), window t being class t: the
+    reference of :func:`window_rnn`'s training. ``first=False``: through ``net(x)`` with multi-tensor
+    Adam (flynet+rnn's training before the written-out backward); ``first=True``: through
+    :func:`first_path_forward` with Adam's per-tensor loop (as first written)."""
+    labels, loss = torch.arange(len(x), device=x.device), torch.nn.CrossEntropyLoss()
+    opt = torch.optim.Adam(net.parameters(), lr=lr, foreach=not first)
+    net.train()
     for _ in range(epochs):
         opt.zero_grad(set_to_none=True)
-        loss_fn().backward()
+        loss(first_path_forward(net, x) if first else net(x), labels).backward()
         opt.step()
