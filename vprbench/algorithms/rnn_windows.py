@@ -62,8 +62,8 @@ class _WindowRNN(torch.autograd.Function):
             for k in range(window - 1, 0, -1):
                 if dtype is None:
                     dh = torch.mm(deltas[k], w, out=deltas[k - 1])
-                else:
-                    dh = deltas[k - 1].copy_(torch.mm(deltas[k].to(dtype), w))
+                else:  # the product in autocast's dtype, widened by tanh's derivative
+                    dh = torch.mm(deltas[k].to(dtype), w)
                 tanh_backward(dh, hs[k - 1], grad_input=deltas[k - 1])
             grad_w = None
             if ctx.needs_input_grad[1]:  # one product over all steps: sum_k delta_k^T h_{k-1}
