@@ -257,7 +257,9 @@ def test_rnn_training_matches_the_pinned_weights_and_scores():
     ref, qry, net = pinned_rnn_setup()
     got = train_pinned(net, ref)
     with np.load(RNN_PINNED) as pinned:
-        for k in got:  # bit-identical on the machine that wrote the file; BLAS kernels differ elsewhere
+        # the file holds the autograd path's weights (bit for bit on the machine that wrote it); the
+        # written-out training is within 5% of this tolerance there, and BLAS kernels differ elsewhere
+        for k in got:
             np.testing.assert_allclose(got[k], pinned[k], rtol=1e-4, atol=1e-5, err_msg=k)
         with torch.no_grad():
             scores = torch.softmax(net(causal_windows(qry, 6, "cpu")), dim=1).numpy()
