@@ -153,6 +153,7 @@ def test_rnn_windows_end_at_the_query_and_pad_with_the_first_frame():
         ("flynet+cann", {"radius": -1}),
         ("flynet+rnn", {"window": 0}),
         ("flynet+rnn", {"fc_units": -1}),
+        ("flynet+rnn", {"precision": "fp16"}),
         ("flynet+seqslam", {"difference": "l2"}),
         ("flynet+seqslam", {"vmin": 1.5}),
     ],
@@ -160,6 +161,15 @@ def test_rnn_windows_end_at_the_query_and_pad_with_the_first_frame():
 def test_bad_options_are_user_errors(name, option):
     with pytest.raises(UserError):
         get_method(name, **option)
+
+
+def test_rnn_bf16_is_refused_before_any_frame_where_the_cpu_has_no_native_bf16(monkeypatch):
+    from vprbench.api import torchtrain
+
+    monkeypatch.setattr(torchtrain, "native_bf16", lambda: False)
+    with pytest.raises(UserError, match="needs a CPU with native bf16"):
+        get_method("flynet+rnn", precision="bf16")
+    assert get_method("flynet+rnn").opts.precision == "fp32"  # the default never asks for bf16
 
 
 @pytest.mark.parametrize("name", FAMILY)
