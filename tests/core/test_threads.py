@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
 
 import cv2
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from helpers import method_args
+from helpers import BIN, method_args
 
 import vprbench.run.runner as runner
 from vprbench.algorithms.resize import Preprocess
@@ -177,3 +179,62 @@ def test_compare_runs_every_method_with_the_threads_chosen_once(tmp_path, monkey
     assert res.exit_code == 0, res.output
     records = [json.loads(p.read_text())["threads"] for p in sorted((tmp_path / "c").glob("*/config.json"))]
     assert len(records) == 2 and all(r["policy"] == "auto" and r["threads"] == 1 for r in records)
+
+
+def test_openmp_threads_wait_passively_unless_the_user_chose(monkeypatch):
+    monkeypatch.delenv("OMP_WAIT_POLICY", raising=False)
+    assert thr.thread_env(3) == {var: "3" for var in thr.THREAD_VARS} | {"OMP_WAIT_POLICY": "PASSIVE"}
+    assert "OMP_WAIT_POLICY" not in os.environ  # the environment for a worker leaves this one alone
+    assert thr.set_wait_policy() == "PASSIVE" and os.environ["OMP_WAIT_POLICY"] == "PASSIVE"
+    monkeypatch.setenv("OMP_WAIT_POLICY", "active")  # the user's choice is kept, everywhere
+    assert thr.set_wait_policy() == "active" and os.environ["OMP_WAIT_POLICY"] == "active"
+    assert thr.thread_env(1)["OMP_WAIT_POLICY"] == "active"
+    run = runner.run_method("test-thread-probe", {}, hard_pair(), warmup=0, repeats=1, threads=1)
+    assert run.settings["threads"]["omp_wait_policy"] == "active"
+    monkeypatch.delenv("OMP_WAIT_POLICY")  # a run in a process nobody set it in sets it (for torch)
+    run = runner.run_method("test-thread-probe", {}, hard_pair(), warmup=0, repeats=1, threads=1)
+    assert run.settings["threads"]["omp_wait_policy"] == "PASSIVE"
+
+
+@pytest.mark.subprocess
+@pytest.mark.parametrize("chosen", [None, "active"])
+def test_the_console_entry_sets_the_wait_policy_each_run_records(tmp_path, chosen):
+    """A fresh ``vprbench`` process: passive before any command imports torch, or the user's value."""
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    if chosen:
+        env["OMP_WAIT_POLICY"] = chosen
+    out = tmp_path / "run"
+    args = ["run", "--method", "sad", "--dataset", "synthetic", "--set", "dataset.n=20", "--warmup", "0"]
+    proc = subprocess.run(
+        [str(BIN / "vprbench"), *args, "--output", str(out)], env=env, capture_output=True, text=True
+    )
+    assert proc.returncode == 0, proc.stderr
+    record = json.loads((out / "config.json").read_text())["threads"]
+    assert record["omp_wait_policy"] == (chosen or "PASSIVE")
+    assert record["policy"] == "cores" and record["threads"] == thr.cpu_count()
+
+
+TRAIN = """
+import hashlib, sys
+import numpy as np, torch
+from vprbench.api.torchtrain import adam_full_batch, causal_windows, rnn_classifier
+torch.set_num_threads(2)
+codes = (np.random.default_rng(0).random((100, 64)) < 0.5).astype(np.float32)
+net = rnn_classifier(64, 100, 512, 100, 0, "cpu")
+x, labels, loss = causal_windows(codes, 10, "cpu"), torch.arange(100), torch.nn.CrossEntropyLoss()
+adam_full_batch(net.parameters(), lambda: loss(net(x), labels), 3, 1e-3)
+print(hashlib.sha256(b"".join(p.detach().numpy().tobytes() for p in net.parameters())).hexdigest())
+"""
+
+
+@pytest.mark.subprocess
+def test_the_wait_policy_changes_no_bit_of_a_trained_network():
+    """flynet+rnn's training at Nordland-100's sizes on two threads, spinning or passive: the same
+    weights (the policy is read when torch loads, so each is a fresh process)."""
+    digests = set()
+    for policy in ("ACTIVE", "PASSIVE"):
+        env = {k: v for k, v in os.environ.items() if k not in thr.THREAD_VARS} | {"OMP_WAIT_POLICY": policy}
+        proc = subprocess.run([sys.executable, "-c", TRAIN], env=env, capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stderr
+        digests.add(proc.stdout.strip())
+    assert len(digests) == 1

@@ -358,6 +358,9 @@ def _stop_signals() -> dict:
 def main() -> None:
     """Console entry point: user errors are one line and exit code 2; interrupts (SIGINT, SIGTERM,
     SIGHUP) remove what the run had started to write and exit 130, 143 or 129."""
+    from vprbench.core.threads import set_wait_policy
+
+    set_wait_policy()  # before any command imports torch: its OpenMP runtime reads it once, on load
     warnings.showwarning = _show_warning
     previous = _stop_signals()
     try:

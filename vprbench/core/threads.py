@@ -8,6 +8,15 @@ on (the runnable tasks now and the 1-minute load average, whichever is more): ov
 what makes torch collapse beside other work (two torch threads on two cores, one of them busy, ran many
 times slower than one thread; one thread too few costs at most the share of that core), at the price of
 results that may differ in their last bits from a run with another count.
+
+Idle OpenMP threads (torch's intra-op pool and the MKL inside it) wait passively
+(``OMP_WAIT_POLICY=PASSIVE``, :func:`set_wait_policy`) unless the user set the variable: the OpenMP
+runtime reads it once, when it loads (``import torch``), so the console entry sets it first, and so do
+the environment of Dask workers and :func:`set_pools` (where torch is not imported yet). By default
+they spin, and a spinning thread beside another busy process holds the core the thread it waits for
+needs: two torch threads on two cores, one of them busy, trained flynet+rnn 5-10x slower than one
+thread; waiting passively, about as fast as one thread. The wait policy changes no result: the work
+is split by the thread count alone.
 """
 
 from __future__ import annotations
@@ -38,9 +47,28 @@ def cpu_count() -> int:
         return os.cpu_count() or 1
 
 
+#: how idle OpenMP threads wait (read once, when the OpenMP runtime loads) and vprbench's choice
+WAIT_POLICY_VAR = "OMP_WAIT_POLICY"
+WAIT_POLICY = "PASSIVE"
+
+
+def wait_env() -> dict[str, str]:
+    """The OpenMP wait policy for this process and those it starts: the user's, or passive."""
+    return {WAIT_POLICY_VAR: os.environ.get(WAIT_POLICY_VAR) or WAIT_POLICY}
+
+
+def set_wait_policy() -> str:
+    """Set :data:`WAIT_POLICY_VAR` in this process's environment unless the user set it; returns it.
+
+    Only an OpenMP runtime loaded later sees it: call before torch is imported (the console entry does).
+    """
+    os.environ.update(wait_env())
+    return os.environ[WAIT_POLICY_VAR]
+
+
 def thread_env(threads: int) -> dict[str, str]:
-    """Environment for a process that should use ``threads`` threads."""
-    return {var: str(threads) for var in THREAD_VARS}
+    """Environment for a process that should use ``threads`` threads (and wait passively)."""
+    return {var: str(threads) for var in THREAD_VARS} | wait_env()
 
 
 def _loadavg_now() -> tuple[float, int] | None:
@@ -127,7 +155,8 @@ def set_torch_threads(threads: int) -> None:
 
 
 def set_pools(threads: int) -> None:
-    """Size every pool of this process to ``threads``: environment, BLAS, torch, OpenCV, os.cpu_count."""
+    """Size every pool of this process to ``threads``: environment, BLAS, torch, OpenCV, os.cpu_count;
+    the OpenMP wait policy too (:func:`set_wait_policy`: for torch imported from now on; it stays set)."""
     os.environ.update(thread_env(threads))
     os.cpu_count = lambda: threads  # SeqSLAM's search, SAD and image decoding size their pools by it
     try:
@@ -146,8 +175,9 @@ def set_pools(threads: int) -> None:
 def thread_policy(threads: int | dict[str, Any] | None) -> Iterator[dict[str, Any]]:
     """Set every pool once for a run (``threads`` or the automatic count); restored on leaving.
 
-    Yields the record for config.json: the policy, the count and what it was chosen from; the caller
-    adds :func:`applied_counts` once the method has run (torch may be imported by the method).
+    Yields the record for config.json: the policy, the count and what it was chosen from, and the
+    OpenMP wait policy in the environment (``omp_wait_policy``); the caller adds :func:`applied_counts`
+    once the method has run (torch may be imported by the method).
     """
     record = resolve_threads(threads)
     saved_env = {var: os.environ.get(var) for var in THREAD_VARS}
@@ -164,6 +194,7 @@ def thread_policy(threads: int | dict[str, Any] | None) -> Iterator[dict[str, An
         limits = None
     try:
         set_pools(record["threads"])
+        record["omp_wait_policy"] = os.environ[WAIT_POLICY_VAR]
         yield record
     finally:
         if limits is not None:
