@@ -3,13 +3,16 @@
 Each run is a fresh ``vprbench run --method flynet+rnn --dataset nordland-100`` process. The busy
 case starts one CPU-burning subprocess (a Python ``while True`` loop) just before the run and stops
 it after; the quiet case runs without it. Both cases run in the same benchmark, alternating round by
-round, under two policies: the default (``auto``: the cores no other process is busy on) and
-``--threads 2`` (every core, what torch and OpenCV take when nothing sizes them) as the yardstick.
-The figure is the run's own timed work (extract, training included, + match; medians over rounds)
-and the process's wall time; the load average before each run is recorded, because the machine may
-be shared with other work, which a "quiet" case then includes.
+round, under each policy: the default (no ``--threads``: every core), ``--threads auto`` (the cores
+no other process is busy on) and ``--threads 2`` forced; ``--spin`` adds ``--threads 2`` with
+``OMP_WAIT_POLICY=ACTIVE`` (idle OpenMP threads spin, as before vprbench set them passive) as the
+yardstick of what the wait policy buys. The figure is the run's own timed work (extract, training
+included, + match; medians over rounds) and the process's wall time; the load average before each
+run is recorded, because the machine may be shared with other work, which a "quiet" case then
+includes.
 
-    .venv/bin/python benchmarks/bench_threads.py --rounds 3
+    .venv/bin/python benchmarks/bench_threads.py --rounds 2          # about 3-4 min on 2 cores
+    .venv/bin/python benchmarks/bench_threads.py --rounds 2 --spin   # + the spinning yardstick
 
 Writes reports/threads_benchmark.md and reports/threads_benchmark.json.
 """
@@ -31,11 +34,19 @@ NAME = "threads"
 VPRBENCH = Path(sys.executable).parent / "vprbench"
 TARGET_RATIO = 2.0
 RUN = ["run", "--method", "flynet+rnn", "--dataset", "nordland-100", "--warmup", "0"]
-POLICIES = {"auto": ["--threads", "auto"], "threads-2": ["--threads", "2"]}
+#: policy name: (vprbench run's options, environment over this process's)
+POLICIES: dict[str, tuple[list[str], dict[str, str]]] = {
+    "default": ([], {}),
+    "auto": (["--threads", "auto"], {}),
+    "threads-2": (["--threads", "2"], {}),
+}
+SPIN = {"threads-2-spin": (["--threads", "2"], {"OMP_WAIT_POLICY": "ACTIVE"})}
 
 
 def one_run(busy: bool, policy: str, folder: Path, timeout: float) -> dict:
     """One run in a fresh process, with or without a CPU burner beside it."""
+    options, extra_env = {**POLICIES, **SPIN}[policy]
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"} | extra_env
     burner = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if busy else None
     try:
         if burner is not None:
@@ -45,10 +56,11 @@ def one_run(busy: bool, policy: str, folder: Path, timeout: float) -> dict:
         start = time.perf_counter()
         try:
             proc = subprocess.run(
-                [str(VPRBENCH), *RUN, *POLICIES[policy], "--output", str(out)],
+                [str(VPRBENCH), *RUN, *options, "--output", str(out)],
                 capture_output=True,
                 text=True,
                 timeout=timeout,
+                env=env,
             )
         except subprocess.TimeoutExpired:
             return {"busy": busy, "policy": policy, "load_before": load, "timed_out": timeout}
@@ -75,7 +87,7 @@ def one_run(busy: bool, policy: str, folder: Path, timeout: float) -> dict:
 def summary(rows: list[dict]) -> dict:
     """Medians per (policy, case) and the busy / quiet ratio per policy."""
     out: dict = {}
-    for policy in POLICIES:
+    for policy in dict.fromkeys(r["policy"] for r in rows):
         cell = {}
         for case, busy in (("quiet", False), ("busy", True)):
             done = [r for r in rows if r["policy"] == policy and r["busy"] == busy and "work_s" in r]
@@ -83,6 +95,7 @@ def summary(rows: list[dict]) -> dict:
                 "work_s": statistics.median(r["work_s"] for r in done) if done else None,
                 "wall_s": statistics.median(r["wall_s"] for r in done) if done else None,
                 "threads": sorted({r["threads"]["threads"] for r in done}),
+                "wait": sorted({r["threads"].get("omp_wait_policy", "-") for r in done}),
                 "timed_out": sum(
                     "timed_out" in r for r in rows if r["policy"] == policy and r["busy"] == busy
                 ),
@@ -95,55 +108,96 @@ def summary(rows: list[dict]) -> dict:
     return out
 
 
+def cpu_model() -> str:
+    """The processor's name, from /proc/cpuinfo (empty where there is none)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return ""
+
+
+def shared_note(rows: list[dict]) -> str:
+    """Whether other work ran beside the quiet cases, from the 1-minute load before them."""
+    quiet = [r["load_before"][0] for r in rows if not r["busy"]]
+    if not quiet:
+        return ""
+    top = max(quiet)
+    if top >= 0.5:
+        return (
+            f"the 1-minute load before the quiet runs reached {top}: the machine was shared with other "
+            "work, so the quiet case is not an idle machine"
+        )
+    return f"the 1-minute load before the quiet runs stayed at or below {top}: a quiet machine"
+
+
+def verdict(ratio: float | None, busy_timed_out: int = 0) -> str:
+    """The target's verdict for a busy / quiet ratio (missed where the busy runs never finished)."""
+    if ratio is None:
+        return "missed: the busy runs did not finish" if busy_timed_out else ""
+    return "met" if ratio <= TARGET_RATIO else f"missed by {ratio / TARGET_RATIO:.2f}x"
+
+
 def write_report(rows: list[dict], summ: dict, command: str, loads: tuple) -> None:
     from vprbench.core.output import write_text_atomic
     from vprbench.results.schema import SCHEMA_VERSION
 
+    note = shared_note(rows)
     data = {
         "schema_version": SCHEMA_VERSION,
         "report": "threads_benchmark",
         "command": command,
-        "machine": {"cores": os.cpu_count()},
+        "machine": {"cores": os.cpu_count(), "cpu": cpu_model()},
         "results": {"load_start_end": loads, "summary": summ, "runs": rows},
-        "notes": ["the machine was shared with other work, so the quiet case is not an idle machine"],
+        "notes": [note] if note else [],
     }
     reports = ROOT / "reports"
     write_text_atomic(
         reports / "threads_benchmark.json", json.dumps(data, indent=2) + "\n", force=True, recognise=ours
     )
+    timeouts = sorted({r["timed_out"] for r in rows if "timed_out" in r})
+
+    def shown(case: dict, key: str) -> str:
+        limit = timeouts[0] if timeouts else "?"
+        if case[key] is None:
+            return f"> {limit} ({case['timed_out']} timed out)" if case["timed_out"] else "-"
+        late = f" (+{case['timed_out']} over {limit})" if case["timed_out"] else ""
+        return f"{case[key]:.2f}{late}"
+
     lines = [
         "# flynet+rnn on Nordland-100 beside one busy process / quiet",
         "",
-        f"`{command}` (each run a fresh `vprbench {' '.join(RUN)}` process; medians over rounds).",
-        f"Load average (1, 5, 15 min) at the start and end: {loads[0]} / {loads[1]} "
-        f"on {os.cpu_count()} cores:",
-        "the machine was shared with other work, so the quiet case is not an idle machine.",
-        "",
-        "| policy | threads quiet / busy | quiet work s | busy work s | busy / quiet | quiet wall s "
-        "| busy wall s | busy / quiet (wall) | target |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---|",
+        f"`{command}` (each run a fresh `vprbench {' '.join(RUN)}` process, the busy case beside one "
+        "`python -c 'while True: pass'`; medians over rounds).",
+        f"{os.cpu_count()} cores ({cpu_model() or 'processor unknown'}); load average (1, 5, 15 min) at "
+        f"the start and end: {loads[0]} / {loads[1]}.",
     ]
-    timeouts = sorted({r["timed_out"] for r in rows if "timed_out" in r})
+    lines += [f"Note: {note}.", ""] if note else [""]
+    lines += [
+        "| policy | threads quiet / busy | OpenMP wait | quiet work s | busy work s | busy / quiet "
+        "| quiet wall s | busy wall s | busy / quiet (wall) | target |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---|",
+    ]
     for policy, cell in summ.items():
         q, b = cell["quiet"], cell["busy"]
-        ratio = cell["ratio_work"]
-        verdict = (
-            ""
-            if ratio is None
-            else ("met" if ratio <= TARGET_RATIO else f"missed by {ratio / TARGET_RATIO:.2f}x")
-        )
-
-        def shown(case: dict, key: str) -> str:
-            if case[key] is None and case["timed_out"]:
-                return f"> {timeouts[0] if timeouts else '?'} ({case['timed_out']} timed out)"
-            return f"{case[key]:.2f}" if case[key] is not None else "-"
-
+        wait = "/".join(sorted(set(q.get("wait", [])) | set(b.get("wait", [])))) or "-"
         lines.append(
-            f"| {policy} | {q['threads']} / {b['threads']} | {shown(q, 'work_s')} | {shown(b, 'work_s')} | "
-            f"{ratio} | {shown(q, 'wall_s')} | {shown(b, 'wall_s')} | {cell['ratio_wall']} | "
-            f"<= {TARGET_RATIO}x {verdict} |"
+            f"| {policy} | {q['threads']} / {b['threads']} | {wait} | {shown(q, 'work_s')} | "
+            f"{shown(b, 'work_s')} | {cell['ratio_work']} | {shown(q, 'wall_s')} | {shown(b, 'wall_s')} | "
+            f"{cell['ratio_wall']} | <= {TARGET_RATIO}x {verdict(cell['ratio_work'], b['timed_out'])} |"
         )
-    lines += ["", "Runs in order (load before each):", ""]
+    lines += [
+        "",
+        "policy: `default` no `--threads` (every core); `auto` `--threads auto`; `threads-2` `--threads 2`; "
+        "`threads-2-spin` `--threads 2` with `OMP_WAIT_POLICY=ACTIVE` (idle OpenMP threads spin).",
+        "work: the run's extract (training included) + match seconds from metrics.json; a median is of "
+        "the runs that finished (+k over the limit: runs given up, not counted).",
+        "",
+        "Runs in order (load before each):",
+        "",
+    ]
     for r in rows:
         case = "busy" if r["busy"] else "quiet"
         got = (
@@ -165,6 +219,9 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--timeout", type=float, default=240.0, help="Seconds before a run is given up.")
     parser.add_argument(
+        "--spin", action="store_true", help="Also --threads 2 with OMP_WAIT_POLICY=ACTIVE (the yardstick)."
+    )
+    parser.add_argument(
         "--report-only", action="store_true", help="Rewrite the report from reports/threads_benchmark.json."
     )
     args = parser.parse_args()
@@ -173,12 +230,13 @@ def main() -> None:
         runs = doc["results"]["runs"]
         write_report(runs, summary(runs), doc["command"], tuple(doc["results"]["load_start_end"]))
         return
-    command = f"python benchmarks/bench_threads.py --rounds {args.rounds}"
+    command = f"python benchmarks/bench_threads.py --rounds {args.rounds}" + (" --spin" if args.spin else "")
+    policies = [*POLICIES, *(SPIN if args.spin else {})]
     rows = []
     start_load = [round(x, 2) for x in os.getloadavg()]
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(args.rounds):
-            for policy in POLICIES:
+            for policy in policies:
                 for busy in (False, True):
                     row = one_run(busy, policy, Path(tmp), args.timeout)
                     print(json.dumps(row), flush=True)
