@@ -246,16 +246,39 @@ def render(world: np.ndarray, along_m: float, lateral: float, width: int, height
 def change_appearance(
     frame: np.ndarray, light: float, change: float, noise: float, seed: tuple
 ) -> np.ndarray:
-    """Night-like change: darker, less contrast, gamma, blur and noise (0 = no change)."""
+    """Night-like change: darker, less contrast, gamma, blur and noise (0 = no change).
+
+    The steps before the blur act on each grey level alone, so a uint8 grey frame looks them up in a
+    table of its 256 levels (:func:`_tone_levels`: the same operations on the same values, the same
+    bits); the noise is the generator's standard normals scaled, the stream ``normal(0, noise)`` draws.
+    """
     import cv2
 
-    img = frame.astype(np.float32) / 255.0
-    gamma = 1.0 + 0.8 * change
-    img = img**gamma
-    img = 0.5 + (img - 0.5) * (1.0 - 0.35 * change)
-    img = img * light * (1.0 - 0.3 * change)
+    if frame.dtype == np.uint8 and frame.ndim == 2:
+        img = cv2.LUT(frame, _tone_levels(change) * light * (1.0 - 0.3 * change))
+    else:
+        img = _tone(frame, change) * light * (1.0 - 0.3 * change)
     if change > 0:
         img = cv2.GaussianBlur(img, (0, 0), sigmaX=0.5 + 1.0 * change)
     rng = np.random.default_rng(list(seed))
-    img = img * 255.0 + rng.normal(0, noise, size=img.shape)
-    return np.clip(img, 0, 255).astype(np.uint8)
+    grain = rng.standard_normal(img.shape)
+    grain *= noise
+    img = img * 255.0
+    img += grain
+    return np.clip(img, 0, 255, out=img).astype(np.uint8)
+
+
+def _tone(frame: np.ndarray, change: float) -> np.ndarray:
+    """Gamma and contrast of :func:`change_appearance`, float32 in [0, 1] (before the light)."""
+    img = frame.astype(np.float32) / 255.0
+    gamma = 1.0 + 0.8 * change
+    img = img**gamma
+    return 0.5 + (img - 0.5) * (1.0 - 0.35 * change)
+
+
+@functools.lru_cache(maxsize=16)
+def _tone_levels(change: float) -> np.ndarray:
+    """:func:`_tone` of the 256 grey levels (read-only)."""
+    out = _tone(np.arange(256, dtype=np.uint8), change)
+    out.setflags(write=False)
+    return out

@@ -1,0 +1,67 @@
+"""synthetic's rendered frames: the same bits as the straightforward per-pixel formula, and as the
+renderer gave before its lookup table and scaled normals (digests of whole traverses)."""
+
+from __future__ import annotations
+
+import hashlib
+
+import cv2
+import numpy as np
+import pytest
+
+from vprbench.core.registry import get_dataset
+from vprbench.datasets.synthetic import change_appearance, render
+
+
+def straightforward(frame, light, change, noise, seed):
+    """change_appearance written out pixel by pixel, as it first was (the reference)."""
+    img = frame.astype(np.float32) / 255.0
+    img = img ** (1.0 + 0.8 * change)
+    img = 0.5 + (img - 0.5) * (1.0 - 0.35 * change)
+    img = img * light * (1.0 - 0.3 * change)
+    if change > 0:
+        img = cv2.GaussianBlur(img, (0, 0), sigmaX=0.5 + 1.0 * change)
+    img = img * 255.0 + np.random.default_rng(list(seed)).normal(0, noise, size=img.shape)
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("change", [0.0, 0.5, 1.25, 1.6, 3.0])  # 1.25: gamma 2 (NumPy's square path)
+@pytest.mark.parametrize("light", [np.float64(1.13), 0.87])  # a float64 scalar (as the loader) or float
+def test_change_appearance_equals_the_per_pixel_formula(change, light):
+    world = get_dataset("synthetic", n=30).world
+    for i, noise in enumerate((0.0, 10.0, 37.5)):
+        frame = render(world, 3.3 + 7 * i, 0.6 * i - 0.5, 128, 40)
+        frame[:2] = np.arange(256).reshape(2, 128)  # every grey level the table holds
+        seed = (5, 3, i)
+        got = change_appearance(frame, light, change, noise, seed)
+        assert got.dtype == np.uint8 and got.shape == frame.shape
+        np.testing.assert_array_equal(got, straightforward(frame, light, change, noise, seed))
+        # a frame that is not uint8 grey takes the per-pixel path, with the same result
+        as_float = frame.astype(np.float32)
+        np.testing.assert_array_equal(
+            change_appearance(as_float, light, change, noise, seed),
+            straightforward(as_float, light, change, noise, seed),
+        )
+
+
+#: SHA-256 (first 16 hex digits) of every frame of reference then query, taken from the renderer
+#: before the lookup table (x86-64 with AVX-512, NumPy 2.4, OpenCV 5.1); another CPU or library
+#: version may round OpenCV's filters or NumPy's power differently: then re-take them there
+DIGESTS = [
+    ({"n": 200}, None, "a769e4832e52f35f"),
+    ({"n": 60, "change": 0.0, "noise": 0.0}, None, "02cf64d19192b8aa"),
+    ({"n": 60, "change": 1.25}, None, "f48133e6b06dd120"),
+    ({"n": 60, "change": 3.0, "seed": 7, "width": 96, "height": 40}, None, "6b1cd851ff0b37b0"),
+    ({"n": 60, "change": 0.5, "noise": 0.0}, None, "96f1a735a87847f3"),
+    ({"n": 20000}, (0, 1, 9999, 19999), "dc8460e176f30527"),
+]
+
+
+@pytest.mark.parametrize("options,frames,digest", DIGESTS)
+def test_frames_are_bit_identical_to_the_renderer_before(options, frames, digest):
+    pair = get_dataset("synthetic", **options).pair()
+    h = hashlib.sha256()
+    for trav in (pair.reference, pair.query):
+        for i in range(len(trav)) if frames is None else frames:
+            h.update(trav.load(i).tobytes())
+    assert h.hexdigest()[:16] == digest
