@@ -11,7 +11,7 @@ included, + match; medians over rounds) and the process's wall time; the load av
 run is recorded, because the machine may be shared with other work, which a "quiet" case then
 includes.
 
-    .venv/bin/python benchmarks/bench_threads.py --rounds 2          # about 3-4 min on 2 cores
+    .venv/bin/python benchmarks/bench_threads.py --rounds 2          # 12 runs; 7.4 min at load 5-12
     .venv/bin/python benchmarks/bench_threads.py --rounds 2 --spin   # + the spinning yardstick
 
 Writes reports/threads_benchmark.md and reports/threads_benchmark.json.
