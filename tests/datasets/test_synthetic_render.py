@@ -65,3 +65,18 @@ def test_frames_are_bit_identical_to_the_renderer_before(options, frames, digest
         for i in range(len(trav)) if frames is None else frames:
             h.update(trav.load(i).tobytes())
     assert h.hexdigest()[:16] == digest
+
+
+@pytest.mark.parametrize("workers", [2, 3])
+def test_threaded_decoding_in_runs_of_frames_fills_every_frame_in_place(workers):
+    from vprbench.algorithms.resize import Preprocess
+    from vprbench.data.images import load_traverse
+
+    # runs of 12 (2 workers) or 8 frames, the last one shorter
+    query = get_dataset("synthetic", n=203).pair().query
+    prep = Preprocess(width=32, height=16, interpolation="matlab-lanczos3")
+    ticks: list[int] = []
+    threaded = load_traverse(query, prep, use_cache=False, workers=workers, progress=ticks.append)
+    assert sum(ticks) == 203
+    np.testing.assert_array_equal(threaded, load_traverse(query, prep, use_cache=False, workers=1))
+    np.testing.assert_array_equal(threaded[202], prep.apply(query.load(202)))

@@ -34,21 +34,25 @@ def load_traverse(
         if progress:
             progress(len(traverse))
         return cached
+    n = len(traverse)
     shape = (prep.height, prep.width) if prep.grey else (prep.height, prep.width, 3)
-    out = np.empty((len(traverse),) + shape, dtype=np.uint8)
+    out = np.empty((n,) + shape, dtype=np.uint8)
 
-    def work(i: int) -> None:
-        out[i] = prep.apply(traverse.load(i))
-        if progress:
-            progress(1)
+    def work(start: int, stop: int) -> None:
+        for i in range(start, stop):
+            out[i] = prep.apply(traverse.load(i))
+            if progress:
+                progress(1)
 
     workers = workers or min(4, os.cpu_count() or 1)
-    if workers > 1 and len(traverse) > 16:
+    if workers > 1 and n > 16:
+        # a task is a run of frames: a task per frame cost the pool's bookkeeping (13 us of CPU a
+        # frame, under the GIL) on frames that decode or render in 0.1-0.3 ms
+        run = max(1, min(64, n // (8 * workers)))
         with ThreadPoolExecutor(workers) as pool:
-            list(pool.map(work, range(len(traverse))))
+            list(pool.map(lambda start: work(start, min(start + run, n)), range(0, n, run)))
     else:
-        for i in range(len(traverse)):
-            work(i)
+        work(0, n)
     if key:
         from vprbench.data.damaged import damaged_among
 
