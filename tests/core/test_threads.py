@@ -227,14 +227,23 @@ print(hashlib.sha256(b"".join(p.detach().numpy().tobytes() for p in net.paramete
 """
 
 
+@pytest.mark.slow
 @pytest.mark.subprocess
 def test_the_wait_policy_changes_no_bit_of_a_trained_network():
     """flynet+rnn's training at Nordland-100's sizes on two threads, spinning or passive: the same
-    weights (the policy is read when torch loads, so each is a fresh process)."""
-    digests = set()
-    for policy in ("ACTIVE", "PASSIVE"):
-        env = {k: v for k, v in os.environ.items() if k not in thr.THREAD_VARS} | {"OMP_WAIT_POLICY": policy}
-        proc = subprocess.run([sys.executable, "-c", TRAIN], env=env, capture_output=True, text=True)
-        assert proc.returncode == 0, proc.stderr
-        digests.add(proc.stdout.strip())
-    assert len(digests) == 1
+    weights (the policy is read when torch loads, so each is a fresh process; both run at once)."""
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", TRAIN],
+            env={k: v for k, v in os.environ.items() if k not in thr.THREAD_VARS}
+            | {"OMP_WAIT_POLICY": policy},
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for policy in ("ACTIVE", "PASSIVE")
+    ]
+    outputs = [proc.communicate(timeout=300) for proc in procs]
+    assert all(proc.returncode == 0 for proc in procs), [err for _, err in outputs]
+    digests = {out.strip() for out, _ in outputs}
+    assert len(digests) == 1 and len(next(iter(digests))) == 64
