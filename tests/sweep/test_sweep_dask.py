@@ -9,6 +9,7 @@ the same sweep run sequentially.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import textwrap
 from pathlib import Path
@@ -89,6 +90,8 @@ def check_parallel(out: Path, expected: pd.Series, workers: int) -> None:
     assert config["threads"]["policy"] == "fixed"
     assert config["threads"]["threads"] == config["parallel"]["threads_per_worker"]
     assert config["threads"].get("opencv") == config["threads"]["threads"]
+    # and their idle OpenMP threads wait passively, unless this environment chose otherwise
+    assert config["threads"]["omp_wait_policy"] == (os.environ.get("OMP_WAIT_POLICY") or "PASSIVE")
     results = pd.read_parquet(out / "results.parquet")
     assert results[results.metric == "extract_s"]["timing_parallel"].all()
     assert "‡" in (out / "report.md").read_text()
