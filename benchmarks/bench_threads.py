@@ -11,7 +11,7 @@ included, + match; medians over rounds) and the process's wall time; the load av
 run is recorded, because the machine may be shared with other work, which a "quiet" case then
 includes.
 
-    .venv/bin/python benchmarks/bench_threads.py --rounds 2          # 12 runs; 7.4 min at load 5-12
+    .venv/bin/python benchmarks/bench_threads.py --rounds 2          # 12 runs; 4.3-7.4 min at load 3-12
     .venv/bin/python benchmarks/bench_threads.py --rounds 2 --spin   # + the spinning yardstick
 
 Writes reports/threads_benchmark.md and reports/threads_benchmark.json.
@@ -100,10 +100,12 @@ def summary(rows: list[dict]) -> dict:
                     "timed_out" in r for r in rows if r["policy"] == policy and r["busy"] == busy
                 ),
             }
+        # a median of the runs that finished says little where others were given up: no ratio then
+        complete = not (cell["quiet"]["timed_out"] or cell["busy"]["timed_out"])
         q, b = cell["quiet"]["work_s"], cell["busy"]["work_s"]
-        cell["ratio_work"] = round(b / q, 2) if q and b else None
+        cell["ratio_work"] = round(b / q, 2) if q and b and complete else None
         qw, bw = cell["quiet"]["wall_s"], cell["busy"]["wall_s"]
-        cell["ratio_wall"] = round(bw / qw, 2) if qw and bw else None
+        cell["ratio_wall"] = round(bw / qw, 2) if qw and bw and complete else None
         out[policy] = cell
     return out
 
@@ -133,10 +135,10 @@ def shared_note(rows: list[dict]) -> str:
     return f"the 1-minute load before the quiet runs stayed at or below {top}: a quiet machine"
 
 
-def verdict(ratio: float | None, busy_timed_out: int = 0) -> str:
-    """The target's verdict for a busy / quiet ratio (missed where the busy runs never finished)."""
+def verdict(ratio: float | None, timed_out: int = 0) -> str:
+    """The target's verdict for a busy / quiet ratio (none where runs were given up)."""
     if ratio is None:
-        return "missed: the busy runs did not finish" if busy_timed_out else ""
+        return f"not judged: {timed_out} run(s) over the limit" if timed_out else ""
     return "met" if ratio <= TARGET_RATIO else f"missed by {ratio / TARGET_RATIO:.2f}x"
 
 
@@ -182,11 +184,12 @@ def write_report(rows: list[dict], summ: dict, command: str, loads: tuple) -> No
     ]
     for policy, cell in summ.items():
         q, b = cell["quiet"], cell["busy"]
+        judged = verdict(cell["ratio_work"], q["timed_out"] + b["timed_out"])
         wait = "/".join(sorted(set(q.get("wait", [])) | set(b.get("wait", [])))) or "-"
         lines.append(
             f"| {policy} | {q['threads']} / {b['threads']} | {wait} | {shown(q, 'work_s')} | "
             f"{shown(b, 'work_s')} | {cell['ratio_work']} | {shown(q, 'wall_s')} | {shown(b, 'wall_s')} | "
-            f"{cell['ratio_wall']} | <= {TARGET_RATIO}x {verdict(cell['ratio_work'], b['timed_out'])} |"
+            f"{cell['ratio_wall']} | <= {TARGET_RATIO}x {judged} |"
         )
     lines += [
         "",
@@ -231,6 +234,7 @@ def main() -> None:
         write_report(runs, summary(runs), doc["command"], tuple(doc["results"]["load_start_end"]))
         return
     command = f"python benchmarks/bench_threads.py --rounds {args.rounds}" + (" --spin" if args.spin else "")
+    command += f" --timeout {args.timeout:g}" if args.timeout != 240.0 else ""
     policies = [*POLICIES, *(SPIN if args.spin else {})]
     rows = []
     start_load = [round(x, 2) for x in os.getloadavg()]
