@@ -1,5 +1,5 @@
 """synthetic's rendered frames: the same bits as the straightforward per-pixel formula, and as the
-renderer gave before its lookup table and scaled normals (digests of whole traverses)."""
+renderer with that formula swapped in (digests of whole traverses)."""
 
 from __future__ import annotations
 
@@ -44,27 +44,40 @@ def test_change_appearance_equals_the_per_pixel_formula(change, light):
         )
 
 
-#: SHA-256 (first 16 hex digits) of every frame of reference then query, taken from the renderer
-#: before the lookup table (x86-64 with AVX-512, NumPy 2.4, OpenCV 5.1); another CPU or library
-#: version may round OpenCV's filters or NumPy's power differently: then re-take them there
-DIGESTS = [
-    ({"n": 200}, None, "a769e4832e52f35f"),
-    ({"n": 60, "change": 0.0, "noise": 0.0}, None, "02cf64d19192b8aa"),
-    ({"n": 60, "change": 1.25}, None, "f48133e6b06dd120"),
-    ({"n": 60, "change": 3.0, "seed": 7, "width": 96, "height": 40}, None, "6b1cd851ff0b37b0"),
-    ({"n": 60, "change": 0.5, "noise": 0.0}, None, "96f1a735a87847f3"),
-    ({"n": 20000}, (0, 1, 9999, 19999), "dc8460e176f30527"),
+#: whole traverses (every frame of reference then query, or the frames named), each option set a
+#: different branch of the renderer: changed or not, noise or none, gamma 2, another frame size
+TRAVERSES = [
+    ({"n": 200}, None),
+    ({"n": 60, "change": 0.0, "noise": 0.0}, None),
+    ({"n": 60, "change": 1.25}, None),
+    ({"n": 60, "change": 3.0, "seed": 7, "width": 96, "height": 40}, None),
+    ({"n": 60, "change": 0.5, "noise": 0.0}, None),
+    ({"n": 20000}, (0, 1, 9999, 19999)),
 ]
 
 
-@pytest.mark.parametrize("options,frames,digest", DIGESTS)
-def test_frames_are_bit_identical_to_the_renderer_before(options, frames, digest):
+def _digest(options: dict, frames) -> str:
     pair = get_dataset("synthetic", **options).pair()
     h = hashlib.sha256()
     for trav in (pair.reference, pair.query):
         for i in range(len(trav)) if frames is None else frames:
             h.update(trav.load(i).tobytes())
-    assert h.hexdigest()[:16] == digest
+    return h.hexdigest()
+
+
+@pytest.mark.parametrize("options,frames", TRAVERSES)
+def test_whole_traverses_are_bit_identical_to_the_per_pixel_renderer(options, frames, monkeypatch):
+    """The loader's frames with the lookup table equal those with the per-pixel formula swapped in
+    (the same machine renders both, so the check holds on any CPU and library version)."""
+    import vprbench.datasets.synthetic as synthetic
+
+    fast = _digest(options, frames)
+    monkeypatch.setattr(
+        synthetic,
+        "change_appearance",
+        lambda f, light, change, noise, seed: straightforward(f, light, change, noise, seed),
+    )
+    assert _digest(options, frames) == fast
 
 
 @pytest.mark.parametrize("workers", [2, 3])
