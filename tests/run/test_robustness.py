@@ -150,11 +150,8 @@ def test_without_seeds_the_report_of_one_seed(tmp_path: Path, capsys) -> None:
 @pytest.mark.parametrize(
     "extra, needles",
     [
-        (
-            ["--workers", "2"],
-            ["--robustness does not combine with --workers/--scheduler", "in this process", "drop them"],
-        ),
-        (["--scheduler", "tcp://127.0.0.1:1"], ["--workers/--scheduler"]),
+        (["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], ["--workers N or --scheduler ADDRESS"]),
+        (["--scheduler", "tcp://127.0.0.1:1"], ["could not connect to the Dask scheduler", "127.0.0.1:1"]),
         (["--seeds", "0-2", "--bootstrap", "10"], ["--bootstrap"]),
         (["--seeds", "3-1"], ["runs backwards"]),
     ],

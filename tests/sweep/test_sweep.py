@@ -240,8 +240,8 @@ def test_compare_with_seeds_runs_through_the_sweep_engine_and_resumes(tmp_path: 
     assert code == 0 and "3 complete, 0 to run" in err and snapshot(out / "cells") == before
     code, _, err = run_cli(capsys, *args, "--force")  # --force recomputes every cell
     assert code == 0 and "0 complete, 3 to run" in err
-    code, _, err = run_cli(capsys, *args, "--robustness", "--workers", "2")
-    one_line_error(code, err, "--robustness does not combine")
+    code, _, err = run_cli(capsys, *args, "--robustness", "--bootstrap", "10")
+    one_line_error(code, err, "--robustness does not combine with --bootstrap")
 
 
 @pytest.mark.slow

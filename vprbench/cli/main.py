@@ -164,7 +164,7 @@ def run_cmd(
     is_flag=True,
     help="Also run every method under the standard query resamplings (speeds, offset, "
     "pauses, reverse), with front ends and the prior control added; with --seeds, seeded "
-    "methods once per seed (in this process).",
+    "methods once per seed (with --workers/--scheduler on a Dask cluster).",
 )
 @dataset_options
 @export_options
@@ -187,71 +187,29 @@ def compare_cmd(top_k, no_descriptors, as_json, **options):
 def _compare(
     method_names, robustness, repeats, warmup, recall_at, no_cache, output, force, full_axes, **options
 ):
-    """``compare`` itself; returns the folder it wrote."""
+    """``compare`` itself: the checks, the plan, its executor (this process, or the Dask cluster of
+    --workers/--scheduler) and the folder its layout writes; returns the folder."""
+    from dataclasses import replace
+
+    from vprbench.cli._plan import compare_plan
     from vprbench.core.output import FreeName, atomic_folder, write_policy
-    from vprbench.core.registry import list_methods, method_class
     from vprbench.core.threads import resolve_threads
     from vprbench.reports.compare_report import write_compare_files
     from vprbench.results.exports import export_k
-    from vprbench.run.runner import RunSettings, run_method
-    from vprbench.run.writer import write_run_files
+    from vprbench.run.execute import in_process
+    from vprbench.run.robustness import n_runs
 
-    threads = options.pop("threads", None)
-    stream = options.pop("stream", None)
-    blocks = options.pop("blocks", None)
+    threads, stream, blocks = (options.pop(k, None) for k in ("threads", "stream", "blocks"))
     choice = PairChoice.pop_from(options)
-    sweep = options  # --seeds, --workers, --scheduler, --bootstrap
-    seed = choice.seed
-    _check_run_settings(seed, choice.tolerance)
-    # --blocks with --workers/--scheduler: each run's query blocks on the cluster, not a sweep
-    cluster = {} if blocks is None else _pair_cluster(sweep, robustness)
-    twice = sorted({n for n in method_names if method_names.count(n) > 1})
-    if twice:
-        raise UserError(
-            f"--method {twice[0]} is given more than once; a compare runs each method once, under one "
-            "label: give each method once (to compare settings of one method, use vprbench sweep with "
-            "variants)"
-        )
-    names = list(dict.fromkeys(method_names)) or [
-        n for n in list_methods() if method_class(n).in_default_compare
-    ]
-    check_split(stream, blocks, cluster.get("workers"), cluster.get("scheduler"), names)
-    seeds = None
-    parallel = any(v is not None for k, v in sweep.items() if k not in ("scheduler_timeout", "oversubscribe"))
-    if threads is not None and (robustness or parallel):
-        raise UserError(
-            f"--threads {threads} applies to a plain compare's runs; with --robustness or --seeds, "
-            "--workers, --scheduler the runs choose their own (each worker its share of the cores): "
-            "drop --threads"
-        )
-    if stream is not None and (robustness or parallel):
-        flag = "--stream" if stream else "--no-stream"
-        raise UserError(
-            f"{flag} applies to a plain compare's runs; with --robustness or --seeds, --workers, "
-            "--scheduler each run streams where its method can and S is large: drop " + flag
-        )
-    if robustness:
-        from vprbench.cli.robustness import robustness_seeds
-        from vprbench.run.robustness import method_set, n_runs
-
-        names = method_set(names)
-        seeds = robustness_seeds(**sweep)  # --seeds runs here, one after the other
-    elif parallel:
-        from vprbench.cli.sweep import compare_sweep
+    checked = _check_compare(method_names, robustness, choice, threads, stream, blocks, options)
+    names, cluster, seeds, executor = checked
+    flags = {"repeats": repeats, "warmup": warmup, "no_cache": no_cache, "recall_at": recall_at}
+    if executor is not None and not robustness:  # a sweep folder: resumable, mean ± sd over seeds
+        from vprbench.cli.sweep import run_plan
 
         sweep_out = _output_path(output, "compare")
-        compare_sweep(
-            names,
-            choice,
-            repeats=repeats,
-            warmup=warmup,
-            no_cache=no_cache,
-            output=sweep_out,
-            force=force,
-            recall_at=recall_at,
-            full_axes=full_axes,
-            **sweep,
-        )
+        plan = compare_plan(names, choice, seeds=options.get("seeds"), **flags)
+        run_plan(plan, sweep_out, executor, options.get("bootstrap") or 0, force, full_axes)
         return sweep_out
     out = _output_path(output, "compare")
     free = FreeName(out) if output is None else None
@@ -266,32 +224,37 @@ def _compare(
         chosen=output is None,
         stream=True if blocks is not None else stream,
     )
-    if robustness:
-        with write_policy(force, inputs, [out]):
-            from vprbench.cli.robustness import robustness_compare
-
-            settings = RunSettings(seed, repeats, warmup, not no_cache, recall_at)
-            robustness_compare(
-                names, configs, pair, settings, out, force, inputs, seen, seeds, full_axes, free
-            )
-            return free.path if free is not None else out
+    seed_text = options.get("seeds") if robustness else None
+    plan = compare_plan(
+        names, choice, robustness=robustness, seeds=seed_text, checked=True, n_query=len(pair.query), **flags
+    )
     progress, factory = progress_factory()
+    if robustness:
+        from vprbench.cli.robustness import robustness_compare
+
+        if executor is not None:
+            from vprbench.sweep.planning import on_dask
+
+            runs = on_dask(plan, executor)
+        else:
+            runs = in_process(plan, pair, configs, factory)
+        with write_policy(force, inputs, [out]):
+            robustness_compare(plan, runs, pair, out, force, inputs, seen, full_axes, free, progress)
+            return free.path if free is not None else out
+    # chosen once, before this compare's own runs load the machine
+    plan = replace(plan, settings=replace(plan.settings, threads=resolve_threads(threads), stream=stream))
     runs = []
-    policy = resolve_threads(threads)  # chosen once, before this compare's own runs load the machine
-    settings = RunSettings(seed, repeats, warmup, not no_cache, recall_at, policy, stream)
     with (
         write_policy(force, inputs, [out]),
         atomic_folder(out, force, "compare", inputs, seen, free=free, checked=True) as tmp,
     ):
         with pair_executor(**cluster) if cluster else nullcontext() as executor, progress or nullcontext():
-            for name in names:
-                first = methods.pop(name)  # this instance is the first pass; none is kept after
-                run = run_method(name, configs[name], pair, settings, factory, first, blocks, executor)
-                folder = tmp / _safe(run.method.label)
+            for done in in_process(plan, pair, configs, factory, methods, blocks, executor):
+                folder = tmp / _safe(done.label)
                 folder.mkdir()
-                write_run_files(run, folder)
-                runs.append((run, folder))
-        write_compare_files(tmp, runs, pair, seed, repeats, warmup, full_axes)
+                done.write(folder)
+                runs.append((done.run, folder))
+        write_compare_files(tmp, runs, pair, choice.seed, repeats, warmup, full_axes)
     out = free.path if free is not None else out
     from rich.markup import escape
 
@@ -300,6 +263,62 @@ def _compare(
     )
     make_console().print(escape(f"wrote {out}/ (report.md, summary.csv, one folder per method)"))
     return out
+
+
+def _check_compare(method_names, robustness, choice, threads, stream, blocks, sweep: dict):
+    """Every check of ``compare``'s flags, in one place, before anything is read: returns the
+    methods, the --blocks cluster ({} without), the --robustness seeds (None without --seeds) and
+    the executor's options (None: a compare folder from this process; else a sweep folder, or with
+    --robustness the Dask cluster of --workers/--scheduler), taking --workers/--scheduler out of
+    ``sweep`` when --blocks uses them."""
+    from vprbench.core.registry import list_methods, method_class
+
+    _check_run_settings(choice.seed, choice.tolerance)
+    # --blocks with --workers/--scheduler: each run's query blocks on the cluster, not a sweep
+    cluster = {} if blocks is None else _pair_cluster(sweep, robustness)
+    twice = sorted({n for n in method_names if method_names.count(n) > 1})
+    if twice:
+        raise UserError(
+            f"--method {twice[0]} is given more than once; a compare runs each method once, under one "
+            "label: give each method once (to compare settings of one method, use vprbench sweep with "
+            "variants)"
+        )
+    names = list(dict.fromkeys(method_names)) or [
+        n for n in list_methods() if method_class(n).in_default_compare
+    ]
+    check_split(stream, blocks, cluster.get("workers"), cluster.get("scheduler"), names)
+    parallel = any(v is not None for k, v in sweep.items() if k not in ("scheduler_timeout", "oversubscribe"))
+    if threads is not None and (robustness or parallel):
+        raise UserError(
+            f"--threads {threads} applies to a plain compare's runs; with --robustness or --seeds, "
+            "--workers, --scheduler the runs choose their own (each worker its share of the cores): "
+            "drop --threads"
+        )
+    if stream is not None and (robustness or parallel):
+        flag = "--stream" if stream else "--no-stream"
+        raise UserError(
+            f"{flag} applies to a plain compare's runs; with --robustness or --seeds, --workers, "
+            "--scheduler each run streams where its method can and S is large: drop " + flag
+        )
+    seeds = None
+    if robustness:
+        from vprbench.cli.robustness import robustness_seeds
+        from vprbench.run.robustness import method_set
+
+        names = method_set(names)
+        seeds = robustness_seeds(**sweep)
+    on_cluster = sweep.get("workers") is not None or bool(sweep.get("scheduler"))
+    if not (on_cluster or (parallel and not robustness)):
+        return names, cluster, seeds, None
+    from vprbench.sweep.engine import SweepOptions, check_parallel
+
+    executor = SweepOptions(sweep.get("workers"), sweep.get("scheduler"))
+    executor.oversubscribe = bool(sweep.get("oversubscribe"))
+    if sweep.get("scheduler_timeout") is not None:
+        executor.scheduler_timeout = sweep["scheduler_timeout"]
+    if robustness:  # (the sweep engine checks its own)
+        check_parallel(executor)
+    return names, cluster, seeds, executor
 
 
 def _pair_cluster(sweep: dict, robustness: bool) -> dict:

@@ -8,18 +8,13 @@ from contextlib import nullcontext
 
 from vprbench.core.config import safe_name as _safe
 from vprbench.core.errors import UserError
-from vprbench.core.terminal import make_console, progress_factory
+from vprbench.core.terminal import make_console
 
 
-def robustness_seeds(seeds=None, workers=None, scheduler=None, bootstrap=None, **_) -> list[int] | None:
+def robustness_seeds(seeds=None, bootstrap=None, **_) -> list[int] | None:
     """The seeds of ``compare --robustness --seeds`` (None without it); refuses what it cannot do."""
     from vprbench.sweep.spec import parse_seeds
 
-    if workers is not None or scheduler is not None:
-        raise UserError(
-            "--robustness does not combine with --workers/--scheduler (it runs in this process, "
-            "one seed after the other); drop them and keep --seeds"
-        )
     if bootstrap is not None:
         raise UserError(
             "--robustness does not combine with --bootstrap; drop it (with --seeds the report "
@@ -29,30 +24,39 @@ def robustness_seeds(seeds=None, workers=None, scheduler=None, bootstrap=None, *
 
 
 def robustness_compare(
-    names, configs, pair, settings, out, force, inputs, seen, seeds=None, full_axes=False, free=None
+    plan, runs, pair, out, force, inputs, seen, full_axes=False, free=None, progress=None
 ) -> None:
-    """Run and write ``compare --robustness`` into ``out``, which the caller checked
-    (``_prepare``: the one output check of the command); ``settings``: a
-    :class:`~vprbench.run.runner.RunSettings` of every run (its seed for unseeded methods)."""
+    """Write ``compare --robustness`` into ``out``, which the caller checked (``_prepare``: the one
+    output check of the command): ``runs`` gives a :class:`~vprbench.run.execute.CellRun` per cell
+    of ``plan`` (run here or on a Dask cluster), ``pair`` is the pair as given (its label titles
+    the report); ``progress``: the bars' context, open while ``runs`` runs."""
     from rich.markup import escape
 
     from vprbench.core.output import atomic_folder
-    from vprbench.run.robustness import cells, derived, markdown, plot, run_robustness, seeds_text, summarise
-    from vprbench.run.writer import write_run_files
+    from vprbench.run.robustness import (
+        cells,
+        derived,
+        markdown,
+        plot,
+        robustness_table,
+        seeds_text,
+        summarise,
+    )
 
-    progress, factory = progress_factory()
+    seeds = None if plan.seeds is None else list(plan.seeds)
+    records = []
     with atomic_folder(out, force, "robustness", inputs, seen, free=free, checked=True) as tmp:
-
-        def keep(condition: str, run, run_seed: int | None) -> None:
-            folder = tmp / "runs" / _safe(condition) / _safe(run.method.label)
-            if run_seed is not None:
-                folder = folder / f"seed-{run_seed}"
-            folder.mkdir(parents=True)
-            write_run_files(run, folder)
-
         with progress or nullcontext():
-            result = run_robustness(names, configs, pair, settings, factory, on_run=keep, seeds=seeds)
-        full = result.table
+            for done in runs:
+                cell = done.cell
+                tag = cell.seed if seeds is not None else None
+                folder = tmp / "runs" / _safe(cell.condition.name) / _safe(done.label)
+                if tag is not None:
+                    folder = folder / f"seed-{tag}"
+                folder.mkdir(parents=True)
+                done.write(folder)
+                records.append((cell.condition.name, cell.method.name, done.label, tag, done.metrics))
+        full = robustness_table(records, seeds)
         import pandas as pd
 
         tidy = pd.concat([full, derived(full)], ignore_index=True)

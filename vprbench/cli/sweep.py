@@ -10,7 +10,7 @@ from typing import Callable
 
 import click
 
-from vprbench.cli._options import PairChoice, full_axes_option, json_option
+from vprbench.cli._options import full_axes_option, json_option
 from vprbench.cli._prepare import handle_errors
 from vprbench.core.errors import UserError
 
@@ -60,29 +60,18 @@ def sweep_options(func: Callable) -> Callable:
     )(func)
 
 
-def execute(
-    spec,
-    out: Path,
-    workers,
-    scheduler,
-    retry_failed: bool,
-    bootstrap: int,
-    command: str,
-    title: str,
-    redo: bool = False,
-    full_axes: bool = False,
-    scheduler_timeout: float | None = None,
-    oversubscribe: bool | None = None,
-) -> None:
-    """Run ``spec`` into ``out`` and print the table; shared by ``sweep`` and ``compare --seeds``."""
+def execute(spec, out: Path, opts, title: str) -> None:
+    """Run ``spec`` into ``out`` by ``opts`` (a :class:`~vprbench.sweep.SweepOptions`: the executor
+    and what to redo) and print the table; shared by ``sweep`` and ``compare --seeds/--workers``."""
     from rich.markup import escape
 
     from vprbench.core.terminal import make_console
-    from vprbench.sweep import SweepOptions, run_sweep
+    from vprbench.sweep import run_sweep
     from vprbench.sweep.report import terminal_table
 
     console = make_console()
     err = make_console(stderr=True)
+    workers, scheduler = opts.workers, opts.scheduler
 
     def before(outcome, n_todo: int) -> None:
         where = (
@@ -103,18 +92,6 @@ def execute(
         )
 
     try:
-        opts = SweepOptions(
-            workers=workers,
-            scheduler=scheduler,
-            retry_failed=retry_failed,
-            bootstrap=bootstrap,
-            command=command,
-            redo=redo,
-            full_axes=full_axes,
-            oversubscribe=bool(oversubscribe),
-        )
-        if scheduler_timeout is not None:
-            opts.scheduler_timeout = scheduler_timeout
         outcome = run_sweep(spec, out, opts, before_run=before)
     except BaseException as exc:  # Ctrl-C, SIGTERM (the CLI raises them): say how to resume
         if not isinstance(exc, (Exception, SystemExit)):
@@ -194,21 +171,14 @@ def sweep_cmd(
         else f"vprbench sweep {spec_file}"
     )
     from vprbench.cli._json_out import emit, human_to_stderr, result_document
+    from vprbench.sweep import SweepOptions
 
+    opts = SweepOptions(workers, scheduler, retry_failed, bootstrap=bootstrap, command=command)
+    opts.full_axes, opts.oversubscribe = full_axes, bool(oversubscribe)
+    if scheduler_timeout is not None:
+        opts.scheduler_timeout = scheduler_timeout
     with human_to_stderr(as_json):
-        execute(
-            spec,
-            out,
-            workers,
-            scheduler,
-            retry_failed,
-            bootstrap,
-            command,
-            f"sweep {spec.name}",
-            full_axes=full_axes,
-            scheduler_timeout=scheduler_timeout,
-            oversubscribe=oversubscribe,
-        )
+        execute(spec, out, opts, f"sweep {spec.name}")
     if as_json:
         emit(result_document("sweep", out))
 
@@ -246,73 +216,14 @@ def _dry_run(spec, out: Path) -> None:
         click.echo(f"  {status:6} {cell.key}  {cell.describe()}")
 
 
-def compare_sweep(
-    names: list[str],
-    choice: PairChoice,
-    *,
-    seeds: str | None,
-    repeats: int,
-    warmup: int,
-    no_cache: bool,
-    output: Path,
-    force: bool,
-    workers: int | None,
-    scheduler: str | None,
-    bootstrap: int = 0,
-    retry_failed: bool = False,
-    recall_at: tuple[int, ...] = (1, 5, 10),
-    full_axes: bool = False,
-    scheduler_timeout: float | None = None,
-    oversubscribe: bool | None = None,
-) -> None:
-    """``vprbench compare --seeds/--workers/--scheduler``: the compare as a one-pair sweep.
+def run_plan(plan, output: Path, opts, bootstrap: int, force: bool, full_axes: bool) -> None:
+    """``vprbench compare --seeds/--workers/--scheduler``: the compare's plan as a one-pair sweep
+    (its ``source`` spec) by ``opts``, the executor the command line chose.
 
     The output folder is a sweep folder (cells/, results.parquet, summary.csv, report.md), so the
     same command with the same ``--output`` resumes; ``--force`` recomputes every cell (each new
-    folder replaces its old one only once it is complete). ``--set``
-    options route as for ``compare``: each method gets the keys it has, the dataset the rest.
+    folder replaces its old one only once it is complete).
     """
-    from vprbench.cli._prepare import route_set_options
-    from vprbench.sweep import parse_seeds
-    from vprbench.sweep.spec import Spec, method_variants, pair_specs
-
-    per_method, dataset_over = route_set_options(names, choice)
-    methods = []
-    for i, name in enumerate(names):
-        methods.extend(method_variants({"name": name, "options": per_method[name]}, i, choice.device))
-    entry = {
-        "dataset": choice.dataset_name,
-        "root": choice.root,
-        "reference": choice.reference,
-        "query": choice.query,
-        "tolerance": choice.tolerance,
-        "ground_truth": choice.ground_truth,
-        "clip_ground_truth": bool(choice.clip_ground_truth),
-        "options": dataset_over,
-    }
-    pairs = pair_specs({k: v for k, v in entry.items() if v is not None}, 0, Path.cwd())
-    seed_list = parse_seeds(seeds) if seeds is not None else [choice.seed]
-    raw = {
-        "sweep": {"seeds": seed_list, "repeats": repeats, "warmup": warmup, "cache": not no_cache},
-        "method": [{"name": m.name, "options": m.options} for m in methods],
-        "pair": [entry],
-    }
-    raw["sweep"]["recall_at"] = list(recall_at)
-    spec = Spec(
-        methods, pairs, seed_list, repeats, warmup, not no_cache, "compare", "", raw, tuple(recall_at)
-    )
-    command = "vprbench " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    execute(
-        spec,
-        output,
-        workers,
-        scheduler,
-        retry_failed,
-        bootstrap,
-        command,
-        f"compare {pairs[0].name}",
-        redo=force,
-        full_axes=full_axes,
-        scheduler_timeout=scheduler_timeout,
-        oversubscribe=oversubscribe,
-    )
+    opts.bootstrap, opts.redo, opts.full_axes = bootstrap, force, full_axes
+    opts.command = "vprbench " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    execute(plan.source, output, opts, f"compare {plan.source.pairs[0].name}")

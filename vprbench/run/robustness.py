@@ -19,26 +19,15 @@ from typing import Any, Callable
 import pandas as pd
 
 from vprbench.core.registry import list_methods, method_class
-from vprbench.data.resample import resample_pair
 from vprbench.data.traverse import DatasetPair
-from vprbench.run.runner import RunResult, RunSettings, run_method
+from vprbench.run.plan import conditions
+from vprbench.run.runner import RunResult, RunSettings
+
+__all__ = ["conditions", "method_set", "run_robustness", "robustness_table"]
 
 CONTROL = "prior"
 METRICS = ("auc_pr", "recall_at_1", "recall_at_100_precision")
 KEYS = ["condition", "method", "name", "metric"]
-
-
-def conditions(n_query: int) -> list[tuple[str, dict[str, Any]]]:
-    """The standard set: the pair as given, three speeds, an offset, pauses, and reverse."""
-    return [
-        ("original", {}),
-        ("speed 0.5", {"speed": 0.5}),
-        ("speed 1.5", {"speed": 1.5}),
-        ("speed 2", {"speed": 2.0}),
-        (f"offset {max(1, n_query // 4)}", {"offset": max(1, n_query // 4)}),
-        ("pauses", {"pauses": 5, "pause_length": 10}),
-        ("reverse", {"reverse": True}),
-    ]
 
 
 def method_set(names: list[str]) -> list[str]:
@@ -93,26 +82,42 @@ def run_robustness(
     fields ``fields`` replaces), seeded ones once per seed of ``seeds`` (None: every method once,
     with the settings' seed, and no ``seed`` column); ``on_run(condition, run, seed)`` sees each
     finished run (seed None: the method's only run)."""
+    from types import SimpleNamespace
+
+    from vprbench.run.execute import in_process
+    from vprbench.run.plan import Plan, plan_cells, robustness_conditions
+
     settings = replace(settings or RunSettings(), **fields)
-    rows, runs = [], {}
-    for cond, options in conditions(len(pair.query)):
-        cond_pair = resample_pair(pair, options)
-        for name in names:
-            for run_seed, tag in seed_plan(name, settings.seed, seeds):
-                run = run_method(name, configs.get(name, {}), cond_pair, settings, progress, seed=run_seed)
-                runs[(cond, name, tag)] = run
-                for metric in METRICS:
-                    row: dict[str, Any] = {"condition": cond, "method": run.method.label, "name": name}
-                    if seeds is not None:
-                        row["seed"] = tag
-                    row.update(metric=metric, value=run.metrics[metric], n_queries=run.metrics["n_queries"])
-                    rows.append(row)
-                if on_run:
-                    on_run(cond, run, tag)
+    methods = [
+        SimpleNamespace(name=n, label=n, seeded=getattr(method_class(n), "seeded", True)) for n in names
+    ]
+    pairs = [SimpleNamespace(name=pair.label, condition=c) for c in robustness_conditions(len(pair.query))]
+    plan = Plan(plan_cells(methods, pairs, seeds), settings, None if seeds is None else tuple(seeds))
+    records, runs = [], {}
+    for done in in_process(plan, pair, {n: configs.get(n, {}) for n in names}, progress):
+        cond, name, tag = done.cell.condition.name, done.cell.method.name, done.cell.seed
+        runs[(cond, name, tag)] = done.run
+        records.append((cond, name, done.label, tag, done.metrics))
+        if on_run:
+            on_run(cond, done.run, tag)
+    return RobustnessResult(robustness_table(records, seeds), runs)
+
+
+def robustness_table(records: list[tuple[str, str, str, int | None, dict]], seeds: Any) -> pd.DataFrame:
+    """The tidy table of finished runs, each (condition, method name, label, seed or None, its
+    metrics): condition, method, name, [seed (``seeds`` not None),] metric, value, n_queries."""
+    rows = []
+    for cond, name, label, tag, metrics in records:
+        for metric in METRICS:
+            row: dict[str, Any] = {"condition": cond, "method": label, "name": name}
+            if seeds is not None:
+                row["seed"] = tag
+            row.update(metric=metric, value=metrics[metric], n_queries=metrics["n_queries"])
+            rows.append(row)
     table = pd.DataFrame(rows)
     if seeds is not None:
         table["seed"] = table["seed"].astype("Int64")  # empty for unseeded methods
-    return RobustnessResult(table, runs)
+    return table
 
 
 def derived(table: pd.DataFrame) -> pd.DataFrame:

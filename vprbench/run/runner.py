@@ -222,13 +222,13 @@ def _run(
         "stages": stages,
     }
     return RunResult(
-        method=method,
-        pair=pair,
-        result=result,
-        metrics=metrics,
-        curve=curve,
-        correct=correct,
-        timing=timing,
+        method,
+        pair,
+        result,
+        metrics,
+        curve,
+        correct,
+        timing,
         model=method.model_size(len(pair.reference)),
         settings={
             "seed": seed,

@@ -123,7 +123,7 @@ def quick_sizes(spec: Spec) -> dict[str, tuple[int, int]]:
     out = {}
     for pair in spec.pairs:
         n = pair.resolved["options"].get("n")
-        if isinstance(n, int) and not isinstance(n, bool):
+        if isinstance(n, int) and not isinstance(n, bool) and not pair.condition.resampling:
             resampling = pair.resolved["resampling"]
             speed = float(resampling.get("speed", 1.0)) or 1.0
             extra = int(resampling.get("pauses", 0)) * int(resampling.get("pause_length", 0))
@@ -149,12 +149,12 @@ def sweep_inputs(spec: Spec, resolved: bool = False) -> list[tuple[str, str]]:
 
 def resolve_sizes(spec: Spec) -> dict[str, tuple[int, int]]:
     """(n_ref, n_query) of every pair, resolving it here (also checks the pairs up front)."""
-    from vprbench.sweep.worker import resolved_pair
+    from vprbench.sweep.worker import condition_pair
 
     return {
         pair.name: (len(p.reference), len(p.query))
         for pair in spec.pairs
-        for p in [resolved_pair(pair.resolve_args())]
+        for p in [condition_pair(pair.resolve_args(), pair.condition.options)]
     }
 
 
@@ -238,6 +238,7 @@ def make_task(cell: Cell, spec: Spec, parallel: dict, workers_by_host: dict[str,
         "recall_at": list(spec.recall_at),
         "parallel": parallel,
         "workers_by_host": workers_by_host,
+        "condition": cell.pair.condition.options,
     }
 
 
@@ -295,21 +296,7 @@ def run_sweep(
 
         try:
             if todo and (opts.workers is not None or opts.scheduler):
-                from vprbench.sweep.dask_exec import dask_client, run_on_dask, worker_layout
-
-                with dask_client(opts.workers, opts.scheduler, opts.scheduler_timeout) as client:
-                    wait = opts.scheduler_timeout if opts.scheduler else 60.0
-                    n_workers, per_host, limits = worker_layout(client, wait, len(todo))
-                    if opts.scheduler and limits:
-                        check_memory(todo, sizes, 1, max(limits), "the largest Dask worker")
-                    outcome.parallel = {
-                        "workers": n_workers,
-                        "scheduler": opts.scheduler or "local",
-                        "workers_by_host": per_host,
-                    }
-                    parallel = {"workers": n_workers, "scheduler": opts.scheduler or "local"}
-                    tasks = [(c, make_task(c, spec, parallel, per_host)) for c in todo]
-                    run_on_dask(client, tasks, on_done, no_worker_s=max(opts.scheduler_timeout, 10.0))
+                outcome.parallel = on_cluster(spec, todo, opts, sizes, on_done)
             else:
                 outcome.parallel = {"workers": 1, "scheduler": None}
                 for cell in todo:
@@ -327,6 +314,32 @@ def run_sweep(
         store.close()
     outcome.wall_s = time.perf_counter() - start
     return outcome
+
+
+def on_cluster(
+    spec: Spec,
+    todo: list[Cell],
+    opts: SweepOptions,
+    sizes: dict[str, tuple[int, int]],
+    on_done: Callable[[Cell, dict], None],
+    seed_of: Callable[[Cell], int] | None = None,
+) -> dict[str, Any]:
+    """Run the cells ``todo`` of ``spec`` on the Dask cluster of ``opts`` (``--workers``: a local
+    one), calling ``on_done(cell, outcome)`` as each finishes; ``seed_of``: each cell's run seed
+    (default :attr:`Cell.run_seed`). Returns the cluster's layout (workers, scheduler, per host)."""
+    from vprbench.sweep.dask_exec import dask_client, run_on_dask, worker_layout
+
+    with dask_client(opts.workers, opts.scheduler, opts.scheduler_timeout) as client:
+        wait = opts.scheduler_timeout if opts.scheduler else 60.0
+        n_workers, per_host, limits = worker_layout(client, wait, len(todo))
+        if opts.scheduler and limits:
+            check_memory(todo, sizes, 1, max(limits), "the largest Dask worker")
+        parallel = {"workers": n_workers, "scheduler": opts.scheduler or "local"}
+        tasks = [(c, make_task(c, spec, parallel, per_host)) for c in todo]
+        for cell, task in tasks if seed_of is not None else ():
+            task["seed"] = seed_of(cell)
+        run_on_dask(client, tasks, on_done, no_worker_s=max(opts.scheduler_timeout, 10.0))
+    return {**parallel, "workers_by_host": per_host}
 
 
 def check_one_executor(workers: int | None, scheduler: str | None) -> None:

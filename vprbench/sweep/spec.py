@@ -15,6 +15,7 @@ The format (see ``benchmarks/sweep_example.toml`` for a commented example)::
     cache = true            # use the preprocessed-image cache
     recall_at = [1, 5, 10]  # the K of recall@K (recall@1 always)
     device = "cpu"          # for methods that take a device
+    robustness = false      # every pair also under the standard query resamplings
 
     [[method]]
     name = "seqslam"
@@ -30,6 +31,7 @@ The format (see ``benchmarks/sweep_example.toml`` for a commented example)::
     tolerance = 2                   # optional: the dataset's default
     options = { length = 100 }      # dataset options, the query resamplings (speed, ...) included
     grid = { speed = [1, 2] }       # one pair per combination
+    # robustness = true             # this pair also under the standard query resamplings
     # root = "../data/gardens_point_walking"   # relative paths: from the spec file's folder
     # ground_truth = "gt.npy"
     # clip_ground_truth = false
@@ -48,11 +50,12 @@ from typing import Any
 from vprbench.api.method import check_seed
 from vprbench.core.errors import UserError
 from vprbench.results.evaluate import DEFAULT_RECALL_AT, parse_recall_at
+from vprbench.run.plan import ORIGINAL, Condition
 from vprbench.sweep.limits import check_cell_count, check_seed_count, check_variant_count
 
 #: part of every cell key: bump when the meaning of a key's fields changes
 KEY_VERSION = 1
-SWEEP_KEYS = ("seeds", "seed", "repeats", "warmup", "cache", "device", "name", "recall_at")
+SWEEP_KEYS = ("seeds", "seed", "repeats", "warmup", "cache", "device", "name", "recall_at", "robustness")
 METHOD_KEYS = ("name", "options", "grid", "variants")
 PAIR_KEYS = (
     "name",
@@ -65,6 +68,7 @@ PAIR_KEYS = (
     "clip_ground_truth",
     "options",
     "grid",
+    "robustness",
 )
 
 
@@ -93,6 +97,8 @@ class PairSpec:
     clip_ground_truth: bool
     options: dict[str, Any]
     resolved: dict[str, Any]
+    #: the query resampling the cell applies after building the pair (``robustness = true``)
+    condition: Condition = ORIGINAL
 
     def resolve_args(self) -> dict[str, Any]:
         """Keyword arguments of :func:`vprbench.data.pairing.resolve_pair`."""
@@ -267,8 +273,11 @@ def _expand(where: str, base: Any, grid: Any, variants: Any) -> list[dict]:
     return [{**base, **combo, **var} for combo in combos for var in extra]
 
 
-def method_variants(entry: dict, index: int, device: str | None) -> list[MethodVariant]:
-    """The variants of one ``[[method]]`` entry, each checked against the method's options."""
+def method_variants(
+    entry: dict, index: int, device: str | None, checked: bool = False
+) -> list[MethodVariant]:
+    """The variants of one ``[[method]]`` entry, each checked against the method's options (and,
+    unless ``checked`` says the caller made an instance of it already, by making one)."""
     from vprbench.core.config import config_name
     from vprbench.core.options import parse_options
     from vprbench.core.registry import list_methods, method_class
@@ -290,7 +299,8 @@ def method_variants(entry: dict, index: int, device: str | None) -> list[MethodV
         if device is not None and "device" in cls.default_config:
             options = {"device": device, **options}
         config = parse_options(f"method {name!r}", cls.options, options)
-        cls(seed=0, **config)  # cross-option checks (check_config sets no state)
+        if not checked:
+            cls(seed=0, **config)  # cross-option checks (check_config sets no state)
         out.append(
             MethodVariant(
                 name,
@@ -420,7 +430,14 @@ def parse_spec(data: dict, base: Path, source: str = "", default_name: str = "sw
     if not isinstance(pairs_raw, list) or not pairs_raw:
         raise UserError("the spec names no pair: add at least one [[pair]] table (dataset, reference, query)")
     methods = [v for i, e in enumerate(methods_raw) for v in method_variants(e, i, device)]
-    pairs = [p for i, e in enumerate(pairs_raw) for p in pair_specs(e, i, base)]
+    from vprbench.sweep.conditions import robustness_flag, with_conditions
+
+    everywhere = robustness_flag(sweep, "[sweep]")
+    pairs = []
+    for i, entry in enumerate(pairs_raw):
+        made = pair_specs(entry, i, base)
+        robust = robustness_flag(entry, f"pair #{i + 1}") if isinstance(entry, dict) else False
+        pairs += with_conditions(made) if everywhere or robust else made
     names = [p.name for p in pairs]
     dup = next((n for n in names if names.count(n) > 1), None)
     if dup is not None:

@@ -94,6 +94,17 @@ def resolved_pair(args: dict[str, Any]):
     return _pair(json.dumps(args, sort_keys=True))
 
 
+def condition_pair(args: dict[str, Any], condition: dict[str, Any] | None):
+    """The pair of ``args`` with its query resampled by ``condition`` after it is built (a
+    robustness condition; None or empty: the pair itself)."""
+    pair = resolved_pair(args)
+    if not condition:
+        return pair
+    from vprbench.data.resample import resample_pair
+
+    return resample_pair(pair, condition)
+
+
 def run_cell(task: dict[str, Any], folder: str | None = None) -> dict[str, Any]:
     """Run one cell; the run folder's files go to ``folder``, or come back as bytes when None."""
     start = time.perf_counter()
@@ -112,7 +123,7 @@ def run_cell(task: dict[str, Any], folder: str | None = None) -> dict[str, Any]:
         from vprbench.run.runner import run_method
         from vprbench.run.writer import write_run_files
 
-        pair = resolved_pair(task["pair"])
+        pair = condition_pair(task["pair"], task.get("condition"))
         run = run_method(
             task["method"],
             task["config"],
