@@ -82,3 +82,15 @@ def test_robustness_checks_its_output_once(here: Path) -> None:
     runs = [p for p in (here / "rob" / "runs").rglob(".vprbench-result")]
     assert counts["check_output"] == 1 and counts["check_location"] == 1
     assert counts["write_marker"] == len(runs) + 1  # each run folder and the robustness folder
+
+
+@pytest.mark.slow
+def test_robustness_makes_no_instance_for_its_checks_alone(here: Path) -> None:
+    args = ["compare", "--robustness", "--method", "prior", "--method", "flynet", "--dataset", "synthetic"]
+    args += ["--set", "n=12", "--set", "epochs=1", "--seeds", "0-1", "--warmup", "0", "--output", "rob"]
+    counts = count_calls(args)
+    runs = list((here / "rob" / "runs").rglob("metrics.json"))
+    assert len(runs) == 7 * 3  # prior once, flynet once per seed, in every condition
+    assert counts["check_output"] == 1 and counts["check_location"] == 1
+    assert counts["write_marker"] == len(runs) + 1
+    assert counts["instance"] == len(runs)  # the instances made for the checks run the first passes

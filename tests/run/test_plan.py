@@ -111,3 +111,24 @@ def test_robustness_on_two_workers_writes_what_this_process_writes(tmp_path: Pat
     assert made == sorted(p.parent.relative_to(here) for p in here.rglob("metrics.json")) and len(made) == 21
     config = (there / "runs" / "speed_2" / "flynet_epochs=1" / "seed-1" / "config.json").read_text()
     assert '"workers": 2' in config  # the runs really ran on the cluster
+
+
+@pytest.mark.slow
+def test_a_robustness_sweep_gives_the_values_of_compare_robustness(tmp_path: Path, capsys) -> None:
+    spec = (
+        '[sweep]\nwarmup = 0\nrobustness = true\n[[method]]\nname = "sad"\n[[pair]]\ndataset = "synthetic"\n'
+    )
+    spec += "options = { n = 12 }\n"
+    code, _, err = run_cli(capsys, "sweep", str(write_spec(tmp_path, spec)), "--output", str(tmp_path / "sw"))
+    assert code == 0, err
+    args = ["compare", "--robustness", "--method", "sad", "--dataset", "synthetic", "--set", "n=12"]
+    code, _, err = run_cli(capsys, *args, "--warmup", "0", "--output", str(tmp_path / "rob"))
+    assert code == 0, err
+    rob = pd.read_csv(tmp_path / "rob" / "robustness.csv")
+    rob = rob[(rob.name == "sad") & (rob.metric == "auc_pr")].set_index("condition")["value"]
+    swept = pd.read_csv(tmp_path / "sw" / "results.csv")
+    swept = swept[swept.metric == "auc_pr"].set_index("pair")["value"]
+    base = "synthetic:reference->query[n=12]"
+    assert len(swept) == len(rob) == 7
+    for condition, value in rob.items():
+        assert swept[base if condition == "original" else f"{base} [{condition}]"] == value, condition

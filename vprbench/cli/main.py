@@ -237,7 +237,7 @@ def _compare(
 
             runs = on_dask(plan, executor)
         else:
-            runs = in_process(plan, pair, configs, factory)
+            runs = in_process(plan, pair, configs, factory, methods)
         with write_policy(force, inputs, [out]):
             robustness_compare(plan, runs, pair, out, force, inputs, seen, full_axes, free, progress)
             return free.path if free is not None else out

@@ -36,7 +36,8 @@ def in_process(
 ) -> Iterator[CellRun]:
     """Run every cell of ``plan`` here on ``pair`` (resampled by each cell's condition) with
     ``configs[method]`` and the plan's settings; ``first``: instances made for the checks, each the
-    first pass of its method's run (taken out as used); ``blocks``/``executor``: as
+    first pass of its method's first run (taken out as used; dropped where that run has another
+    seed); ``blocks``/``executor``: as
     :func:`~vprbench.run.runner.run_method`'s."""
     from vprbench.data.resample import resample_pair
     from vprbench.run.writer import write_run_files
@@ -46,17 +47,18 @@ def in_process(
     for cell in plan.cells:
         if shown is None or shown[0] != cell.condition:  # conditions outermost: one pair at a time
             shown = (cell.condition, resample_pair(pair, cell.condition.options))
-        name = cell.method.name
+        name, seed = cell.method.name, cell.run_seed(plan.settings)
+        made = first.pop(name, None)
         run = run_method(
             name,
             configs[name],
             shown[1],
             plan.settings,
             progress,
-            first.pop(name, None),
+            made if made is not None and made.seed == seed else None,
             blocks,
             executor,
-            seed=cell.run_seed(plan.settings),
+            seed=seed,
         )
         yield CellRun(
             cell, run.method.label, run.metrics, lambda folder, run=run: write_run_files(run, folder), run
