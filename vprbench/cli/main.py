@@ -191,7 +191,7 @@ def _compare(
     --workers/--scheduler) and the folder its layout writes; returns the folder."""
     from dataclasses import replace
 
-    from vprbench.cli._plan import compare_plan
+    from vprbench.cli._plan import check_compare, compare_plan
     from vprbench.core.output import FreeName, atomic_folder, write_policy
     from vprbench.core.threads import resolve_threads
     from vprbench.reports.compare_report import write_compare_files
@@ -201,7 +201,7 @@ def _compare(
 
     threads, stream, blocks = (options.pop(k, None) for k in ("threads", "stream", "blocks"))
     choice = PairChoice.pop_from(options)
-    checked = _check_compare(method_names, robustness, choice, threads, stream, blocks, options)
+    checked = check_compare(method_names, robustness, choice, threads, stream, blocks, options)
     names, cluster, seeds, executor = checked
     flags = {"repeats": repeats, "warmup": warmup, "no_cache": no_cache, "recall_at": recall_at}
     if executor is not None and not robustness:  # a sweep folder: resumable, mean ± sd over seeds
@@ -224,20 +224,14 @@ def _compare(
         chosen=output is None,
         stream=True if blocks is not None else stream,
     )
-    seed_text = options.get("seeds") if robustness else None
     plan = compare_plan(
-        names, choice, robustness=robustness, seeds=seed_text, checked=True, n_query=len(pair.query), **flags
+        names, choice, robustness=robustness, seeds=seeds, checked=True, n_query=len(pair.query), **flags
     )
     progress, factory = progress_factory()
     if robustness:
-        from vprbench.cli.robustness import robustness_compare
+        from vprbench.cli.robustness import robustness_compare, robustness_runs
 
-        if executor is not None:
-            from vprbench.sweep.planning import on_dask
-
-            runs = on_dask(plan, executor)
-        else:
-            runs = in_process(plan, pair, configs, factory, methods)
+        runs = robustness_runs(plan, executor, pair, configs, factory, methods)
         with write_policy(force, inputs, [out]):
             robustness_compare(plan, runs, pair, out, force, inputs, seen, full_axes, free, progress)
             return free.path if free is not None else out
@@ -263,79 +257,6 @@ def _compare(
     )
     make_console().print(escape(f"wrote {out}/ (report.md, summary.csv, one folder per method)"))
     return out
-
-
-def _check_compare(method_names, robustness, choice, threads, stream, blocks, sweep: dict):
-    """Every check of ``compare``'s flags, in one place, before anything is read: returns the
-    methods, the --blocks cluster ({} without), the --robustness seeds (None without --seeds) and
-    the executor's options (None: a compare folder from this process; else a sweep folder, or with
-    --robustness the Dask cluster of --workers/--scheduler), taking --workers/--scheduler out of
-    ``sweep`` when --blocks uses them."""
-    from vprbench.core.registry import list_methods, method_class
-
-    _check_run_settings(choice.seed, choice.tolerance)
-    # --blocks with --workers/--scheduler: each run's query blocks on the cluster, not a sweep
-    cluster = {} if blocks is None else _pair_cluster(sweep, robustness)
-    twice = sorted({n for n in method_names if method_names.count(n) > 1})
-    if twice:
-        raise UserError(
-            f"--method {twice[0]} is given more than once; a compare runs each method once, under one "
-            "label: give each method once (to compare settings of one method, use vprbench sweep with "
-            "variants)"
-        )
-    names = list(dict.fromkeys(method_names)) or [
-        n for n in list_methods() if method_class(n).in_default_compare
-    ]
-    check_split(stream, blocks, cluster.get("workers"), cluster.get("scheduler"), names)
-    parallel = any(v is not None for k, v in sweep.items() if k not in ("scheduler_timeout", "oversubscribe"))
-    if threads is not None and (robustness or parallel):
-        raise UserError(
-            f"--threads {threads} applies to a plain compare's runs; with --robustness or --seeds, "
-            "--workers, --scheduler the runs choose their own (each worker its share of the cores): "
-            "drop --threads"
-        )
-    if stream is not None and (robustness or parallel):
-        flag = "--stream" if stream else "--no-stream"
-        raise UserError(
-            f"{flag} applies to a plain compare's runs; with --robustness or --seeds, --workers, "
-            "--scheduler each run streams where its method can and S is large: drop " + flag
-        )
-    seeds = None
-    if robustness:
-        from vprbench.cli.robustness import robustness_seeds
-        from vprbench.run.robustness import method_set
-
-        names = method_set(names)
-        seeds = robustness_seeds(**sweep)
-    on_cluster = sweep.get("workers") is not None or bool(sweep.get("scheduler"))
-    if not (on_cluster or (parallel and not robustness)):
-        return names, cluster, seeds, None
-    from vprbench.sweep.engine import SweepOptions, check_parallel
-
-    executor = SweepOptions(sweep.get("workers"), sweep.get("scheduler"))
-    executor.oversubscribe = bool(sweep.get("oversubscribe"))
-    if sweep.get("scheduler_timeout") is not None:
-        executor.scheduler_timeout = sweep["scheduler_timeout"]
-    if robustness:  # (the sweep engine checks its own)
-        check_parallel(executor)
-    return names, cluster, seeds, executor
-
-
-def _pair_cluster(sweep: dict, robustness: bool) -> dict:
-    """``compare --blocks``: take --workers/--scheduler/--scheduler-timeout out of ``sweep`` (they
-    then split each run's queries instead of running a sweep); {} without a cluster."""
-    workers, scheduler = sweep.get("workers"), sweep.get("scheduler")
-    if robustness or sweep.get("seeds") or sweep.get("bootstrap"):
-        raise UserError(
-            "--blocks splits one pair's queries into blocks (on --workers/--scheduler if given); "
-            "--robustness, --seeds and --bootstrap run whole runs: drop --blocks or those"
-        )
-    if workers is None and not scheduler:
-        return {}
-    timeout = sweep.pop("scheduler_timeout", None)
-    for key in ("workers", "scheduler", "oversubscribe"):
-        sweep.pop(key, None)
-    return {"workers": workers, "scheduler": scheduler, "timeout": timeout}
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:

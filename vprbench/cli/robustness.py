@@ -23,6 +23,26 @@ def robustness_seeds(seeds=None, bootstrap=None, **_) -> list[int] | None:
     return None if seeds is None else parse_seeds(seeds)
 
 
+def robustness_runs(plan, executor, pair, configs, progress, first):
+    """The runs of ``plan``'s cells: in this process (``executor`` None; ``progress``: the bars'
+    factory, ``first``: the instances the checks made) or on the Dask cluster of ``executor`` (a
+    :class:`~vprbench.sweep.SweepOptions`), which says on stderr where they run."""
+    if executor is None:
+        from vprbench.run.execute import in_process
+
+        return in_process(plan, pair, configs, progress, first)
+    from rich.markup import escape
+
+    from vprbench.sweep.planning import on_dask
+
+    where = "a local Dask cluster" if executor.workers else f"the Dask cluster at {executor.scheduler}"
+
+    def started(n: int) -> None:
+        make_console(stderr=True).print(escape(f"{len(plan.cells)} runs on {where} of {n} worker(s)"))
+
+    return on_dask(plan, executor, started)
+
+
 def robustness_compare(
     plan, runs, pair, out, force, inputs, seen, full_axes=False, free=None, progress=None
 ) -> None:

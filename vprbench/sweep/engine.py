@@ -323,10 +323,12 @@ def on_cluster(
     sizes: dict[str, tuple[int, int]],
     on_done: Callable[[Cell, dict], None],
     seed_of: Callable[[Cell], int] | None = None,
+    started: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:
     """Run the cells ``todo`` of ``spec`` on the Dask cluster of ``opts`` (``--workers``: a local
     one), calling ``on_done(cell, outcome)`` as each finishes; ``seed_of``: each cell's run seed
-    (default :attr:`Cell.run_seed`). Returns the cluster's layout (workers, scheduler, per host)."""
+    (default :attr:`Cell.run_seed`); ``started(n_workers)`` once the cluster has its workers.
+    Returns the cluster's layout (workers, scheduler, per host)."""
     from vprbench.sweep.dask_exec import dask_client, run_on_dask, worker_layout
 
     with dask_client(opts.workers, opts.scheduler, opts.scheduler_timeout) as client:
@@ -335,6 +337,8 @@ def on_cluster(
         if opts.scheduler and limits:
             check_memory(todo, sizes, 1, max(limits), "the largest Dask worker")
         parallel = {"workers": n_workers, "scheduler": opts.scheduler or "local"}
+        if started is not None:
+            started(n_workers)
         tasks = [(c, make_task(c, spec, parallel, per_host)) for c in todo]
         for cell, task in tasks if seed_of is not None else ():
             task["seed"] = seed_of(cell)

@@ -27,13 +27,15 @@ def spec_plan(spec: Spec, seeds: list[int] | None | Any = ..., seed: int | None 
     return Plan(cells, settings, None if chosen is None else tuple(chosen), robust, spec)
 
 
-def on_dask(plan: Plan, opts: Any) -> list:
+def on_dask(plan: Plan, opts: Any, started: Any = None) -> list:
     """Run every cell of ``plan`` (built with its sweep spec as ``source``) on the Dask cluster of
     ``opts`` (a :class:`~vprbench.sweep.engine.SweepOptions`); returns a
     :class:`~vprbench.run.execute.CellRun` per cell, in the plan's order, once all are done. A cell
-    that failed is a UserError naming it and why (nothing is written)."""
+    that failed is a UserError naming it and why (nothing is written). ``started(n_workers)``: once
+    the cluster has its workers."""
+    from vprbench.core.memory import mem_available
     from vprbench.run.execute import CellRun
-    from vprbench.sweep.engine import on_cluster, resolve_sizes
+    from vprbench.sweep.engine import check_memory, on_cluster, resolve_sizes
 
     spec = plan.source
 
@@ -43,14 +45,18 @@ def on_dask(plan: Plan, opts: Any) -> list:
     index = {ident(c.method, c.pair, c.seed): i for i, c in enumerate(plan.cells)}
     cells = [c for c in spec.cells() if ident(c.method, c.pair, c.seed) in index]
     planned = {c.key: index[ident(c.method, c.pair, c.seed)] for c in cells}
+    sizes = resolve_sizes(spec)
+    if opts.scheduler is None:  # the local workers' runs at once (a Dask cluster's: on_cluster)
+        check_memory(cells, sizes, opts.workers or 1, mem_available(), "this machine")
     got: dict[int, dict] = {}
     on_cluster(
         spec,
         cells,
         opts,
-        resolve_sizes(spec),
+        sizes,
         lambda cell, outcome: got.__setitem__(planned[cell.key], outcome),
         seed_of=lambda cell: plan.cells[planned[cell.key]].run_seed(plan.settings),
+        started=started,
     )
     for i, outcome in sorted(got.items()):
         if outcome.get("status") != "ok":
