@@ -95,7 +95,7 @@ def test_a_robustness_spec_runs_every_condition_as_a_pair(tmp_path: Path, capsys
 @pytest.mark.subprocess
 def test_robustness_on_two_workers_writes_what_this_process_writes(tmp_path: Path, capsys) -> None:
     pytest.importorskip("distributed")
-    args = ["compare", "--robustness", "--method", "flynet", "--dataset", "synthetic", "--set", "n=16"]
+    args = ["compare", "--robustness", "--method", "flynet", "--dataset", "synthetic", "--set", "n=10"]
     args += ["--set", "epochs=1", "--warmup", "0", "--seed", "2", "--seeds", "0-1"]
     here, there = tmp_path / "here", tmp_path / "there"
     code, _, err = run_cli(capsys, *args, "--output", str(here))
