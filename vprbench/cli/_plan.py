@@ -28,10 +28,9 @@ def compare_plan(
     for every command (each method the keys it has, the dataset the rest), ``--seed`` also seeding
     the dataset and the query resampling where it differs from their defaults (as the runs of a
     plain compare do), and ``--seeds`` (its text, or the seeds parsed) None: one run per method with
-    ``--seed``. The plan's
-    ``source`` is the equivalent sweep spec (its ``raw`` the TOML that says the same). ``checked``:
-    the caller made an instance of each method with its options (``_prepare``), ``n_query``: the
-    query's length, where the caller built the pair."""
+    ``--seed``. The plan's ``source`` is the equivalent sweep spec (its ``raw`` the TOML that says
+    the same). ``checked``: the caller made an instance of each method with its options
+    (``_prepare``); ``n_query``: the query's length, where the caller built the pair."""
     from vprbench.cli._prepare import route_set_options
     from vprbench.data.pairing import dataset_option_defaults
     from vprbench.sweep.conditions import with_conditions
@@ -87,7 +86,7 @@ def check_compare(method_names, robustness, choice, threads, stream, blocks, swe
 
     _check_run_settings(choice.seed, choice.tolerance)
     # --blocks with --workers/--scheduler: each run's query blocks on the cluster, not a sweep
-    cluster = {} if blocks is None else pair_cluster(sweep, robustness)
+    cluster = {} if blocks is None else blocks_cluster(sweep, robustness)
     twice = sorted({n for n in method_names if method_names.count(n) > 1})
     if twice:
         raise UserError(
@@ -133,7 +132,7 @@ def check_compare(method_names, robustness, choice, threads, stream, blocks, swe
     return names, cluster, seeds, executor
 
 
-def pair_cluster(sweep: dict, robustness: bool) -> dict:
+def blocks_cluster(sweep: dict, robustness: bool) -> dict:
     """``compare --blocks``: take --workers/--scheduler/--scheduler-timeout out of ``sweep`` (they
     then split each run's queries instead of running a sweep); {} without a cluster."""
     workers, scheduler = sweep.get("workers"), sweep.get("scheduler")
