@@ -132,3 +132,23 @@ def test_a_robustness_sweep_gives_the_values_of_compare_robustness(tmp_path: Pat
     assert len(swept) == len(rob) == 7
     for condition, value in rob.items():
         assert swept[base if condition == "original" else f"{base} [{condition}]"] == value, condition
+
+
+@pytest.mark.slow
+@pytest.mark.subprocess
+def test_robustness_on_an_existing_cluster_writes_what_this_process_writes(tmp_path: Path, capsys) -> None:
+    pytest.importorskip("distributed")
+    from helpers import dask_cluster
+
+    args = ["compare", "--robustness", "--method", "sad", "--dataset", "synthetic", "--set", "n=10"]
+    args += ["--warmup", "0"]
+    code, _, err = run_cli(capsys, *args, "--output", str(tmp_path / "here"))
+    assert code == 0, err
+    with dask_cluster(tmp_path, 2) as cluster:
+        code, _, err = run_cli(
+            capsys, *args, "--scheduler", cluster.address, "--output", str(tmp_path / "there")
+        )
+    assert code == 0, err
+    assert f"14 runs on the Dask cluster at {cluster.address} of 2 worker(s)" in err
+    for name in ("robustness.csv", "robustness.md"):
+        assert (tmp_path / "here" / name).read_text() == (tmp_path / "there" / name).read_text(), name
