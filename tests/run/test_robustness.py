@@ -151,7 +151,10 @@ def test_without_seeds_the_report_of_one_seed(tmp_path: Path, capsys) -> None:
     "extra, needles",
     [
         (["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], ["--workers N or --scheduler ADDRESS"]),
-        (["--scheduler", "tcp://127.0.0.1:1"], ["could not connect to the Dask scheduler", "127.0.0.1:1"]),
+        (
+            ["--scheduler", "tcp://127.0.0.1:1", "--scheduler-timeout", "1"],
+            ["could not connect to the Dask scheduler", "127.0.0.1:1"],
+        ),
         (["--seeds", "0-2", "--bootstrap", "10"], ["--bootstrap"]),
         (["--seeds", "3-1"], ["runs backwards"]),
     ],
