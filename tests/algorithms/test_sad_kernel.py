@@ -155,3 +155,45 @@ def test_provenance_records_a_bad_kernel_variable_without_failing(monkeypatch):
     assert provenance()["sad_kernel"].startswith("none (VPRBENCH_SAD_KERNEL='sse9'")
     monkeypatch.setenv("VPRBENCH_SAD_KERNEL", "opencv")
     assert provenance()["sad_kernel"] == "opencv"
+
+
+@needs_kernel
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_few_query_rows_split_the_references_over_threads_with_the_same_sums(kernel, monkeypatch):
+    """A block of fewer rows than threads x _MIN_ROWS_PER_THREAD (SeqSLAM's at large N) is split by
+    references; every thread count gives the same sums and means."""
+    assert sad._parts(40, 5001, 2) == [(0, 40, 0, 2500), (0, 40, 2500, 5001)]
+    assert sad._parts(300, 1001, 2) == [(0, 148, 0, 1001), (148, 300, 0, 1001)]
+    assert sad._parts(9, 300, 2) == [(0, 9, 0, 300)]  # too little work to share
+    assert sad._parts(1000, 300, 2) == [(0, 500, 0, 300), (500, 1000, 0, 300)]
+    assert sad._parts(100, 2000, 3) == [(0, 100, 0, 666), (0, 100, 666, 1332), (0, 100, 1332, 2000)]
+    rng = np.random.default_rng(11)
+    q = rng.integers(0, 256, (40, 100), dtype=np.uint8)
+    r = rng.integers(0, 256, (5001, 100), dtype=np.uint8)
+    want = np.stack([naive(row[None], r)[0] for row in q])
+    for threads in (1, 2, 3, 8):
+        np.testing.assert_array_equal(sad._sad_sums_u8(q, r, threads=threads, kernel=kernel), want)
+    mean = np.divide(want.astype(np.int32), np.float32(100), dtype=np.float32)
+    monkeypatch.setenv("VPRBENCH_SAD_KERNEL", kernel)
+    for threads in (1, 2, 3):
+        np.testing.assert_array_equal(sad.sad_matrix(q, r, threads=threads), mean)
+
+
+@needs_kernel
+@pytest.mark.parametrize("kernel", KERNELS)
+@pytest.mark.parametrize("n_pixels", [1, 3, 100, 2048, 4095, 70_001, 300_007])
+def test_means_written_by_the_kernel_equal_numpys_float32_divide_bit_for_bit(kernel, n_pixels, monkeypatch):
+    """The kernel's float32 means are NumPy's float32 divide of its int32 sums, also where the sums
+    exceed 2**24 and their float32 conversion rounds (300 007 pixels)."""
+    rng = np.random.default_rng(n_pixels)
+    q = rng.integers(0, 256, (5, n_pixels), dtype=np.uint8)
+    r = rng.integers(0, 256, (7, n_pixels), dtype=np.uint8)
+    q[0], r[0] = 255, 0
+    sums = sad._sad_sums_u8(q, r, kernel=kernel)
+    want = np.divide(sums, np.float32(n_pixels), dtype=np.float32)
+    monkeypatch.setenv("VPRBENCH_SAD_KERNEL", kernel)
+    got = sad.sad_matrix(q, r, block=2)
+    assert got.dtype == np.float32
+    np.testing.assert_array_equal(got.view(np.int32), want.view(np.int32))
+    if n_pixels == 300_007:
+        assert sums.max() > 2**24  # the conversion to float32 rounds here

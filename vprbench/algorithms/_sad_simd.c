@@ -1,14 +1,18 @@
 /* Exact sums of absolute differences between uint8 rows: vpsadbw with register blocking.
  *
- * sad_u8(query, reference, out, n_query, n_ref, n_pixels, kernel) fills out[i * n_ref + j] with
- * sum_k |query[i, k] - reference[j, k]| as int32 (the caller keeps n_pixels * 255 within int32).
- * query and reference are C-contiguous uint8 buffers, out a writable C-contiguous int32 buffer.
- * kernel is "avx2" or "avx512bw"; features() lists those this CPU (and its OS) can run.
+ * sad_u8(query, reference, out, n_query, n_ref, n_pixels, kernel[, j0, j1, mean]) fills, for the
+ * references j0 <= j < j1 (default: all), out[i * n_ref + j] with s = sum_k |query[i, k] -
+ * reference[j, k]|: the int32 s when mean is 0 (the caller keeps n_pixels * 255 within int32), or
+ * the float32 mean (float)s / (float)n_pixels when mean is 1 (one correctly rounded division of
+ * the int32 sum converted to float32: what NumPy's float32 divide of the int32 sums gives).
+ * query and reference are C-contiguous uint8 buffers, out a writable C-contiguous 4-byte buffer of
+ * n_query x n_ref. kernel is "avx2" or "avx512bw"; features() lists those this CPU (and its OS) can
+ * run. Callers split the work over threads by query rows or by reference ranges (j0, j1).
  *
  * Register blocking: four query rows against two reference rows, eight accumulators, so six
  * loads serve eight vpsadbw. References go in blocks of REF_BLOCK rows so a block stays
  * in L2 while every query quadruple passes over it. The GIL is released during the loop, so
- * Python threads can split the query rows. Functions carry their own target attribute: the module
+ * Python threads can split the work. Functions carry their own target attribute: the module
  * builds with the compiler's default flags and loads on any x86-64 CPU; on other architectures it
  * builds with no kernel and vprbench uses OpenCV.
  */
@@ -85,11 +89,15 @@ typedef void (*block_fn)(const uint8_t *const[4], const uint8_t *, const uint8_t
                          int64_t[4][2]);
 
 /* Query rows in fours, references in pairs within blocks of REF_BLOCK; a short last group repeats
- * its first row and keeps only the sums of real rows. */
-static void sad_blocked(block_fn block, Py_ssize_t width, const uint8_t *q, const uint8_t *r, int32_t *out,
-                        Py_ssize_t nq, Py_ssize_t nr, Py_ssize_t np_)
+ * its first row and keeps only the sums of real rows. out has rows of ld entries; r and out point
+ * at the first reference and column of the range. */
+static void sad_blocked(block_fn block, Py_ssize_t width, const uint8_t *q, const uint8_t *r, void *out,
+                        Py_ssize_t ld, int mean, Py_ssize_t nq, Py_ssize_t nr, Py_ssize_t np_)
 {
     const Py_ssize_t vec = np_ / width * width;
+    const float divisor = (float)np_;
+    int32_t *sums = (int32_t *)out;
+    float *means = (float *)out;
     int64_t s[4][2];
     for (Py_ssize_t jb = 0; jb < nr; jb += REF_BLOCK) {
         const Py_ssize_t je = jb + REF_BLOCK < nr ? jb + REF_BLOCK : nr;
@@ -103,8 +111,13 @@ static void sad_blocked(block_fn block, Py_ssize_t width, const uint8_t *q, cons
                 const uint8_t *r0 = r + j * np_;
                 block(qr, r0, nj == 2 ? r0 + np_ : r0, vec, np_, s);
                 for (Py_ssize_t a = 0; a < ni; a++)
-                    for (Py_ssize_t b = 0; b < nj; b++)
-                        out[(i + a) * nr + j + b] = (int32_t)s[a][b];
+                    for (Py_ssize_t b = 0; b < nj; b++) {
+                        const int32_t v = (int32_t)s[a][b];
+                        if (mean)
+                            means[(i + a) * ld + j + b] = (float)v / divisor;
+                        else
+                            sums[(i + a) * ld + j + b] = v;
+                    }
             }
         }
     }
@@ -145,15 +158,22 @@ static PyObject *features(PyObject *self, PyObject *noargs)
 static PyObject *sad_u8(PyObject *self, PyObject *args)
 {
     Py_buffer qb, rb, ob;
-    Py_ssize_t nq, nr, np_;
+    Py_ssize_t nq, nr, np_, j0 = 0, j1 = -1;
+    int mean = 0;
     const char *kernel;
-    if (!PyArg_ParseTuple(args, "y*y*w*nnns", &qb, &rb, &ob, &nq, &nr, &np_, &kernel))
+    if (!PyArg_ParseTuple(args, "y*y*w*nnns|nnp", &qb, &rb, &ob, &nq, &nr, &np_, &kernel, &j0, &j1, &mean))
         return NULL;
+    if (j1 < 0)
+        j1 = nr;
     PyObject *result = NULL;
     int which = strcmp(kernel, "avx512bw") == 0 ? 2 : strcmp(kernel, "avx2") == 0 ? 1 : 0;
     if (nq < 0 || nr < 0 || np_ < 0 || qb.len != nq * np_ || rb.len != nr * np_ ||
         ob.len != nq * nr * (Py_ssize_t)sizeof(int32_t)) {
         PyErr_SetString(PyExc_ValueError, "sad_u8: buffer sizes do not match n_query, n_ref, n_pixels");
+        goto done;
+    }
+    if (j0 < 0 || j0 > j1 || j1 > nr) {
+        PyErr_SetString(PyExc_ValueError, "sad_u8: the reference range j0..j1 is not within 0..n_ref");
         goto done;
     }
     if (np_ > INT32_MAX / 255) {
@@ -167,7 +187,7 @@ static PyObject *sad_u8(PyObject *self, PyObject *args)
 #ifdef VPR_X86
     Py_BEGIN_ALLOW_THREADS
     sad_blocked(which == 2 ? block_avx512 : block_avx2, which == 2 ? 64 : 32, (const uint8_t *)qb.buf,
-                (const uint8_t *)rb.buf, (int32_t *)ob.buf, nq, nr, np_);
+                (const uint8_t *)rb.buf + j0 * np_, (int32_t *)ob.buf + j0, nr, mean, nq, j1 - j0, np_);
     Py_END_ALLOW_THREADS
 #endif
     result = Py_NewRef(Py_None);
@@ -179,7 +199,8 @@ done:
 }
 
 static PyMethodDef methods[] = {
-    {"sad_u8", sad_u8, METH_VARARGS, "sad_u8(query, reference, out, n_query, n_ref, n_pixels, kernel)"},
+    {"sad_u8", sad_u8, METH_VARARGS,
+     "sad_u8(query, reference, out, n_query, n_ref, n_pixels, kernel[, j0, j1, mean])"},
     {"features", features, METH_NOARGS, "Kernels this CPU can run, fastest first."},
     {NULL, NULL, 0, NULL},
 };

@@ -4,14 +4,17 @@
 patch normalisation produces, as OpenSeqSLAM stores them: 127 + round(z)) the sums are exact
 integers from a compiled kernel (``vprbench/algorithms/_sad_simd.c``, built by ``pip install``):
 AVX2 ``vpsadbw`` over four query rows against two reference rows in registers, references in
-blocks of 256, query rows split over Python threads (the kernel releases the GIL), and the same
-loop on AVX-512BW (64 bytes a step) where the CPU has it, chosen at run time
+blocks of 256, query rows split over Python threads (the kernel releases the GIL; a block of few
+query rows splits its references instead, so every core works), and the same loop on AVX-512BW
+(64 bytes a step) where the CPU has it, chosen at run time
 (``VPRBENCH_SAD_KERNEL=avx2|avx512bw|opencv`` overrides). Without the extension or without AVX2
 the sums come from OpenCV's SIMD L1 kernel (``cv2.batchDistance``, int32 output; each call takes a block of
 queries against 16 references and asks for all 16 "nearest", then puts them back in place); the
 sums are the same integers either way (tested bit for bit). :func:`sad_kernel` says which runs.
-The division by the pixel count is one correctly rounded float32 division, identical to computing
-the mean in float64 and casting. Other dtypes go through ``torch.cdist`` in float64.
+The division by the pixel count is one correctly rounded float32 division of the sum converted to
+float32 (NumPy's float32 divide of the int32 sums; the compiled kernel does it as it stores each
+sum), identical to computing the mean in float64 and casting while sums stay below 2**24. Other dtypes
+go through ``torch.cdist`` in float64.
 
 Measured speeds are in ``reports/sad_benchmark.md`` (``benchmarks/bench_sad.py``).
 """
@@ -20,6 +23,7 @@ from __future__ import annotations
 
 import os
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import nullcontext
 
 import numpy as np
 
@@ -31,8 +35,10 @@ _INT32_PIXELS = (2**31 - 1) // 255
 _REF_BLOCK = 16
 #: kernels :func:`sad_kernel` can name, and what VPRBENCH_SAD_KERNEL may ask for
 SAD_KERNELS = ("avx2", "avx512bw", "opencv")
-#: fewest query rows per thread of the compiled kernel
+#: fewest query rows per thread of the compiled kernel when threads split the rows
 _MIN_ROWS_PER_THREAD = 64
+#: fewest references per thread when threads split the references (blocks of few query rows)
+_MIN_REFS_PER_THREAD = 256
 
 
 def _extension():
@@ -79,10 +85,11 @@ def sad_matrix(
 ) -> np.ndarray:
     """Mean absolute difference per pixel, (n_query, n_ref) float32, computed in query blocks.
 
-    Inputs are (N, ...) arrays of equal pixel count; memory grows with ``block x n_ref``.
-    ``threads`` Python threads (default: one per core, at most 8) split the query rows of the
-    compiled kernel (the references of OpenCV's, on top of its own threads); the result does not
-    depend on them.
+    Inputs are (N, ...) arrays of equal pixel count. The compiled kernel writes the float32 means
+    straight into the result; the other paths need ``block x n_ref`` more memory. ``threads``
+    Python threads (default: one per core, at most 8) split the query rows of the compiled kernel,
+    or its references when a block has too few rows for every thread (the references of OpenCV's,
+    on top of its own threads); the result does not depend on them.
     """
     q = query.reshape(len(query), -1)
     r = reference.reshape(len(reference), -1)
@@ -97,12 +104,17 @@ def sad_matrix(
         return out
     small = q.dtype == np.uint8 and r.dtype == np.uint8 and n_pixels <= _INT32_PIXELS
     kernel = sad_kernel() if small else "torch"
+    threads = threads or min(os.cpu_count() or 1, 8)
     if kernel in ("avx2", "avx512bw"):
         r = np.ascontiguousarray(r)
+        with ThreadPoolExecutor(threads) if threads > 1 else nullcontext() as pool:
+            for start in range(0, q.shape[0], block):
+                _sad_compiled(q[start : start + block], r, out[start : start + block], kernel, pool, threads)
+        return out
     for start in range(0, q.shape[0], block):
         rows = q[start : start + block]
         if small:
-            sums = _sad_sums_u8(rows, r, threads or min(os.cpu_count() or 1, 8), kernel)
+            sums = _sad_sums_opencv(rows, r, threads)
             np.divide(sums, np.float32(n_pixels), out=out[start : start + block], dtype=np.float32)
         else:
             out[start : start + block] = _sad_mean_torch(rows, r)
@@ -115,31 +127,56 @@ def _sad_sums_u8(
     """Exact integer sums of |q - r| for uint8 rows, (n_query, n_ref) int32, by ``kernel``."""
     if kernel == "opencv":
         return _sad_sums_opencv(query, reference, threads)
-    return _sad_sums_compiled(query, reference, threads, kernel)
+    sums = np.empty((len(query), len(reference)), dtype=np.int32)
+    with ThreadPoolExecutor(threads) if threads > 1 else nullcontext() as pool:
+        _sad_compiled(query, np.ascontiguousarray(reference), sums, kernel, pool, threads)
+    return sums
 
 
-def _sad_sums_compiled(query: np.ndarray, reference: np.ndarray, threads: int, kernel: str) -> np.ndarray:
-    """The compiled kernel; ``threads`` Python threads each take a contiguous share of the query
-    rows (whole fours, at least ``_MIN_ROWS_PER_THREAD``) against every reference."""
-    _sad_simd = _extension()
-    query = np.ascontiguousarray(query)
-    reference = np.ascontiguousarray(reference)
-    n_query, n_ref = len(query), len(reference)
-    n_pixels = query.shape[1]
-    sums = np.empty((n_query, n_ref), dtype=np.int32)
+def _parts(n_query: int, n_ref: int, threads: int) -> list[tuple[int, int, int, int]]:
+    """Work of the compiled kernel as (i0, i1, j0, j1) query-row and reference ranges, one per thread.
 
-    def work(i0: int, i1: int) -> None:
-        _sad_simd.sad_u8(query[i0:i1], reference, sums[i0:i1], i1 - i0, n_ref, n_pixels, kernel)
-
-    threads = max(1, min(threads, n_query // _MIN_ROWS_PER_THREAD))
-    if threads == 1 or n_query * n_ref < 200_000:
-        work(0, n_query)
-    else:
+    Query rows in whole fours when every thread gets at least ``_MIN_ROWS_PER_THREAD``, else ranges
+    of references (whole pairs, at least ``_MIN_REFS_PER_THREAD`` each) against every row, so that
+    a block of few rows (SeqSLAM's at large N) still uses every core."""
+    if threads <= 1 or n_query * n_ref < 200_000:
+        return [(0, n_query, 0, n_ref)]
+    if n_query >= threads * _MIN_ROWS_PER_THREAD:
         edges = np.linspace(0, n_query, threads + 1).astype(int) // 4 * 4
         edges[-1] = n_query
-        with ThreadPoolExecutor(threads) as pool:
-            list(pool.map(work, edges[:-1], edges[1:]))
-    return sums
+        return [(int(a), int(b), 0, n_ref) for a, b in zip(edges[:-1], edges[1:])]
+    parts = max(1, min(threads, n_ref // _MIN_REFS_PER_THREAD))
+    edges = np.linspace(0, n_ref, parts + 1).astype(int) // 2 * 2
+    edges[-1] = n_ref
+    return [(0, n_query, int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def _sad_compiled(
+    query: np.ndarray,
+    reference: np.ndarray,
+    out: np.ndarray,
+    kernel: str,
+    pool: ThreadPoolExecutor | None,
+    threads: int,
+) -> None:
+    """The compiled kernel into ``out`` (C-contiguous, n_query x n_ref): int32 sums, or float32 means
+    written by the kernel itself; ``reference`` is C-contiguous. The parts of :func:`_parts` run
+    on ``pool``."""
+    _sad_simd = _extension()
+    query = np.ascontiguousarray(query)
+    n_query, n_ref = out.shape
+    n_pixels = query.shape[1]
+    mean = out.dtype == np.float32
+
+    def work(part: tuple[int, int, int, int]) -> None:
+        i0, i1, j0, j1 = part
+        _sad_simd.sad_u8(query[i0:i1], reference, out[i0:i1], i1 - i0, n_ref, n_pixels, kernel, j0, j1, mean)
+
+    parts = _parts(n_query, n_ref, threads if pool is not None else 1)
+    if len(parts) == 1:
+        work(parts[0])
+    else:
+        list(pool.map(work, parts))
 
 
 def _sad_sums_opencv(query: np.ndarray, reference: np.ndarray, threads: int = 1) -> np.ndarray:
