@@ -197,3 +197,12 @@ def test_means_written_by_the_kernel_equal_numpys_float32_divide_bit_for_bit(ker
     np.testing.assert_array_equal(got.view(np.int32), want.view(np.int32))
     if n_pixels == 300_007:
         assert sums.max() > 2**24  # the conversion to float32 rounds here
+
+
+def test_aligned_rows_start_on_a_cache_line_and_keep_the_values():
+    base = np.arange(3 * 130 + 16, dtype=np.uint8)
+    x = base[16:].reshape(3, 130)[:, 1:]  # a view that is neither aligned nor contiguous
+    got = sad.aligned_rows(x)
+    assert got.ctypes.data % 64 == 0 and got.flags.c_contiguous
+    np.testing.assert_array_equal(got, x)
+    assert sad.aligned_rows(got) is got

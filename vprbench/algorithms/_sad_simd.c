@@ -9,10 +9,13 @@
  * n_query x n_ref. kernel is "avx2" or "avx512bw"; features() lists those this CPU (and its OS) can
  * run. Callers split the work over threads by query rows or by reference ranges (j0, j1).
  *
- * Register blocking: four query rows against two reference rows, eight accumulators, so six
- * loads serve eight vpsadbw. References go in blocks of REF_BLOCK rows so a block stays
- * in L2 while every query quadruple passes over it. The GIL is released during the loop, so
- * Python threads can split the work. Functions carry their own target attribute: the module
+ * Register blocking: four query rows against two reference rows with AVX2 (eight accumulators: six
+ * loads serve eight vpsadbw), against four with AVX-512 (32 registers: sixteen accumulators, eight
+ * loads for sixteen vpsadbw). References go in blocks of REF_BLOCK rows so a block stays in L2
+ * while every query quadruple passes over it, and the next block is prefetched into L2 meanwhile.
+ * Loads are unaligned; rows on 64-byte boundaries (vprbench.algorithms.sad.aligned_rows) never
+ * split a load over two cache lines. The GIL is released during the loop, so Python threads can
+ * split the work. Functions carry their own target attribute: the module
  * builds with the compiler's default flags and loads on any x86-64 CPU; on other architectures it
  * builds with no kernel and vprbench uses OpenCV.
  */
@@ -27,6 +30,7 @@
 #endif
 
 #define REF_BLOCK 256
+#define PREFETCH_L2(p) __builtin_prefetch((p), 0, 2)
 
 static int64_t sad_tail(const uint8_t *a, const uint8_t *b, Py_ssize_t from, Py_ssize_t to)
 {
@@ -38,12 +42,13 @@ static int64_t sad_tail(const uint8_t *a, const uint8_t *b, Py_ssize_t from, Py_
 
 #ifdef VPR_X86
 
-/* Sums of the four query rows q0..q3 against the two reference rows r0, r1 over the first `vec`
- * bytes (a multiple of WIDTH), added to the scalar tail; results land in s[4][2]. */
+/* Sums of the four query rows q0..q3 against the two reference rows rr[0], rr[1] over the first `vec`
+ * bytes (a multiple of WIDTH), added to the scalar tail; results land in s[a][0..1]. */
 #define DEFINE_BLOCK(NAME, TARGET, V, LOAD, SAD, ADD, ZERO, HSUM, WIDTH)                              \
-    TARGET static void NAME(const uint8_t *const qr[4], const uint8_t *r0, const uint8_t *r1,           \
-                            Py_ssize_t vec, Py_ssize_t np_, int64_t s[4][2])                            \
+    TARGET static void NAME(const uint8_t *const qr[4], const uint8_t *const rr[4], Py_ssize_t vec,     \
+                            Py_ssize_t np_, int64_t s[4][4])                                            \
     {                                                                                                   \
+        const uint8_t *r0 = rr[0], *r1 = rr[1];                                                         \
         V a0 = ZERO, a1 = ZERO, a2 = ZERO, a3 = ZERO, b0 = ZERO, b1 = ZERO, b2 = ZERO, b3 = ZERO;       \
         const uint8_t *q0 = qr[0], *q1 = qr[1], *q2 = qr[2], *q3 = qr[3];                               \
         for (Py_ssize_t k = 0; k < vec; k += WIDTH) {                                                   \
@@ -82,34 +87,68 @@ __attribute__((target("avx2"))) static inline int64_t hsum256(__m256i v)
 
 DEFINE_BLOCK(block_avx2, __attribute__((target("avx2"))), __m256i, LOAD256, _mm256_sad_epu8, _mm256_add_epi64,
              _mm256_setzero_si256(), hsum256, 32)
-DEFINE_BLOCK(block_avx512, __attribute__((target("avx512f,avx512bw"))), __m512i, LOAD512, _mm512_sad_epu8,
-             _mm512_add_epi64, _mm512_setzero_si512(), _mm512_reduce_add_epi64, 64)
+/* AVX-512 has 32 registers: four query rows against four reference rows, sixteen accumulators,
+ * eight loads for sixteen vpsadbw. */
+__attribute__((target("avx512f,avx512bw"))) static void block_avx512(const uint8_t *const qr[4],
+                                                                     const uint8_t *const rr[4],
+                                                                     Py_ssize_t vec, Py_ssize_t np_,
+                                                                     int64_t s[4][4])
+{
+    __m512i acc[4][4];
+    for (int a = 0; a < 4; a++)
+        for (int b = 0; b < 4; b++)
+            acc[a][b] = _mm512_setzero_si512();
+    for (Py_ssize_t k = 0; k < vec; k += 64) {
+        __m512i x[4];
+        for (int b = 0; b < 4; b++)
+            x[b] = LOAD512(rr[b] + k);
+        for (int a = 0; a < 4; a++) {
+            const __m512i v = LOAD512(qr[a] + k);
+            for (int b = 0; b < 4; b++)
+                acc[a][b] = _mm512_add_epi64(acc[a][b], _mm512_sad_epu8(v, x[b]));
+        }
+    }
+    for (int a = 0; a < 4; a++)
+        for (int b = 0; b < 4; b++)
+            s[a][b] = _mm512_reduce_add_epi64(acc[a][b]) + sad_tail(qr[a], rr[b], vec, np_);
+}
 
-typedef void (*block_fn)(const uint8_t *const[4], const uint8_t *, const uint8_t *, Py_ssize_t, Py_ssize_t,
-                         int64_t[4][2]);
+typedef void (*block_fn)(const uint8_t *const[4], const uint8_t *const[4], Py_ssize_t, Py_ssize_t,
+                         int64_t[4][4]);
 
-/* Query rows in fours, references in pairs within blocks of REF_BLOCK; a short last group repeats
- * its first row and keeps only the sums of real rows. out has rows of ld entries; r and out point
- * at the first reference and column of the range. */
-static void sad_blocked(block_fn block, Py_ssize_t width, const uint8_t *q, const uint8_t *r, void *out,
-                        Py_ssize_t ld, int mean, Py_ssize_t nq, Py_ssize_t nr, Py_ssize_t np_)
+/* Query rows in fours, references in groups of nrb (2 or 4, what `block` takes) within blocks of
+ * REF_BLOCK; a short last group repeats its first row and keeps only the sums of real rows. out
+ * has rows of ld entries; r and out point at the first reference and column of the range. */
+static void sad_blocked(block_fn block, Py_ssize_t width, Py_ssize_t nrb, const uint8_t *q, const uint8_t *r,
+                        void *out, Py_ssize_t ld, int mean, Py_ssize_t nq, Py_ssize_t nr, Py_ssize_t np_)
 {
     const Py_ssize_t vec = np_ / width * width;
     const float divisor = (float)np_;
     int32_t *sums = (int32_t *)out;
     float *means = (float *)out;
-    int64_t s[4][2];
+    int64_t s[4][4];
+    if (nq == 0)
+        return;
     for (Py_ssize_t jb = 0; jb < nr; jb += REF_BLOCK) {
         const Py_ssize_t je = jb + REF_BLOCK < nr ? jb + REF_BLOCK : nr;
+        /* the next block of references comes into L2 a few lines per block call while this one
+         * is in use, instead of all at once from memory when the first quadruple reaches it */
+        const char *pf = (const char *)(r + je * np_);
+        const char *pf_end = (const char *)(r + (je + REF_BLOCK < nr ? je + REF_BLOCK : nr) * np_);
+        const Py_ssize_t calls = ((nq + 3) / 4) * ((je - jb + nrb - 1) / nrb);
+        const Py_ssize_t pf_step = ((pf_end - pf) / 64 + calls - 1) / calls * 64;
         for (Py_ssize_t i = 0; i < nq; i += 4) {
             const Py_ssize_t ni = nq - i < 4 ? nq - i : 4;
-            const uint8_t *qr[4];
+            const uint8_t *qr[4], *rr[4];
             for (Py_ssize_t a = 0; a < 4; a++)
                 qr[a] = q + (i + (a < ni ? a : 0)) * np_;
-            for (Py_ssize_t j = jb; j < je; j += 2) {
-                const Py_ssize_t nj = je - j < 2 ? je - j : 2;
-                const uint8_t *r0 = r + j * np_;
-                block(qr, r0, nj == 2 ? r0 + np_ : r0, vec, np_, s);
+            for (Py_ssize_t j = jb; j < je; j += nrb) {
+                const Py_ssize_t nj = je - j < nrb ? je - j : nrb;
+                for (Py_ssize_t b = 0; b < 4; b++)
+                    rr[b] = r + (j + (b < nj ? b : 0)) * np_;
+                block(qr, rr, vec, np_, s);
+                for (const char *end = pf + pf_step; pf < end && pf < pf_end; pf += 64)
+                    PREFETCH_L2(pf);
                 for (Py_ssize_t a = 0; a < ni; a++)
                     for (Py_ssize_t b = 0; b < nj; b++) {
                         const int32_t v = (int32_t)s[a][b];
@@ -186,7 +225,7 @@ static PyObject *sad_u8(PyObject *self, PyObject *args)
     }
 #ifdef VPR_X86
     Py_BEGIN_ALLOW_THREADS
-    sad_blocked(which == 2 ? block_avx512 : block_avx2, which == 2 ? 64 : 32, (const uint8_t *)qb.buf,
+    sad_blocked(which == 2 ? block_avx512 : block_avx2, which == 2 ? 64 : 32, which == 2 ? 4 : 2, (const uint8_t *)qb.buf,
                 (const uint8_t *)rb.buf + j0 * np_, (int32_t *)ob.buf + j0, nr, mean, nq, j1 - j0, np_);
     Py_END_ALLOW_THREADS
 #endif

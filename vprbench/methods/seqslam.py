@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from vprbench.algorithms.sad import sad_matrix
+from vprbench.algorithms.sad import aligned_rows, sad_matrix
 from vprbench.api import (
     KEEP_SCORES_LIMIT,
     PATCH_NORMALISED_OPTIONS,
@@ -74,6 +74,8 @@ class SeqSLAM(SequenceBackEnd, PatchNormalised, Method):
 
     def match(self, reference_features, query_features) -> MatchResult:
         n_query, n_ref = len(query_features), len(reference_features)
+        # every block of rows reads all references: put them on cache lines once, not per block
+        reference_features, query_features = aligned_rows(reference_features), aligned_rows(query_features)
         difference = DifferenceRows(
             (n_query, n_ref), lambda a, b: sad_matrix(query_features[a:b], reference_features)
         )
