@@ -42,51 +42,47 @@ static int64_t sad_tail(const uint8_t *a, const uint8_t *b, Py_ssize_t from, Py_
 
 #ifdef VPR_X86
 
-/* Sums of the four query rows q0..q3 against the two reference rows rr[0], rr[1] over the first `vec`
- * bytes (a multiple of WIDTH), added to the scalar tail; results land in s[a][0..1]. */
-#define DEFINE_BLOCK(NAME, TARGET, V, LOAD, SAD, ADD, ZERO, HSUM, WIDTH)                              \
-    TARGET static void NAME(const uint8_t *const qr[4], const uint8_t *const rr[4], Py_ssize_t vec,     \
-                            Py_ssize_t np_, int64_t s[4][4])                                            \
-    {                                                                                                   \
-        const uint8_t *r0 = rr[0], *r1 = rr[1];                                                         \
-        V a0 = ZERO, a1 = ZERO, a2 = ZERO, a3 = ZERO, b0 = ZERO, b1 = ZERO, b2 = ZERO, b3 = ZERO;       \
-        const uint8_t *q0 = qr[0], *q1 = qr[1], *q2 = qr[2], *q3 = qr[3];                               \
-        for (Py_ssize_t k = 0; k < vec; k += WIDTH) {                                                   \
-            const V x = LOAD(r0 + k), y = LOAD(r1 + k);                                                 \
-            V v = LOAD(q0 + k);                                                                         \
-            a0 = ADD(a0, SAD(v, x));                                                                    \
-            b0 = ADD(b0, SAD(v, y));                                                                    \
-            v = LOAD(q1 + k);                                                                           \
-            a1 = ADD(a1, SAD(v, x));                                                                    \
-            b1 = ADD(b1, SAD(v, y));                                                                    \
-            v = LOAD(q2 + k);                                                                           \
-            a2 = ADD(a2, SAD(v, x));                                                                    \
-            b2 = ADD(b2, SAD(v, y));                                                                    \
-            v = LOAD(q3 + k);                                                                           \
-            a3 = ADD(a3, SAD(v, x));                                                                    \
-            b3 = ADD(b3, SAD(v, y));                                                                    \
-        }                                                                                               \
-        s[0][0] = HSUM(a0) + sad_tail(q0, r0, vec, np_);                                                \
-        s[1][0] = HSUM(a1) + sad_tail(q1, r0, vec, np_);                                                \
-        s[2][0] = HSUM(a2) + sad_tail(q2, r0, vec, np_);                                                \
-        s[3][0] = HSUM(a3) + sad_tail(q3, r0, vec, np_);                                                \
-        s[0][1] = HSUM(b0) + sad_tail(q0, r1, vec, np_);                                                \
-        s[1][1] = HSUM(b1) + sad_tail(q1, r1, vec, np_);                                                \
-        s[2][1] = HSUM(b2) + sad_tail(q2, r1, vec, np_);                                                \
-        s[3][1] = HSUM(b3) + sad_tail(q3, r1, vec, np_);                                                \
-    }
-
-__attribute__((target("avx2"))) static inline int64_t hsum256(__m256i v)
+/* The four sums of the 64-bit lanes of v0..v3, in one vector: two rounds of shuffles and adds
+ * instead of four separate reductions. */
+__attribute__((target("avx2"))) static inline __m256i hsum4_256(__m256i v0, __m256i v1, __m256i v2, __m256i v3)
 {
-    __m128i s = _mm_add_epi64(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
-    return _mm_cvtsi128_si64(s) + _mm_extract_epi64(s, 1);
+    const __m256i t0 = _mm256_add_epi64(_mm256_unpacklo_epi64(v0, v1), _mm256_unpackhi_epi64(v0, v1));
+    const __m256i t1 = _mm256_add_epi64(_mm256_unpacklo_epi64(v2, v3), _mm256_unpackhi_epi64(v2, v3));
+    return _mm256_add_epi64(_mm256_permute2x128_si256(t0, t1, 0x20), _mm256_permute2x128_si256(t0, t1, 0x31));
 }
 
 #define LOAD256(p) _mm256_loadu_si256((const __m256i *)(p))
 #define LOAD512(p) _mm512_loadu_si512((const void *)(p))
 
-DEFINE_BLOCK(block_avx2, __attribute__((target("avx2"))), __m256i, LOAD256, _mm256_sad_epu8, _mm256_add_epi64,
-             _mm256_setzero_si256(), hsum256, 32)
+/* AVX2: the sums of the four query rows qr[0..3] against the two reference rows rr[0], rr[1] (eight
+ * accumulators, six loads for eight vpsadbw) over the first `vec` bytes (a multiple of 32) plus
+ * the scalar tail, into s[a][0..1]. */
+__attribute__((target("avx2"))) static void block_avx2(const uint8_t *const qr[4], const uint8_t *const rr[4],
+                                                       Py_ssize_t vec, Py_ssize_t np_, int64_t s[4][4])
+{
+    __m256i acc[4][2];
+    for (int a = 0; a < 4; a++)
+        acc[a][0] = acc[a][1] = _mm256_setzero_si256();
+    for (Py_ssize_t k = 0; k < vec; k += 32) {
+        const __m256i x = LOAD256(rr[0] + k), y = LOAD256(rr[1] + k);
+        for (int a = 0; a < 4; a++) {
+            const __m256i v = LOAD256(qr[a] + k);
+            acc[a][0] = _mm256_add_epi64(acc[a][0], _mm256_sad_epu8(v, x));
+            acc[a][1] = _mm256_add_epi64(acc[a][1], _mm256_sad_epu8(v, y));
+        }
+    }
+    for (int b = 0; b < 2; b++) {
+        int64_t t[4];
+        _mm256_storeu_si256((__m256i *)t, hsum4_256(acc[0][b], acc[1][b], acc[2][b], acc[3][b]));
+        for (int a = 0; a < 4; a++)
+            s[a][b] = t[a];
+    }
+    if (vec < np_)
+        for (int a = 0; a < 4; a++)
+            for (int b = 0; b < 2; b++)
+                s[a][b] += sad_tail(qr[a], rr[b], vec, np_);
+}
+
 /* AVX-512 has 32 registers: four query rows against four reference rows, sixteen accumulators,
  * eight loads for sixteen vpsadbw. */
 __attribute__((target("avx512f,avx512bw"))) static void block_avx512(const uint8_t *const qr[4],
@@ -108,9 +104,16 @@ __attribute__((target("avx512f,avx512bw"))) static void block_avx512(const uint8
                 acc[a][b] = _mm512_add_epi64(acc[a][b], _mm512_sad_epu8(v, x[b]));
         }
     }
-    for (int a = 0; a < 4; a++)
+    for (int a = 0; a < 4; a++) {
+        __m256i h[4];
         for (int b = 0; b < 4; b++)
-            s[a][b] = _mm512_reduce_add_epi64(acc[a][b]) + sad_tail(qr[a], rr[b], vec, np_);
+            h[b] = _mm256_add_epi64(_mm512_castsi512_si256(acc[a][b]), _mm512_extracti64x4_epi64(acc[a][b], 1));
+        _mm256_storeu_si256((__m256i *)s[a], hsum4_256(h[0], h[1], h[2], h[3]));
+    }
+    if (vec < np_)
+        for (int a = 0; a < 4; a++)
+            for (int b = 0; b < 4; b++)
+                s[a][b] += sad_tail(qr[a], rr[b], vec, np_);
 }
 
 typedef void (*block_fn)(const uint8_t *const[4], const uint8_t *const[4], Py_ssize_t, Py_ssize_t,
