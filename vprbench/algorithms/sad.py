@@ -4,9 +4,10 @@
 patch normalisation produces, as OpenSeqSLAM stores them: 127 + round(z)) the sums are exact
 integers from a compiled kernel (``vprbench/algorithms/_sad_simd.c``, built by ``pip install``):
 AVX2 ``vpsadbw`` over four query rows against two reference rows in registers, references in
-blocks of 256, query rows split over Python threads (the kernel releases the GIL; a block of few
-query rows splits its references instead, so every core works), and the same loop on AVX-512BW
-(64 bytes a step) where the CPU has it, chosen at run time
+blocks of 256 (the next one prefetched into L2), query rows split over Python threads (the kernel
+releases the GIL; a block of few query rows splits its references instead, so every core works),
+and on AVX-512BW (64 bytes a step, four query rows against four reference rows) where the CPU has
+it, chosen at run time
 (``VPRBENCH_SAD_KERNEL=avx2|avx512bw|opencv`` overrides). Without the extension or without AVX2
 the sums come from OpenCV's SIMD L1 kernel (``cv2.batchDistance``, int32 output; each call takes a block of
 queries against 16 references and asks for all 16 "nearest", then puts them back in place); the
