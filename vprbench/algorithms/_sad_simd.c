@@ -11,8 +11,9 @@
  *
  * Register blocking: four query rows against two reference rows with AVX2 (eight accumulators: six
  * loads serve eight vpsadbw), against four with AVX-512 (32 registers: sixteen accumulators, eight
- * loads for sixteen vpsadbw). References go in blocks of REF_BLOCK rows so a block stays in L2
- * while every query quadruple passes over it, and the next block is prefetched into L2 meanwhile.
+ * loads for sixteen vpsadbw). References go in blocks of a quarter of the L2 cache (512 KiB, 256
+ * rows of 2 048 bytes, on a 2 MiB L2; 128 KiB on a 512 KiB one) so a block stays in L2 while every
+ * query quadruple passes over it, and the next block is prefetched into L2 meanwhile.
  * Loads are unaligned; rows on 64-byte boundaries (vprbench.algorithms.sad.aligned_rows) never
  * split a load over two cache lines. The GIL is released during the loop, so Python threads can
  * split the work. Functions carry their own target attribute: the module
@@ -23,13 +24,16 @@
 #include <Python.h>
 #include <stdint.h>
 #include <string.h>
+#include <unistd.h>
 
 #if defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__))
 #define VPR_X86 1
 #include <immintrin.h>
 #endif
 
-#define REF_BLOCK 256
+/* bytes of references per block: a quarter of L2 (the block, the next one prefetched, and room
+ * for query rows); set at import from the CPU's L2 size, 1 MiB assumed where it is unknown */
+static Py_ssize_t ref_block_bytes = (1 << 20) / 4;
 #define PREFETCH_L2(p) __builtin_prefetch((p), 0, 2)
 
 static int64_t sad_tail(const uint8_t *a, const uint8_t *b, Py_ssize_t from, Py_ssize_t to)
@@ -120,7 +124,7 @@ typedef void (*block_fn)(const uint8_t *const[4], const uint8_t *const[4], Py_ss
                          int64_t[4][4]);
 
 /* Query rows in fours, references in groups of nrb (2 or 4, what `block` takes) within blocks of
- * REF_BLOCK; a short last group repeats its first row and keeps only the sums of real rows. out
+ * ref_block_bytes; a short last group repeats its first row and keeps only the sums of real rows. out
  * has rows of ld entries; r and out point at the first reference and column of the range. */
 static void sad_blocked(block_fn block, Py_ssize_t width, Py_ssize_t nrb, const uint8_t *q, const uint8_t *r,
                         void *out, Py_ssize_t ld, int mean, Py_ssize_t nq, Py_ssize_t nr, Py_ssize_t np_)
@@ -130,14 +134,17 @@ static void sad_blocked(block_fn block, Py_ssize_t width, Py_ssize_t nrb, const 
     int32_t *sums = (int32_t *)out;
     float *means = (float *)out;
     int64_t s[4][4];
+    Py_ssize_t rb = ref_block_bytes / (np_ > 0 ? np_ : 1) / 4 * 4; /* references per block */
+    if (rb < 16)
+        rb = 16;
     if (nq == 0)
         return;
-    for (Py_ssize_t jb = 0; jb < nr; jb += REF_BLOCK) {
-        const Py_ssize_t je = jb + REF_BLOCK < nr ? jb + REF_BLOCK : nr;
+    for (Py_ssize_t jb = 0; jb < nr; jb += rb) {
+        const Py_ssize_t je = jb + rb < nr ? jb + rb : nr;
         /* the next block of references comes into L2 a few lines per block call while this one
          * is in use, instead of all at once from memory when the first quadruple reaches it */
         const char *pf = (const char *)(r + je * np_);
-        const char *pf_end = (const char *)(r + (je + REF_BLOCK < nr ? je + REF_BLOCK : nr) * np_);
+        const char *pf_end = (const char *)(r + (je + rb < nr ? je + rb : nr) * np_);
         const Py_ssize_t calls = ((nq + 3) / 4) * ((je - jb + nrb - 1) / nrb);
         const Py_ssize_t pf_step = ((pf_end - pf) / 64 + calls - 1) / calls * 64;
         for (Py_ssize_t i = 0; i < nq; i += 4) {
@@ -253,6 +260,11 @@ PyMODINIT_FUNC PyInit__sad_simd(void)
 {
 #ifdef VPR_X86
     __builtin_cpu_init();
+#endif
+#ifdef _SC_LEVEL2_CACHE_SIZE
+    const long l2 = sysconf(_SC_LEVEL2_CACHE_SIZE);
+    if (l2 >= 64 * 1024 && l2 <= 64L * 1024 * 1024)
+        ref_block_bytes = l2 / 4;
 #endif
     return PyModule_Create(&module);
 }

@@ -4,18 +4,18 @@
 patch normalisation produces, as OpenSeqSLAM stores them: 127 + round(z)) the sums are exact
 integers from a compiled kernel (``vprbench/algorithms/_sad_simd.c``, built by ``pip install``):
 AVX2 ``vpsadbw`` over four query rows against two reference rows in registers, references in
-blocks of 256 (the next one prefetched into L2), query rows split over Python threads (the kernel
-releases the GIL; a block of few query rows splits its references instead, so every core works),
-and on AVX-512BW (64 bytes a step, four query rows against four reference rows) where the CPU has
-it, chosen at run time
-(``VPRBENCH_SAD_KERNEL=avx2|avx512bw|opencv`` overrides). Without the extension or without AVX2
-the sums come from OpenCV's SIMD L1 kernel (``cv2.batchDistance``, int32 output; each call takes a block of
-queries against 16 references and asks for all 16 "nearest", then puts them back in place); the
-sums are the same integers either way (tested bit for bit). :func:`sad_kernel` says which runs.
-The division by the pixel count is one correctly rounded float32 division of the sum converted to
-float32 (NumPy's float32 divide of the int32 sums; the compiled kernel does it as it stores each
-sum), identical to computing the mean in float64 and casting while sums stay below 2**24. Other dtypes
-go through ``torch.cdist`` in float64.
+blocks of a quarter of the L2 cache (the next one prefetched), query rows split over Python threads
+(the kernel releases the GIL; a block of few query rows splits its references instead, so every
+core works), and on AVX-512BW (64 bytes a step, four query rows against four reference rows) where
+the CPU has it, chosen at run time (``VPRBENCH_SAD_KERNEL=avx2|avx512bw|opencv`` overrides).
+Without the extension or without AVX2 the sums come from OpenCV's SIMD L1 kernel
+(``cv2.batchDistance``, int32 output; each call takes a block of queries against 16 references and
+asks for all 16 "nearest", then puts them back in place); the sums are the same integers either
+way (tested bit for bit). :func:`sad_kernel` says which runs. The division by the pixel count is
+one correctly rounded float32 division of the sum converted to float32 (NumPy's float32 divide of
+the int32 sums; the compiled kernel does it as it stores each sum), identical to computing the
+mean in float64 and casting while sums stay below 2**24. Other dtypes go through ``torch.cdist``
+in float64.
 
 Measured speeds are in ``reports/sad_benchmark.md`` (``benchmarks/bench_sad.py``).
 """
