@@ -41,6 +41,7 @@ def worker(n: int, repeats: int) -> dict:
     """One N in this process: decode, preprocess, ``repeats`` match runs; figures as a dict."""
     import numpy as np
 
+    import vprbench
     from vprbench.algorithms.sad import sad_kernel
     from vprbench.core.registry import get_dataset, method_class
     from vprbench.core.timing import StageTimer, peak_rss_mb
@@ -89,6 +90,7 @@ def worker(n: int, repeats: int) -> dict:
         "load_before": load_before,
         "load_average": list(os.getloadavg()),
         "sad_kernel": sad_kernel(),
+        "code": str(Path(vprbench.__file__).resolve().parent.parent),
     }
 
 
@@ -207,6 +209,47 @@ def _opencv(query, reference):
         return sad_matrix(query, reference)
     finally:
         del os.environ["VPRBENCH_SAD_KERNEL"]
+
+
+def before_table(before: dict) -> list[str]:
+    """The rows of ``before`` (another tree's or an earlier run's) as a markdown table."""
+    label = before.get("label", "the previous run")
+    lines = [
+        f"Before: the code of {label}, on the same machine, for comparison:",
+        "",
+        "| N | difference s | enhance s | search s | after preprocessing s | CPU s | load | peak RSS MiB "
+        "| recall@1 |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in before["results"]:
+        m = r["median_s"]
+        load = f"{r.get('load_before', r['load_average'])[0]:.1f} / {r['load_average'][0]:.1f}"
+        lines.append(
+            f"| {r['n']} | {m['difference']:.3f} | {m['enhance']:.3f} | {m['search']:.3f} | "
+            f"{m['match']:.3f} | {m['match_cpu']:.2f} | {load} | "
+            f"{r['peak_rss_mb']:.0f} | {r.get('recall_at_1', float('nan')):.3f} |"
+        )
+    return lines + [""]
+
+
+def run_worker(n: int, repeats: int, tree: str | None) -> dict:
+    """One N in a fresh process, on this tree or (``tree``) on the code checked out there."""
+    env = dict(os.environ)
+    if tree:
+        env["PYTHONPATH"] = str(Path(tree).resolve())
+    proc = subprocess.run(
+        [sys.executable, __file__, "--worker", str(n), "--repeats", str(repeats)],
+        capture_output=True,
+        text=True,
+        check=False,
+        env=env,
+    )
+    if proc.returncode != 0:
+        sys.exit(f"benchmark for N={n} failed:\n{proc.stderr}")
+    row = json.loads(proc.stdout.strip().splitlines()[-1])
+    if tree and Path(row["code"]) != Path(tree).resolve():
+        sys.exit(f"--before-tree {tree}: the worker imported vprbench from {row['code']} instead")
+    return row
 
 
 def machine() -> dict:
@@ -329,23 +372,9 @@ def write_report(
     lines += ["", "Targets (2-core machine): " + "; ".join(notes) + ".", ""]
     if note:
         lines += [note, ""]
-    if before:
-        lines += [
-            f"Before: the code of {before.get('label', 'the previous run')}, on the same machine, for "
-            "comparison:",
-            "",
-            "| N | difference s | enhance s | search s | after preprocessing s | CPU s | load | "
-            "peak RSS MiB |",
-            "|---|---|---|---|---|---|---|---|",
-        ]
-        for r in before["results"]:
-            m = r["median_s"]
-            lines.append(
-                f"| {r['n']} | {m['difference']:.3f} | {m['enhance']:.3f} | {m['search']:.3f} | "
-                f"{m['match']:.3f} | {m['match_cpu']:.2f} | {r['load_average'][0]:.1f} | "
-                f"{r['peak_rss_mb']:.0f} |"
-            )
-        lines.append("")
+    for earlier in (before, (before or {}).get("earlier")):
+        if earlier:
+            lines += before_table(earlier)
     if kern:
         lines += [
             f"## Exact SAD kernels, {kern['n']} x {kern['n']} frames of {kern['pixels']} pixels",
@@ -380,6 +409,11 @@ def main() -> None:
     parser.add_argument("--before", help="a previous run's seqslam_benchmark.json to show beside this one")
     parser.add_argument("--before-label", default="the previous run", help="what --before ran")
     parser.add_argument("--note", default="", help="a paragraph to add under the targets")
+    parser.add_argument(
+        "--before-tree",
+        help="a checkout of the code before (extensions built in place: python setup.py build_ext "
+        "--inplace) whose worker runs just before this tree's at each N, so both see the same load",
+    )
     parser.add_argument("--worker", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--kernel-worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -392,24 +426,18 @@ def main() -> None:
     reps = args.repeats or [DEFAULT_REPEATS.get(n, 3) for n in args.sizes]
     if len(reps) == 1:
         reps = reps * len(args.sizes)
-    rows = []
+    rows, same_run = [], []
     for n, rep in zip(args.sizes, reps):
-        proc = subprocess.run(
-            [sys.executable, __file__, "--worker", str(n), "--repeats", str(rep)],
-            capture_output=True,
-            text=True,
-            check=False,
-        )
-        if proc.returncode != 0:
-            sys.exit(f"benchmark for N={n} failed:\n{proc.stderr}")
-        row = json.loads(proc.stdout.strip().splitlines()[-1])
-        med = row["median_s"]
-        print(
-            f"N={n}: difference {med['difference']:.3f} s, match {med['match']:.3f} s, "
-            f"peak RSS {row['peak_rss_mb']:.0f} MiB, load {row['load_average'][0]:.1f}",
-            flush=True,
-        )
-        rows.append(row)
+        for tree in ([args.before_tree] if args.before_tree else []) + [None]:
+            row = run_worker(n, rep, tree)
+            med = row["median_s"]
+            print(
+                f"N={n}{' (before)' if tree else ''}: difference {med['difference']:.3f} s, "
+                f"match {med['match']:.3f} s, CPU {med['match_cpu']:.2f} s, "
+                f"peak RSS {row['peak_rss_mb']:.0f} MiB, load {row['load_average'][0]:.1f}",
+                flush=True,
+            )
+            (same_run if tree else rows).append(row)
     kern = None
     if not args.no_kernels:
         proc = subprocess.run(
@@ -422,7 +450,10 @@ def main() -> None:
     if args.before:
         before = json.loads(Path(args.before).read_text())
         rows_before = before["results"]["rows"] if "schema_version" in before else before["results"]
-        before = {"label": args.before_label, "results": rows_before}
+        before = {"label": f"{args.before_label} (an earlier run: {args.before})", "results": rows_before}
+    if same_run:
+        label = f"{args.before_label}, run just before this tree's at each N (same load)"
+        before = {"label": label, "results": same_run, "earlier": before}
     command = "python benchmarks/bench_seqslam.py " + " ".join(sys.argv[1:])
     write_report(rows, command.strip(), kern, before, args.note)
 
