@@ -113,7 +113,8 @@ def sad_matrix(
     if kernel in ("avx2", "avx512bw"):
         # aligning costs a copy of the references: worth it for many query rows
         r = aligned_rows(r) if len(q) >= _ALIGN_ROWS else np.ascontiguousarray(r)
-        with ThreadPoolExecutor(threads) if threads > 1 else nullcontext() as pool:
+        split = len(_parts(min(block, len(q)), len(r), threads)) > 1  # else no pool to start
+        with ThreadPoolExecutor(threads) if split else nullcontext() as pool:
             for start in range(0, q.shape[0], block):
                 _sad_compiled(q[start : start + block], r, out[start : start + block], kernel, pool, threads)
         return out
@@ -149,7 +150,8 @@ def _sad_sums_u8(
     if kernel == "opencv":
         return _sad_sums_opencv(query, reference, threads)
     sums = np.empty((len(query), len(reference)), dtype=np.int32)
-    with ThreadPoolExecutor(threads) if threads > 1 else nullcontext() as pool:
+    split = len(_parts(len(query), len(reference), threads)) > 1
+    with ThreadPoolExecutor(threads) if split else nullcontext() as pool:
         _sad_compiled(query, aligned_rows(reference), sums, kernel, pool, threads)
     return sums
 
