@@ -13,6 +13,8 @@ import pytest
 from vprbench.api.method import Method, check_seed
 from vprbench.cli.main import cli
 from vprbench.core import output, output_checks, result_marker
+from vprbench.run import execute, runner
+from vprbench.run.plan import ORIGINAL
 
 COUNTED = {
     output_checks.check_output: "check_output",
@@ -21,6 +23,7 @@ COUNTED = {
     output.clear_pending: "clear_pending",
     Method.__init__: "instance",
     check_seed: "check_seed",
+    runner.run_method: "run_method",
 }
 
 
@@ -59,6 +62,26 @@ def test_run_checks_its_output_once_and_writes_one_marker(here: Path) -> None:
     assert counts["clear_pending"] == 1  # the marker rewritten once the figure is drawn
     assert counts["instance"] == 1  # the instance made for the checks runs the only pass
     assert counts["check_seed"] == 2  # --seed, then the one instance's own seed
+
+
+def test_run_is_a_plan_of_one_cell_on_the_in_process_executor(here: Path, monkeypatch) -> None:
+    plans = []
+    original = execute.in_process
+
+    def spy(plan, *args, **kwargs):
+        plans.append(plan)
+        yield from original(plan, *args, **kwargs)
+
+    monkeypatch.setattr(execute, "in_process", spy)
+    counts = count_calls(["run", *SMALL, "--warmup", "0", "--seed", "3", "--threads", "1", "--output", "out"])
+    assert len(plans) == 1  # the executor is called once, with a plan of one cell
+    (cell,) = plans[0].cells
+    assert (cell.method.name, cell.seed, cell.condition) == ("sad", None, ORIGINAL)
+    assert cell.pair.resolved["options"]["n"] == 40 and cell.pair.resolved["options"]["seed"] == 3
+    settings = plans[0].settings
+    assert (settings.seed, settings.repeats, settings.warmup, settings.threads) == (3, 1, 0, 1)
+    assert counts["run_method"] == 1 and counts["write_marker"] == 1 and counts["check_output"] == 1
+    assert (here / "out" / "metrics.json").is_file()
 
 
 def test_run_makes_one_instance_per_pass(here: Path) -> None:

@@ -1,6 +1,6 @@
-"""The plan of ``compare`` (plain, ``--robustness``, ``--seeds``) from its flags: every check of the
-flags in one place, then the same method variants, pairs and seeds as the equivalent sweep spec, so
-that both give equal cells."""
+"""The plan of ``run`` (one cell) and of ``compare`` (plain, ``--robustness``, ``--seeds``) from their
+flags: every check of compare's flags in one place, then the same method variants, pairs and seeds
+as the equivalent sweep spec, so that both give equal cells."""
 
 from __future__ import annotations
 
@@ -72,6 +72,27 @@ def compare_plan(
         methods, pairs, seed_list, repeats, warmup, not no_cache, "compare", "", raw, tuple(recall_at)
     )
     return spec_plan(spec, None if seeds is None else seed_list, choice.seed)
+
+
+def run_plan(
+    name: str,
+    choice: PairChoice,
+    *,
+    threads: int | None = None,
+    stream: bool | None = None,
+    repeats: int = 1,
+    warmup: int = 1,
+    no_cache: bool = False,
+    recall_at: tuple[int, ...] = (1, 5, 10),
+) -> Plan:
+    """The plan of ``run --method NAME``: the one cell of a one-method :func:`compare_plan` (after
+    ``_prepare`` made the method's instance), with ``--threads`` and ``--stream`` as given (the one
+    run chooses its threads itself when None)."""
+    from dataclasses import replace
+
+    flags = {"repeats": repeats, "warmup": warmup, "no_cache": no_cache, "recall_at": recall_at}
+    plan = compare_plan([name], choice, checked=True, **flags)
+    return replace(plan, settings=replace(plan.settings, threads=threads, stream=stream))
 
 
 def check_compare(method_names, robustness, choice, threads, stream, blocks, sweep: dict):

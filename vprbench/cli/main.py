@@ -86,15 +86,15 @@ def run_cmd(
     **pair_options,
 ):
     """Run one method on one pair and write its run folder."""
+    from vprbench.cli._plan import run_plan
     from vprbench.core.output import FreeName, write_policy
     from vprbench.core.timing import loaded_note
     from vprbench.results.exports import exporting
-    from vprbench.run.runner import RunSettings, run_method
+    from vprbench.run.execute import in_process
     from vprbench.run.writer import add_run_figure, write_run
 
     choice = PairChoice(**pair_options)
-    seed = choice.seed
-    _check_run_settings(seed, choice.tolerance)
+    _check_run_settings(choice.seed, choice.tolerance)
     check_split(stream, blocks, workers, scheduler, [method_name])
     split = blocks is not None or workers is not None or bool(scheduler)
     out = _output_path(output, method_name)
@@ -111,18 +111,11 @@ def run_cmd(
     from vprbench.cli._json_out import emit, human_to_stderr, result_document
 
     with write_policy(force, inputs, [out]), exporting(top_k, not no_descriptors), human_to_stderr(as_json):
+        flags = {"repeats": repeats, "warmup": warmup, "no_cache": no_cache, "recall_at": recall_at}
+        plan = run_plan(method_name, choice, threads=threads, stream=stream, **flags)
         with pair_executor(workers, scheduler, scheduler_timeout) as executor, progress or nullcontext():
-            settings = RunSettings(seed, repeats, warmup, not no_cache, recall_at, threads, stream)
-            run = run_method(
-                method_name,
-                configs[method_name],
-                pair,
-                settings,
-                factory,
-                methods[method_name],
-                blocks,
-                executor,
-            )
+            (done,) = in_process(plan, pair, configs, factory, methods, blocks, executor)
+        run = done.run
         out = write_run(
             run,
             out,

@@ -10,7 +10,7 @@ from typing import Any, Callable, Iterator
 
 from vprbench.data.traverse import DatasetPair
 from vprbench.run.plan import Plan, PlanCell
-from vprbench.run.runner import ProgressFactory, RunResult, run_method
+from vprbench.run.runner import ProgressFactory, RunResult
 
 
 @dataclass
@@ -40,6 +40,7 @@ def in_process(
     seed); ``blocks``/``executor``: as
     :func:`~vprbench.run.runner.run_method`'s."""
     from vprbench.data.resample import resample_pair
+    from vprbench.run.runner import run_method  # looked up when called, so it can be replaced
     from vprbench.run.writer import write_run_files
 
     first = {} if first is None else first
