@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import pytest
 
+from vprbench.run import execute
+
 #: measured above 0.5 s a check (``--durations``): the networks and the trained methods
 SLOW_METHODS = ("cnn", "cosplace", "eigenplaces", "netvlad", "mixvpr", "mpf", "flynet")
 
@@ -18,3 +20,18 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.slow)
         if method == "external-command":
             item.add_marker(pytest.mark.subprocess)
+
+
+@pytest.fixture
+def plans(monkeypatch) -> list:
+    """Every plan the in-process executor (:func:`vprbench.run.execute.in_process`) is given, in
+    order, while it runs them as usual."""
+    seen: list = []
+    original = execute.in_process
+
+    def spy(plan, *args, **kwargs):
+        seen.append(plan)
+        yield from original(plan, *args, **kwargs)
+
+    monkeypatch.setattr(execute, "in_process", spy)
+    return seen

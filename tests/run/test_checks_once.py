@@ -13,7 +13,7 @@ import pytest
 from vprbench.api.method import Method, check_seed
 from vprbench.cli.main import cli
 from vprbench.core import output, output_checks, result_marker
-from vprbench.run import execute, runner
+from vprbench.run import runner
 from vprbench.run.plan import ORIGINAL
 
 COUNTED = {
@@ -64,15 +64,7 @@ def test_run_checks_its_output_once_and_writes_one_marker(here: Path) -> None:
     assert counts["check_seed"] == 2  # --seed, then the one instance's own seed
 
 
-def test_run_is_a_plan_of_one_cell_on_the_in_process_executor(here: Path, monkeypatch) -> None:
-    plans = []
-    original = execute.in_process
-
-    def spy(plan, *args, **kwargs):
-        plans.append(plan)
-        yield from original(plan, *args, **kwargs)
-
-    monkeypatch.setattr(execute, "in_process", spy)
+def test_run_is_a_plan_of_one_cell_on_the_in_process_executor(here: Path, plans: list) -> None:
     counts = count_calls(["run", *SMALL, "--warmup", "0", "--seed", "3", "--threads", "1", "--output", "out"])
     assert len(plans) == 1  # the executor is called once, with a plan of one cell
     (cell,) = plans[0].cells

@@ -152,3 +152,31 @@ def test_robustness_on_an_existing_cluster_writes_what_this_process_writes(tmp_p
     assert f"14 runs on the Dask cluster at {cluster.address} of 2 worker(s)" in err
     for name in ("robustness.csv", "robustness.md"):
         assert (tmp_path / "here" / name).read_text() == (tmp_path / "there" / name).read_text(), name
+
+
+@pytest.mark.slow
+def test_run_and_a_one_method_compare_run_the_same_cell_to_equal_results(
+    tmp_path: Path, capsys, plans: list
+) -> None:
+    import json
+
+    args = ["--method", "flynet", "--dataset", "synthetic", "--set", "n=12", "--set", "epochs=1"]
+    args += ["--seed", "2", "--warmup", "0"]
+    code, _, err = run_cli(capsys, "run", *args, "--output", str(tmp_path / "run"))
+    assert code == 0, err
+    code, _, err = run_cli(capsys, "compare", *args, "--output", str(tmp_path / "cmp"))
+    assert code == 0, err
+    ran, compared = plans
+    assert ran.cells == compared.cells and len(ran.cells) == 1
+    assert ran.settings.seed == compared.settings.seed == 2
+    one, other = tmp_path / "run", tmp_path / "cmp" / "flynet_epochs=1"
+
+    def without_timing(folder: Path) -> dict:
+        return {k: v for k, v in json.loads((folder / "metrics.json").read_text()).items() if k != "timing"}
+
+    assert without_timing(one) == without_timing(other)
+    assert without_timing(one)["n_queries"] == 12
+    same = [p.name for p in one.iterdir() if p.suffix in (".csv", ".npy", ".npz", ".txt")]
+    assert {"similarity.npy", "matches.csv", "pr_curve.csv"} <= set(same)
+    for name in same:
+        assert (one / name).read_bytes() == (other / name).read_bytes(), name
