@@ -129,8 +129,9 @@ def shared_note(rows: list[dict]) -> str:
     top = max(quiet)
     if top >= 0.5:
         return (
-            f"the 1-minute load before the quiet runs reached {top}: the machine was shared with other "
-            "work, so the quiet case is not an idle machine"
+            f"the 1-minute load before the quiet runs reached {top}; that average lags and counts this "
+            "benchmark's own runs and burner of the minute before as well as any other work, so the "
+            "quiet case may not be an idle machine"
         )
     return f"the 1-minute load before the quiet runs stayed at or below {top}: a quiet machine"
 
@@ -172,7 +173,7 @@ def write_report(rows: list[dict], summ: dict, command: str, loads: tuple) -> No
         "# flynet+rnn on Nordland-100 beside one busy process / quiet",
         "",
         f"`{command}` (each run a fresh `vprbench {' '.join(RUN)}` process, the busy case beside one "
-        "`python -c 'while True: pass'`; medians over rounds).",
+        "`python -c 'while True: pass'`; one untimed run first fills the caches; medians over rounds).",
         f"{os.cpu_count()} cores ({cpu_model() or 'processor unknown'}); load average (1, 5, 15 min) at "
         f"the start and end: {loads[0]} / {loads[1]}.",
     ]
@@ -239,6 +240,9 @@ def main() -> None:
     rows = []
     start_load = [round(x, 2) for x in os.getloadavg()]
     with tempfile.TemporaryDirectory() as tmp:
+        # one untimed run first: every timed run then finds the decoded frames in vprbench's cache
+        # and the files in the page cache (the first run of a cold machine decodes them)
+        one_run(False, policies[0], Path(tmp), args.timeout)
         for _ in range(args.rounds):
             for policy in policies:
                 for busy in (False, True):
