@@ -458,7 +458,7 @@ def main() -> None:
     if args.before:
         before = json.loads(Path(args.before).read_text())
         rows_before = before["results"]["rows"] if "schema_version" in before else before["results"]
-        before = {"label": f"{args.before_label} (an earlier run: {args.before})", "results": rows_before}
+        before = {"label": args.before_label, "results": rows_before}
     if same_run:
         label = f"{args.before_label}, run just before this tree's at each N (same load)"
         before = {"label": label, "results": same_run, "earlier": before}

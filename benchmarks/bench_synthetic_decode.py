@@ -68,10 +68,13 @@ def ours(path: Path) -> bool:
 
 def write_report(doc: dict) -> None:
     from vprbench.core.output import write_text_atomic
+    from vprbench.results.schema import report_document
 
     reports = ROOT / "reports"
+    results = {k: doc[k] for k in ("n", "against", "summary", "runs")}
+    document = report_document(f"{NAME}_benchmark", doc["command"], results, {"cpu_count": os.cpu_count()})
     write_text_atomic(
-        reports / f"{NAME}_benchmark.json", json.dumps(doc, indent=2) + "\n", force=True, recognise=ours
+        reports / f"{NAME}_benchmark.json", json.dumps(document, indent=2) + "\n", force=True, recognise=ours
     )
     s, n = doc["summary"], doc["n"]
     loads = [r["load_before"][0] for r in doc["runs"]]
@@ -82,8 +85,8 @@ def write_report(doc: dict) -> None:
         "front end, no cache, each a fresh process, alternating; medians.",
         f"{os.cpu_count()} cores; 1-minute load before the runs {min(loads)}-{max(loads)}"
         + (
-            ": the machine was shared with other work, so wall times are inflated."
-            if max(loads) >= 0.5
+            ": above the cores, so other work shared the machine and wall times are inflated."
+            if max(loads) > (os.cpu_count() or 1)
             else "."
         ),
         "",
