@@ -29,6 +29,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from vprbench.results.provenance import cpu_name
+
 ROOT = Path(__file__).resolve().parent.parent
 NAME = "threads"
 VPRBENCH = Path(sys.executable).parent / "vprbench"
@@ -110,17 +112,6 @@ def summary(rows: list[dict]) -> dict:
     return out
 
 
-def cpu_model() -> str:
-    """The processor's name, from /proc/cpuinfo (empty where there is none)."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return ""
-
-
 def shared_note(rows: list[dict]) -> str:
     """Whether other work ran beside the quiet cases, from the 1-minute load before them."""
     quiet = [r["load_before"][0] for r in rows if not r["busy"]]
@@ -152,7 +143,7 @@ def write_report(rows: list[dict], summ: dict, command: str, loads: tuple) -> No
         "schema_version": SCHEMA_VERSION,
         "report": "threads_benchmark",
         "command": command,
-        "machine": {"cores": os.cpu_count(), "cpu": cpu_model()},
+        "machine": {"cores": os.cpu_count(), "cpu": cpu_name()},
         "results": {"load_start_end": loads, "summary": summ, "runs": rows},
         "notes": [note] if note else [],
     }
@@ -174,7 +165,7 @@ def write_report(rows: list[dict], summ: dict, command: str, loads: tuple) -> No
         "",
         f"`{command}` (each run a fresh `vprbench {' '.join(RUN)}` process, the busy case beside one "
         "`python -c 'while True: pass'`; one untimed run first fills the caches; medians over rounds).",
-        f"{os.cpu_count()} cores ({cpu_model() or 'processor unknown'}); load average (1, 5, 15 min) at "
+        f"{os.cpu_count()} cores ({cpu_name() or 'processor unknown'}); load average (1, 5, 15 min) at "
         f"the start and end: {loads[0]} / {loads[1]}.",
     ]
     lines += [f"Note: {note}.", ""] if note else [""]
