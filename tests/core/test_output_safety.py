@@ -361,7 +361,15 @@ def _start_long_compare(tmp_path: Path, name: str) -> tuple[subprocess.Popen, Pa
     out = tmp_path / name
     cmd = [str(VPRBENCH), "compare", *method_args("sad"), *synthetic_args(3000), "--no-cache"]
     cmd += ["--warmup", "0", "--output", str(out)]
-    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # SIGHUP as a terminal gives it, even where this test runs under nohup (ignored, inherited)
+    proc = subprocess.Popen(
+        cmd,
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_DFL),
+    )
     deadline = time.monotonic() + 120
     while not any(p.name.startswith(f".{name}.tmp-") for p in tmp_path.iterdir()):
         if proc.poll() is not None or time.monotonic() > deadline:
