@@ -21,7 +21,6 @@ from vprbench.cli._options import (
 from vprbench.cli._pair_cluster import blocks_option, check_split, pair_cluster_options, pair_executor
 from vprbench.cli._prepare import _check_run_settings, _prepare, handle_errors
 from vprbench.cli.sweep import sweep_options
-from vprbench.core.config import safe_name as _safe
 from vprbench.core.errors import UserError
 from vprbench.core.terminal import make_console, metrics_row, metrics_table, progress_factory
 
@@ -188,6 +187,7 @@ def _compare(
     from vprbench.core.output import FreeName, atomic_folder, write_policy
     from vprbench.core.threads import resolve_threads
     from vprbench.reports.compare_report import write_compare_files
+    from vprbench.results.cell_index import CELLS, IndexedCell, cell_name, write_index
     from vprbench.results.exports import export_k
     from vprbench.run.execute import in_process
     from vprbench.run.robustness import n_runs
@@ -230,17 +230,19 @@ def _compare(
             return free.path if free is not None else out
     # chosen once, before this compare's own runs load the machine
     plan = replace(plan, settings=replace(plan.settings, threads=resolve_threads(threads), stream=stream))
-    runs = []
+    runs, indexed = [], []
     with (
         write_policy(force, inputs, [out]),
         atomic_folder(out, force, "compare", inputs, seen, free=free, checked=True) as tmp,
     ):
         with pair_executor(**cluster) if cluster else nullcontext() as executor, progress or nullcontext():
             for done in in_process(plan, pair, configs, factory, methods, blocks, executor):
-                folder = tmp / _safe(done.label)
-                folder.mkdir()
+                folder = tmp / CELLS / cell_name(done.label)
+                folder.mkdir(parents=True)
                 done.write(folder)
                 runs.append((done.run, folder))
+                indexed.append(IndexedCell(folder.name, done.cell.method.name, done.label, pair.label))
+        write_index(tmp, "compare", indexed)
         write_compare_files(tmp, runs, pair, choice.seed, repeats, warmup, full_axes)
     out = free.path if free is not None else out
     from rich.markup import escape
@@ -248,7 +250,8 @@ def _compare(
     make_console().print(
         metrics_table([metrics_row(r) for r, _ in runs], f"{pair.label}  ({pair.ground_truth.description})")
     )
-    make_console().print(escape(f"wrote {out}/ (report.md, summary.csv, one folder per method)"))
+    written = "report.md, summary.csv, index.json, cells/: a run folder per method"
+    make_console().print(escape(f"wrote {out}/ ({written})"))
     return out
 
 

@@ -1,17 +1,18 @@
 """``vprbench report``: tabulate run, compare, robustness and sweep folders.
 
 Each input is recognised by its ``.vprbench-result`` marker (``run``, ``compare``, ``robustness``)
-or, for a sweep, by its sweep.json beside cells/; a folder with a metrics.json and no marker is
-read as a run (one written by hand or by an older vprbench).
+or, for a sweep, by its sweep.json; a folder with a metrics.json and no marker is read as a run (one
+written by hand or by an older vprbench). A compare, robustness or sweep folder's runs are those its
+index.json lists under cells/, or those of the layout an older vprbench wrote
+(:mod:`vprbench.reports.result_layout`).
 """
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import click
 
@@ -22,8 +23,6 @@ if TYPE_CHECKING:
     from vprbench.reports.report import Found
 
 EXPECTED = "a run, compare, robustness or sweep folder that vprbench wrote"
-#: a robustness.csv larger than this is not one vprbench wrote
-MAX_TABLE_BYTES = 16 << 20
 
 
 @click.command("report")
@@ -112,6 +111,7 @@ def collect(path: str | Path) -> Found:
     """What one report input is (by its marker, or sweep.json) and the runs it holds."""
     from vprbench.core.result_marker import check_marker_version, read_marker
     from vprbench.reports.report import Found
+    from vprbench.reports.result_layout import held_runs, origin
     from vprbench.sweep.report import is_sweep_folder
 
     path = Path(path)
@@ -120,106 +120,25 @@ def collect(path: str | Path) -> Found:
         raise UserError(f"{str(path)!r} is {what}: expected {EXPECTED}")
     try:
         if is_sweep_folder(path):
-            return _sweep_runs(path)
+            held = held_runs(path, "sweep")
+            return Found(path, "sweep", held.runs, held.failed)
         check_marker_version(path)
         kind = (read_marker(path) or {}).get("kind")
         if kind == "run" or (kind is None and (path / "metrics.json").is_file()):
-            return Found(path, "run", [(path, _origin("run"))])
-        if kind == "compare":
-            runs = [(p, _origin("compare")) for p in _subfolders(path) if _is_run(p)]
-        elif kind == "robustness":
-            runs = _robustness_runs(path)
-        elif kind == "failed-cell":
+            return Found(path, "run", [(path, origin("run"))])
+        if kind == "failed-cell":
             raise UserError(
                 f"{str(path)!r} is a sweep cell whose method failed: it holds no run; fix the cause and "
                 "rerun the sweep with --retry-failed"
             )
-        else:
+        if kind not in ("compare", "robustness"):
             raise UserError(
                 f"{str(path)!r} is not a vprbench result (no .vprbench-result marker, no sweep.json): "
                 f"expected {EXPECTED}"
             )
+        runs = held_runs(path, kind).runs
     except OSError as exc:
         raise UserError(f"cannot read {str(path)!r} ({exc.strerror or exc}); check its permissions") from None
     if not runs:
         raise UserError(f"{kind} folder {str(path)!r} holds no finished run; re-run vprbench {kind}")
     return Found(path, kind, runs)
-
-
-def _origin(kind: str, condition: str = "", **more: Any) -> dict:
-    return {"kind": kind, "pair": None, "condition": condition, **more}
-
-
-def _is_run(folder: Path) -> bool:
-    from vprbench.core.result_marker import read_marker
-
-    return folder.is_dir() and (read_marker(folder) or {}).get("kind") == "run"
-
-
-def _subfolders(folder: Path) -> list[Path]:
-    return sorted(p for p in folder.iterdir() if not p.name.startswith(".") and p.is_dir())
-
-
-def _condition_names(folder: Path) -> dict[str, str]:
-    """Folder name -> condition name, from robustness.csv (the folders are safe names of them)."""
-    from vprbench.core.config import safe_name
-
-    path = folder / "robustness.csv"
-    try:
-        if path.stat().st_size > MAX_TABLE_BYTES:
-            return {}
-        with open(path, newline="", encoding="utf-8") as fh:
-            names = [row.get("condition") for row in csv.DictReader(fh)]
-    except (OSError, ValueError, csv.Error):
-        return {}
-    return {safe_name(n): n for n in dict.fromkeys(names) if isinstance(n, str) and n}
-
-
-def _robustness_runs(folder: Path) -> list[tuple[Path, dict]]:
-    """``runs/CONDITION/METHOD/`` (or ``.../METHOD/seed-S/``), conditions in run order; their pair
-    is the one every condition resamples (the original condition's dataset label)."""
-    from vprbench.reports.report import dig
-    from vprbench.results.result_schema import read_json_object
-
-    names = _condition_names(folder)
-    order = list(names)
-    conditions = _subfolders(folder / "runs") if (folder / "runs").is_dir() else []
-    conditions.sort(key=lambda p: (order.index(p.name) if p.name in order else len(order), p.name))
-    runs = []
-    for cond in conditions:
-        for method in _subfolders(cond):
-            inner = [method] if _is_run(method) else [s for s in _subfolders(method) if _is_run(s)]
-            runs += [(run, _origin("robustness", names.get(cond.name, cond.name))) for run in inner]
-    original = [run for run, origin in runs if origin["condition"] == "original"]
-    pair = dig(read_json_object(original[0] / "metrics.json"), "dataset") if original else None
-    for _, origin in runs:
-        origin["pair"] = pair if isinstance(pair, str) else None
-    return runs
-
-
-def _sweep_runs(folder: Path) -> Found:
-    """A sweep's planned cells: the complete ones as runs (an unseeded method's without a seed),
-    the failed ones apart."""
-    from vprbench.reports.report import Found, dig
-    from vprbench.results.result_schema import read_json_object
-    from vprbench.sweep.store import Store
-
-    found = Found(folder, "sweep")
-    cells = read_json_object(folder / "sweep.json").get("cells")
-    if not isinstance(cells, list) or not all(isinstance(c, dict) for c in cells):
-        raise UserError(f"{str(folder / 'sweep.json')!r} has no list of cells; rerun the sweep to rebuild it")
-    markers = Store(folder).markers()
-    for cell in cells:
-        if not isinstance(cell.get("key"), str) or cell["key"] not in markers:
-            continue
-        run, marker = markers[cell["key"]]
-        seed = marker.get("seed") if type(marker.get("seed")) is int else None
-        if marker.get("status") == "ok" and (run / "metrics.json").is_file():
-            workers = dig(marker, "parallel", "workers")
-            found.runs.append((run, _origin("sweep", seed=seed, parallel_workers=workers)))
-        else:
-            label, pair = dig(marker, "method", "label"), dig(marker, "pair", "name")
-            found.failed.append(
-                {"method_label": label, "pair": pair, "seed": seed, "error": marker.get("error")}
-            )
-    return found

@@ -1,12 +1,12 @@
 """``vprbench compare --robustness``: every method under the standard query resamplings, one
-folder with robustness.md, robustness.csv, robustness.png and every run's folder under runs/
-(``runs/CONDITION/METHOD/``; with ``--seeds`` a seeded method's runs in ``runs/CONDITION/METHOD/seed-S/``)."""
+folder with robustness.md, robustness.csv, robustness.png, and every run's folder under cells/
+(``cells/CONDITION__METHOD/``; with ``--seeds`` a seeded method's runs in
+``cells/CONDITION__METHOD__seed-S/``), listed in index.json (:mod:`vprbench.results.cell_index`)."""
 
 from __future__ import annotations
 
 from contextlib import nullcontext
 
-from vprbench.core.config import safe_name as _safe
 from vprbench.core.errors import UserError
 from vprbench.core.terminal import make_console
 
@@ -53,6 +53,7 @@ def robustness_compare(
     from rich.markup import escape
 
     from vprbench.core.output import atomic_folder
+    from vprbench.results.cell_index import CELLS, IndexedCell, cell_name, write_index
     from vprbench.run.robustness import (
         cells,
         derived,
@@ -64,27 +65,28 @@ def robustness_compare(
     )
 
     seeds = None if plan.seeds is None else list(plan.seeds)
-    records = []
+    records, indexed = [], []
     with atomic_folder(out, force, "robustness", inputs, seen, free=free, checked=True) as tmp:
         with progress or nullcontext():
             for done in runs:
                 cell = done.cell
                 tag = cell.seed if seeds is not None else None
-                folder = tmp / "runs" / _safe(cell.condition.name) / _safe(done.label)
-                if tag is not None:
-                    folder = folder / f"seed-{tag}"
+                folder = tmp / CELLS / cell_name(done.label, cell.condition.name, tag)
                 folder.mkdir(parents=True)
                 done.write(folder)
                 records.append((cell.condition.name, cell.method.name, done.label, tag, done.metrics))
+                name, condition = cell.method.name, cell.condition.name
+                indexed.append(IndexedCell(folder.name, name, done.label, pair.label, condition, tag))
+        write_index(tmp, "robustness", indexed)
         full = robustness_table(records, seeds)
         import pandas as pd
 
         tidy = pd.concat([full, derived(full)], ignore_index=True)
         tidy.to_csv(tmp / "robustness.csv", index=False)
-        written = "robustness.md, robustness.csv, robustness.png, runs/"
+        written = "robustness.md, robustness.csv, robustness.png, index.json, cells/"
         if seeds is not None:
             summarise(tidy).to_csv(tmp / "robustness_summary.csv", index=False)
-            written = "robustness.md, robustness.csv, robustness_summary.csv, robustness.png, runs/"
+            written = written.replace("robustness.csv", "robustness.csv, robustness_summary.csv")
         (tmp / "robustness.md").write_text(
             markdown(full, pair.label, seeds) + "\n![auc_pr](robustness.png)\n"
         )

@@ -76,6 +76,7 @@ def newer_vprbench(path: str | os.PathLike, field: str, value: int, known: int, 
 SWEEP_NAMES = frozenset(
     {
         "sweep.json",
+        "index.json",
         "cells",
         "figures",
         "results.parquet",

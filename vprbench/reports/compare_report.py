@@ -22,7 +22,7 @@ def write_compare_files(
     from vprbench.reports.report import markdown_table, tidy_table, wide_table
 
     wide = wide_table([sub for _, sub in runs])
-    wide["run"] = [sub.name for _, sub in runs]
+    wide["run"] = [sub.relative_to(folder).as_posix() for _, sub in runs]
     tidy_table(wide).to_csv(folder / "summary.csv", index=False)
     sections = [
         f"# vprbench compare: {pair.label}\n",

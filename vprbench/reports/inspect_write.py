@@ -251,23 +251,32 @@ def inspect_any(
     force: bool = False,
     images_root: str | None = None,
 ) -> list[Inspected]:
-    """Inspect a run folder, or every run folder of a compare folder (each into its own folder, or
-    into ``output/NAME``)."""
-    from vprbench.core.result_marker import is_result, read_marker
+    """Inspect a run folder, or every finished run of a compare, robustness or sweep folder (each
+    into its own folder, or into ``output/NAME``, NAME its cell's folder name)."""
+    from vprbench.core.result_marker import read_marker
+    from vprbench.reports.result_layout import held_runs
+    from vprbench.sweep.report import is_sweep_folder
 
     folder = Path(folder)
-    marker = read_marker(folder) if folder.is_dir() else None
-    if marker is None or marker["kind"] != "compare":
+    kind = None
+    if folder.is_dir():
+        kind = "sweep" if is_sweep_folder(folder) else (read_marker(folder) or {}).get("kind")
+    if kind not in ("compare", "robustness", "sweep"):
         return [inspect_run(folder, output, n, force, images_root)]
-    subs = sorted(
-        p for p in folder.iterdir() if p.is_dir() and is_result(p) and read_marker(p)["kind"] == "run"
-    )
+    subs = [run for run, _ in held_runs(folder, kind).runs]
     if not subs:
-        raise UserError(f"compare folder {str(folder)!r} holds no run folders; give a run folder")
-    outs = [sub if output is None else Path(output) / sub.name for sub in subs]
+        raise UserError(f"{kind} folder {str(folder)!r} holds no finished run; give a run folder")
+    outs = [sub if output is None else Path(output) / _cell_name(folder, sub) for sub in subs]
     for out in outs:  # every target before any is written
         check_targets(out, force)
         if output is not None:
             check_inspect_output(out, [])
     cache: dict = {}
     return [inspect_run(sub, out, n, force, images_root, cache) for sub, out in zip(subs, outs)]
+
+
+def _cell_name(folder: Path, run: Path) -> str:
+    """A run's name inside its multi-run folder: its cell's folder name (in an older robustness
+    layout, ``CONDITION__METHOD[__seed-S]`` from ``runs/CONDITION/METHOD/[seed-S/]``)."""
+    parts = run.relative_to(folder).parts
+    return "__".join(parts[1:]) if parts[0] == "runs" else parts[-1]

@@ -374,8 +374,10 @@ def check_parallel(opts: SweepOptions) -> None:
 
 
 def write_plan(store: Store, spec: Spec, cells: list[Cell], opts: SweepOptions) -> None:
-    """sweep.json: the spec as given and every planned cell."""
+    """sweep.json: the spec as given and every planned cell; index.json: the cells as every
+    multi-run folder lists them (:mod:`vprbench.results.cell_index`)."""
     from vprbench import __version__
+    from vprbench.results.cell_index import INDEX, IndexedCell, index_text
     from vprbench.results.schema import SCHEMA_VERSION
 
     plan = {
@@ -400,3 +402,11 @@ def write_plan(store: Store, spec: Spec, cells: list[Cell], opts: SweepOptions) 
         ],
     }
     store.write_text("sweep.json", json.dumps(plan, indent=2, default=str) + "\n")
+    indexed = []
+    for c in cells:
+        method, pair = c.method, c.pair
+        cell = IndexedCell(
+            c.folder_name, method.name, method.label, pair.name, pair.condition.name, c.seed, c.key
+        )
+        indexed.append(cell)
+    store.write_text(INDEX, index_text("sweep", indexed))
