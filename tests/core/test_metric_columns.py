@@ -84,7 +84,7 @@ def test_the_report_terminal_and_sweep_tables_follow_the_table(tmp_path: Path, m
     from vprbench.core.fitted_table import run_columns
     from vprbench.reports.report import markdown_columns, tidy_table, wide_table
     from vprbench.sweep.report import markdown_report
-    from vprbench.sweep.spec import parse_spec
+    from vprbench.sweep.spec_parse import parse_spec
     from vprbench.sweep.tables import cell_rows
 
     run = _fake_run(tmp_path / "run", {"recall_at_20": 0.75})

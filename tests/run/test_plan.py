@@ -13,7 +13,7 @@ from vprbench.cli._options import PairChoice
 from vprbench.cli._plan import compare_plan
 from vprbench.run.plan import ORIGINAL, robustness_conditions
 from vprbench.sweep.planning import spec_plan
-from vprbench.sweep.spec import load_spec
+from vprbench.sweep.spec_parse import load_spec
 
 CHOICE = PairChoice(dataset_name="synthetic", set_options=("n=20", "epochs=3", "dataset.seed=4"))
 TOML = """

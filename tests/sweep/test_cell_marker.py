@@ -140,7 +140,7 @@ def test_a_cell_of_a_newer_vprbench_is_one_line_to_upgrade(tmp_path: Path, capsy
 
 def test_a_failed_cell_keeps_the_end_of_a_long_traceback(tmp_path: Path) -> None:
     from vprbench.core.result_marker import MAX_MARKER_BYTES
-    from vprbench.sweep.spec import parse_spec
+    from vprbench.sweep.spec_parse import parse_spec
 
     [cell] = parse_spec({"method": [{"name": "prior"}], "pair": [{"dataset": "synthetic"}]}, tmp_path).cells()
     trace = "frame\n" * 100_000 + "ValueError: the cause"

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vprbench.core.errors import UserError
-from vprbench.sweep.spec import load_spec, parse_spec
+from vprbench.sweep.spec_parse import load_spec, parse_spec
 
 SCALARS = st.one_of(
     st.integers(-(2**70), 2**70),

@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 from vprbench.sweep import store as store_module
-from vprbench.sweep.spec import parse_spec
+from vprbench.sweep.spec_parse import parse_spec
 from vprbench.sweep.store import Store
 
 

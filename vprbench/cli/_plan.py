@@ -35,7 +35,8 @@ def compare_plan(
     from vprbench.data.pairing import dataset_option_defaults
     from vprbench.sweep.conditions import with_conditions
     from vprbench.sweep.planning import spec_plan
-    from vprbench.sweep.spec import Spec, method_variants, pair_specs, parse_seeds
+    from vprbench.sweep.spec import Spec
+    from vprbench.sweep.spec_parse import method_variants, pair_specs, parse_seeds
 
     keys = dataset_option_defaults(choice.dataset_name, choice.reference, choice.query)
     per_method, dataset_over = route_set_options(names, choice, keys)

@@ -13,7 +13,7 @@ from vprbench.core.terminal import make_console
 
 def robustness_seeds(seeds=None, bootstrap=None, **_) -> list[int] | None:
     """The seeds of ``compare --robustness --seeds`` (None without it); refuses what it cannot do."""
-    from vprbench.sweep.spec import parse_seeds
+    from vprbench.sweep.spec_parse import parse_seeds
 
     if bootstrap is not None:
         raise UserError(

@@ -1,6 +1,7 @@
 """Sweeps: many methods (with option variants), pairs and seeds in one resumable call.
 
-- :mod:`.spec`: the TOML spec and its cells, each with a stable key;
+- :mod:`.spec`: a spec's method variants, pairs and seeds, and its cells, each with a stable key;
+- :mod:`.spec_parse`: reading and checking the TOML spec;
 - :mod:`.store`: the sweep folder (a run folder per cell, marker last, lock, stale temp clean-up);
 - :mod:`.worker`: running one cell (in this process or on a Dask worker), thread limits;
 - :mod:`.dask_exec`: the Dask distributed side (``--workers N``, ``--scheduler ADDRESS``);
@@ -9,7 +10,8 @@
 """
 
 from vprbench.sweep.engine import SweepOptions, SweepOutcome, run_sweep
-from vprbench.sweep.spec import Cell, Spec, load_spec, parse_seeds, parse_spec
+from vprbench.sweep.spec import Cell, Spec
+from vprbench.sweep.spec_parse import load_spec, parse_seeds, parse_spec
 
 __all__ = [
     "Cell",
