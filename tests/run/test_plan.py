@@ -77,6 +77,20 @@ def test_robustness_is_the_same_plan_from_flags_and_from_a_spec(tmp_path: Path) 
     assert set(plain) < set(keys)
 
 
+def test_a_spec_plans_a_cell_per_seed_or_one_run_per_method(tmp_path: Path) -> None:
+    spec = load_spec(write_spec(tmp_path, TOML.format(robust="")))
+    seeded = spec_plan(spec)
+    assert seeded.seeds == (0, 1) and seeded.settings.seed == 0
+    assert [(c.method.name, c.seed) for c in seeded.cells] == [("sad", None), ("flynet", 0), ("flynet", 1)]
+    once = spec_plan(spec, one_run_per_method=True, seed=7)
+    assert once.seeds is None and once.settings.seed == 7
+    assert [(c.method.name, c.seed) for c in once.cells] == [("sad", None), ("flynet", None)]
+    assert [c.run_seed(once.settings) for c in once.cells] == [7, 7]
+    # a plain compare (no --seeds) is that one run per method with --seed
+    plain = compare_plan(["sad", "flynet"], CHOICE, warmup=0)
+    assert plain.seeds is None and [c.seed for c in plain.cells] == [None, None]
+
+
 def test_a_spec_refuses_a_robustness_that_is_not_a_boolean(tmp_path: Path, capsys) -> None:
     path = write_spec(tmp_path, TOML.format(robust='robustness = "yes"'))
     code, _, err = run_cli(capsys, "sweep", str(path), "--dry-run")

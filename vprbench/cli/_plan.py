@@ -72,7 +72,7 @@ def compare_plan(
     spec = Spec(
         methods, pairs, seed_list, repeats, warmup, not no_cache, "compare", "", raw, tuple(recall_at)
     )
-    return spec_plan(spec, None if seeds is None else seed_list, choice.seed)
+    return spec_plan(spec, one_run_per_method=seeds is None, seed=choice.seed)
 
 
 def run_plan(

@@ -10,11 +10,11 @@ from vprbench.run.runner import RunSettings
 from vprbench.sweep.spec import Spec
 
 
-def spec_plan(spec: Spec, seeds: list[int] | None | Any = ..., seed: int | None = None) -> Plan:
+def spec_plan(spec: Spec, *, one_run_per_method: bool = False, seed: int | None = None) -> Plan:
     """The plan of ``spec``: its cells (:func:`~vprbench.run.plan.plan_cells`, conditions outermost)
-    and settings. ``seeds``: the plan's seeds (default the spec's; None: one run per method with
-    ``seed``, default the spec's first seed)."""
-    chosen = spec.seeds if seeds is ... else seeds
+    and settings. A cell per seed of the spec, or with ``one_run_per_method`` one run per method (as
+    a plain compare makes) with ``seed``; ``seed`` (default the spec's first seed) is the settings'."""
+    chosen = None if one_run_per_method else spec.seeds
     settings = RunSettings(
         seed=spec.seeds[0] if seed is None else seed,
         repeats=spec.repeats,
