@@ -13,7 +13,7 @@ from vprbench.cli._options import PairChoice
 from vprbench.cli._plan import compare_plan
 from vprbench.run.plan import ORIGINAL, robustness_conditions
 from vprbench.sweep.planning import spec_plan
-from vprbench.sweep.spec import load_spec
+from vprbench.sweep.spec_parse import load_spec
 
 CHOICE = PairChoice(dataset_name="synthetic", set_options=("n=20", "epochs=3", "dataset.seed=4"))
 TOML = """
@@ -75,6 +75,20 @@ def test_robustness_is_the_same_plan_from_flags_and_from_a_spec(tmp_path: Path) 
     (tmp_path / "plain").mkdir()
     plain = [c.key for c in spec_of(tmp_path / "plain").source.cells()]
     assert set(plain) < set(keys)
+
+
+def test_a_spec_plans_a_cell_per_seed_or_one_run_per_method(tmp_path: Path) -> None:
+    spec = load_spec(write_spec(tmp_path, TOML.format(robust="")))
+    seeded = spec_plan(spec)
+    assert seeded.seeds == (0, 1) and seeded.settings.seed == 0
+    assert [(c.method.name, c.seed) for c in seeded.cells] == [("sad", None), ("flynet", 0), ("flynet", 1)]
+    once = spec_plan(spec, one_run_per_method=True, seed=7)
+    assert once.seeds is None and once.settings.seed == 7
+    assert [(c.method.name, c.seed) for c in once.cells] == [("sad", None), ("flynet", None)]
+    assert [c.run_seed(once.settings) for c in once.cells] == [7, 7]
+    # a plain compare (no --seeds) is that one run per method with --seed
+    plain = compare_plan(["sad", "flynet"], CHOICE, warmup=0)
+    assert plain.seeds is None and [c.seed for c in plain.cells] == [None, None]
 
 
 def test_a_spec_refuses_a_robustness_that_is_not_a_boolean(tmp_path: Path, capsys) -> None:

@@ -35,7 +35,8 @@ def compare_plan(
     from vprbench.data.pairing import dataset_option_defaults
     from vprbench.sweep.conditions import with_conditions
     from vprbench.sweep.planning import spec_plan
-    from vprbench.sweep.spec import Spec, method_variants, pair_specs, parse_seeds
+    from vprbench.sweep.spec import Spec
+    from vprbench.sweep.spec_parse import method_variants, pair_specs, parse_seeds
 
     keys = dataset_option_defaults(choice.dataset_name, choice.reference, choice.query)
     per_method, dataset_over = route_set_options(names, choice, keys)
@@ -71,7 +72,7 @@ def compare_plan(
     spec = Spec(
         methods, pairs, seed_list, repeats, warmup, not no_cache, "compare", "", raw, tuple(recall_at)
     )
-    return spec_plan(spec, None if seeds is None else seed_list, choice.seed)
+    return spec_plan(spec, one_run_per_method=seeds is None, seed=choice.seed)
 
 
 def run_plan(
