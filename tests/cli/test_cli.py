@@ -125,14 +125,17 @@ def test_compare_and_report(capsys, tiny_folders, tmp_path):
     out = tmp_path / "cmp"
     code, stdout, err = run_compare(capsys, out, ref, qry, ("sad",))
     assert code == 0, err
-    assert [p.name for p in out.iterdir() if p.is_dir()] == ["sad"]
-    assert (out / "report.md").is_file() and (out / "summary.csv").is_file() and (out / "sad").is_dir()
+    assert [p.name for p in out.iterdir() if p.is_dir()] == ["cells"]
+    assert [p.name for p in (out / "cells").iterdir()] == ["sad"]
+    assert (
+        (out / "report.md").is_file() and (out / "summary.csv").is_file() and (out / "index.json").is_file()
+    )
     rows = list(csv.DictReader(open(out / "summary.csv")))
     assert {"dataset", "method", "metric", "value"} <= set(rows[0])
     assert any(r["metric"] == "auc_pr" and r["method"] == "sad" for r in rows)
     code, md, err = run_cli(capsys, "report", str(out))
     assert code == 0 and "| sad |" in md.replace("|  sad", "| sad")
-    code, js, _ = run_cli(capsys, "report", str(out / "sad"), "--format", "json")
+    code, js, _ = run_cli(capsys, "report", str(out / "cells" / "sad"), "--format", "json")
     assert json.loads(js)[0]["method"] == "sad"
     target = tmp_path / "r.csv"
     assert run_cli(capsys, "report", str(out), "--format", "csv", "--output", str(target))[0] == 0

@@ -308,11 +308,11 @@ def test_unmatched_confidence_reads_as_unmatched_not_a_huge_number(compare_folde
     from vprbench.reports.inspect_plots import _fmt
     from vprbench.results.inspection import load_run
 
-    run = load_run(compare_folder / "seqslam")
+    run = load_run(compare_folder / "cells" / "seqslam")
     unmatched = run.best < 0
     assert unmatched.any() and np.isneginf(run.confidence[unmatched]).all()
     assert _fmt(run.confidence[unmatched][0]) == "unmatched"
-    md = (compare_folder / "seqslam" / "inspect.md").read_text()
+    md = (compare_folder / "cells" / "seqslam" / "inspect.md").read_text()
     assert "e+308" not in md and "reference columns are filled" in md
 
 

@@ -76,7 +76,7 @@ def test_every_result_folder_carries_the_marker(capsys, tmp_path, tiny_folders):
     )
     assert code == 0, err
     assert json.loads((cmp / MARKER).read_text())["kind"] == "compare"
-    assert json.loads((cmp / "sad" / MARKER).read_text())["kind"] == "run"
+    assert json.loads((cmp / "cells" / "sad" / MARKER).read_text())["kind"] == "run"
     assert no_hidden(tmp_path) == []
 
 

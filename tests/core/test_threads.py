@@ -177,7 +177,9 @@ def test_compare_runs_every_method_with_the_threads_chosen_once(tmp_path, monkey
         cli, args + ["--set", "dataset.n=40", "--warmup", "0", "--output", str(tmp_path / "c")]
     )
     assert res.exit_code == 0, res.output
-    records = [json.loads(p.read_text())["threads"] for p in sorted((tmp_path / "c").glob("*/config.json"))]
+    records = [
+        json.loads(p.read_text())["threads"] for p in sorted((tmp_path / "c").glob("cells/*/config.json"))
+    ]
     assert len(records) == 2 and all(r["policy"] == "auto" and r["threads"] == 1 for r in records)
 
 

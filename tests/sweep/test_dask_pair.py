@@ -158,8 +158,10 @@ def test_compare_splits_each_runs_queries(tmp_path):
     two = vprbench(*args, "--workers", "2", "--output", str(tmp_path / "two"))
     assert one.returncode == 0 and two.returncode == 0, one.stderr + two.stderr
     for name in ("sad", "prior"):
-        assert_same_results(tmp_path / "one" / name, tmp_path / "two" / name)
-        assert json.loads((tmp_path / "two" / name / "config.json").read_text())["query_blocks"] == 3
+        assert_same_results(tmp_path / "one" / "cells" / name, tmp_path / "two" / "cells" / name)
+        assert (
+            json.loads((tmp_path / "two" / "cells" / name / "config.json").read_text())["query_blocks"] == 3
+        )
     seeds = vprbench(*args, "--workers", "2", "--seeds", "0-1", "--output", str(tmp_path / "seeds"))
     assert seeds.returncode != 0 and "drop --blocks" in seeds.stderr, seeds.stderr
     assert not (tmp_path / "seeds").exists()

@@ -43,14 +43,16 @@ def origin(kind: str, condition: str = "", pair: str | None = None, **more: Any)
 
 def held_runs(folder: Path, kind: str) -> HeldRuns:
     """The runs of the ``kind`` folder ``folder`` (``compare``, ``robustness`` or ``sweep``), read
-    through its index, or in the layout written before the index existed."""
+    through its index, or in the layout written before the index existed (a sweep's plan,
+    sweep.json, is checked either way: a damaged one is one line naming it)."""
+    plan = _sweep_plan(folder) if kind == "sweep" else None
     if has_index(folder):
         return _indexed(folder, kind)
     if kind == "compare":
         return HeldRuns([(p, origin("compare")) for p in _subfolders(folder) if is_run(p)])
     if kind == "robustness":
         return HeldRuns(_runs_folder(folder))
-    return _sweep_plan(folder)
+    return _sweep_cells(folder, [(c.get("key"), c) for c in plan or []])
 
 
 def is_run(folder: Path) -> bool:
@@ -104,14 +106,14 @@ def _sweep_cells(folder: Path, planned: list[tuple[Any, Any]]) -> HeldRuns:
     return held
 
 
-def _sweep_plan(folder: Path) -> HeldRuns:
-    """A sweep written before index.json: its cells as sweep.json lists them."""
+def _sweep_plan(folder: Path) -> list[dict]:
+    """The cells of a sweep's plan as sweep.json lists them."""
     from vprbench.results.result_schema import read_json_object
 
     cells = read_json_object(folder / "sweep.json").get("cells")
     if not isinstance(cells, list) or not all(isinstance(c, dict) for c in cells):
         raise UserError(f"{str(folder / 'sweep.json')!r} has no list of cells; rerun the sweep to rebuild it")
-    return _sweep_cells(folder, [(c.get("key"), c) for c in cells])
+    return cells
 
 
 def _subfolders(folder: Path) -> list[Path]:
