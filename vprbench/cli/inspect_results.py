@@ -31,7 +31,8 @@ def inspect_cmd(run_dir, n, output, images_root, force) -> None:
     """Show which queries failed, what the method chose instead, and the score matrix.
 
     Writes inspect_failures.png, inspect_successes.png, inspect_scores.png and inspect.md into
-    RUN_DIR (or --output). A compare folder stands for each of its run folders.
+    RUN_DIR (or --output). A compare, robustness or sweep folder stands for each of its
+    finished runs.
     """
     from rich.markup import escape
 

@@ -283,7 +283,7 @@ def run_sweep(
                 outcome.failed_kept += 1
             else:
                 todo.append(cell)
-        write_plan(store, spec, cells, opts)
+        store.write_plan(spec, cells, opts.command)
         if before_run:
             before_run(outcome, len(todo))
         progress = Progress(len(cells), outcome.skipped, opts.progress)
@@ -371,42 +371,3 @@ def check_parallel(opts: SweepOptions) -> None:
             "runs one cell at a time on its own core: give --workers at most "
             f"{cores}, or add --oversubscribe to run them anyway"
         )
-
-
-def write_plan(store: Store, spec: Spec, cells: list[Cell], opts: SweepOptions) -> None:
-    """sweep.json: the spec as given and every planned cell; index.json: the cells as every
-    multi-run folder lists them (:mod:`vprbench.results.cell_index`)."""
-    from vprbench import __version__
-    from vprbench.results.cell_index import INDEX, IndexedCell, index_text
-    from vprbench.results.schema import SCHEMA_VERSION
-
-    plan = {
-        "schema_version": SCHEMA_VERSION,
-        "vprbench": __version__,
-        "name": spec.name,
-        "spec_file": spec.source,
-        "command": opts.command,
-        "spec": spec.raw,
-        "seeds": spec.seeds,
-        "repeats": spec.repeats,
-        "warmup": spec.warmup,
-        "cells": [
-            {
-                "key": c.key,
-                "folder": c.folder_name,
-                "method": c.method.label,
-                "pair": c.pair.name,
-                "seed": c.seed,
-            }
-            for c in cells
-        ],
-    }
-    store.write_text("sweep.json", json.dumps(plan, indent=2, default=str) + "\n")
-    indexed = []
-    for c in cells:
-        method, pair = c.method, c.pair
-        cell = IndexedCell(
-            c.folder_name, method.name, method.label, pair.name, pair.condition.name, c.seed, c.key
-        )
-        indexed.append(cell)
-    store.write_text(INDEX, index_text("sweep", indexed))

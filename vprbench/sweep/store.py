@@ -4,6 +4,8 @@ Layout::
 
     SWEEP_DIR/
       sweep.json          the spec as given and the plan (every cell's key, folder and settings)
+      index.json          every planned cell as every multi-run folder lists them
+                          (:mod:`vprbench.results.cell_index`)
       cells/<label>__<pair>__s<seed>-<key>/
                           the ordinary run folder of one cell (config.json, metrics.json,
                           matches.csv, similarity.npy, pr_curve.csv/png), then its one marker,
@@ -41,7 +43,7 @@ from vprbench.core.output_consts import MARKER, MARKER_SCHEMA
 from vprbench.core.result_marker import MAX_MARKER_BYTES, OLD_CELL_MARKER, write_marker
 from vprbench.core.safe_io import _fsync_dir, _fsync_tree, _place_folder, make_temp_folder, signals_deferred
 from vprbench.sweep.nofollow import open_dir, open_lock, read_at, refuse_links, write_at
-from vprbench.sweep.spec import Cell
+from vprbench.sweep.spec import Cell, Spec
 
 CELLS = "cells"
 #: the longest traceback a failed cell's marker keeps (its end, where the error is)
@@ -202,6 +204,49 @@ class Store:
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
+
+    def write_plan(self, spec: Spec, cells: list[Cell], command: str) -> None:
+        """sweep.json: the spec as given and every planned cell; index.json: the cells as every
+        multi-run folder lists them (:mod:`vprbench.results.cell_index`)."""
+        from vprbench import __version__
+        from vprbench.results.cell_index import INDEX, IndexedCell, index_text
+        from vprbench.results.schema import SCHEMA_VERSION
+
+        plan = {
+            "schema_version": SCHEMA_VERSION,
+            "vprbench": __version__,
+            "name": spec.name,
+            "spec_file": spec.source,
+            "command": command,
+            "spec": spec.raw,
+            "seeds": spec.seeds,
+            "repeats": spec.repeats,
+            "warmup": spec.warmup,
+            "cells": [
+                {
+                    "key": c.key,
+                    "folder": c.folder_name,
+                    "method": c.method.label,
+                    "pair": c.pair.name,
+                    "seed": c.seed,
+                }
+                for c in cells
+            ],
+        }
+        self.write_text("sweep.json", json.dumps(plan, indent=2, default=str) + "\n")
+        indexed = [
+            IndexedCell(
+                c.folder_name,
+                c.method.name,
+                c.method.label,
+                c.pair.name,
+                c.pair.condition.name,
+                c.seed,
+                c.key,
+            )
+            for c in cells
+        ]
+        self.write_text(INDEX, index_text("sweep", indexed))
 
     def write_text(self, name: str, text: str) -> None:
         self.write_bytes(name, text.encode("utf-8"))
