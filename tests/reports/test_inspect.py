@@ -15,9 +15,12 @@ from helpers import SWAPPED, assert_user_error, run_cli, run_compare
 
 from vprbench.groundtruth.groundtruth import GroundTruth
 from vprbench.groundtruth.truth_file import read_truth
+from vprbench.results.cell_index import cell_folder, read_index
 from vprbench.results.inspection import load_run, nearest_true, select
 
 FILES = ("inspect_failures.png", "inspect_successes.png", "inspect_scores.png", "inspect.md")
+
+
 def _matches(folder: Path) -> list[dict]:
     with open(folder / "matches.csv", newline="") as fh:
         return list(csv.DictReader(fh))
@@ -180,9 +183,13 @@ def test_compare_report_shows_each_method(capsys, colour_pair, tmp_path):
     assert code == 0, err
     report = (out / "report.md").read_text()
     assert "## Failures" in report
-    for sub in (p for p in out.iterdir() if p.is_dir()):
-        assert f"]({sub.name}/inspect_failures.png)" in report
-        assert f"]({sub.name}/inspect_scores.png)" in report
+    cells = read_index(out).cells
+    assert [c.method for c in cells] == ["sad", "seqslam"]
+    for cell in cells:
+        sub = cell_folder(out, cell)
+        assert sub is not None and sub.parent.name == "cells"
+        assert f"](cells/{sub.name}/inspect_failures.png)" in report
+        assert f"](cells/{sub.name}/inspect_scores.png)" in report
         assert all((sub / name).is_file() for name in FILES)
     code, _, err = run_cli(capsys, "inspect", str(out), "--force")
     assert code == 0, err

@@ -6,6 +6,7 @@ import io
 import json
 import shutil
 import textwrap
+from dataclasses import replace
 from pathlib import Path
 
 import pandas as pd
@@ -16,6 +17,7 @@ from helpers import assert_user_error, method_args, run_cli, sweep_spec
 from vprbench import __version__
 from vprbench.cli.main import cli
 from vprbench.core.config import safe_name
+from vprbench.results.cell_index import IndexedCell, cell_name, read_index, write_index
 
 SYNTHETIC = ("--dataset", "synthetic", "--warmup", "0")
 SPEC = sweep_spec()
@@ -63,10 +65,10 @@ def n_runs(made: dict[str, Path], kind: str) -> int:
     folder = made[kind]
     if kind == "run":
         return 1
-    if kind == "compare":
-        return len(list(folder.glob("*/.vprbench-result")))
-    if kind == "robustness":
-        return len(list((folder / "runs").glob("*/*/.vprbench-result")))
+    if kind in ("compare", "robustness"):
+        cells = read_index(folder).cells
+        assert len(cells) == len(list(folder.glob("cells/*/.vprbench-result")))  # every cell listed
+        return sum((folder / "cells" / c.folder / ".vprbench-result").is_file() for c in cells)
     cells = [json.loads(p.read_text())["cell"] for p in folder.glob("cells/*/.vprbench-result")]
     return sum(c["status"] == "ok" for c in cells)
 
@@ -122,8 +124,11 @@ def test_robustness_rows_carry_their_condition(capsys, made) -> None:
     rows = json.loads(report(capsys, str(made["robustness"]), "--format", "json"))
     conditions = list(dict.fromkeys(pd.read_csv(made["robustness"] / "robustness.csv")["condition"]))
     assert [r["condition"] for r in rows[::2]] == conditions  # two methods per condition, in run order
+    cells = {c.folder: c for c in read_index(made["robustness"]).cells}
     for r in rows:
-        assert Path(r["run"]).parent.name == safe_name(r["condition"])
+        run = Path(r["run"])
+        assert run.parent.name == "cells" and run.name == cell_name(r["method"], r["condition"])
+        assert cells[run.name].condition == r["condition"] and cells[run.name].label == r["method"]
         assert r["pair"] == rows[0]["dataset"]  # the pair every condition resamples
     assert any(r["dataset"] != r["pair"] for r in rows)
 
@@ -206,7 +211,8 @@ def test_compare_summary_has_seed_version_and_tolerance(made) -> None:
     ]
     assert (summary["seed"] == 0).all() and (summary["vprbench_version"] == __version__).all()
     assert (summary["tolerance"] == 2.0).all() and (summary["tolerance_unit"] == "metres").all()
-    assert set(summary["run"]) == {"sad", "prior"}
+    assert set(summary["run"]) == {"cells/sad", "cells/prior"}
+    assert set(summary["run"]) == {f"cells/{c.folder}" for c in read_index(made["compare"]).cells}
 
 
 @pytest.mark.slow
@@ -280,11 +286,34 @@ def test_not_a_result_is_one_line(capsys, made, tmp_path) -> None:
         assert code == 2
 
 
+def old_robustness_layout(folder: Path, dest: Path) -> Path:
+    """A copy of the robustness result ``folder`` in the layout written before index.json:
+    ``runs/CONDITION/METHOD/`` (``runs/CONDITION/METHOD/seed-S/`` for a run of one seed), no index."""
+    shutil.copytree(folder, dest)
+    for cell in read_index(dest).cells:
+        run = dest / "runs" / safe_name(cell.condition) / safe_name(cell.label)
+        run = run if cell.seed is None else run / f"seed-{cell.seed}"
+        run.parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(dest / "cells" / cell.folder, run)
+    (dest / "cells").rmdir()
+    (dest / "index.json").unlink()
+    return dest
+
+
 @pytest.mark.slow
 def test_robustness_runs_one_folder_per_seed(capsys, made, tmp_path) -> None:
-    """``runs/CONDITION/METHOD/seed-S/`` (``compare --robustness --seeds``) is read as well."""
-    rob = tmp_path / "rob"
-    shutil.copytree(made["robustness"], rob)
+    """``runs/CONDITION/METHOD/seed-S/`` (``compare --robustness --seeds`` before index.json) is read too."""
+    rob = old_robustness_layout(made["robustness"], tmp_path / "rob")
+    new = json.loads(report(capsys, str(made["robustness"]), "--format", "json"))
+    old = json.loads(report(capsys, str(rob), "--format", "json"))
+
+    def same(rows: list[dict]) -> list[dict]:  # a condition's methods come in folder order there
+        return sorted(
+            (r | {"run": None} for r in rows),
+            key=lambda r: (r["condition"], r["method"]),
+        )
+
+    assert same(old) == same(new)  # the same rows, whichever layout they were read from
     sad = rob / "runs" / "original" / "sad"
     shutil.move(sad, tmp_path / "seed-0")
     sad.mkdir()
@@ -296,3 +325,29 @@ def test_robustness_runs_one_folder_per_seed(capsys, made, tmp_path) -> None:
     assert len(rows) == n_runs(made, "robustness") + 1
     mine = [r for r in rows if r["method"] == "sad" and r["condition"] == "original"]
     assert [r["seed"] for r in mine] == [0, 1] and all(r["pair"] == mine[0]["dataset"] for r in rows)
+
+
+@pytest.mark.slow
+def test_robustness_cells_one_per_seed(capsys, made, tmp_path) -> None:
+    """``cells/CONDITION__METHOD__seed-S/`` (``compare --robustness --seeds``), as index.json lists
+    them, are read one row per seed."""
+    rob = tmp_path / "rob"
+    shutil.copytree(made["robustness"], rob)
+    cells: list[IndexedCell] = []
+    for cell in read_index(rob).cells:
+        if (cell.condition, cell.label) != ("original", "sad"):
+            cells.append(cell)
+            continue
+        for seed in (0, 1):
+            name = cell_name(cell.label, cell.condition, seed)
+            shutil.copytree(rob / "cells" / cell.folder, rob / "cells" / name)
+            config = json.loads((rob / "cells" / name / "config.json").read_text())
+            (rob / "cells" / name / "config.json").write_text(json.dumps(config | {"seed": seed}))
+            cells.append(replace(cell, folder=name, seed=seed))
+        shutil.rmtree(rob / "cells" / cell.folder)
+    write_index(rob, "robustness", cells)
+    rows = json.loads(report(capsys, str(rob), "--format", "json"))
+    assert len(rows) == n_runs(made, "robustness") + 1
+    mine = [r for r in rows if r["method"] == "sad" and r["condition"] == "original"]
+    assert [r["seed"] for r in mine] == [0, 1] and all(r["pair"] == mine[0]["dataset"] for r in rows)
+    assert [Path(r["run"]).name for r in mine] == ["original__sad__seed-0", "original__sad__seed-1"]
