@@ -13,6 +13,7 @@ import pytest
 from vprbench.api.method import Method, check_seed
 from vprbench.cli.main import cli
 from vprbench.core import output, output_checks, result_marker
+from vprbench.results.cell_index import read_index
 from vprbench.run import runner
 from vprbench.run.plan import ORIGINAL
 
@@ -86,7 +87,8 @@ def test_run_makes_one_instance_per_pass(here: Path) -> None:
 def test_compare_checks_once_and_writes_a_marker_per_folder(here: Path) -> None:
     args = ["compare", "--method", "sad", "--method", "prior", *SMALL, "--warmup", "0", "--output", "cmp"]
     counts = count_calls(args)
-    assert sorted(p.name for p in (here / "cmp").iterdir() if p.is_dir()) == ["prior", "sad"]
+    assert sorted(c.folder for c in read_index(here / "cmp").cells) == ["prior", "sad"]
+    assert sorted(p.name for p in (here / "cmp" / "cells").iterdir() if p.is_dir()) == ["prior", "sad"]
     assert counts["check_output"] == 1 and counts["check_location"] == 1
     assert counts["write_marker"] == 3  # one per run folder and one for the compare folder
     assert counts["instance"] == 2
@@ -96,7 +98,8 @@ def test_compare_checks_once_and_writes_a_marker_per_folder(here: Path) -> None:
 def test_robustness_checks_its_output_once(here: Path) -> None:
     args = ["compare", "--robustness", "--method", "prior", *SMALL, "--warmup", "0", "--output", "rob"]
     counts = count_calls(args)
-    runs = [p for p in (here / "rob" / "runs").rglob(".vprbench-result")]
+    runs = [p for p in (here / "rob" / "cells").rglob(".vprbench-result")]
+    assert len(runs) == len(read_index(here / "rob").cells)  # one marker in each cell's folder
     assert counts["check_output"] == 1 and counts["check_location"] == 1
     assert counts["write_marker"] == len(runs) + 1  # each run folder and the robustness folder
 
@@ -106,7 +109,7 @@ def test_robustness_makes_no_instance_for_its_checks_alone(here: Path) -> None:
     args = ["compare", "--robustness", "--method", "prior", "--method", "flynet", "--dataset", "synthetic"]
     args += ["--set", "n=12", "--set", "epochs=1", "--seeds", "0-1", "--warmup", "0", "--output", "rob"]
     counts = count_calls(args)
-    runs = list((here / "rob" / "runs").rglob("metrics.json"))
+    runs = list((here / "rob" / "cells").rglob("metrics.json"))
     assert len(runs) == 7 * 3  # prior once, flynet once per seed, in every condition
     assert counts["check_output"] == 1 and counts["check_location"] == 1
     assert counts["write_marker"] == len(runs) + 1

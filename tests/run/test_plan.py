@@ -11,6 +11,7 @@ from helpers import run_cli, write_spec
 
 from vprbench.cli._options import PairChoice
 from vprbench.cli._plan import compare_plan
+from vprbench.results.cell_index import read_index
 from vprbench.run.plan import ORIGINAL, robustness_conditions
 from vprbench.sweep.planning import spec_plan
 from vprbench.sweep.spec_parse import load_spec
@@ -123,7 +124,10 @@ def test_robustness_on_two_workers_writes_what_this_process_writes(tmp_path: Pat
     assert sorted(table["seed"].dropna().unique()) == [0, 1]
     made = sorted(p.parent.relative_to(there) for p in there.rglob("metrics.json"))
     assert made == sorted(p.parent.relative_to(here) for p in here.rglob("metrics.json")) and len(made) == 21
-    config = (there / "runs" / "speed_2" / "flynet_epochs=1" / "seed-1" / "config.json").read_text()
+    wanted = ("speed 2", "flynet[epochs=1]", 1)
+    (cell,) = [c for c in read_index(there).cells if (c.condition, c.label, c.seed) == wanted]
+    assert cell.folder == "speed_2__flynet_epochs=1__seed-1"
+    config = (there / "cells" / cell.folder / "config.json").read_text()
     assert '"workers": 2' in config  # the runs really ran on the cluster
 
 
@@ -183,7 +187,9 @@ def test_run_and_a_one_method_compare_run_the_same_cell_to_equal_results(
     ran, compared = plans
     assert ran.cells == compared.cells and len(ran.cells) == 1
     assert ran.settings.seed == compared.settings.seed == 2
-    one, other = tmp_path / "run", tmp_path / "cmp" / "flynet_epochs=1"
+    (cell,) = read_index(tmp_path / "cmp").cells
+    assert (cell.folder, cell.label) == ("flynet_epochs=1", "flynet[epochs=1]")
+    one, other = tmp_path / "run", tmp_path / "cmp" / "cells" / cell.folder
 
     def without_timing(folder: Path) -> dict:
         return {k: v for k, v in json.loads((folder / "metrics.json").read_text()).items() if k != "timing"}

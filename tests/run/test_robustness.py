@@ -13,6 +13,7 @@ import pytest
 from helpers import assert_user_error, run_cli
 
 from vprbench.cli import main as cli
+from vprbench.results.cell_index import read_index
 
 CONDITIONS = ["original", "speed 0.5", "speed 1.5", "speed 2", "offset 5", "pauses", "reverse"]
 FOLDERS = ["original", "speed_0.5", "speed_1.5", "speed_2", "offset_5", "pauses", "reverse"]
@@ -40,15 +41,22 @@ def rows(out: Path) -> pd.DataFrame:
 
 @pytest.mark.slow
 def test_one_folder_per_seed_for_seeded_methods_one_for_the_others(seeded: Path) -> None:
-    for folder in FOLDERS:
+    cells = read_index(seeded).cells
+    assert sorted(c.folder for c in cells) == sorted(p.name for p in (seeded / "cells").iterdir())
+    for condition, folder in zip(CONDITIONS, FOLDERS):
         for label in (FC, FLY):
-            method = seeded / "runs" / folder / label.replace("[", "_").replace("]", "")
-            assert sorted(p.name for p in method.iterdir()) == ["seed-0", "seed-1", "seed-2"]
-            assert all((method / s / ".vprbench-result").is_file() for s in ("seed-0", "seed-1", "seed-2"))
+            mine = sorted((c.seed, c.folder) for c in cells if (c.condition, c.label) == (condition, label))
+            method = f"{folder}__{label.replace('[', '_').replace(']', '')}"
+            assert mine == [(s, f"{method}__seed-{s}") for s in (0, 1, 2)]
+            on_disk = sorted(p.name for p in (seeded / "cells").glob(f"{method}__seed-*"))
+            assert on_disk == [name for _, name in mine]
+            assert all((seeded / "cells" / name / ".vprbench-result").is_file() for _, name in mine)
         for name in ("sad", "prior"):
-            run = seeded / "runs" / folder / name
+            (cell,) = [c for c in cells if (c.condition, c.label) == (condition, name)]
+            assert (cell.folder, cell.seed) == (f"{folder}__{name}", None)
+            run = seeded / "cells" / cell.folder
             assert (run / ".vprbench-result").is_file() and (run / "metrics.json").is_file()
-            assert not list(run.glob("seed-*"))
+            assert not list((seeded / "cells").glob(f"{folder}__{name}__seed-*"))
     table = rows(seeded)
     auc = table[table.metric == "auc_pr"]
     assert auc.groupby("name").size().to_dict() == {"flynet+cann": 21, "flynet": 21, "sad": 7, "prior": 7}
@@ -133,14 +141,18 @@ def test_without_seeds_the_report_of_one_seed(tmp_path: Path, capsys) -> None:
     assert list(dict.fromkeys(table.condition)) == CONDITIONS
     assert sorted(p.name for p in out.iterdir()) == [
         ".vprbench-result",
+        "cells",
+        "index.json",
         "robustness.csv",
         "robustness.md",
         "robustness.png",
-        "runs",
     ]
-    for folder in FOLDERS:
-        assert sorted(p.name for p in (out / "runs" / folder).iterdir()) == ["prior", "sad"]
-        assert (out / "runs" / folder / "sad" / "metrics.json").is_file()
+    cells = read_index(out).cells
+    assert sorted(c.folder for c in cells) == sorted(p.name for p in (out / "cells").iterdir())
+    for condition, folder in zip(CONDITIONS, FOLDERS):
+        mine = sorted((c.label, c.folder, c.seed) for c in cells if c.condition == condition)
+        assert mine == [("prior", f"{folder}__prior", None), ("sad", f"{folder}__sad", None)]
+        assert (out / "cells" / f"{folder}__sad" / "metrics.json").is_file()
     text = (out / "robustness.md").read_text()
     assert "seeds" not in text.splitlines()[0] and "±" not in text and "±" not in stdout
     auc = table[(table.metric == "auc_pr") & (table.name == "sad")].set_index("condition")["value"]
