@@ -10,6 +10,7 @@ import pytest
 from helpers import run_cli, set_args
 
 from vprbench.api.method import MatchResult, ranking_width, top_k
+from vprbench.results.cell_index import read_index
 from vprbench.results.retrievals import retrievals
 
 SYNTH = ["--dataset", "synthetic", "--set", "n=30", "--warmup", "0"]
@@ -184,7 +185,9 @@ def test_compare_json_rows_are_the_report_rows(tmp_path, capsys):
     doc = json.loads(stdout)
     assert doc["command"] == "compare" and doc["output"] == str(out)
     assert {r["method"] for r in doc["rows"]} == {"sad", "prior"}
-    assert str(out / "report.md") in doc["written"] and str(out / "sad" / "pairs.txt") in doc["written"]
+    (sad,) = [c for c in read_index(out).cells if c.method == "sad"]
+    assert str(out / "report.md") in doc["written"]
+    assert str(out / "cells" / sad.folder / "pairs.txt") in doc["written"]
     code, report, _ = run_cli(capsys, "report", str(out), "--format", "json")
     assert json.loads(report) == doc["rows"]
     assert "AUC-PR" in err and "wrote" in err

@@ -14,6 +14,7 @@ from sklearn.metrics import precision_recall_curve, top_k_accuracy_score
 
 from vprbench.api.method import MatchResult, top_k
 from vprbench.groundtruth.groundtruth import GroundTruth
+from vprbench.results.cell_index import read_index
 from vprbench.results.evaluate import evaluate, extended_precision, parse_recall_at, pr_curve
 
 # ---- the tie rule ---------------------------------------------------------------------------------
@@ -163,10 +164,12 @@ def _retrievals_recall(folder, ks):
 
 
 def _check_folders(out, ks):
-    """Every run folder under ``out``: -inf rows of unmatched queries, and recall@K from
-    similarity.npy and from retrievals.npz equal to metrics.json. Returns whether any query was unmatched."""
+    """Every run folder of the compare folder ``out`` (its cells, as index.json lists them): -inf
+    rows of unmatched queries, and recall@K from similarity.npy and from retrievals.npz equal to
+    metrics.json. Returns whether any query was unmatched."""
     some_unmatched = False
-    folders = sorted(p for p in out.iterdir() if p.is_dir())
+    folders = [out / "cells" / c.folder for c in read_index(out).cells]
+    assert sorted(p.name for p in (out / "cells").iterdir() if p.is_dir()) == sorted(f.name for f in folders)
     for folder in folders:
         metrics = json.loads((folder / "metrics.json").read_text())
         S = np.load(folder / "similarity.npy")

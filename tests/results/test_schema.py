@@ -10,6 +10,7 @@ from click.testing import CliRunner
 from helpers import REPO
 
 from vprbench.cli.main import cli
+from vprbench.results.cell_index import cell_folder, read_index
 from vprbench.results.schema import SCHEMA_VERSION
 
 REPORTS = REPO / "reports"
@@ -22,8 +23,11 @@ def test_run_and_compare_files_carry_the_schema_version(tmp_path):
         cli, ["compare", "--method", "sad", "--method", "prior", "--warmup", "0", "--output", str(out)]
     )
     assert result.exit_code == 0, result.output
-    for run in ("sad", "prior"):
-        folder = next(p for p in out.iterdir() if p.is_dir() and p.name.startswith(run))
+    cells = read_index(out).cells
+    assert sorted(c.method for c in cells) == ["prior", "sad"]
+    for cell in cells:
+        folder = cell_folder(out, cell)
+        assert folder is not None
         for name in ("config.json", "metrics.json"):
             assert json.loads((folder / name).read_text())["schema_version"] == SCHEMA_VERSION
     summary = pd.read_csv(out / "summary.csv")
