@@ -22,6 +22,7 @@ from typing import Any, Callable, Iterator
 from urllib.parse import urlparse
 
 from vprbench.core.errors import UserError
+from vprbench.sweep.dask_local import close_after_stop, start_local
 from vprbench.sweep.worker import cpu_count, run_cell, thread_env
 
 #: seconds to wait for a scheduler to answer, and for it to have a worker (``--scheduler-timeout``)
@@ -109,23 +110,42 @@ def dask_client(
             "distributed.worker.profile.enabled": False,
         }
         with dask.config.set(quiet):
-            cluster = LocalCluster(
-                n_workers=workers,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=None,
-                silence_logs=logging.ERROR,
-                env=env,
+            # in a thread of its own, and closed quietly on a stop signal (see dask_local)
+            cluster = start_local(
+                lambda: LocalCluster(
+                    n_workers=workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    silence_logs=logging.ERROR,
+                    env=env,
+                )
             )
-        client = Client(cluster)
+        try:
+            client = Client(cluster)
+        except BaseException as exc:
+            _close(None, cluster, exc)
+            raise
     try:
         yield client
-    finally:
-        try:
+    except BaseException as exc:
+        _close(client, cluster, exc)
+        raise
+    _close(client, cluster)
+
+
+def _close(client: Any, cluster: Any, exc: BaseException | None = None) -> None:
+    """Close ``client`` and ``cluster`` (either may be None) as usual, or, leaving on a stop signal
+    (``exc`` a KeyboardInterrupt or another non-Exception), quietly (:func:`close_after_stop`)."""
+    if exc is not None and not isinstance(exc, Exception):
+        close_after_stop(client, cluster)
+        return
+    try:
+        if client is not None:
             client.close()
-        finally:
-            if cluster is not None:
-                cluster.close()
+    finally:
+        if cluster is not None:
+            cluster.close()
 
 
 def worker_layout(
