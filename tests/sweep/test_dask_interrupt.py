@@ -10,18 +10,22 @@ whose workers were still starting, the workers' ``KeyboardInterrupt``, their hea
 
 from __future__ import annotations
 
+import _thread
+import logging
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import pytest
 from helpers import BIN
 
+from vprbench.sweep import dask_local
+
 pytest.importorskip("distributed")
-pytestmark = [pytest.mark.subprocess, pytest.mark.slow]
 
 LINE = "interrupted; no unfinished result was left behind"
 #: seconds after the first worker process is spawned: all inside the cluster's start-up here
@@ -91,6 +95,8 @@ def _interrupt(tmp_path: Path, delay: float, group: bool) -> tuple[int | None, s
                 pass
 
 
+@pytest.mark.subprocess
+@pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads the processes from /proc")
 @pytest.mark.parametrize("group", [False, True], ids=["child", "process-group"])
 def test_sigint_while_the_local_cluster_starts_is_one_line(tmp_path, group):
@@ -116,3 +122,66 @@ def test_sigint_while_the_local_cluster_starts_is_one_line(tmp_path, group):
             failures.append(f"delay {delay} s: exit {code}, leftovers {leftovers}, live {live}\n{err}")
     assert interrupted >= len(DELAYS) // 2, "the runs finished before the signal: raise the delays' window"
     assert not failures, f"{len(failures)} of {interrupted} tries were not clean:\n" + "\n".join(failures)
+
+
+class _FakeCluster:
+    workers: dict = {}
+
+    def __init__(self) -> None:
+        self.closed_after: list[float] = []
+        self.shutdown_on_close = True
+
+    def close(self, timeout: float | None = None) -> None:
+        self.closed_after.append(time.monotonic())
+        raise AssertionError("Status.init")  # distributed's close-time error: never shown after a stop
+
+
+@pytest.fixture
+def loggers_back():
+    """Puts back the loggers that a stop's teardown switches off."""
+    names = [*dask_local.LOGGERS, *logging.Logger.manager.loggerDict]
+    before = {n: logging.getLogger(n).disabled for n in names if n.split(".")[0] in dask_local.LOGGERS}
+    yield
+    for name, disabled in before.items():
+        logging.getLogger(name).disabled = disabled
+
+
+@pytest.mark.skipif(not hasattr(signal, "pthread_sigmask"), reason="POSIX signal masks")
+def test_the_cluster_starts_in_a_thread_with_sigint_blocked():
+    seen = dask_local.start_local(
+        lambda: (threading.current_thread(), signal.pthread_sigmask(signal.SIG_BLOCK, []))
+    )
+    assert seen[0] is not threading.current_thread() and signal.SIGINT in seen[1]
+    assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, [])  # this thread still takes it
+
+
+def test_a_failed_start_is_raised_as_it_came():
+    def broken():
+        raise ValueError("no port free")
+
+    with pytest.raises(ValueError, match="no port free"):
+        dask_local.start_local(broken)
+
+
+def test_a_stop_during_the_start_waits_for_it_then_closes_quietly(monkeypatch, loggers_back):
+    monkeypatch.delenv("VPRBENCH_VERBOSE", raising=False)
+    cluster = _FakeCluster()
+    done: list[float] = []
+
+    def slow_start() -> _FakeCluster:
+        time.sleep(0.6)
+        done.append(time.monotonic())
+        return cluster
+
+    threading.Timer(0.1, _thread.interrupt_main).start()  # a Ctrl-C while it starts
+    with pytest.raises(KeyboardInterrupt):
+        dask_local.start_local(slow_start)
+    assert done and cluster.closed_after and cluster.closed_after[0] >= done[0]  # closed once started
+    assert cluster.shutdown_on_close is False  # no second close at exit
+    assert logging.getLogger("distributed.deploy.spec").disabled
+
+
+def test_verbose_keeps_the_loggers(monkeypatch, loggers_back):
+    monkeypatch.setenv("VPRBENCH_VERBOSE", "1")
+    dask_local.close_after_stop(None, _FakeCluster())
+    assert not logging.getLogger("distributed").disabled

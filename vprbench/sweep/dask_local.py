@@ -39,28 +39,33 @@ def start_local(make: Callable[[], Any]) -> Any:
     (main) thread still takes every signal. A stop meanwhile waits, at most :data:`STOP_WAIT_S`, for
     the start to end, closes the cluster (:func:`close_after_stop`) and goes on up."""
     got: dict[str, Any] = {}
+    finished = threading.Event()  # not Thread.join: Python 3.11 takes an interrupted join as the end
 
     def attempt() -> None:
-        if hasattr(signal, "pthread_sigmask"):  # inherited by distributed's threads and processes
-            from multiprocessing import resource_tracker
-
-            # started now: starting it later, from a worker's spawn, unblocks SIGINT in that thread
-            resource_tracker.ensure_running()
-            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
+            if hasattr(signal, "pthread_sigmask"):  # inherited by distributed's threads and processes
+                from multiprocessing import resource_tracker
+
+                # started now: starting it later, from a worker's spawn, unblocks SIGINT in that thread
+                resource_tracker.ensure_running()
+                signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
             got["cluster"] = make()
         except BaseException as exc:  # noqa: BLE001 (raised below, in the caller's thread)
             got["error"] = exc
+        finally:
+            finished.set()
 
-    thread = threading.Thread(target=attempt, name="vprbench-dask-start", daemon=True)
-    thread.start()
+    before = _clusters()
+    threading.Thread(target=attempt, name="vprbench-dask-start", daemon=True).start()
     try:
-        while thread.is_alive():
-            thread.join(0.1)
-    except BaseException:  # a stop signal (anything else cannot come from join)
+        while not finished.wait(0.1):
+            pass
+    except BaseException:  # a stop signal (anything else cannot come from the wait)
         quiet_logs()
-        thread.join(STOP_WAIT_S)
-        close_after_stop(None, got.get("cluster"))
+        with suppress(BaseException):  # a second signal: stop waiting, close what there is
+            finished.wait(STOP_WAIT_S)
+        started = got.get("cluster") or next(iter(_clusters() - before), None)  # one still starting
+        close_after_stop(None, started)
         raise
     if "error" in got:
         raise got["error"]
@@ -106,6 +111,16 @@ def _disable_loggers() -> None:
     names = [n for n in list(logging.Logger.manager.loggerDict) if n.split(".")[0] in LOGGERS]
     for name in {*LOGGERS, *names}:
         logging.getLogger(name).disabled = True
+
+
+def _clusters() -> set:
+    """The distributed clusters of this process that are not closed yet (their exit-time close's list)."""
+    try:
+        from distributed.deploy.spec import SpecCluster
+
+        return set(getattr(SpecCluster, "_instances", ()))
+    except Exception:  # noqa: BLE001 (another distributed: only the cluster start_local got is closed)
+        return set()
 
 
 def _kill_workers(cluster: Any) -> None:
