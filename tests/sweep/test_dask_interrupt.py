@@ -3,7 +3,7 @@
 The child is ``vprbench compare --robustness ... --workers 2`` in a session of its own, with a
 default SIGINT. Each try waits for its first Dask worker process to be spawned (the cluster is
 starting) and sends SIGINT a little later: to the child alone, or to its whole process group as a
-terminal's Ctrl-C does (the worker processes get it too). Before, about half of these tries printed
+terminal's Ctrl-C does (the worker processes get it too). Before, nearly every such try printed
 distributed's own tracebacks (``AssertionError: Status.init`` from its exit-time close of a cluster
 whose workers were still starting, the workers' ``KeyboardInterrupt``, their heartbeat errors).
 """

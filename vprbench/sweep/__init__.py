@@ -4,6 +4,7 @@
 - :mod:`.store`: the sweep folder (a run folder per cell, marker last, lock, stale temp clean-up);
 - :mod:`.worker`: running one cell (in this process or on a Dask worker), thread limits;
 - :mod:`.dask_exec`: the Dask distributed side (``--workers N``, ``--scheduler ADDRESS``);
+- :mod:`.dask_local`: the local cluster's start and, after a stop signal, its quiet teardown;
 - :mod:`.engine`: plan, memory check, resume, run, progress;
 - :mod:`.tables`, :mod:`.report`: tidy results, spread over seeds, bootstrap, reports.
 """
