@@ -301,9 +301,9 @@ def test_compare_streams_when_asked(capsys, tmp_path):
     )  # fmt: skip
     assert code == 0, err
     for name in ("sad", "prior"):
-        config = json.loads((out / name / "config.json").read_text())
+        config = json.loads((out / "cells" / name / "config.json").read_text())
         assert config["scores"] == "streamed"
-        assert not (out / name / "similarity.npy").exists()
+        assert not (out / "cells" / name / "similarity.npy").exists()
 
 
 def test_a_streamed_run_shows_its_blocks_in_the_progress(small_blocks):

@@ -251,7 +251,7 @@ def test_compare_writes_and_links_the_three_figures(tmp_path: Path, capsys) -> N
     for name in ("pr_curves.png", "auc_bars.png", "auc_vs_size.png"):
         assert name in links
         png_size(out / name)
-    assert png_size(out / "sad" / "pr_curve.png") == (560, 440)
+    assert png_size(out / "cells" / "sad" / "pr_curve.png") == (560, 440)
 
 
 @pytest.mark.slow
