@@ -68,7 +68,46 @@ def _config_columns(folder: Path) -> dict:
     )
     if from_file or row["tolerance"] is None or row["tolerance_unit"] not in ("frames", "metres"):
         row["tolerance"] = row["tolerance_unit"] = None
+    row["metric_spec"] = _metric_spec(config, path)  # read, not shown (the table keeps its columns)
     return row
+
+
+def _spec_order(spec: str) -> tuple[int, ...]:
+    return tuple(int(part) for part in spec.split("."))
+
+
+def _metric_spec(config: dict, path: Path) -> str | None:
+    """The metric spec a run was scored under (config.json's ``metric_spec``; None in runs written
+    before the field): a newer one than this vprbench's is one line saying to upgrade."""
+    from vprbench import __version__
+    from vprbench.results.evaluate import SPEC_VERSION
+    from vprbench.results.result_schema import damaged
+
+    spec = config.get("metric_spec")
+    if spec is None:
+        return None
+    if not isinstance(spec, str) or not re.fullmatch(r"\d{1,4}(\.\d{1,4}){0,3}", spec):
+        raise damaged(path, "metric_spec", spec, 'a version such as "1.2"')
+    if _spec_order(spec) > _spec_order(SPEC_VERSION):
+        raise UserError(
+            f"{str(path)!r} was scored under metric spec {spec}; this vprbench {__version__} knows up to "
+            f"{SPEC_VERSION}: upgrade vprbench (pip install -U vprbench) to read it"
+        )
+    return spec
+
+
+def _warn_mixed_specs(rows: list[dict]) -> None:
+    """One warning when the runs of one report were scored under different metric specs."""
+    specs = sorted({r["metric_spec"] for r in rows if r.get("metric_spec")}, key=_spec_order)
+    if len(specs) > 1:
+        import warnings
+
+        warnings.warn(
+            f"these runs were scored under metric specs {', '.join(specs)} (config.json's metric_spec); "
+            f"a metric whose definition changed between them is not comparable across them: re-run "
+            f"the older runs to score every run under {specs[-1]}",
+            stacklevel=2,
+        )
 
 
 def read_run(folder: str | Path, origin: dict | None = None) -> dict:
@@ -170,6 +209,7 @@ def report_table(found: list[Found]) -> pd.DataFrame:
                 rows.append(read_run(run, origin))
     if not rows:
         raise UserError(f"no finished run in {', '.join(repr(str(f.path)) for f in found)}; finish it first")
+    _warn_mixed_specs(rows)
     wide = _frame(rows)
     wide["pair"] = wide["pair"].fillna(wide["dataset"])
     if "parallel_workers" in wide:
