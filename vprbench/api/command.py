@@ -43,6 +43,9 @@ PLACEHOLDERS = ("images", "out")
 KILL_GRACE_S = 5.0
 #: bytes of a command's output read back for its error message
 TAIL_BYTES = 65536
+#: the commands run_command waits on in this process, by pid (what stop_running_commands stops)
+_RUNNING: dict[int, subprocess.Popen] = {}
+_LOCK = threading.Lock()
 
 Template = list[list[tuple[str, str | None]]]
 
@@ -200,6 +203,8 @@ def run_command(argv: list[str], timeout: float, work: Path, owner: str = "exter
             raise UserError(f"{owner}: {argv[0]!r} is not executable") from None
         except OSError as exc:
             raise UserError(f"{owner}: cannot run {argv[0]!r} ({exc.strerror})") from None
+        with _LOCK:
+            _RUNNING[proc.pid] = proc
         try:
             proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
@@ -211,9 +216,23 @@ def run_command(argv: list[str], timeout: float, work: Path, owner: str = "exter
         except BaseException:
             stop_group(proc)
             raise
+        finally:
+            with _LOCK:
+                _RUNNING.pop(proc.pid, None)
         stop_group(proc)  # background children it left behind
     tail = _last_line(err_path) or _last_line(out_path) or "(no output)"
     return Finished(proc.returncode, tail)
+
+
+def stop_running_commands(grace: float = 1.0) -> int:
+    """Stop the process group of every command :func:`run_command` is waiting on in this process
+    (from any thread); returns how many. A run stopped from outside (a Dask worker whose cluster is
+    torn down after Ctrl-C, where no signal reaches the thread that waits) leaves none behind."""
+    with _LOCK:
+        running = list(_RUNNING.values())
+    for proc in running:
+        stop_group(proc, grace)
+    return len(running)
 
 
 def stop_group(proc: subprocess.Popen, grace: float | None = None) -> None:

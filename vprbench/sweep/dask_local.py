@@ -13,7 +13,8 @@ cluster starts or runs. Three things kept distributed's own output off the one l
   this process is gone (distributed watches its parent);
 - after a stop, :func:`close_after_stop` closes the client and the cluster with distributed's,
   tornado's and asyncio's loggers switched off (here and in the workers), distributed's close-time
-  errors suppressed, its exit-time close disarmed and any worker process still alive killed.
+  errors suppressed, the outside commands the workers' cells run (``external-command``, in sessions
+  of their own) stopped, its exit-time close disarmed and any worker process still alive killed.
 
 ``vprbench --verbose`` (``VPRBENCH_VERBOSE=1``) keeps the loggers on. Errors that are not a stop
 signal (a start that fails, a cell that fails) are never hidden: they go up as they came.
@@ -79,6 +80,8 @@ def close_after_stop(client: Any, cluster: Any) -> None:
     if client is not None and cluster is not None:
         with suppress(Exception):  # the workers' own close-time records (a heartbeat cut short)
             client.sync(client._run, _quiet_worker_logs, on_error="ignore", callback_timeout=2.0)
+        with suppress(Exception):  # the outside commands the workers' cells wait on (own sessions)
+            client.sync(client._run, _stop_worker_commands, on_error="ignore", callback_timeout=5.0)
     try:
         if client is not None:
             with suppress(Exception):
@@ -105,6 +108,15 @@ def quiet_logs() -> None:
 def _quiet_worker_logs() -> None:
     """:func:`quiet_logs` in a worker process (sent there by :func:`close_after_stop`)."""
     quiet_logs()
+
+
+def _stop_worker_commands() -> int:
+    """In a worker process: stop the process groups of the outside commands its cells run
+    (:func:`vprbench.api.command.stop_running_commands`); they run in sessions of their own, so
+    neither Ctrl-C nor the worker's end would reach them."""
+    from vprbench.api.command import stop_running_commands
+
+    return stop_running_commands()
 
 
 def _disable_loggers() -> None:
