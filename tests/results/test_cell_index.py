@@ -219,3 +219,17 @@ def test_a_crafted_index_reads_nothing_outside_cells(capsys, tmp_path: Path, com
     assert_user_error(code, err, INDEX, "not one plain name")
     assert "secret" not in out
     assert not (secret / "inspect_failures.png").exists()
+
+
+@pytest.mark.parametrize("command", ["report", "inspect"])
+def test_the_cells_folder_itself_says_what_to_give(
+    capsys, tmp_path: Path, run_folder: Path, command: str
+) -> None:
+    result = tmp_path / "res"
+    (result / CELLS).mkdir(parents=True)
+    shutil.copytree(run_folder, result / CELLS / "sad")
+    write_index(result, "compare", [IndexedCell("sad", "sad", "sad")])
+    code, _, err = run_cli(capsys, command, str(result / CELLS))
+    assert_user_error(
+        code, err, "cells/ folder of the result", repr(str(result)), repr(str(result / CELLS / "sad"))
+    )

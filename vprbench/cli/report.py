@@ -132,6 +132,11 @@ def collect(path: str | Path) -> Found:
                 "rerun the sweep with --retry-failed"
             )
         if kind not in ("compare", "robustness"):
+            from vprbench.results.cell_index import cells_folder_hint
+
+            hint = cells_folder_hint(path)
+            if hint:
+                raise UserError(hint)
             raise UserError(
                 f"{str(path)!r} is not a vprbench result (no .vprbench-result marker, no sweep.json): "
                 f"expected {EXPECTED}"

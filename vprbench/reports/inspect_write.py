@@ -262,6 +262,11 @@ def inspect_any(
     if folder.is_dir():
         kind = "sweep" if is_sweep_folder(folder) else (read_marker(folder) or {}).get("kind")
     if kind not in ("compare", "robustness", "sweep"):
+        from vprbench.results.cell_index import cells_folder_hint
+
+        hint = cells_folder_hint(folder) if kind is None else None
+        if hint:
+            raise UserError(hint)
         return [inspect_run(folder, output, n, force, images_root)]
     subs = [run for run, _ in held_runs(folder, kind).runs]
     if not subs:

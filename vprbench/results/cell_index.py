@@ -184,3 +184,17 @@ def cell_folder(folder: str | os.PathLike, cell: IndexedCell) -> Path | None:
     except OSError:
         return None
     return path
+
+
+def cells_folder_hint(path: str | os.PathLike) -> str | None:
+    """When ``path`` is the ``cells/`` folder of a multi-run result, what to give instead (the
+    result itself, or one of its cells); else None."""
+    path = Path(path)
+    if path.name != CELLS or not has_index(path.parent):
+        return None
+    try:
+        names = sorted(p.name for p in path.iterdir() if not p.name.startswith("."))[:2]
+    except OSError:
+        names = []
+    example = f" or one of its cells ({', '.join(repr(str(path / n)) for n in names)})" if names else ""
+    return f"{str(path)!r} is the cells/ folder of the result {str(path.parent)!r}: give that folder{example}"
