@@ -233,3 +233,18 @@ def test_the_cells_folder_itself_says_what_to_give(
     assert_user_error(
         code, err, "cells/ folder of the result", repr(str(result)), repr(str(result / CELLS / "sad"))
     )
+
+
+def test_an_index_of_another_kind_is_one_line(capsys, tmp_path: Path, run_folder: Path) -> None:
+    from vprbench.core.result_marker import write_marker
+
+    result = tmp_path / "res"
+    (result / CELLS).mkdir(parents=True)
+    shutil.copytree(run_folder, result / CELLS / "sad")
+    write_index(result, "robustness", [IndexedCell("sad", "sad", "sad")])
+    write_marker(result, "compare")
+    code, _, err = run_cli(capsys, "report", str(result))
+    assert_user_error(code, err, "describes a robustness folder", "compare folder", INDEX)
+    write_index(result, "compare", [IndexedCell("sad", "sad", "sad")])  # the right kind reads
+    code, out, err = run_cli(capsys, "report", str(result), "--format", "csv")
+    assert code == 0 and ",compare," in out.splitlines()[1], err
