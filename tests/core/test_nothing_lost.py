@@ -159,3 +159,33 @@ def test_a_default_name_taken_between_choosing_and_checking_moves_to_the_next_fr
     assert code == 0, err
     assert "wrote runs/20260102-030405-sad-2/" in out
     assert (tmp_path / "runs" / "20260102-030405-sad-2" / ".vprbench-result").is_file()
+
+
+def test_a_default_name_filled_while_it_is_checked_moves_to_the_next_free_one(
+    capsys, tmp_path: Path, monkeypatch, run_folder: Path
+) -> None:
+    # another run's result lands in runs/STAMP-sad after the free name was chosen, as it is checked
+    import shutil
+
+    import vprbench.cli._options as options
+    import vprbench.core.output_checks as checks
+
+    monkeypatch.chdir(tmp_path)
+    real, calls = checks.check_output, []
+
+    def check_output(path, *args, **kwargs):
+        calls.append(os.fspath(path))
+        if len(calls) == 1:
+            shutil.copytree(run_folder, path)  # the other run finished just now
+        return real(path, *args, **kwargs)
+
+    monkeypatch.setattr(checks, "check_output", check_output)
+    monkeypatch.setattr(options, "_default_output", lambda stem: Path("runs/20260102-030405-sad"))
+    args = ["run", "--method", "sad", "--dataset", "synthetic", "--set", "n=20", "--warmup", "0"]
+    code, out, err = run_cli(capsys, *args)
+    assert code == 0, err
+    assert calls == ["runs/20260102-030405-sad", "runs/20260102-030405-sad-2"]
+    assert "wrote runs/20260102-030405-sad-2/" in out
+    assert (tmp_path / "runs" / "20260102-030405-sad" / "metrics.json").read_bytes() == (
+        run_folder / "metrics.json"
+    ).read_bytes()  # the other run's result is kept as it was

@@ -112,6 +112,23 @@ def _check_model_files(configs: dict[str, dict], force: bool, inputs: list, out:
         check_new_file(path, force, inputs, recognise=is_vprbench_npz, what="save_model", outputs=[out])
 
 
+def _check_chosen_output(out: Path, force: bool, inputs: list) -> None:
+    """:func:`~vprbench.core.output_checks.check_output` of the first free name at ``out`` that
+    vprbench chose: a name another run filled between the choice and the check (two runs started
+    in the same second) moves the check to the next free one, as the writer then moves the result."""
+    from vprbench.core.output import first_free
+    from vprbench.core.output_checks import check_output
+
+    while True:
+        candidate = first_free(out)
+        try:
+            check_output(candidate, force, inputs)
+            return
+        except UserError:
+            if not os.path.lexists(candidate):  # a real refusal, not a name taken meanwhile
+                raise
+
+
 def _prepare(
     out: Path,
     force: bool,
@@ -132,7 +149,6 @@ def _prepare(
     (:class:`vprbench.core.output.FreeName`). Each method is instantiated here once (its options and
     seed checked), and that instance is the first pass of its run (``run_method(first=...)``).
     Returns (configs, pair, inputs, the id of the result --force may replace, the instances)."""
-    from vprbench.core.output import first_free
     from vprbench.core.output_checks import check_free_space, check_output, result_id
     from vprbench.core.registry import method_class
     from vprbench.results.exports import run_size_estimate
@@ -140,7 +156,10 @@ def _prepare(
     configs, pair = _configs_and_pair(names, choice)
     inputs = _arg_inputs(choice.root, choice.reference, choice.query, choice.ground_truth)
     inputs += _pair_inputs(pair, configs)
-    check_output(first_free(out) if chosen else out, force, inputs)
+    if chosen:
+        _check_chosen_output(out, force, inputs)
+    else:
+        check_output(out, force, inputs)
     _check_model_files(configs, force, inputs, out)
     size = run_size_estimate(len(pair.query) * query_factor, len(pair.reference), k)
     check_free_space(out, runs * size)
