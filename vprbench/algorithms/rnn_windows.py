@@ -91,7 +91,7 @@ def window_rnn(p: torch.Tensor, w_hh: torch.Tensor, window: int) -> torch.Tensor
 def first_path_forward(net: Any, x: torch.Tensor) -> torch.Tensor:
     """FlyNet+RNN's forward as first written: the input projection sliced per step (the reference)."""
     r = net.rnn
-    u = x @ (r.weight_ih_l0 @ net.fc.weight).T + (r.bias_ih_l0 + r.bias_hh_l0)
+    u = net.project(x)
     h = torch.tanh(u[:, 0])
     for t in range(1, u.shape[1]):
         h = torch.tanh(u[:, t] + h @ r.weight_hh_l0.T)

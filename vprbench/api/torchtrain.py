@@ -105,15 +105,19 @@ def rnn_classifier(n_in: int, fc_units: int, rnn_units: int, n_out: int, seed: i
         def forward(self, x):
             # FC has no activation or bias, so rnn(fc(x)) = tanh(x (W_ih W_fc)^T + ...): the same
             # function and gradients, with the 1000-wide product taken once per step, not per frame
-            r = self.rnn
             # unbind, not u[:, t]: one backward node stacks the step gradients, where slicing made
             # a zero-filled gradient of all of u per step (the same values, most of the time)
-            u = (x @ (r.weight_ih_l0 @ self.fc.weight).T + (r.bias_ih_l0 + r.bias_hh_l0)).unbind(1)
-            w_hh = r.weight_hh_l0.T
+            u = self.project(x).unbind(1)
+            w_hh = self.rnn.weight_hh_l0.T
             h = torch.tanh(u[0])
             for u_t in u[1:]:
                 h = torch.tanh(u_t + h @ w_hh)
             return self.out(h)
+
+        def project(self, x):
+            """The input projection of every frame: ``x (W_ih W_fc)^T`` plus both RNN biases."""
+            r = self.rnn
+            return x @ (r.weight_ih_l0 @ self.fc.weight).T + (r.bias_ih_l0 + r.bias_hh_l0)
 
         def forward_windows(self, codes, window: int):
             """Logits of the N causal windows of one sequence ``codes`` (N, n_in), as ``forward`` on
@@ -121,10 +125,8 @@ def rnn_classifier(n_in: int, fc_units: int, rnn_units: int, n_out: int, seed: i
             through :func:`vprbench.algorithms.rnn_windows.window_rnn` (its backward written out)."""
             from vprbench.algorithms.rnn_windows import window_rnn
 
-            r = self.rnn
             padded = codes[torch.arange(1 - window, len(codes), device=codes.device).clamp_(min=0)]
-            p = padded @ (r.weight_ih_l0 @ self.fc.weight).T + (r.bias_ih_l0 + r.bias_hh_l0)
-            return self.out(window_rnn(p, r.weight_hh_l0, window))
+            return self.out(window_rnn(self.project(padded), self.rnn.weight_hh_l0, window))
 
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)

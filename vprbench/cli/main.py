@@ -198,11 +198,11 @@ def _compare(
     names, cluster, seeds, executor = checked
     flags = {"repeats": repeats, "warmup": warmup, "no_cache": no_cache, "recall_at": recall_at}
     if executor is not None and not robustness:  # a sweep folder: resumable, mean ± sd over seeds
-        from vprbench.cli.sweep import run_plan
+        from vprbench.cli.sweep import compare_sweep
 
         sweep_out = _output_path(output, "compare")
         plan = compare_plan(names, choice, seeds=options.get("seeds"), **flags)
-        run_plan(plan, sweep_out, executor, options.get("bootstrap") or 0, force, full_axes)
+        compare_sweep(plan.source, sweep_out, executor, options.get("bootstrap") or 0, force, full_axes)
         return sweep_out
     out = _output_path(output, "compare")
     free = FreeName(out) if output is None else None

@@ -70,7 +70,7 @@ def robustness_compare(
         with progress or nullcontext():
             for done in runs:
                 cell = done.cell
-                tag = cell.seed if seeds is not None else None
+                tag = cell.seed  # None without --seeds (plan_cells), and for unseeded methods
                 folder = tmp / CELLS / cell_name(done.label, cell.condition.name, tag)
                 folder.mkdir(parents=True)
                 done.write(folder)

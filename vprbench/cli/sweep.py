@@ -216,9 +216,9 @@ def _dry_run(spec, out: Path) -> None:
         click.echo(f"  {status:6} {cell.key}  {cell.describe()}")
 
 
-def run_plan(plan, output: Path, opts, bootstrap: int, force: bool, full_axes: bool) -> None:
+def compare_sweep(spec, output: Path, opts, bootstrap: int, force: bool, full_axes: bool) -> None:
     """``vprbench compare --seeds/--workers/--scheduler``: the compare's plan as a one-pair sweep
-    (its ``source`` spec) by ``opts``, the executor the command line chose.
+    (``spec``, the plan's ``source``) by ``opts``, the executor the command line chose.
 
     The output folder is a sweep folder (cells/, results.parquet, summary.csv, report.md), so the
     same command with the same ``--output`` resumes; ``--force`` recomputes every cell (each new
@@ -226,4 +226,4 @@ def run_plan(plan, output: Path, opts, bootstrap: int, force: bool, full_axes: b
     """
     opts.bootstrap, opts.redo, opts.full_axes = bootstrap, force, full_axes
     opts.command = "vprbench " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    execute(plan.source, output, opts, f"compare {plan.source.pairs[0].name}")
+    execute(spec, output, opts, f"compare {spec.pairs[0].name}")

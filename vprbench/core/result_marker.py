@@ -56,9 +56,15 @@ def check_marker_version(folder: str | os.PathLike) -> None:
     """Refuse (one line) a result whose marker a newer vprbench wrote (a ``schema`` above
     ``MARKER_SCHEMA``), which :func:`read_marker` would not know; every older marker reads."""
     data = _marker_data(folder)
-    schema = None if data is None else data.get("schema")
+    if data is not None:
+        refuse_newer_marker(data, Path(folder) / MARKER)
+
+
+def refuse_newer_marker(data: dict, path: str | os.PathLike) -> None:
+    """One line when the marker ``data`` (read from ``path``) has a ``schema`` above ``MARKER_SCHEMA``."""
+    schema = data.get("schema")
     if isinstance(schema, int) and not isinstance(schema, bool) and schema > MARKER_SCHEMA:
-        raise newer_vprbench(Path(folder) / MARKER, "schema", schema, MARKER_SCHEMA, data.get("version"))
+        raise newer_vprbench(path, "schema", schema, MARKER_SCHEMA, data.get("version"))
 
 
 def newer_vprbench(path: str | os.PathLike, field: str, value: int, known: int, by: Any = None) -> UserError:

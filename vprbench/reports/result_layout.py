@@ -52,7 +52,7 @@ def held_runs(folder: Path, kind: str) -> HeldRuns:
         return HeldRuns([(p, origin("compare")) for p in _subfolders(folder) if is_run(p)])
     if kind == "robustness":
         return HeldRuns(_runs_folder(folder))
-    return _sweep_cells(folder, [(c.get("key"), c) for c in plan or []])
+    return _sweep_cells(folder, [c.get("key") for c in plan or []])
 
 
 def is_run(folder: Path) -> bool:
@@ -70,7 +70,7 @@ def _indexed(folder: Path, kind: str) -> HeldRuns:
             "folder; the file was damaged or not written by vprbench: re-run to rebuild the folder"
         )
     if kind == "sweep":
-        return _sweep_cells(folder, [(c.key, c) for c in index.cells])
+        return _sweep_cells(folder, [c.key for c in index.cells])
     held = HeldRuns()
     for cell in index.cells:
         path = cell_folder(folder, cell)
@@ -83,7 +83,7 @@ def _indexed(folder: Path, kind: str) -> HeldRuns:
     return held
 
 
-def _sweep_cells(folder: Path, planned: list[tuple[Any, Any]]) -> HeldRuns:
+def _sweep_cells(folder: Path, keys: list[Any]) -> HeldRuns:
     """The cells of a sweep by key, in plan order: complete ones as runs (an unseeded method's
     without a seed), failed ones apart (a cell's record comes from its marker, or from the
     ``cell.json`` of a cell written before the record moved into the marker)."""
@@ -92,7 +92,7 @@ def _sweep_cells(folder: Path, planned: list[tuple[Any, Any]]) -> HeldRuns:
 
     held = HeldRuns()
     markers = Store(folder).markers()
-    for key, _ in planned:
+    for key in keys:
         if not isinstance(key, str) or key not in markers:
             continue
         run, marker = markers[key]

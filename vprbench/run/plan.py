@@ -84,10 +84,6 @@ class Plan:
     source: Any = field(default=None, compare=False)
 
     @property
-    def method_names(self) -> list[str]:
-        return list(dict.fromkeys(c.method.name for c in self.cells))
-
-    @property
     def condition_names(self) -> list[str]:
         return list(dict.fromkeys(c.condition.name for c in self.cells))
 

@@ -76,12 +76,14 @@ def start_local(make: Callable[[], Any]) -> Any:
 def close_after_stop(client: Any, cluster: Any) -> None:
     """Close ``client`` and ``cluster`` (either may be None) after a stop signal: quietly, in bounded
     time, and with no worker process left alive, even when a second signal cuts the close short."""
+    from vprbench.api.command import stop_running_commands  # run in each worker, as its cells' commands
+
     quiet_logs()
     if client is not None and cluster is not None:
         with suppress(Exception):  # the workers' own close-time records (a heartbeat cut short)
-            client.sync(client._run, _quiet_worker_logs, on_error="ignore", callback_timeout=2.0)
+            client.sync(client._run, quiet_logs, on_error="ignore", callback_timeout=2.0)
         with suppress(Exception):  # the outside commands the workers' cells wait on (own sessions)
-            client.sync(client._run, _stop_worker_commands, on_error="ignore", callback_timeout=5.0)
+            client.sync(client._run, stop_running_commands, on_error="ignore", callback_timeout=5.0)
     try:
         if client is not None:
             with suppress(Exception):
@@ -103,20 +105,6 @@ def quiet_logs() -> None:
         if flag("VPRBENCH_VERBOSE"):
             return
     _disable_loggers()
-
-
-def _quiet_worker_logs() -> None:
-    """:func:`quiet_logs` in a worker process (sent there by :func:`close_after_stop`)."""
-    quiet_logs()
-
-
-def _stop_worker_commands() -> int:
-    """In a worker process: stop the process groups of the outside commands its cells run
-    (:func:`vprbench.api.command.stop_running_commands`); they run in sessions of their own, so
-    neither Ctrl-C nor the worker's end would reach them."""
-    from vprbench.api.command import stop_running_commands
-
-    return stop_running_commands()
 
 
 def _disable_loggers() -> None:

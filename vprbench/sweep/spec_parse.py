@@ -310,7 +310,7 @@ def parse_spec(data: dict, base: Path, source: str = "", default_name: str = "sw
     pairs = []
     for i, entry in enumerate(pairs_raw):
         made = pair_specs(entry, i, base)
-        robust = robustness_flag(entry, f"pair #{i + 1}") if isinstance(entry, dict) else False
+        robust = robustness_flag(entry, f"pair #{i + 1}")  # a table: pair_specs refused anything else
         pairs += with_conditions(made) if everywhere or robust else made
     names = [p.name for p in pairs]
     dup = next((n for n in names if names.count(n) > 1), None)

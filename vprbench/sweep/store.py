@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import Any, Iterable, Iterator
 
 from vprbench.core.errors import UserError
-from vprbench.core.output_consts import MARKER, MARKER_SCHEMA
+from vprbench.core.output_consts import MARKER
 from vprbench.core.result_marker import MAX_MARKER_BYTES, OLD_CELL_MARKER, write_marker
 from vprbench.core.safe_io import _fsync_dir, _fsync_tree, _place_folder, make_temp_folder, signals_deferred
 from vprbench.sweep.nofollow import open_dir, open_lock, read_at, refuse_links, write_at
@@ -285,7 +285,7 @@ def read_cell(fd: int, folder: Path) -> dict | None:
     """The record of the cell folder open as ``fd``, schema-checked: from its marker, or from the
     ``cell.json`` of a cell written before the record moved into the marker; None when it has
     neither (a damaged one, or one of a newer vprbench, is one line naming the file)."""
-    from vprbench.core.result_marker import newer_vprbench
+    from vprbench.core.result_marker import refuse_newer_marker
     from vprbench.results.result_schema import check_cell_marker, damaged
 
     path = folder / MARKER
@@ -293,9 +293,7 @@ def read_cell(fd: int, folder: Path) -> dict | None:
     if data is not None and not (isinstance(data, dict) and data.get("written_by") == "vprbench"):
         raise damaged(path, "(the whole file)", data, "the JSON object vprbench writes")
     if data is not None and "cell" in data:
-        schema = data.get("schema")
-        if isinstance(schema, int) and not isinstance(schema, bool) and schema > MARKER_SCHEMA:
-            raise newer_vprbench(path, "schema", schema, MARKER_SCHEMA, data.get("version"))
+        refuse_newer_marker(data, path)
         return check_cell_marker(data["cell"], path)
     old = _parse_json(read_at(fd, OLD_CELL_MARKER), folder / OLD_CELL_MARKER)
     return None if old is None else check_cell_marker(old, folder / OLD_CELL_MARKER)
